@@ -1,0 +1,183 @@
+"""Playing games between policies: one game, or many (``pit``), over several processes.
+
+Game ``i`` of a run with seed ``S`` draws everything from ``SeedSequence([S, i])``: its
+scenario (for generated boards) and each policy's generator. Results therefore do not depend on
+how games are spread over workers.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .rules import BLUE, Game, GameState
+from .scenario import Scenario, generate
+
+
+@dataclass(frozen=True)
+class ScenarioSource:
+    """Where each game's scenario comes from: the generator at ``size``, or one fixed scenario."""
+
+    size: int | None = None
+    scenario: Scenario | None = None
+
+    def __post_init__(self):
+        if (self.size is None) == (self.scenario is None):
+            raise ValueError("give exactly one of size or scenario")
+
+    def game_for(self, rng: np.random.Generator) -> Game:
+        if self.scenario is not None:
+            return _fixed_game(self.scenario)
+        return Game(generate(self.size, rng))
+
+    def describe(self) -> str:
+        return f"L={self.size}" if self.size is not None else (self.scenario.name or "scenario")
+
+
+_GAME_CACHE: dict[int, Game] = {}
+
+
+def _fixed_game(scenario: Scenario) -> Game:
+    key = id(scenario)
+    game = _GAME_CACHE.get(key)
+    if game is None or game.scenario is not scenario:
+        game = _GAME_CACHE[key] = Game(scenario)
+    return game
+
+
+def game_seeds(seed: int, index: int) -> tuple[np.random.SeedSequence, ...]:
+    """(scenario, blue, red) seed sequences of game ``index`` of a run seeded ``seed``."""
+    return tuple(np.random.SeedSequence([int(seed), int(index)]).spawn(3))
+
+
+@dataclass
+class GameRecord:
+    score: float
+    decisions: int
+    events: list = field(default_factory=list)
+
+
+def play_game(state: GameState, blue, red, record: bool = False) -> GameRecord:
+    """Play ``state`` to the end with the two policies (already reset). Returns blue's score."""
+    players = (blue, red)
+    decisions = 0
+    events = []
+    while state.unit_on_move >= 0:
+        action = players[state.faction_on_move].act(state)
+        event = state.apply_action(action)
+        decisions += 1
+        if record:
+            events.append(event)
+    return GameRecord(state.score, decisions, events)
+
+
+def _play_range(args) -> tuple[int, np.ndarray, np.ndarray]:
+    """Worker body: play games ``start..stop-1``; returns their scores and decision counts."""
+    source, blue_name, red_name, seed, start, stop = args
+    from policies import make_policy  # policies import the rules, not the other way round
+
+    blue = make_policy(blue_name)
+    red = make_policy(red_name)
+    scores = np.empty(stop - start)
+    decisions = np.empty(stop - start, dtype=np.int64)
+    for k, i in enumerate(range(start, stop)):
+        scenario_seed, blue_seed, red_seed = game_seeds(seed, i)
+        game = source.game_for(np.random.default_rng(scenario_seed))
+        blue.reset(blue_seed)
+        red.reset(red_seed)
+        result = play_game(game.new_initial_state(), blue, red)
+        scores[k] = result.score
+        decisions[k] = result.decisions
+    return start, scores, decisions
+
+
+@dataclass
+class PitResult:
+    blue: str
+    red: str
+    source: str
+    seed: int
+    scores: np.ndarray
+    decisions: int
+    seconds: float
+    workers: int
+
+    @property
+    def games(self) -> int:
+        return len(self.scores)
+
+    @property
+    def mean(self) -> float:
+        return float(self.scores.mean())
+
+    @property
+    def std(self) -> float:
+        return float(self.scores.std(ddof=1)) if self.games > 1 else 0.0
+
+    @property
+    def sem(self) -> float:
+        return self.std / math.sqrt(self.games) if self.games > 1 else 0.0
+
+    def summary(self) -> dict:
+        return {
+            "blue": self.blue, "red": self.red, "scenario": self.source, "seed": self.seed,
+            "games": self.games, "mean": self.mean, "sem": self.sem, "std": self.std,
+            "min": float(self.scores.min()), "max": float(self.scores.max()),
+            "blue_wins": int((self.scores > 0).sum()), "draws": int((self.scores == 0).sum()),
+            "red_wins": int((self.scores < 0).sum()),
+            "decisions": self.decisions, "seconds": self.seconds,
+            "games_per_s": self.games / self.seconds if self.seconds > 0 else math.inf,
+            "decisions_per_s": self.decisions / self.seconds if self.seconds > 0 else math.inf,
+            "workers": self.workers,
+        }
+
+
+def pit(blue: str, red: str, source: ScenarioSource, games: int, seed: int = 0, workers: int = 1,
+        progress: bool | None = None, chunk: int | None = None) -> PitResult:
+    """Play ``games`` games of ``blue`` against ``red`` (policy names); blue's scores in game order."""
+    from policies import make_policy
+
+    if games < 1:
+        raise ValueError("games must be at least 1")
+    make_policy(blue), make_policy(red)  # fail fast on a bad name, before any worker starts
+    workers = max(1, min(int(workers), games))
+    if chunk is None:
+        chunk = max(1, min(500, math.ceil(games / (workers * 8))))
+    tasks = [(source, blue, red, seed, s, min(s + chunk, games)) for s in range(0, games, chunk)]
+    scores = np.empty(games)
+    decisions = 0
+    if progress is None:
+        progress = sys.stderr.isatty()
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=games, unit="game", desc=f"{blue} vs {red}", file=sys.stderr)
+    started = time.perf_counter()
+    try:
+        if workers == 1:
+            results = map(_play_range, tasks)
+            pool = None
+        else:
+            import multiprocessing as mp
+
+            pool = mp.get_context("fork" if os.name == "posix" else "spawn").Pool(workers)
+            results = pool.imap_unordered(_play_range, tasks)
+        for start, s, d in results:
+            scores[start:start + len(s)] = s
+            decisions += int(d.sum())
+            if bar is not None:
+                bar.update(len(s))
+        if pool is not None:
+            pool.close()
+            pool.join()
+    finally:
+        if bar is not None:
+            bar.close()
+    seconds = time.perf_counter() - started
+    return PitResult(blue, red, source.describe(), seed, scores, decisions, seconds, workers)

@@ -1,0 +1,290 @@
+"""Scenarios: the paper's random generator, and Atlatl's ``.scn`` files (load and save).
+
+A :class:`Scenario` is plain data: map size, terrain per hex, the unit roster in unit order,
+and the scoring parameters. Scenario files are untrusted input: every problem is reported as
+a :class:`ScenarioError` whose message is one line naming the file and the problem.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import rules
+from .hexgrid import HexGrid
+
+#: Largest map a file may describe, and largest file read (guards against hostile input).
+MAX_MAP_SIDE = 256
+MAX_FILE_BYTES = 16 * 1024 * 1024
+
+PAPER_CITY_SCORE = 24.0
+PAPER_LOSS_PENALTY = -1.0
+
+
+class ScenarioError(ValueError):
+    """A scenario file or description that cannot be played; the message is one line."""
+
+
+@dataclass(frozen=True)
+class UnitSpec:
+    type: int  # index into rules.UNIT_TYPES
+    faction: int  # rules.BLUE or rules.RED
+    strength: float = rules.FULL_STRENGTH
+    hex: int = -1  # flat hex index, or -1 when the unit is not on the map
+    name: str = ""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    width: int
+    height: int
+    terrain: tuple[int, ...]  # one rules.TERRAINS index per hex, flat index row * width + col
+    units: tuple[UnitSpec, ...]
+    max_phases: int
+    city_score: float = PAPER_CITY_SCORE
+    loss_penalty: float = PAPER_LOSS_PENALTY
+    initial_city_owner: int = rules.NEUTRAL
+    name: str = ""
+    meta: dict = field(default_factory=dict, compare=False, hash=False)
+
+
+# --- The paper's generator ------------------------------------------------------------------
+
+SIDES = (("north", "south"), ("south", "north"), ("east", "west"), ("west", "east"))
+
+
+def _round_half_up(x: float) -> int:
+    return int(math.floor(x + 0.5))
+
+
+def start_zone(side: str, size: int) -> list[tuple[int, int]]:
+    """Hexes ``(col, row)`` of a start zone (or of the ``"middle-ns"``/``"middle-ew"`` band)."""
+    lo, hi, mid = size // 2 - 1, size // 2 + 1, size // 2
+    every = range(size)
+    if side == "north":
+        return [(c, r) for r in range(0, lo + 1) for c in every]
+    if side == "south":
+        return [(c, r) for r in range(hi, size) for c in every]
+    if side == "west":
+        return [(c, r) for r in every for c in range(0, lo + 1)]
+    if side == "east":
+        return [(c, r) for r in every for c in range(hi, size)]
+    if side == "middle-ns":
+        return [(c, mid) for c in every]
+    if side == "middle-ew":
+        return [(mid, r) for r in every]
+    raise ValueError(f"unknown side {side!r}")
+
+
+def unit_count_range(size: int) -> tuple[int, int]:
+    """Inclusive range a faction's unit count is drawn from: ``[round_half_up(L/2), L]``."""
+    return _round_half_up(size / 2), size
+
+
+def generate(size: int, rng: np.random.Generator | int | None = None) -> Scenario:
+    """The paper's scenario at complexity level ``size`` (an L x L clear board, one city).
+
+    Draw order: sides, blue's count and hexes, red's count and hexes, then the city hex.
+    """
+    if int(size) != size or size < 3:
+        raise ValueError(f"the generator needs a board side L >= 3, got {size}")
+    size = int(size)
+    rng = np.random.default_rng(rng)
+    blue_side, red_side = SIDES[rng.integers(len(SIDES))]
+    low, high = unit_count_range(size)
+    units: list[UnitSpec] = []
+    counts = {}
+    for faction, side in ((rules.BLUE, blue_side), (rules.RED, red_side)):
+        zone = start_zone(side, size)
+        count = int(rng.integers(low, high + 1))
+        counts[faction] = count
+        for k in rng.choice(len(zone), size=count, replace=False):
+            col, row = zone[k]
+            name = f"{rules.FACTIONS[faction]} {len([u for u in units if u.faction == faction]) + 1}"
+            units.append(UnitSpec(rules.INFANTRY, faction, rules.FULL_STRENGTH, row * size + col, name))
+    if counts[rules.BLUE] < counts[rules.RED]:
+        city_zone = start_zone(blue_side, size)
+    elif counts[rules.RED] < counts[rules.BLUE]:
+        city_zone = start_zone(red_side, size)
+    else:
+        city_zone = start_zone("middle-ns" if blue_side in ("north", "south") else "middle-ew", size)
+    col, row = city_zone[rng.integers(len(city_zone))]
+    terrain = [rules.CLEAR] * (size * size)
+    terrain[row * size + col] = rules.URBAN
+    return Scenario(size, size, tuple(terrain), tuple(units), max_phases=4 * size,
+                    city_score=PAPER_CITY_SCORE, loss_penalty=PAPER_LOSS_PENALTY,
+                    name=f"generated-L{size}",
+                    meta={"blue_side": blue_side, "red_side": red_side})
+
+
+# --- Atlatl .scn files ----------------------------------------------------------------------
+
+def _hex_name(col: int, row: int) -> str:
+    return f"hex-{col}-{row}"
+
+
+def _parse_hex_name(value, where: str) -> tuple[int, int]:
+    if not isinstance(value, str):
+        raise ScenarioError(f"{where}: hex must be a string like 'hex-3-1', got {value!r}")
+    parts = value.split("-")
+    if len(parts) != 3 or parts[0] != "hex" or not all(p.isdigit() for p in parts[1:]):
+        raise ScenarioError(f"{where}: malformed hex name {value!r} (expected 'hex-COL-ROW')")
+    return int(parts[1]), int(parts[2])
+
+
+def _number(value, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ScenarioError(f"{where}: expected a finite number, got {value!r}")
+    return float(value)
+
+
+def _int(value, where: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ScenarioError(f"{where}: expected an integer, got {value!r}")
+    return value
+
+
+def scenario_from_dict(data, name: str = "scenario") -> Scenario:
+    """Build a :class:`Scenario` from a parsed ``.scn`` document, validating everything."""
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{name}: top level must be a JSON object")
+    mapdata = data.get("map")
+    if not isinstance(mapdata, dict) or not isinstance(mapdata.get("hexes"), list) or not mapdata["hexes"]:
+        raise ScenarioError(f"{name}: no map (expected a 'map' object with a non-empty 'hexes' list)")
+    cells: dict[tuple[int, int], int] = {}
+    for k, h in enumerate(mapdata["hexes"]):
+        where = f"{name}: map.hexes[{k}]"
+        if not isinstance(h, dict):
+            raise ScenarioError(f"{where}: expected an object")
+        col = _int(h.get("x_offset"), f"{where}.x_offset")
+        row = _int(h.get("y_offset"), f"{where}.y_offset")
+        if not (0 <= col < MAX_MAP_SIDE and 0 <= row < MAX_MAP_SIDE):
+            raise ScenarioError(f"{where}: hex ({col}, {row}) is outside 0..{MAX_MAP_SIDE - 1}")
+        terrain = h.get("terrain")
+        if terrain not in rules.TERRAINS:
+            raise ScenarioError(f"{where}: unknown terrain {terrain!r} (this model knows "
+                                f"{', '.join(rules.TERRAINS)})")
+        if (col, row) in cells:
+            raise ScenarioError(f"{where}: hex {_hex_name(col, row)} is listed twice")
+        cells[(col, row)] = rules.TERRAINS.index(terrain)
+    width = 1 + max(c for c, _ in cells)
+    height = 1 + max(r for _, r in cells)
+    terrain = [rules.UNUSED] * (width * height)  # hexes a file leaves out are off limits
+    for (col, row), t in cells.items():
+        terrain[row * width + col] = t
+
+    units_data = data.get("units", [])
+    if not isinstance(units_data, list):
+        raise ScenarioError(f"{name}: 'units' must be a list")
+    units: list[UnitSpec] = []
+    taken: dict[int, str] = {}
+    for k, u in enumerate(units_data):
+        where = f"{name}: units[{k}]"
+        if not isinstance(u, dict):
+            raise ScenarioError(f"{where}: expected an object")
+        label = u.get("longName") or u.get("name") or str(k)
+        where = f"{name}: unit {k} ({label})"
+        utype = u.get("type")
+        if utype not in rules.UNIT_TYPES:
+            raise ScenarioError(f"{where}: unknown unit type {utype!r} (this model knows "
+                                f"{', '.join(rules.UNIT_TYPES)})")
+        faction = u.get("faction")
+        if faction not in rules.FACTIONS:
+            raise ScenarioError(f"{where}: unknown faction {faction!r} (expected blue or red)")
+        strength = _number(u.get("currentStrength", rules.FULL_STRENGTH), f"{where}: currentStrength")
+        if strength < 0:
+            raise ScenarioError(f"{where}: negative strength {strength:g}")
+        hex_index = -1
+        if u.get("hex") is not None and not u.get("ineffective", False):
+            col, row = _parse_hex_name(u["hex"], where)
+            if (col, row) not in cells:
+                raise ScenarioError(f"{where}: stands on {u['hex']}, which is not on the map")
+            hex_index = row * width + col
+            if hex_index in taken:
+                raise ScenarioError(f"{where}: two units on {u['hex']} ({taken[hex_index]} is there)")
+            if rules.MOVE_COST[rules.UNIT_TYPES.index(utype), terrain[hex_index]] == rules.IMPASSABLE:
+                raise ScenarioError(f"{where}: stands on {rules.TERRAINS[terrain[hex_index]]} "
+                                    f"at {u['hex']}, where a {utype} cannot be")
+            taken[hex_index] = label
+        units.append(UnitSpec(rules.UNIT_TYPES.index(utype), rules.FACTIONS.index(faction),
+                              strength, hex_index, str(label)))
+
+    score = data.get("score")
+    if score is None:
+        max_phases, loss, city = rules.DEFAULT_MAX_PHASES, rules.DEFAULT_LOSS_PENALTY, rules.DEFAULT_CITY_SCORE
+    elif isinstance(score, dict):
+        max_phases = _int(score.get("maxPhases", rules.DEFAULT_MAX_PHASES), f"{name}: score.maxPhases")
+        loss = _number(score.get("lossPenalty", rules.DEFAULT_LOSS_PENALTY), f"{name}: score.lossPenalty")
+        city = _number(score.get("cityScore", rules.DEFAULT_CITY_SCORE), f"{name}: score.cityScore")
+        if max_phases < 1:
+            raise ScenarioError(f"{name}: score.maxPhases must be at least 1, got {max_phases}")
+    else:
+        raise ScenarioError(f"{name}: 'score' must be an object")
+    owner = mapdata.get("initialCityOwnership", "neutral")
+    if owner not in ("neutral", "blue", "red"):
+        raise ScenarioError(f"{name}: map.initialCityOwnership must be neutral, blue or red, got {owner!r}")
+    return Scenario(width, height, tuple(terrain), tuple(units), max_phases, city, loss,
+                    rules.NEUTRAL if owner == "neutral" else rules.FACTIONS.index(owner),
+                    name=name)
+
+
+def load_scenario(path: str | os.PathLike) -> Scenario:
+    """Read an Atlatl ``.scn`` file; raise :class:`ScenarioError` with one clear line on any problem."""
+    name = os.path.basename(os.fspath(path))
+    try:
+        size = os.path.getsize(path)
+        if size > MAX_FILE_BYTES:
+            raise ScenarioError(f"{name}: file is {size} bytes, more than the {MAX_FILE_BYTES} allowed")
+        with open(path, "rb") as f:
+            raw = f.read()
+    except OSError as exc:
+        raise ScenarioError(f"{name}: cannot read file ({exc.strerror or exc})") from None
+    try:
+        data = json.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        where = f" (line {exc.lineno}, column {exc.colno})" if isinstance(exc, json.JSONDecodeError) else ""
+        raise ScenarioError(f"{name}: not a JSON scenario file{where}") from None
+    scenario = scenario_from_dict(data, name=os.path.splitext(name)[0])
+    return scenario
+
+
+def scenario_to_dict(scenario: Scenario) -> dict:
+    """The Atlatl ``.scn`` document of a scenario (round-trips through :func:`scenario_from_dict`)."""
+    grid = HexGrid(scenario.width, scenario.height)
+    hexes = []
+    for h in range(grid.size):
+        col, row = grid.coords(h)
+        if scenario.terrain[h] == rules.UNUSED:
+            continue
+        hexes.append({"x_offset": col, "y_offset": row, "terrain": rules.TERRAINS[scenario.terrain[h]],
+                      "setup": None})
+    units = []
+    for k, u in enumerate(scenario.units):
+        faction = rules.FACTIONS[u.faction]
+        label = u.name or f"{faction} {k + 1}"
+        units.append({
+            "type": rules.UNIT_TYPES[u.type], "faction": faction, "name": label, "longName": label,
+            "uniqueId": f"{faction} {label}", "currentStrength": u.strength,
+            "fullStrength": rules.FULL_STRENGTH,
+            "hex": _hex_name(*grid.coords(u.hex)) if u.hex >= 0 else None,
+            "canMove": False, "ineffective": u.hex < 0,
+        })
+    owner = "neutral" if scenario.initial_city_owner == rules.NEUTRAL else rules.FACTIONS[scenario.initial_city_owner]
+    return {
+        "map": {"hexes": hexes, "fogOfWar": False, "initialCityOwnership": owner},
+        "units": units,
+        "score": {"maxPhases": scenario.max_phases, "lossPenalty": scenario.loss_penalty,
+                  "cityScore": scenario.city_score},
+    }
+
+
+def save_scenario(scenario: Scenario, path: str | os.PathLike) -> None:
+    """Write a scenario as an Atlatl ``.scn`` file (atomically: a temporary file, then a rename)."""
+    tmp = f"{os.fspath(path)}.tmp{os.getpid()}"
+    with open(tmp, "w", encoding="utf-8") as f:
+        json.dump(scenario_to_dict(scenario), f, indent=1)
+    os.replace(tmp, path)
