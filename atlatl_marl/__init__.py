@@ -10,9 +10,9 @@ __version__ = "0.1.0"
 
 def __getattr__(name):
     if name in ("env", "raw_env"):
-        from . import env as _env_module
+        from . import aec as _aec
 
-        return getattr(_env_module, name)
+        return getattr(_aec, name)
     raise AttributeError(f"module 'atlatl_marl' has no attribute {name!r}")
 
 

@@ -1,0 +1,198 @@
+"""The Atlatl PettingZoo AEC env: blue and red alternate decisions about their units on move.
+
+Agents
+    ``"blue"`` and ``"red"``. ``agent_selection`` is the faction whose phase it is.
+
+Actions
+    ``Discrete(7)``, or ``Discrete(19)`` when the scenario has a unit that can act two hexes
+    away (armour and mechanised infantry moves, artillery range) or when ``num_actions=19`` is
+    asked for. Each step is one decision about the faction's *unit on move* (the first unit in
+    unit order that can still act and has not been skipped since the faction last acted):
+    0 skips it; 1..6 act on the neighbour in direction 0..5 (move there, or fire at the enemy
+    there); 7..18 act on the ring-2 hexes in Atlatl's order. When every unit that can still act
+    has been skipped since the faction's last action, the phase ends. Faction-level policies
+    (Pass-Agg, Atlatl's random actor) are exactly expressible; the paper's one decision per
+    unit is the special case of never revisiting a unit.
+
+Observations
+    ``{"observation": float32 array, "action_mask": int8 array}``. The mask is never empty for
+    the agent on move (skip is always legal) and all zeros for the other agent. Channels are
+    from the observing faction's side (see :mod:`atlatl_marl.observations`); pick the function
+    with ``observation="global"`` (18 x H x W) or any name in ``OBSERVATIONS``, or pass a
+    callable ``f(state, faction)`` together with ``observation_shape``.
+
+Rewards
+    Zero-sum score deltas: blue gets each change of Atlatl's score (which is from blue's side),
+    red its negative, including the city score at the end of each phase. When one faction's
+    move ends the game, the other receives its last reward through ``last()`` on its dead step.
+
+Termination
+    When ``maxPhases`` phases are complete; there is no truncation.
+
+Illegal actions
+    As in PettingZoo's classic games: ``env()`` wraps the game in ``TerminateIllegalWrapper``,
+    so an illegal action ends the game with reward -1 for the offender (0 for the other) and a
+    warning; ``raw_env`` raises ``ValueError``.
+
+Seeding
+    ``reset(seed=S)`` seeds the scenario generator; the game itself draws no random numbers
+    (policies carry their own generators). Without a seed each reset draws a fresh scenario
+    from the env's generator.
+
+Rendering
+    ``render_mode="ansi"`` returns a text board; ``"rgb_array"`` a picture (H x W x 3 uint8).
+
+Version history
+    v0: first release.
+"""
+
+from __future__ import annotations
+
+import os
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import AECEnv
+from pettingzoo.utils import wrappers
+
+from . import observations as obs_module
+from .rules import FACTIONS, NUM_ACTIONS_RING1, NUM_ACTIONS_RING2, Game, GameState
+from .scenario import Scenario, generate, load_scenario
+
+
+def env(**kwargs) -> AECEnv:
+    """The Atlatl AEC env wrapped the PettingZoo way (illegal-move handling, order enforcing)."""
+    e = raw_env(**kwargs)
+    e = wrappers.TerminateIllegalWrapper(e, illegal_reward=-1)
+    e = wrappers.AssertOutOfBoundsWrapper(e)
+    e = wrappers.OrderEnforcingWrapper(e)
+    return e
+
+
+class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
+    metadata = {"render_modes": ["ansi", "rgb_array"], "name": "atlatl_v0", "is_parallelizable": False}
+
+    def __init__(self, size: int | None = None, scenario: str | os.PathLike | Scenario | None = None,
+                 observation="global", observation_shape=None, num_actions: int | None = None,
+                 render_mode: str | None = None):
+        """``size=L`` plays the paper's generated L x L scenarios (a fresh one each reset);
+        ``scenario=`` a ``.scn`` path or a :class:`Scenario` plays that one every time."""
+        super().__init__()
+        if (size is None) == (scenario is None):
+            raise ValueError("give exactly one of size=L or scenario=PATH")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
+        self.size = None if size is None else int(size)
+        if self.size is not None:
+            generate(self.size, 0)  # validates size early
+        if isinstance(scenario, (str, os.PathLike)):
+            scenario = load_scenario(scenario)
+        self.fixed_scenario: Scenario | None = scenario
+        if callable(observation):
+            if observation_shape is None:
+                raise ValueError("a custom observation function needs observation_shape=(C, H, W) or a callable of the game")
+            self._observe_fn = observation
+            self._shape_fn = observation_shape if callable(observation_shape) else (lambda game: tuple(observation_shape))
+            self.observation_name = getattr(observation, "__name__", "custom")
+        else:
+            if observation not in obs_module.OBSERVATIONS:
+                raise ValueError(f"unknown observation {observation!r}; choose one of {sorted(obs_module.OBSERVATIONS)}")
+            self._observe_fn, self._shape_fn = obs_module.OBSERVATIONS[observation]
+            self.observation_name = observation
+        self.render_mode = render_mode
+        self.possible_agents = list(FACTIONS)
+        self.agents = []
+        self._np_random, _ = gymnasium.utils.seeding.np_random(None)
+        # Spaces are fixed per env: a generated board has size L whatever the draw.
+        probe = Game(self.fixed_scenario if self.fixed_scenario is not None else generate(self.size, 0),
+                     num_actions=self._requested_actions(num_actions))
+        self.num_actions = probe.num_actions
+        self._num_actions_request = num_actions
+        shape = tuple(self._shape_fn(probe))
+        self.observation_spaces = {
+            a: spaces.Dict({
+                "observation": spaces.Box(-np.inf, np.inf, shape=shape, dtype=np.float32),
+                "action_mask": spaces.Box(0, 1, shape=(self.num_actions,), dtype=np.int8),
+            })
+            for a in self.possible_agents
+        }
+        self.action_spaces = {a: spaces.Discrete(self.num_actions) for a in self.possible_agents}
+        self.state: GameState | None = None
+        self.game: Game | None = None
+
+    def _requested_actions(self, num_actions):
+        if num_actions not in (None, NUM_ACTIONS_RING1, NUM_ACTIONS_RING2):
+            raise ValueError(f"num_actions must be 7 or 19, got {num_actions}")
+        return num_actions
+
+    def observation_space(self, agent):
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent):
+        return self.action_spaces[agent]
+
+    # -- AEC API -------------------------------------------------------------------------------
+
+    def reset(self, seed=None, options=None):
+        if seed is not None:
+            self._np_random, _ = gymnasium.utils.seeding.np_random(seed)
+        if self.fixed_scenario is not None:
+            scenario = self.fixed_scenario
+            if self.game is None:
+                self.game = Game(scenario, num_actions=self.num_actions)
+        else:
+            scenario = generate(self.size, self._np_random)
+            self.game = Game(scenario, num_actions=self.num_actions)
+        self.state = self.game.new_initial_state()
+        self.agents = list(self.possible_agents)
+        self.rewards = {a: 0.0 for a in self.agents}
+        self._cumulative_rewards = {a: 0.0 for a in self.agents}
+        self.terminations = {a: False for a in self.agents}
+        self.truncations = {a: False for a in self.agents}
+        self.infos = {a: {} for a in self.agents}
+        self._sync_after_transition(0.0)
+
+    def observe(self, agent):
+        faction = FACTIONS.index(agent)
+        observation = self._observe_fn(self.state, faction)
+        if self.state.faction_on_move == faction and self.state.unit_on_move >= 0:
+            mask = self.state.legal_action_mask()
+        else:
+            mask = np.zeros(self.num_actions, dtype=np.int8)
+        return {"observation": observation, "action_mask": mask}
+
+    def step(self, action):
+        agent = self.agent_selection
+        if self.terminations[agent] or self.truncations[agent]:
+            self._was_dead_step(action)
+            return
+        self._cumulative_rewards[agent] = 0.0
+        event = self.state.apply_action(int(action))
+        self.infos = {a: {} for a in self.agents}
+        self.infos[agent] = {"event": event}
+        self._sync_after_transition(event.score_delta)
+        self._accumulate_rewards()
+
+    def _sync_after_transition(self, blue_delta: float) -> None:
+        self.rewards = {"blue": float(blue_delta), "red": float(-blue_delta)}
+        if self.state.is_terminal():
+            self.terminations = {a: True for a in self.agents}
+            # dead steps follow from whoever is selected (blue if the game ended at reset)
+            if getattr(self, "agent_selection", None) not in self.agents:
+                self.agent_selection = self.agents[0]
+        else:
+            self.agent_selection = FACTIONS[self.state.faction_on_move]
+
+    def render(self):
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() called without a render_mode; pass render_mode='ansi' or 'rgb_array'")
+            return None
+        from . import render as render_module
+
+        if self.render_mode == "ansi":
+            return render_module.ansi(self.state)
+        return render_module.rgb_array(self.state)
+
+    def close(self):
+        pass
