@@ -32,7 +32,7 @@ Termination
 Illegal actions
     As in PettingZoo's classic games: ``env()`` wraps the game in ``TerminateIllegalWrapper``,
     so an illegal action ends the game with reward -1 for the offender (0 for the other) and a
-    warning; ``raw_env`` raises ``ValueError``.
+    logged warning; ``raw_env`` raises ``ValueError``.
 
 Seeding
     ``reset(seed=S)`` seeds the scenario generator; the game itself draws no random numbers
