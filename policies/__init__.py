@@ -4,7 +4,8 @@
 >>> blue = make_policy("pass-agg", seed=1)
 
 Names: ``pass-agg``, ``random`` (Atlatl's random actor), ``random-uniform`` (the learner's
-7-action interface played at random).
+7-action interface played at random), ``dqn:PATH`` (a trained model file; torch is imported
+only when such a policy is built).
 """
 
 from __future__ import annotations
@@ -27,6 +28,15 @@ _PREFIXED: dict[str, Callable[..., Policy]] = {}
 def register(name: str, factory: Callable[..., Policy], prefixed: bool = False) -> None:
     """Add a policy factory; ``factory(seed=...)`` (or ``factory(argument, seed=...)`` when prefixed)."""
     (_PREFIXED if prefixed else _REGISTRY)[name] = factory
+
+
+def _make_dqn(argument: str, seed=None) -> Policy:
+    from .dqn import make_dqn_policy  # torch loads only when a dqn policy is built
+
+    return make_dqn_policy(argument, seed=seed)
+
+
+register("dqn", _make_dqn, prefixed=True)
 
 
 def policy_names() -> list[str]:

@@ -1,0 +1,294 @@
+"""A single-agent Gymnasium view of Atlatl, for Stable-Baselines3 and other single-agent learners.
+
+The learner plays one faction (blue by default) against any registered policy. Like the AEC env
+(:mod:`atlatl_marl.aec`) this is a thin adapter over the rules' :class:`~atlatl_marl.rules.GameState`:
+between two of the learner's decisions, ``step`` plays the opponent's decisions itself.
+
+Interface
+    ``interface="paper"`` (default) is the paper's: in each of its phases every learner unit that
+    can act is put to the learner once, in unit order. Units already decided this phase are
+    skipped by the wrapper without asking (through the rules' skip semantics, the same way
+    :class:`policies.random_actor.OncePerUnit` does it), and after the last unit the phase ends.
+    ``interface="free"`` asks the learner every time the rules put one of its units on move
+    (skipping every unit ends the phase), which is what faction-level policies see.
+
+Actions
+    ``Discrete(7)``: 0 leaves the unit, 1..6 act on the neighbour in direction 0..5 (move there
+    or fire at the enemy there); ``Discrete(19)`` adds the ring-2 hexes for scenarios that need
+    them. An illegal action does nothing and uses up the unit's turn, as in the paper.
+    :meth:`AtlatlEnv.action_masks` gives the legal actions for maskable algorithms.
+
+Observations
+    Any entry of :data:`atlatl_marl.observations.OBSERVATIONS` (``"global"``, ``"local"``), from
+    the learner's side, ``float32``.
+
+Rewards (``reward=``), from the learner's side, per ``step`` (one learner decision plus every
+decision played before the learner's next one, the opponent's replies included)
+    ``"paper"``: ``max(delta, 0) * own_strength_now / own_strength_at_start``, plus 25 on the
+    final step (the paper's formula); ``"atlatl"``: Atlatl's code, which scales the 25 by the
+    same ratio; ``"raw"``: the score delta. The delta is the change of the learner's own score
+    (red's score is minus blue's) -- never the opponent's, which is the bug PettingZoo's SB3
+    tutorial had (PettingZoo issue 1147). The step that the opponent's move ends carries the
+    learner's reward for it.
+
+Episodes end (``terminated``) when the game does; there is no truncation. ``info`` carries
+``action_mask`` (for the returned observation), ``score`` (the learner's score so far) and, on
+the final step, ``final_score``.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any, Callable
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from . import observations as obs_module
+from .rules import BLUE, FACTIONS, SKIP, Game, GameState
+from .scenario import Scenario, generate, load_scenario
+
+#: The paper's terminal bonus, added on the game's final transition.
+TERMINAL_BONUS = 25.0
+REWARDS = ("paper", "atlatl", "raw")
+INTERFACES = ("paper", "free")
+#: Generated scenarios in which the learner never gets a decision are redrawn at most this often.
+MAX_RESET_DRAWS = 100
+#: Bound for drawing per-episode seeds of the opponent.
+SEED_BOUND = 2**63 - 1
+
+
+def learner_sign(faction: int) -> float:
+    """Multiplier that turns Atlatl's score (blue's side) into ``faction``'s."""
+    return 1.0 if faction == BLUE else -1.0
+
+
+def paper_reward(delta: float, strength_now: float, strength_start: float, terminal: bool,
+                 kind: str = "paper") -> float:
+    """The reward of one transition from the learner's side (see the module docstring)."""
+    if kind == "raw":
+        return float(delta)
+    ratio = strength_now / strength_start if strength_start > 0 else 0.0
+    gain = max(float(delta), 0.0) * ratio
+    if not terminal:
+        return gain
+    return gain + (TERMINAL_BONUS * ratio if kind == "atlatl" else TERMINAL_BONUS)
+
+
+def _faction_index(faction) -> int:
+    if isinstance(faction, str):
+        if faction not in FACTIONS:
+            raise ValueError(f"faction must be one of {FACTIONS}, got {faction!r}")
+        return FACTIONS.index(faction)
+    if faction not in (0, 1):
+        raise ValueError(f"faction must be 0 (blue) or 1 (red), got {faction!r}")
+    return int(faction)
+
+
+class AtlatlEnv(gymnasium.Env):
+    """The learner's faction against an opponent policy, one learner decision per ``step``."""
+
+    metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 4}
+
+    def __init__(self, size: int | None = None, scenario: str | os.PathLike | Scenario | None = None,
+                 learner="blue", opponent="pass-agg", observation: str = "global",
+                 reward: str = "paper", interface: str = "paper", num_actions: int | None = None,
+                 render_mode: str | None = None):
+        """``size=L`` draws a fresh paper scenario each reset; ``scenario=`` plays one scenario.
+
+        ``opponent`` is a policy name (see :func:`policies.make_policy`) or a policy object with
+        ``act(state)`` and ``reset(seed)``.
+        """
+        super().__init__()
+        if (size is None) == (scenario is None):
+            raise ValueError("give exactly one of size=L or scenario=PATH")
+        if reward not in REWARDS:
+            raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
+        if interface not in INTERFACES:
+            raise ValueError(f"interface must be one of {INTERFACES}, got {interface!r}")
+        if observation not in obs_module.OBSERVATIONS:
+            raise ValueError(f"unknown observation {observation!r}; choose one of {sorted(obs_module.OBSERVATIONS)}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
+        self.size = None if size is None else int(size)
+        if isinstance(scenario, (str, os.PathLike)):
+            scenario = load_scenario(scenario)
+        self.fixed_scenario: Scenario | None = scenario
+        self.learner = _faction_index(learner)
+        self.sign = learner_sign(self.learner)
+        self.reward_kind = reward
+        self.interface = interface
+        self.observation_name = observation
+        self._observe, shape_fn = obs_module.OBSERVATIONS[observation]
+        self.render_mode = render_mode
+        if isinstance(opponent, str):
+            from policies import make_policy  # policies import the rules, not the other way round
+
+            self.opponent_name = opponent
+            self.opponent = make_policy(opponent)
+        else:
+            self.opponent_name = getattr(opponent, "name", type(opponent).__name__)
+            self.opponent = opponent
+        probe = Game(scenario if scenario is not None else generate(self.size, 0), num_actions=num_actions)
+        self.num_actions = probe.num_actions
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=tuple(shape_fn(probe)), dtype=np.float32)
+        self.action_space = spaces.Discrete(self.num_actions)
+        self.game: Game | None = probe if scenario is not None else None
+        self.state: GameState | None = None
+        self._start_strength = 0.0
+        self._phase = -1
+        self._last_decided = -1
+
+    # -- Gymnasium API -------------------------------------------------------------------------
+
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        for _ in range(MAX_RESET_DRAWS):
+            if self.fixed_scenario is None:
+                self.game = Game(generate(self.size, self.np_random), num_actions=self.num_actions)
+            self.state = self.game.new_initial_state()
+            self.opponent.reset(int(self.np_random.integers(SEED_BOUND)))
+            self._phase, self._last_decided = -1, -1
+            self._start_strength = self.state.faction_strength(self.learner)
+            self._play_until_learner()
+            if not self.state.is_terminal():
+                return self._observation(), self._info()
+            if self.fixed_scenario is not None:
+                break
+        raise RuntimeError("the learner never gets a decision in this scenario "
+                           f"({FACTIONS[self.learner]} against {self.opponent_name})")
+
+    def step(self, action):
+        state = self.state
+        if state is None or state.is_terminal():
+            raise RuntimeError("step() called on a finished episode: call reset() first")
+        action = int(action)
+        score_before = state.score
+        mask = state.legal_action_mask()
+        illegal = not (0 <= action < self.num_actions and mask[action])
+        self._mark_decided()
+        state.apply_action(SKIP if illegal else action)
+        self._play_until_learner()
+        delta = self.sign * (state.score - score_before)
+        terminated = state.is_terminal()
+        reward = paper_reward(delta, state.faction_strength(self.learner), self._start_strength,
+                              terminated, self.reward_kind)
+        info = self._info()
+        info["illegal"] = illegal
+        info["score_delta"] = delta
+        if terminated:
+            info["final_score"] = info["score"]
+        return self._observation(), float(reward), terminated, False, info
+
+    def action_masks(self) -> np.ndarray:
+        """Legal actions of the learner's unit on move (bool; only skip once the game is over)."""
+        if self.state is None or self.state.unit_on_move < 0:
+            mask = np.zeros(self.num_actions, dtype=bool)
+            mask[SKIP] = True
+            return mask
+        return self.state.legal_action_mask().astype(bool)
+
+    def render(self):
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() called without a render_mode; pass render_mode='ansi' or 'rgb_array'")
+            return None
+        from . import render as render_module
+
+        if self.render_mode == "ansi":
+            return render_module.ansi(self.state)
+        return render_module.rgb_array(self.state)
+
+    # -- internals -------------------------------------------------------------------------------
+
+    def _observation(self) -> np.ndarray:
+        return np.asarray(self._observe(self.state, self.learner), dtype=np.float32)
+
+    def _info(self) -> dict[str, Any]:
+        return {"action_mask": self.action_masks(), "score": self.sign * self.state.score}
+
+    def _mark_decided(self) -> None:
+        self._phase = self.state.phases_complete
+        self._last_decided = self.state.unit_on_move
+
+    def _already_decided(self) -> bool:
+        """The paper's interface: a unit at or before the last one decided this phase is done."""
+        state = self.state
+        if self.interface != "paper" or state.phases_complete != self._phase:
+            return False
+        return state.unit_on_move <= self._last_decided
+
+    def _play_until_learner(self) -> None:
+        """Play the opponent's decisions (and the learner's automatic skips) until the learner
+        has a fresh decision or the game is over."""
+        state = self.state
+        while state.unit_on_move >= 0:
+            if state.faction_on_move != self.learner:
+                state.apply_action(self.opponent.act(state))
+            elif self._already_decided():
+                state.apply_action(SKIP)
+            else:
+                return
+
+
+# --- Vectorised training helpers --------------------------------------------------------------
+
+def frame_stack(env: gymnasium.Env, stack: int) -> gymnasium.Env:
+    """SuperSuit's frame stacking along the channel axis (the first), reset to copies of the
+    first frame. :class:`FrameHistory` reproduces it for a trained policy.
+
+    SuperSuit hands back the same stack array on every call (updated in place); the copy keeps
+    an observation a caller holds from changing under it (Gymnasium's checker rejects that).
+    """
+    import supersuit
+
+    stacked = supersuit.frame_stack_v2(env, stack_size=int(stack), stack_dim=0)
+    return gymnasium.wrappers.TransformObservation(stacked, np.copy, stacked.observation_space)
+
+
+class FrameHistory:
+    """The last ``stack`` observations concatenated on the channel axis, as :func:`frame_stack`
+    builds them: the first frame of a game fills every slot."""
+
+    def __init__(self, stack: int):
+        self.stack = int(stack)
+        self.frames: list[np.ndarray] = []
+
+    def push(self, frame: np.ndarray) -> np.ndarray:
+        if not self.frames:
+            self.frames = [frame] * self.stack
+        else:
+            self.frames = self.frames[1:] + [frame]
+        return np.concatenate(self.frames, axis=0) if self.stack > 1 else frame
+
+
+def make_env_fn(rank: int = 0, seed: int | None = None, stack: int = 1, monitor: bool = True,
+                **env_kwargs) -> Callable[[], gymnasium.Env]:
+    """A thunk building one (optionally frame-stacked, Monitor-wrapped) env for a VecEnv.
+
+    Each rank is seeded ``seed + rank`` on its first reset, the way SB3's ``make_vec_env`` does.
+    """
+
+    def build() -> gymnasium.Env:
+        env: gymnasium.Env = AtlatlEnv(**env_kwargs)
+        if stack > 1:
+            env = frame_stack(env, stack)
+        if monitor:
+            from stable_baselines3.common.monitor import Monitor
+
+            env = Monitor(env, info_keywords=("final_score",))
+        if seed is not None:
+            env.reset(seed=seed + rank)
+        return env
+
+    return build
+
+
+def make_vec_env(n_envs: int = 1, seed: int | None = None, stack: int = 1, **env_kwargs):
+    """A ``DummyVecEnv`` of ``n_envs`` wrapped envs (SB3 steps them in lockstep)."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    vec = DummyVecEnv([make_env_fn(rank, None, stack, **env_kwargs) for rank in range(n_envs)])
+    if seed is not None:
+        vec.seed(seed)
+    return vec
