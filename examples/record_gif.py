@@ -1,0 +1,61 @@
+"""Record one game and write it as an animated GIF (the replay viewer's picture, frame by frame).
+
+    python examples/record_gif.py --size 5 --blue pass-agg --red random -o game.gif
+    python examples/record_gif.py --scenario mobile-defense.scn -o game.gif --record game.json
+    python examples/record_gif.py --from-record game.json -o game.gif
+
+Each frame is ``render.rgb_array`` of one step (what ``render_mode="rgb_array"`` returns),
+with the last decision's fire or move line. ``--record`` also saves the game as JSON, for
+``atlatl replay game.json -o game.html``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from atlatl_marl import replay
+from atlatl_marl.play import game_seeds
+from atlatl_marl.rules import Game
+from atlatl_marl.scenario import generate, load_scenario
+
+#: Milliseconds each frame shows, and the last one (so the end can be read).
+FRAME_MS = 300
+LAST_FRAME_MS = 2000
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--size", "-L", type=int, default=5, help="the paper's generated L x L board")
+    where.add_argument("--scenario", help="an Atlatl .scn file")
+    where.add_argument("--from-record", metavar="JSON", help="draw a recorded game instead of playing one")
+    parser.add_argument("--blue", default="pass-agg")
+    parser.add_argument("--red", default="random")
+    parser.add_argument("--seed", type=int, default=0, help="seeds the board and both policies")
+    parser.add_argument("-o", "--output", default="game.gif")
+    parser.add_argument("--record", metavar="JSON", help="also save the game record here")
+    args = parser.parse_args(argv)
+
+    if args.from_record:
+        record = replay.load_record(args.from_record)
+    else:
+        scenario_seed, blue_seed, red_seed = game_seeds(args.seed, 0)
+        scenario = load_scenario(args.scenario) if args.scenario else generate(args.size, scenario_seed)
+        record = replay.record_game(Game(scenario), args.blue, args.red, blue_seed, red_seed,
+                                    info={"seed": args.seed})
+    if args.record:
+        replay.save_record(record, args.record)
+
+    from PIL import Image
+
+    frames = [Image.fromarray(picture) for picture in replay.frames_rgb(record)]
+    durations = [FRAME_MS] * (len(frames) - 1) + [LAST_FRAME_MS]
+    frames[0].save(args.output, save_all=True, append_images=frames[1:], duration=durations, loop=0,
+                   optimize=False, disposal=1)
+    print(f"wrote {args.output}: {len(frames)} frames, final score {record['final']['score']:+.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
