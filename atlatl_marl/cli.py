@@ -77,6 +77,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--workers", "-j", type=_positive_int, default=1, help="processes to play in")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     p.add_argument("--no-progress", action="store_true", help="no progress bar even on a terminal")
+    p.add_argument("--record", metavar="DIR",
+                   help="also save every game as DIR/game-NNNNNN.json (see `atlatl replay`)")
     p.set_defaults(func=run_pit)
 
 
@@ -89,6 +91,13 @@ def run_pit(args) -> int:
                      progress=False if args.no_progress or args.json else None)
     except ValueError as exc:
         raise CommandError(str(exc)) from None
+    if args.record:
+        from .replay import record_pit_games
+
+        try:
+            record_pit_games(args.record, args.blue, args.red, source, args.games, seed=args.seed)
+        except OSError as exc:
+            raise CommandError(f"cannot record games in {args.record}: {exc.strerror or exc}") from None
     summary = result.summary()
     if args.json:
         print(json.dumps(summary))
