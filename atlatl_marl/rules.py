@@ -6,17 +6,27 @@ the env, the observations and the policies all read the game through :class:`Gam
 Shape of the API, in the spirit of OpenSpiel: ``Game(scenario)`` is the static description
 (map, unit roster, scoring) and ``game.new_initial_state()`` gives a ``GameState`` with
 ``legal_actions()``, ``apply_action()``, ``clone()``, ``score``, ``returns()`` and
-``is_terminal()``. State lives in flat numpy arrays (a unit table and per-hex arrays) so the
-hot path can be compiled or batched without moving a rule.
+``is_terminal()``.
 
 Decisions. A phase belongs to one faction. Each decision is about that faction's *unit on
 move*: the first unit, in unit order, that can still act (effective, not yet moved or fired
 this phase, and with at least one move or fire target) and that has not been skipped since
 the faction last acted. Action 0 skips it; action ``k`` in 1..6 acts on the neighbour in
 direction ``k - 1``; with the 19-action space, 7..18 act on the ring-2 hexes in Atlatl's
-order. "Acting" on a hex is moving there when it is a move target, or firing at the enemy
-standing there when that enemy is in range. When every unit that can still act has been
-skipped since the faction's last action, the phase ends.
+order. "Acting" on a hex is firing at the enemy standing there when that enemy is in range,
+or moving there when it is a move target. When every unit that can still act has been skipped
+since the faction's last action, the phase ends.
+
+Layout. The rules are *kernels*: plain functions over numpy arrays, compiled by numba when it
+is installed (see :mod:`atlatl_marl._jit`) and interpreted otherwise, so a whole game can run
+compiled without a second copy of any rule. A state is two tuples of arrays:
+
+* ``static`` (per game): ``(terrain, neighbours, action_hexes, distance, unit_type,
+  unit_faction, city_hexes, params)`` with ``params = [max_phases, city_score_each,
+  loss_penalty, num_actions]``;
+* ``dynamic`` (per state): ``(unit_strength, unit_hex, unit_alive, unit_done, unit_skipped,
+  occupant, city_owner, clock, score)`` with ``clock = [phases_complete, faction_on_move,
+  unit_on_move]`` and ``score = [blue's score]``.
 """
 
 from __future__ import annotations
@@ -26,6 +36,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ._jit import kernel
 from .hexgrid import HexGrid
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -91,67 +102,259 @@ NUM_ACTIONS_RING1 = 7
 NUM_ACTIONS_RING2 = 19
 SKIP = 0
 
+# Indices into the state's small arrays (see the module docstring).
+PARAM_MAX_PHASES, PARAM_CITY_SCORE_EACH, PARAM_LOSS_PENALTY, PARAM_NUM_ACTIONS = 0, 1, 2, 3
+CLOCK_PHASES, CLOCK_FACTION, CLOCK_ON_MOVE = 0, 1, 2
 
-# --- Pure rule functions over arrays (kept numba-friendly: no Python objects inside) -------
+# What a decision did (``apply_decision``'s first result).
+DID_ILLEGAL, DID_SKIP, DID_MOVE, DID_FIRE = -1, 0, 1, 2
+EVENT_KINDS = {DID_SKIP: "skip", DID_MOVE: "move", DID_FIRE: "fire"}
 
-def move_targets(origin: int, unit_type: int, terrain: np.ndarray, neighbours: np.ndarray,
-                 occupant: np.ndarray) -> list[int]:
-    """Hexes a unit may move to, in Atlatl's order.
+
+# --- Kernels: the rules as functions over arrays ------------------------------------------
+
+@kernel
+def move_targets(origin, unit_type, terrain, neighbours, occupant, out):
+    """Write the hexes a unit may move to into ``out``, in Atlatl's order; return their count.
 
     A first-in-first-out breadth-first search from ``origin``, neighbours in direction order;
     occupied hexes are never entered or passed through; a hex whose total cost is at most
     ``MOVEMENT_POINTS`` is a target, and the search continues from it only while the total is
     under ``MOVEMENT_POINTS``.
     """
-    targets: list[int] = []
-    seen = {origin}
-    queue_hex = [origin]
-    queue_cost = [0]
-    head = 0
-    while head < len(queue_hex):
+    count = 0
+    queue_hex = np.empty(out.shape[0] + 1, np.int64)
+    queue_cost = np.empty(out.shape[0] + 1, np.int64)
+    queue_hex[0] = origin
+    queue_cost[0] = 0
+    head, tail = 0, 1
+    while head < tail:
         here = queue_hex[head]
         spent = queue_cost[head]
         head += 1
         for direction in range(6):
-            there = int(neighbours[here, direction])
-            if there < 0 or there in seen or occupant[there] >= 0:
+            there = neighbours[here, direction]
+            if there < 0 or occupant[there] >= 0:  # off the map, or occupied (the origin too)
                 continue
             cost = MOVE_COST[unit_type, terrain[there]]
-            if cost == IMPASSABLE:
+            if cost == IMPASSABLE or spent + cost > MOVEMENT_POINTS:
                 continue
-            total = spent + cost
-            if total > MOVEMENT_POINTS:
+            already = False
+            for k in range(count):
+                if out[k] == there:
+                    already = True
+                    break
+            if already:
                 continue
-            seen.add(there)
-            targets.append(there)
-            if total < MOVEMENT_POINTS:
-                queue_hex.append(there)
-                queue_cost.append(total)
-    return targets
+            out[count] = there
+            count += 1
+            if spent + cost < MOVEMENT_POINTS:
+                queue_hex[tail] = there
+                queue_cost[tail] = spent + cost
+                tail += 1
+    return count
 
 
-def fire_targets(shooter: int, unit_type: np.ndarray, unit_faction: np.ndarray,
-                 unit_hex: np.ndarray, unit_alive: np.ndarray, action_hexes: np.ndarray,
-                 occupant: np.ndarray, distance: np.ndarray) -> list[int]:
-    """Enemy units in range of ``shooter``, in action order of the hexes they stand on."""
+@kernel
+def in_fire_range(shooter, target, unit_type, unit_faction, unit_hex, occupant, distance):
+    """Whether ``target`` is an effective enemy of ``shooter`` within its fire range."""
+    if target < 0 or unit_faction[target] == unit_faction[shooter] or occupant[unit_hex[target]] != target:
+        return False
+    return distance[unit_hex[shooter], unit_hex[target]] <= FIRE_RANGE[unit_type[shooter]]
+
+
+@kernel
+def fire_targets(shooter, unit_type, unit_faction, unit_hex, action_hexes, occupant, distance, out):
+    """Write the enemy units in range of ``shooter`` into ``out`` (in action order of their
+    hexes); return their count."""
+    count = 0
     here = unit_hex[shooter]
-    reach = FIRE_RANGE[unit_type[shooter]]
-    targets: list[int] = []
-    for there in action_hexes[here]:
-        if there < 0:
-            continue
-        target = occupant[there]
-        if (target >= 0 and unit_alive[target] and unit_faction[target] != unit_faction[shooter]
-                and distance[here, there] <= reach):
-            targets.append(int(target))
-    return targets
+    for k in range(action_hexes.shape[1]):
+        there = action_hexes[here, k]
+        if there >= 0 and in_fire_range(shooter, occupant[there], unit_type, unit_faction, unit_hex,
+                                        occupant, distance):
+            out[count] = occupant[there]
+            count += 1
+    return count
 
 
-def fire_damage(shooter_strength: float, shooter_type: int, target_type: int,
-                target_terrain: int) -> float:
+@kernel
+def fire_damage(shooter_strength, shooter_type, target_type, target_terrain):
     """Strength the target loses (Atlatl's defensive term is all zeros and is left out)."""
     return (shooter_strength * FIREPOWER[shooter_type, target_type]
             * TERRAIN_DAMAGE[target_type, target_terrain] * DAMAGE_SCALE)
+
+
+@kernel
+def action_towards(here, there, action_hexes, num_actions):
+    """The action (1..num_actions-1) from hex ``here`` that points at hex ``there``, or -1."""
+    for k in range(num_actions - 1):
+        if action_hexes[here, k] == there:
+            return k + 1
+    return -1
+
+
+@kernel
+def can_act(u, static, dynamic):
+    """Effective, of the faction on move, not yet acted this phase, and with a move or fire target."""
+    terrain, neighbours, action_hexes, distance, unit_type, unit_faction, city_hexes, params = static
+    unit_strength, unit_hex, unit_alive, unit_done, unit_skipped, occupant, city_owner, clock, score = dynamic
+    if not unit_alive[u] or unit_done[u] or unit_faction[u] != clock[CLOCK_FACTION]:
+        return False
+    here = unit_hex[u]
+    # A move target exists iff some neighbour can be entered: a longer move passes through one.
+    for direction in range(6):
+        there = neighbours[here, direction]
+        if there >= 0 and occupant[there] < 0:
+            cost = MOVE_COST[unit_type[u], terrain[there]]
+            if cost != IMPASSABLE and cost <= MOVEMENT_POINTS:
+                return True
+    for k in range(action_hexes.shape[1]):
+        there = action_hexes[here, k]
+        if there >= 0 and in_fire_range(u, occupant[there], unit_type, unit_faction, unit_hex, occupant, distance):
+            return True
+    return False
+
+
+@kernel
+def faction_strength(faction, static, dynamic):
+    """Total strength of the faction's effective units, summed in unit order."""
+    unit_faction = static[5]
+    unit_strength, unit_alive = dynamic[0], dynamic[2]
+    total = 0.0
+    for u in range(unit_faction.shape[0]):
+        if unit_alive[u] and unit_faction[u] == faction:
+            total += unit_strength[u]
+    return total
+
+
+@kernel
+def update_city_owners(static, dynamic):
+    """Each city hex occupied by a unit becomes that unit's faction's."""
+    city_hexes, unit_faction = static[6], static[5]
+    occupant, city_owner = dynamic[5], dynamic[6]
+    for h in city_hexes:
+        if occupant[h] >= 0:
+            city_owner[h] = unit_faction[occupant[h]]
+
+
+@kernel
+def end_phase(static, dynamic):
+    """Cities change hands, the city score is added (one city at a time), the other faction moves."""
+    city_hexes, params = static[6], static[7]
+    unit_done, unit_skipped, city_owner, clock, score = dynamic[3], dynamic[4], dynamic[6], dynamic[7], dynamic[8]
+    update_city_owners(static, dynamic)
+    each = params[PARAM_CITY_SCORE_EACH]
+    for h in city_hexes:
+        if city_owner[h] == BLUE:
+            score[0] += each
+        elif city_owner[h] == RED:
+            score[0] -= each
+    clock[CLOCK_PHASES] += 1
+    clock[CLOCK_FACTION] = 1 - clock[CLOCK_FACTION]
+    unit_done[:] = False
+    unit_skipped[:] = False
+
+
+@kernel
+def advance(static, dynamic):
+    """Find the next unit on move, ending phases (and the game) as needed."""
+    params = static[7]
+    unit_skipped, clock = dynamic[4], dynamic[7]
+    num_units = unit_skipped.shape[0]
+    while clock[CLOCK_PHASES] < params[PARAM_MAX_PHASES]:
+        for u in range(num_units):
+            if not unit_skipped[u] and can_act(u, static, dynamic):
+                clock[CLOCK_ON_MOVE] = u
+                return
+        end_phase(static, dynamic)
+    clock[CLOCK_ON_MOVE] = -1
+
+
+@kernel
+def legal_action_mask(static, dynamic, mask, scratch):
+    """Fill the int8 ``mask`` for the unit on move (all zeros when the game is over)."""
+    action_hexes, unit_type, unit_faction, params = static[2], static[4], static[5], static[7]
+    distance, terrain, neighbours = static[3], static[0], static[1]
+    unit_hex, occupant, clock = dynamic[1], dynamic[5], dynamic[7]
+    mask[:] = 0
+    u = clock[CLOCK_ON_MOVE]
+    if u < 0:
+        return
+    mask[SKIP] = 1
+    here = unit_hex[u]
+    num_actions = int(params[PARAM_NUM_ACTIONS])
+    n = move_targets(here, unit_type[u], terrain, neighbours, occupant, scratch)
+    for k in range(n):
+        a = action_towards(here, scratch[k], action_hexes, num_actions)
+        if a > 0:
+            mask[a] = 1
+    n = fire_targets(u, unit_type, unit_faction, unit_hex, action_hexes, occupant, distance, scratch)
+    for k in range(n):
+        a = action_towards(here, unit_hex[scratch[k]], action_hexes, num_actions)
+        if a > 0:
+            mask[a] = 1
+
+
+@kernel
+def apply_decision(action, static, dynamic, scratch):
+    """Apply ``action`` to the unit on move and advance to the next decision.
+
+    Returns ``(did, target, damage_scored, killed, from_hex, to_hex)``; ``did`` is
+    ``DID_ILLEGAL`` (and nothing changes) when the action is not legal.
+    """
+    terrain, neighbours, action_hexes, distance, unit_type, unit_faction, city_hexes, params = static
+    unit_strength, unit_hex, unit_alive, unit_done, unit_skipped, occupant, city_owner, clock, score = dynamic
+    u = clock[CLOCK_ON_MOVE]
+    if u < 0:
+        return DID_ILLEGAL, -1, 0.0, False, -1, -1
+    here = unit_hex[u]
+    if action == SKIP:
+        unit_skipped[u] = True
+        advance(static, dynamic)
+        return DID_SKIP, -1, 0.0, False, -1, -1
+    if action < 0 or action >= params[PARAM_NUM_ACTIONS]:
+        return DID_ILLEGAL, -1, 0.0, False, here, -1
+    there = action_hexes[here, action - 1]
+    if there < 0:
+        return DID_ILLEGAL, -1, 0.0, False, here, -1
+    target = occupant[there]
+    did = DID_ILLEGAL
+    scored = 0.0
+    killed = False
+    if target >= 0 and in_fire_range(u, target, unit_type, unit_faction, unit_hex, occupant, distance):
+        damage = fire_damage(unit_strength[u], unit_type[u], unit_type[target], terrain[there])
+        unit_strength[target] -= damage
+        scored = damage
+        if unit_strength[target] < INEFFECTIVE_BELOW:
+            killed = True
+            scored += unit_strength[target]  # what is left of the unit is scored too
+            unit_strength[target] = 0.0
+            unit_alive[target] = False
+            unit_hex[target] = -1
+            occupant[there] = -1
+        if unit_faction[target] == RED:
+            score[0] += scored
+        else:
+            score[0] += params[PARAM_LOSS_PENALTY] * scored
+        did = DID_FIRE
+    elif target < 0:
+        n = move_targets(here, unit_type[u], terrain, neighbours, occupant, scratch)
+        for k in range(n):
+            if scratch[k] == there:
+                occupant[here] = -1
+                occupant[there] = u
+                unit_hex[u] = there
+                did = DID_MOVE
+                break
+    if did == DID_ILLEGAL:
+        return DID_ILLEGAL, -1, 0.0, False, here, -1
+    unit_done[u] = True
+    for v in range(unit_faction.shape[0]):  # the faction acted: its skipped units are asked again
+        if unit_faction[v] == unit_faction[u]:
+            unit_skipped[v] = False
+    advance(static, dynamic)
+    return did, target if did == DID_FIRE else -1, scored, killed, here, there
 
 
 # --- Game and state -------------------------------------------------------------------------
@@ -173,12 +376,25 @@ class Event:
     phases_ended: int = 0
 
 
+_GRIDS: dict[tuple[int, int], HexGrid] = {}
+
+
+def grid_of(width: int, height: int) -> HexGrid:
+    """The (shared, read-only) geometry of a ``width`` x ``height`` map."""
+    grid = _GRIDS.get((width, height))
+    if grid is None:
+        grid = _GRIDS[(width, height)] = HexGrid(width, height)
+        for table in (grid.neighbours, grid.ring2, grid.action_hexes, grid.distance):
+            table.setflags(write=False)
+    return grid
+
+
 class Game:
     """Static description of one scenario: map, unit roster and scoring."""
 
     def __init__(self, scenario: "Scenario", num_actions: int | None = None):
         self.scenario = scenario
-        self.grid = HexGrid(scenario.width, scenario.height)
+        self.grid = grid_of(scenario.width, scenario.height)
         self.terrain = np.asarray(scenario.terrain, dtype=np.int8).reshape(-1)
         if self.terrain.shape != (self.grid.size,):
             raise ValueError("terrain must hold one entry per hex")
@@ -198,6 +414,9 @@ class Game:
         if needs_ring2 and num_actions == NUM_ACTIONS_RING1:
             raise ValueError("this scenario has units that act two hexes away: it needs 19 actions")
         self.num_actions = num_actions
+        params = np.array([self.max_phases, self.city_score_each, self.loss_penalty, num_actions], dtype=np.float64)
+        self.static = (self.terrain, self.grid.neighbours, self.grid.action_hexes, self.grid.distance,
+                       self.unit_type, self.unit_faction, self.city_hexes, params)
 
     @property
     def width(self) -> int:
@@ -217,40 +436,56 @@ class GameState:
     def __init__(self, game: Game, _copy_from: "GameState | None" = None):
         self.game = game
         if _copy_from is not None:
-            src = _copy_from
-            self.unit_strength = src.unit_strength.copy()
-            self.unit_hex = src.unit_hex.copy()
-            self.unit_alive = src.unit_alive.copy()
-            self.unit_done = src.unit_done.copy()
-            self.unit_skipped = src.unit_skipped.copy()
-            self.occupant = src.occupant.copy()
-            self.city_owner = src.city_owner.copy()
-            self.score = src.score
-            self.phases_complete = src.phases_complete
-            self.faction_on_move = src.faction_on_move
-            self.unit_on_move = src.unit_on_move
+            self._set_dynamic(tuple(a.copy() for a in _copy_from.dynamic))
             return
         sc = game.scenario
         n = game.num_units
-        self.unit_strength = np.array([u.strength for u in sc.units], dtype=np.float64)
-        self.unit_hex = np.array([u.hex for u in sc.units], dtype=np.int32)
-        self.unit_alive = self.unit_hex >= 0
-        self.unit_done = np.zeros(n, dtype=bool)
-        self.unit_skipped = np.zeros(n, dtype=bool)
-        self.occupant = np.full(game.grid.size, -1, dtype=np.int32)
+        unit_hex = np.array([u.hex for u in sc.units], dtype=np.int32)
+        occupant = np.full(game.grid.size, -1, dtype=np.int32)
         for u in range(n):
-            if self.unit_alive[u]:
-                self.occupant[self.unit_hex[u]] = u
-        self.city_owner = np.full(game.grid.size, NEUTRAL, dtype=np.int8)
-        self.city_owner[game.city_hexes] = sc.initial_city_owner
-        self.score = 0.0
-        self.phases_complete = 0
-        self.faction_on_move = BLUE
-        self.unit_on_move = -1
-        self._update_city_owners()
-        self._advance()
+            if unit_hex[u] >= 0:
+                occupant[unit_hex[u]] = u
+        city_owner = np.full(game.grid.size, NEUTRAL, dtype=np.int8)
+        city_owner[game.city_hexes] = sc.initial_city_owner
+        self._set_dynamic((
+            np.array([u.strength for u in sc.units], dtype=np.float64),  # unit_strength
+            unit_hex,
+            unit_hex >= 0,  # unit_alive
+            np.zeros(n, dtype=bool),  # unit_done
+            np.zeros(n, dtype=bool),  # unit_skipped
+            occupant,
+            city_owner,
+            np.array([0, BLUE, -1], dtype=np.int64),  # clock: phases complete, faction, unit on move
+            np.zeros(1, dtype=np.float64),  # score
+        ))
+        update_city_owners(game.static, self.dynamic)
+        advance(game.static, self.dynamic)
+
+    def _set_dynamic(self, dynamic: tuple) -> None:
+        self.dynamic = dynamic
+        (self.unit_strength, self.unit_hex, self.unit_alive, self.unit_done, self.unit_skipped,
+         self.occupant, self.city_owner, self._clock, self._score) = dynamic
+        self._scratch = np.empty(self.game.grid.size, dtype=np.int64)
 
     # -- queries ------------------------------------------------------------------------------
+
+    @property
+    def score(self) -> float:
+        """Atlatl's score, always from blue's side."""
+        return float(self._score[0])
+
+    @property
+    def phases_complete(self) -> int:
+        return int(self._clock[CLOCK_PHASES])
+
+    @property
+    def faction_on_move(self) -> int:
+        return int(self._clock[CLOCK_FACTION])
+
+    @property
+    def unit_on_move(self) -> int:
+        """The unit the next decision is about, or -1 when the game is over."""
+        return int(self._clock[CLOCK_ON_MOVE])
 
     def clone(self) -> "GameState":
         return GameState(self.game, _copy_from=self)
@@ -264,39 +499,33 @@ class GameState:
 
     def move_targets(self, unit: int) -> list[int]:
         g = self.game
-        return move_targets(int(self.unit_hex[unit]), int(g.unit_type[unit]), g.terrain,
-                            g.grid.neighbours, self.occupant)
+        n = move_targets(int(self.unit_hex[unit]), int(g.unit_type[unit]), g.terrain, g.grid.neighbours,
+                         self.occupant, self._scratch)
+        return [int(h) for h in self._scratch[:n]]
 
     def fire_targets(self, unit: int) -> list[int]:
         g = self.game
-        return fire_targets(unit, g.unit_type, g.unit_faction, self.unit_hex, self.unit_alive,
-                            g.grid.action_hexes, self.occupant, g.grid.distance)
+        n = fire_targets(unit, g.unit_type, g.unit_faction, self.unit_hex, g.grid.action_hexes, self.occupant,
+                         g.grid.distance, self._scratch)
+        return [int(t) for t in self._scratch[:n]]
 
     def can_act(self, unit: int) -> bool:
         """Effective, of the faction on move, not yet acted this phase, and with a target."""
-        if (not self.unit_alive[unit] or self.unit_done[unit]
-                or self.game.unit_faction[unit] != self.faction_on_move):
-            return False
-        return bool(self.fire_targets(unit)) or bool(self.move_targets(unit))
+        return bool(can_act(unit, self.game.static, self.dynamic))
 
     def action_hex(self, unit: int, action: int) -> int:
         """The hex that ``action`` (1..num_actions-1) of ``unit`` points at, or -1."""
         return int(self.game.grid.action_hexes[self.unit_hex[unit], action - 1])
 
+    def action_towards(self, unit: int, hex_index: int) -> int:
+        """The action of ``unit`` that points at ``hex_index``, or -1 when it is out of reach."""
+        return int(action_towards(int(self.unit_hex[unit]), hex_index, self.game.grid.action_hexes,
+                                  self.game.num_actions))
+
     def legal_action_mask(self) -> np.ndarray:
         """int8 mask over the action space for the unit on move (all zeros when terminal)."""
         mask = np.zeros(self.game.num_actions, dtype=np.int8)
-        u = self.unit_on_move
-        if u < 0:
-            return mask
-        mask[SKIP] = 1
-        hexes = self.game.grid.action_hexes[self.unit_hex[u], : self.game.num_actions - 1]
-        lookup = {int(h): k + 1 for k, h in enumerate(hexes) if h >= 0}
-        for h in self.move_targets(u):
-            if h in lookup:
-                mask[lookup[h]] = 1
-        for t in self.fire_targets(u):
-            mask[lookup[int(self.unit_hex[t])]] = 1
+        legal_action_mask(self.game.static, self.dynamic, mask, self._scratch)
         return mask
 
     def legal_actions(self) -> list[int]:
@@ -304,11 +533,7 @@ class GameState:
 
     def faction_strength(self, faction: int) -> float:
         """Total strength of the faction's effective units, summed in unit order."""
-        total = 0.0
-        for u in range(self.game.num_units):
-            if self.unit_alive[u] and self.game.unit_faction[u] == faction:
-                total += float(self.unit_strength[u])
-        return total
+        return float(faction_strength(faction, self.game.static, self.dynamic))
 
     # -- transitions ---------------------------------------------------------------------------
 
@@ -317,88 +542,13 @@ class GameState:
         u = self.unit_on_move
         if u < 0:
             raise ValueError("the game is over: no unit is on move")
-        action = int(action)
         faction = self.faction_on_move
         score_before = self.score
         phases_before = self.phases_complete
-        if action == SKIP:
-            self.unit_skipped[u] = True
-            event = Event("skip", faction, u, action)
-        else:
-            if not 0 < action < self.game.num_actions:
-                raise ValueError(f"action {action} is outside 0..{self.game.num_actions - 1}")
-            there = self.action_hex(u, action)
-            target = self.occupant[there] if there >= 0 else -1
-            if there >= 0 and target >= 0 and target in self.fire_targets(u):
-                event = self._fire(u, int(target), action)
-            elif there >= 0 and there in self.move_targets(u):
-                event = self._move(u, there, action)
-            else:
-                raise ValueError(f"action {action} is illegal for unit {u} at hex "
-                                 f"{self.game.grid.coords(int(self.unit_hex[u]))}")
-            self.unit_done[u] = True
-            self.unit_skipped[self.game.unit_faction == faction] = False
-        self._advance()
-        return Event(event.kind, event.faction, event.unit, event.action, event.from_hex,
-                     event.to_hex, event.target, event.damage, event.killed,
-                     self.score - score_before, self.phases_complete - phases_before)
-
-    def _move(self, u: int, there: int, action: int) -> Event:
-        here = int(self.unit_hex[u])
-        self.occupant[here] = -1
-        self.occupant[there] = u
-        self.unit_hex[u] = there
-        return Event("move", self.faction_on_move, u, action, here, there)
-
-    def _fire(self, shooter: int, target: int, action: int) -> Event:
-        g = self.game
-        there = int(self.unit_hex[target])
-        damage = fire_damage(self.unit_strength[shooter], g.unit_type[shooter], g.unit_type[target],
-                             g.terrain[there])
-        self.unit_strength[target] -= damage
-        scored = damage
-        killed = self.unit_strength[target] < INEFFECTIVE_BELOW
-        if killed:
-            scored += self.unit_strength[target]
-            self.unit_strength[target] = 0.0
-            self.unit_alive[target] = False
-            self.unit_hex[target] = -1
-            self.occupant[there] = -1
-        self.score += scored if g.unit_faction[target] == RED else g.loss_penalty * scored
-        return Event("fire", self.faction_on_move, shooter, action, int(self.unit_hex[shooter]),
-                     there, target, scored, bool(killed))
-
-    def _update_city_owners(self) -> None:
-        for h in self.game.city_hexes:
-            u = self.occupant[h]
-            if u >= 0:
-                self.city_owner[h] = self.game.unit_faction[u]
-
-    def _end_phase(self) -> None:
-        self._update_city_owners()
-        each = self.game.city_score_each
-        for h in self.game.city_hexes:  # one city at a time, as Atlatl sums them
-            if self.city_owner[h] == BLUE:
-                self.score += each
-            elif self.city_owner[h] == RED:
-                self.score -= each
-        self.phases_complete += 1
-        self.faction_on_move = 1 - self.faction_on_move
-        self.unit_done[:] = False
-        self.unit_skipped[:] = False
-
-    def _find_unit_on_move(self) -> int:
-        for u in range(self.game.num_units):
-            if not self.unit_skipped[u] and self.can_act(u):
-                return u
-        return -1
-
-    def _advance(self) -> None:
-        """Find the next unit on move, ending phases (and the game) as needed."""
-        while not self.is_terminal():
-            u = self._find_unit_on_move()
-            if u >= 0:
-                self.unit_on_move = u
-                return
-            self._end_phase()
-        self.unit_on_move = -1
+        did, target, scored, killed, from_hex, to_hex = apply_decision(int(action), self.game.static, self.dynamic,
+                                                                       self._scratch)
+        if did == DID_ILLEGAL:
+            raise ValueError(f"action {action} is illegal for unit {u} at hex "
+                             f"{self.game.grid.coords(int(self.unit_hex[u]))}")
+        return Event(EVENT_KINDS[did], faction, u, int(action), int(from_hex), int(to_hex), int(target),
+                     float(scored), bool(killed), self.score - score_before, self.phases_complete - phases_before)

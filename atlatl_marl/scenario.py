@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import rules
+from ._jit import kernel
 from .hexgrid import HexGrid
 
 #: Largest map a file may describe, and largest file read (guards against hostile input).
@@ -54,71 +55,107 @@ class Scenario:
 
 # --- The paper's generator ------------------------------------------------------------------
 
-SIDES = (("north", "south"), ("south", "north"), ("east", "west"), ("west", "east"))
+ZONE_NAMES = ("north", "south", "east", "west", "middle-ns", "middle-ew")
+NORTH, SOUTH, EAST, WEST, MIDDLE_NS, MIDDLE_EW = range(6)
+#: (blue's side, red's side), drawn uniformly.
+SIDES = ((NORTH, SOUTH), (SOUTH, NORTH), (EAST, WEST), (WEST, EAST))
+SIDE_TABLE = np.array(SIDES, dtype=np.int64)
 
 
-def _round_half_up(x: float) -> int:
-    return int(math.floor(x + 0.5))
+@kernel
+def round_half_up(x):
+    return int(np.floor(x + 0.5))
+
+
+@kernel
+def unit_count_range(size):
+    """Inclusive range a faction's unit count is drawn from: ``[round_half_up(L/2), L]``."""
+    return round_half_up(size / 2), size
+
+
+@kernel
+def zone_hexes(zone, size, out):
+    """Write the flat hexes of a start zone (or middle band) into ``out``, row by row; return the count.
+
+    With ``lo = L//2 - 1`` and ``hi = L//2 + 1``: north is rows 0..lo, south rows hi..L-1, west
+    columns 0..lo, east columns hi..L-1; the middle band is row (or column) L//2.
+    """
+    lo, hi, mid = size // 2 - 1, size // 2 + 1, size // 2
+    count = 0
+    for row in range(size):
+        for col in range(size):
+            inside = ((zone == NORTH and row <= lo) or (zone == SOUTH and row >= hi)
+                      or (zone == WEST and col <= lo) or (zone == EAST and col >= hi)
+                      or (zone == MIDDLE_NS and row == mid) or (zone == MIDDLE_EW and col == mid))
+            if inside:
+                out[count] = row * size + col
+                count += 1
+    return count
+
+
+@kernel
+def draw_generated(size, rng, unit_hex_out, unit_faction_out, zone_scratch):
+    """The paper's random draws for an L x L board, into preallocated arrays.
+
+    Draw order: the sides; blue's count, then its hexes (distinct, a partial Fisher-Yates
+    shuffle of its zone); red's count and hexes; then the city hex. Returns
+    ``(number of units, city hex, side pair index)``; units are blue's then red's.
+    """
+    pair = rng.integers(0, 4)
+    low, high = unit_count_range(size)
+    n_units = 0
+    counts = np.zeros(2, np.int64)
+    for faction in range(2):
+        zone_size = zone_hexes(SIDE_TABLE[pair, faction], size, zone_scratch)
+        count = rng.integers(low, high + 1)
+        counts[faction] = count
+        for k in range(count):
+            j = rng.integers(k, zone_size)
+            zone_scratch[k], zone_scratch[j] = zone_scratch[j], zone_scratch[k]
+            unit_hex_out[n_units] = zone_scratch[k]
+            unit_faction_out[n_units] = faction
+            n_units += 1
+    if counts[0] < counts[1]:
+        city_zone = SIDE_TABLE[pair, 0]
+    elif counts[1] < counts[0]:
+        city_zone = SIDE_TABLE[pair, 1]
+    else:
+        city_zone = MIDDLE_NS if SIDE_TABLE[pair, 0] in (NORTH, SOUTH) else MIDDLE_EW
+    zone_size = zone_hexes(city_zone, size, zone_scratch)
+    city = zone_scratch[rng.integers(0, zone_size)]
+    return n_units, city, pair
 
 
 def start_zone(side: str, size: int) -> list[tuple[int, int]]:
     """Hexes ``(col, row)`` of a start zone (or of the ``"middle-ns"``/``"middle-ew"`` band)."""
-    lo, hi, mid = size // 2 - 1, size // 2 + 1, size // 2
-    every = range(size)
-    if side == "north":
-        return [(c, r) for r in range(0, lo + 1) for c in every]
-    if side == "south":
-        return [(c, r) for r in range(hi, size) for c in every]
-    if side == "west":
-        return [(c, r) for r in every for c in range(0, lo + 1)]
-    if side == "east":
-        return [(c, r) for r in every for c in range(hi, size)]
-    if side == "middle-ns":
-        return [(c, mid) for c in every]
-    if side == "middle-ew":
-        return [(mid, r) for r in every]
-    raise ValueError(f"unknown side {side!r}")
-
-
-def unit_count_range(size: int) -> tuple[int, int]:
-    """Inclusive range a faction's unit count is drawn from: ``[round_half_up(L/2), L]``."""
-    return _round_half_up(size / 2), size
+    if side not in ZONE_NAMES:
+        raise ValueError(f"unknown side {side!r}")
+    out = np.empty(size * size, dtype=np.int64)
+    n = zone_hexes(ZONE_NAMES.index(side), size, out)
+    return [(int(h) % size, int(h) // size) for h in out[:n]]
 
 
 def generate(size: int, rng: np.random.Generator | int | None = None) -> Scenario:
-    """The paper's scenario at complexity level ``size`` (an L x L clear board, one city).
-
-    Draw order: sides, blue's count and hexes, red's count and hexes, then the city hex.
-    """
+    """The paper's scenario at complexity level ``size`` (an L x L clear board, one city)."""
     if int(size) != size or size < 3:
         raise ValueError(f"the generator needs a board side L >= 3, got {size}")
     size = int(size)
     rng = np.random.default_rng(rng)
-    blue_side, red_side = SIDES[rng.integers(len(SIDES))]
-    low, high = unit_count_range(size)
-    units: list[UnitSpec] = []
-    counts = {}
-    for faction, side in ((rules.BLUE, blue_side), (rules.RED, red_side)):
-        zone = start_zone(side, size)
-        count = int(rng.integers(low, high + 1))
-        counts[faction] = count
-        for k in rng.choice(len(zone), size=count, replace=False):
-            col, row = zone[k]
-            name = f"{rules.FACTIONS[faction]} {len([u for u in units if u.faction == faction]) + 1}"
-            units.append(UnitSpec(rules.INFANTRY, faction, rules.FULL_STRENGTH, row * size + col, name))
-    if counts[rules.BLUE] < counts[rules.RED]:
-        city_zone = start_zone(blue_side, size)
-    elif counts[rules.RED] < counts[rules.BLUE]:
-        city_zone = start_zone(red_side, size)
-    else:
-        city_zone = start_zone("middle-ns" if blue_side in ("north", "south") else "middle-ew", size)
-    col, row = city_zone[rng.integers(len(city_zone))]
+    unit_hex = np.empty(2 * size, dtype=np.int64)
+    unit_faction = np.empty(2 * size, dtype=np.int64)
+    n, city, pair = draw_generated(size, rng, unit_hex, unit_faction, np.empty(size * size, dtype=np.int64))
+    units = []
+    for k in range(n):
+        faction = int(unit_faction[k])
+        number = sum(1 for u in units if u.faction == faction) + 1
+        units.append(UnitSpec(rules.INFANTRY, faction, rules.FULL_STRENGTH, int(unit_hex[k]),
+                              f"{rules.FACTIONS[faction]} {number}"))
     terrain = [rules.CLEAR] * (size * size)
-    terrain[row * size + col] = rules.URBAN
+    terrain[int(city)] = rules.URBAN
+    blue_side, red_side = (ZONE_NAMES[z] for z in SIDES[int(pair)])
     return Scenario(size, size, tuple(terrain), tuple(units), max_phases=4 * size,
                     city_score=PAPER_CITY_SCORE, loss_penalty=PAPER_LOSS_PENALTY,
-                    name=f"generated-L{size}",
-                    meta={"blue_side": blue_side, "red_side": red_side})
+                    name=f"generated-L{size}", meta={"blue_side": blue_side, "red_side": red_side})
 
 
 # --- Atlatl .scn files ----------------------------------------------------------------------

@@ -6,9 +6,11 @@ does so: a unit with a fire target fires at one chosen uniformly at random; othe
 to its best move target (lowest hex score, first found on ties) if that scores strictly lower
 than its current hex. When no unit wants to act, the faction passes.
 
-Through the env's skip semantics this is: act with the unit on move if it wants to, else skip
-it. The env revisits skipped units after every action, so every decision re-reads the state
-(posture included), as Atlatl's does.
+A hex's score is the distance to the nearest effective enemy (attack posture only), then
+``+=`` the distance to the nearest city (any owner); with neither term the hex is "never
+better". Through the env's skip semantics Pass-Agg acts with the unit on move if it wants to
+and skips it otherwise; the env asks skipped units again after every action, so every decision
+re-reads the state (posture included), as Atlatl's does.
 """
 
 from __future__ import annotations
@@ -17,60 +19,79 @@ import math
 
 import numpy as np
 
-from atlatl_marl.rules import SKIP, GameState
+from atlatl_marl._jit import kernel
+from atlatl_marl.rules import (BLUE, CLOCK_FACTION, CLOCK_ON_MOVE, PARAM_NUM_ACTIONS, SKIP, GameState,
+                               action_towards, faction_strength, fire_targets, move_targets)
 
 from .base import SeededPolicy
 
 
-def hex_score(hex_index: int, attack: bool, enemy_hexes: np.ndarray, city_hexes: np.ndarray,
-              distance: np.ndarray) -> float:
-    """Distance to the nearest enemy (attack posture only), then ``+=`` distance to the nearest
-    city; ``inf`` ("never better") when neither term exists."""
+@kernel
+def hex_score(hex_index, attack, me, static, dynamic):
+    """Pass-Agg's score of a hex (lower is better); ``inf`` when it has no term at all."""
+    distance, unit_faction, city_hexes = static[3], static[5], static[6]
+    unit_hex, unit_alive = dynamic[1], dynamic[2]
     score = 0.0
     terms = 0
-    if attack and len(enemy_hexes):
-        score = float(distance[hex_index, enemy_hexes].min())
+    if attack:
+        nearest = math.inf
+        for v in range(unit_faction.shape[0]):
+            if unit_alive[v] and unit_faction[v] != me:
+                d = distance[hex_index, unit_hex[v]]
+                if d < nearest:
+                    nearest = d
+        if nearest < math.inf:
+            score = nearest
+            terms += 1
+    if city_hexes.shape[0] > 0:
+        nearest = math.inf
+        for h in city_hexes:
+            d = distance[hex_index, h]
+            if d < nearest:
+                nearest = d
+        score += nearest
         terms += 1
-    if len(city_hexes):
-        score += float(distance[hex_index, city_hexes].min())
-        terms += 1
-    return score if terms else math.inf
+    return score if terms > 0 else math.inf
 
 
-def pass_agg_action(state: GameState, rng: np.random.Generator) -> int:
-    """Pass-Agg's decision about the unit on move."""
-    u = state.unit_on_move
-    game = state.game
-    fire = state.fire_targets(u)
-    if fire:
-        target = fire[int(rng.integers(len(fire)))] if len(fire) > 1 else fire[0]
-        return action_towards(state, u, int(state.unit_hex[target]))
-    me = state.faction_on_move
-    attack = state.faction_strength(me) >= state.faction_strength(1 - me)
-    enemies = state.unit_alive & (game.unit_faction != me)
-    enemy_hexes = state.unit_hex[enemies]
-    distance = game.grid.distance
-    best_hex, best = -1, hex_score(int(state.unit_hex[u]), attack, enemy_hexes, game.city_hexes, distance)
-    for h in state.move_targets(u):
-        s = hex_score(h, attack, enemy_hexes, game.city_hexes, distance)
+@kernel
+def pass_agg_decision(static, dynamic, rng, scratch):
+    """Pass-Agg's action for the unit on move (``rng`` picks among several fire targets)."""
+    terrain, neighbours, action_hexes, distance, unit_type, unit_faction, city_hexes, params = static
+    unit_hex, occupant, clock = dynamic[1], dynamic[5], dynamic[7]
+    u = clock[CLOCK_ON_MOVE]
+    here = unit_hex[u]
+    num_actions = int(params[PARAM_NUM_ACTIONS])
+    n = fire_targets(u, unit_type, unit_faction, unit_hex, action_hexes, occupant, distance, scratch)
+    if n > 0:
+        pick = rng.integers(0, n) if n > 1 else 0
+        return action_towards(here, unit_hex[scratch[pick]], action_hexes, num_actions)
+    me = clock[CLOCK_FACTION]
+    attack = faction_strength(me, static, dynamic) >= faction_strength(1 - me, static, dynamic)
+    best_hex = -1
+    best = hex_score(here, attack, me, static, dynamic)
+    n = move_targets(here, unit_type[u], terrain, neighbours, occupant, scratch)
+    for k in range(n):
+        s = hex_score(scratch[k], attack, me, static, dynamic)
         if s < best:
-            best_hex, best = h, s
+            best_hex = scratch[k]
+            best = s
     if best_hex < 0:
         return SKIP
-    return action_towards(state, u, best_hex)
-
-
-def action_towards(state: GameState, unit: int, hex_index: int) -> int:
-    """The action index of ``unit`` that points at ``hex_index`` (within two steps)."""
-    row = state.game.grid.action_hexes[state.unit_hex[unit], : state.game.num_actions - 1]
-    hits = np.flatnonzero(row == hex_index)
-    if not len(hits):
-        raise ValueError(f"hex {hex_index} is not within the action space of unit {unit}")
-    return int(hits[0]) + 1
+    return action_towards(here, best_hex, action_hexes, num_actions)
 
 
 class PassAgg(SeededPolicy):
     name = "pass-agg"
+    fast_kind = 0  # index in atlatl_marl.fast's compiled game loop
 
     def act(self, state: GameState) -> int:
-        return pass_agg_action(state, self.rng)
+        return int(pass_agg_decision(state.game.static, state.dynamic, self.rng, state._scratch))
+
+
+def pass_agg_action(state: GameState, rng: np.random.Generator) -> int:
+    """Pass-Agg's decision about the unit on move of ``state``."""
+    return int(pass_agg_decision(state.game.static, state.dynamic, rng, state._scratch))
+
+
+__all__ = ["PassAgg", "pass_agg_action", "pass_agg_decision", "hex_score", "BLUE"]

@@ -16,44 +16,85 @@ from __future__ import annotations
 
 import numpy as np
 
-from atlatl_marl.rules import NUM_ACTIONS_RING1, SKIP, GameState
+from atlatl_marl._jit import kernel
+from atlatl_marl.rules import CLOCK_ON_MOVE, CLOCK_PHASES, NUM_ACTIONS_RING1, SKIP, GameState, legal_action_mask
 
 from .base import SeededPolicy
 
 
-class RandomActor(SeededPolicy):
-    name = "random"
+@kernel
+def random_actor_decision(static, dynamic, rng, mask, scratch):
+    """One of the unit on move's legal non-skip actions, uniformly."""
+    legal_action_mask(static, dynamic, mask, scratch)
+    count = 0
+    for a in range(1, mask.shape[0]):
+        count += mask[a]
+    if count == 0:
+        return SKIP
+    pick = rng.integers(0, count)
+    for a in range(1, mask.shape[0]):
+        if mask[a]:
+            if pick == 0:
+                return a
+            pick -= 1
+    return SKIP
 
-    def act(self, state: GameState) -> int:
-        legal = np.flatnonzero(state.legal_action_mask()[1:]) + 1
-        if not len(legal):
-            return SKIP
-        return int(legal[self.rng.integers(len(legal))])
+
+@kernel
+def once_per_unit_turn(dynamic, memory):
+    """The paper's interface: is it the unit on move's turn? ``memory`` = [phase, last decided].
+
+    In each phase each unit is decided once, in unit order: a unit at or before the last unit
+    decided this phase has had its turn. A fresh phase resets the memory.
+    """
+    clock = dynamic[7]
+    if memory[0] != clock[CLOCK_PHASES]:
+        memory[0] = clock[CLOCK_PHASES]
+        memory[1] = -1
+    if clock[CLOCK_ON_MOVE] <= memory[1]:
+        return False
+    memory[1] = clock[CLOCK_ON_MOVE]
+    return True
+
+
+@kernel
+def random_uniform_decision(static, dynamic, rng, memory, mask, scratch):
+    """A uniform draw of the 7 learner actions for a unit's turn; illegal draws do nothing."""
+    if not once_per_unit_turn(dynamic, memory):
+        return SKIP
+    action = rng.integers(0, NUM_ACTIONS_RING1)
+    legal_action_mask(static, dynamic, mask, scratch)
+    return action if mask[action] else SKIP
+
+
+def new_turn_memory() -> np.ndarray:
+    """Fresh memory for :func:`once_per_unit_turn` (start of a game)."""
+    return np.array([-1, -1], dtype=np.int64)
 
 
 class OncePerUnit:
-    """Tracks the paper's interface: in each phase, each unit is decided once, in unit order.
-
-    A unit at or before the last unit decided in the current phase has had its turn, so the
-    policy skips it when the env puts it on move again.
-    """
+    """Python face of :func:`once_per_unit_turn`, for policies and wrappers that keep turns."""
 
     def __init__(self):
-        self.key = None
-        self.last_decided = -1
+        self.memory = new_turn_memory()
 
-    def already_decided(self, state: GameState) -> bool:
-        key = (id(state.game), state.phases_complete)
-        if key != self.key:
-            self.key, self.last_decided = key, -1
-        return state.unit_on_move <= self.last_decided
+    def take_turn(self, state: GameState) -> bool:
+        """True (and the turn is used) when the unit on move has not been decided this phase."""
+        return bool(once_per_unit_turn(state.dynamic, self.memory))
 
-    def mark(self, state: GameState) -> None:
-        self.last_decided = state.unit_on_move
+
+class RandomActor(SeededPolicy):
+    name = "random"
+    fast_kind = 1
+
+    def act(self, state: GameState) -> int:
+        mask = np.empty(state.game.num_actions, dtype=np.int8)
+        return int(random_actor_decision(state.game.static, state.dynamic, self.rng, mask, state._scratch))
 
 
 class RandomUniform(SeededPolicy):
     name = "random-uniform"
+    fast_kind = 2
 
     def __init__(self, seed=None):
         super().__init__(seed)
@@ -64,8 +105,6 @@ class RandomUniform(SeededPolicy):
         self.turns = OncePerUnit()
 
     def act(self, state: GameState) -> int:
-        if self.turns.already_decided(state):
-            return SKIP
-        self.turns.mark(state)
-        action = int(self.rng.integers(NUM_ACTIONS_RING1))
-        return action if state.legal_action_mask()[action] else SKIP
+        mask = np.empty(state.game.num_actions, dtype=np.int8)
+        return int(random_uniform_decision(state.game.static, state.dynamic, self.rng, self.turns.memory, mask,
+                                           state._scratch))
