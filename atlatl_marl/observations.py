@@ -19,15 +19,26 @@ seen from the observer's side (own/enemy), so one policy can play either colour:
  17   score / 1000 from the observer's side, on every hex
 ====  =========================================================================
 
+Channels 0-2 are filled only while the observer is on move, and always describe the unit on move.
+
 :func:`global_observation` lays the planes out as the board, ``18 x H x W``.
+:func:`local_observation` is the paper's contribution, ``18 x 7 x 7`` whatever the board: the
+board to scale in the inner 5 x 5 around one unit, and the rest of the board folded into the 24
+perimeter cells, one angular sector each, weighted by a piecewise-linear decay of distance.
+The design, its conventions and its readings of the paper are in ``docs/observations.md``.
 """
 
 from __future__ import annotations
 
+import weakref
+from collections import OrderedDict
+from dataclasses import dataclass
+
 import numpy as np
 
 from . import rules
-from .rules import GameState
+from .hexgrid import NEIGHBOUR_OFFSETS, RING2_OFFSETS, SQRT3
+from .rules import Game, GameState
 
 NUM_CHANNELS = 18
 CH_ON_MOVE = 0
@@ -47,38 +58,97 @@ CHANNEL_NAMES = (
     "clear", "water", "rough", "marsh", "urban",
     "own cities", "enemy cities", "phase", "score",
 )
+#: The channels that hold one value on every hex (the paper keeps them as planes).
+CONSTANT_CHANNELS = (CH_PHASE, CH_SCORE)
 PHASE_DECAY = 0.9
 SCORE_SCALE = 1000.0
+
+# --- The 18 planes --------------------------------------------------------------------------
+
+# What never changes during a game is worked out once per Game: the terrain planes, each
+# faction's unit mask, and which terrain each unit may enter.
+_SCRATCH = NUM_CHANNELS  # an extra plane that absorbs writes meant for no channel (neutral cities)
+
+
+class _Static:
+    def __init__(self, game: Game):
+        planes = np.zeros((NUM_CHANNELS + 1, game.grid.size), dtype=np.float32)
+        for t in range(rules.UNUSED):
+            planes[CH_TERRAIN + t] = game.terrain == t
+        planes.setflags(write=False)
+        self.planes = planes
+        self.faction_units = tuple(game.unit_faction == f for f in range(len(rules.FACTIONS)))
+        cost = rules.MOVE_COST[game.unit_type]  # (num_units, terrains)
+        self.enterable = (cost != rules.IMPASSABLE) & (cost <= rules.MOVEMENT_POINTS)
+        self.unit_type_channel = (CH_UNIT_TYPE + game.unit_type).astype(np.intp)
+        # city channel by observer and by owner + 1 (neutral, blue, red)
+        self.city_channel = tuple(
+            np.array([_SCRATCH, CH_OWN_CITY if f == rules.BLUE else CH_ENEMY_CITY,
+                      CH_OWN_CITY if f == rules.RED else CH_ENEMY_CITY], dtype=np.intp)
+            for f in range(len(rules.FACTIONS)))
+
+
+_STATIC: "weakref.WeakKeyDictionary[Game, _Static]" = weakref.WeakKeyDictionary()
+
+
+def _static(game: Game) -> _Static:
+    static = _STATIC.get(game)
+    if static is None:
+        static = _STATIC[game] = _Static(game)
+    return static
+
+
+def units_that_can_act(state: GameState) -> np.ndarray:
+    """Indices of the units that :meth:`GameState.can_act` accepts, in unit order.
+
+    The same answer as calling ``can_act`` on every unit, without running the move search: the
+    search's first step finds a target exactly when some neighbour is empty and enterable, so a
+    unit without one can act only if it has a fire target. A test pins the equivalence on
+    random playouts of every unit type and terrain. (A vectorised ``can_act`` could move into
+    the rules module later; it lives here because only the observation needs all units at once.)
+    """
+    game = state.game
+    static = _static(game)
+    candidates = np.flatnonzero((state.unit_alive > state.unit_done)
+                                & static.faction_units[state.faction_on_move])
+    if candidates.size == 0:
+        return candidates
+    neighbours = game.grid.neighbours[state.unit_hex[candidates]]
+    step = (state.occupant[neighbours] < 0) & static.enterable[candidates[:, None], game.terrain[neighbours]]
+    step &= neighbours >= 0
+    free_step = step.any(axis=1)
+    if free_step.all():
+        return candidates
+    # Without a free first step the move search finds nothing: only a fire target remains.
+    keep = free_step.copy()
+    for k in np.flatnonzero(~free_step):
+        keep[k] = bool(state.fire_targets(int(candidates[k])))
+    return candidates[keep]
 
 
 def hex_planes(state: GameState, faction: int) -> np.ndarray:
     """The 18 channels, one value per hex (``float32``, shape ``(18, num_hexes)``)."""
     game = state.game
-    planes = np.zeros((NUM_CHANNELS, game.grid.size), dtype=np.float32)
-    for t in range(rules.UNUSED):
-        planes[CH_TERRAIN + t] = game.terrain == t
+    static = _static(game)
+    planes = static.planes.copy()
     alive = np.flatnonzero(state.unit_alive)
     hexes = state.unit_hex[alive]
-    own = game.unit_faction[alive] == faction
-    strength = state.unit_strength[alive] / rules.FULL_STRENGTH
-    planes[CH_OWN_STRENGTH, hexes[own]] = strength[own]
-    planes[CH_ENEMY_STRENGTH, hexes[~own]] = strength[~own]
-    planes[CH_UNIT_TYPE + game.unit_type[alive], hexes] = 1.0
-    owner = state.city_owner[game.city_hexes]
-    planes[CH_OWN_CITY, game.city_hexes[owner == faction]] = 1.0
-    planes[CH_ENEMY_CITY, game.city_hexes[owner == 1 - faction]] = 1.0
+    enemy = static.faction_units[1 - faction][alive]
+    planes[CH_OWN_STRENGTH + enemy, hexes] = state.unit_strength[alive] / rules.FULL_STRENGTH
+    planes[static.unit_type_channel[alive], hexes] = 1.0
+    if game.city_hexes.size:
+        planes[static.city_channel[faction][state.city_owner[game.city_hexes] + 1], game.city_hexes] = 1.0
     planes[CH_PHASE] = PHASE_DECAY ** state.phases_complete
     planes[CH_SCORE] = (state.score if faction == rules.BLUE else -state.score) / SCORE_SCALE
     u = state.unit_on_move
     if u >= 0 and state.faction_on_move == faction:
         planes[CH_ON_MOVE, state.unit_hex[u]] = 1.0
-        for v in alive[own]:
-            if state.can_act(int(v)):
-                planes[CH_CAN_ACT, state.unit_hex[v]] = 1.0
+        planes[CH_CAN_ACT, state.unit_hex[units_that_can_act(state)]] = 1.0
         planes[CH_LEGAL, state.move_targets(u)] = 1.0
         targets = state.fire_targets(u)
-        planes[CH_LEGAL, state.unit_hex[targets]] = 1.0
-    return planes
+        if targets:
+            planes[CH_LEGAL, state.unit_hex[targets]] = 1.0
+    return planes[:NUM_CHANNELS]
 
 
 def global_observation(state: GameState, faction: int) -> np.ndarray:
@@ -87,11 +157,326 @@ def global_observation(state: GameState, faction: int) -> np.ndarray:
     return hex_planes(state, faction).reshape(NUM_CHANNELS, game.height, game.width)
 
 
-def global_shape(game: rules.Game) -> tuple[int, int, int]:
+def global_shape(game: Game) -> tuple[int, int, int]:
     return NUM_CHANNELS, game.height, game.width
+
+
+# --- The decay profile ----------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class DecayProfile:
+    """A piecewise-linear weight ``w(d)`` of Euclidean distance ``d`` (in hex widths).
+
+    ``breakpoints`` ``b_0 < ... < b_{n-1}`` cut the distances into ``n + 1`` pieces; piece
+    ``i`` runs linearly from ``pieces[i][0]`` at its start to ``pieces[i][1]`` at its end. The
+    first piece (``d < b_0``) and the last (``d >= b_{n-1}``) are unbounded and so constant. A
+    breakpoint belongs to the piece that starts there, which is how the paper's formula treats
+    its one jump (``d >= 100``). ``floor``, when set, is a lower bound on every weight.
+    """
+
+    name: str
+    breakpoints: tuple[float, ...]
+    pieces: tuple[tuple[float, float], ...]
+    floor: float | None = None
+
+    def __post_init__(self):
+        b = self.breakpoints
+        if len(self.pieces) != len(b) + 1:
+            raise ValueError(f"{self.name}: {len(b)} breakpoints need {len(b) + 1} pieces, got {len(self.pieces)}")
+        if any(hi <= lo for lo, hi in zip(b, b[1:])):
+            raise ValueError(f"{self.name}: breakpoints must increase strictly, got {b}")
+        for end in (self.pieces[0], self.pieces[-1]):
+            if end[0] != end[1]:
+                raise ValueError(f"{self.name}: the first and last pieces are unbounded and must be constant")
+
+    def __call__(self, d):
+        """``w(d)`` for a number or an array of distances (float64)."""
+        d = np.asarray(d, dtype=np.float64)
+        b = np.asarray(self.breakpoints, dtype=np.float64)
+        start = np.array([p[0] for p in self.pieces])
+        end = np.array([p[1] for p in self.pieces])
+        piece = np.searchsorted(b, d, side="right")
+        # Bounds of each piece; the unbounded ends get a dummy span (their slope is zero).
+        lo = np.concatenate([[0.0], b])[piece]
+        hi = np.concatenate([b, [b[-1] + 1.0]])[piece]
+        inner = (piece > 0) & (piece < len(b))
+        t = np.where(inner, (d - lo) / np.where(inner, hi - lo, 1.0), 0.0)
+        w = start[piece] + (end[piece] - start[piece]) * t
+        if self.floor is not None:
+            w = np.maximum(w, self.floor)
+        return float(w) if w.ndim == 0 else w
+
+
+#: The paper's w(d) as printed: 1 up to 3; down to 0.1 at 7; then ``0.1 - 0.9 (d - 7) / 93``,
+#: which crosses zero at d = 17.3 and would reach -0.8 at 100; 0.01 from 100 on. The floor of
+#: 0.01 keeps far hexes from subtracting.
+PAPER_DECAY = DecayProfile(
+    name="paper",
+    breakpoints=(3.0, 7.0, 100.0),
+    pieces=((1.0, 1.0), (1.0, 0.1), (0.1, 0.1 - 0.9), (0.01, 0.01)),
+    floor=0.01,
+)
+#: The other reading of the third piece, ``0.1 - 0.09 (d - 7) / 93``: continuous, 0.01 at 100.
+CONTINUOUS_DECAY = DecayProfile(
+    name="continuous",
+    breakpoints=(3.0, 7.0, 100.0),
+    pieces=((1.0, 1.0), (1.0, 0.1), (0.1, 0.01), (0.01, 0.01)),
+)
+DECAY_PROFILES = {p.name: p for p in (PAPER_DECAY, CONTINUOUS_DECAY)}
+
+# --- The local frame ------------------------------------------------------------------------
+#
+# Cells of the 7 x 7 window are hexes of a small board of their own, with the board tensors'
+# convention: tensor column 0 is an even column and odd columns sit half a hex lower. The
+# centre cell (3, 3) is therefore in an odd column. A board hex maps into the window through
+# doubled rows, y2 = 2 * row + col % 2, which do not depend on column parity: the hex at
+# (dcol, dy2) from the centre goes to the window cell at the same (dcol, dy2) from (3, 3).
+
+LOCAL_SIZE = 7
+LOCAL_SHAPE = (NUM_CHANNELS, LOCAL_SIZE, LOCAL_SIZE)
+LOCAL_CENTRE = (3, 3)  # (row, col)
+INNER_LO, INNER_HI = 1, LOCAL_SIZE - 2  # rows and columns 1..5 are the inner 5 x 5
+NUM_SECTORS = 24
+SECTOR_DEGREES = 360.0 / NUM_SECTORS
+_CENTRE_PARITY = LOCAL_CENTRE[1] % 2
+
+
+def _perimeter_cells() -> tuple[tuple[int, int], ...]:
+    """The 24 border cells clockwise, starting with the one straight north of the centre."""
+    top, last = 0, LOCAL_SIZE - 1
+    mid = LOCAL_CENTRE[1]
+    ring = [(top, c) for c in range(mid, last + 1)]
+    ring += [(r, last) for r in range(1, last + 1)]
+    ring += [(last, c) for c in range(last - 1, -1, -1)]
+    ring += [(r, 0) for r in range(last - 1, -1, -1)]
+    ring += [(top, c) for c in range(1, mid)]
+    return tuple(ring)
+
+
+#: Perimeter cell ``k`` (row, col) holds sector ``k``; ``k`` walks the border clockwise from north.
+PERIMETER_CELLS = _perimeter_cells()
+#: The window cell (row, col) of the centre's neighbour in each direction 0..5 (N, NE, SE, S,
+#: SW, NW): read ``obs[CH_LEGAL][LOCAL_NEIGHBOUR_CELLS[d]]`` against ``action_mask[d + 1]``.
+LOCAL_NEIGHBOUR_CELLS = tuple((LOCAL_CENTRE[0] + dr, LOCAL_CENTRE[1] + dc)
+                              for dc, dr in NEIGHBOUR_OFFSETS[_CENTRE_PARITY])
+#: The window cell of the hex that action ``k + 1`` points at, k = 0..17 (ring 1, then ring 2).
+LOCAL_ACTION_CELLS = LOCAL_NEIGHBOUR_CELLS + tuple(
+    (LOCAL_CENTRE[0] + dr, LOCAL_CENTRE[1] + dc) for dc, dr in RING2_OFFSETS[_CENTRE_PARITY])
+
+_PERIMETER_FLAT = np.array([r * LOCAL_SIZE + c for r, c in PERIMETER_CELLS], dtype=np.intp)
+
+#: How the hexes outside the inner 5 x 5 are shared among the perimeter cells.
+#: ``"equal"``: the paper's 24 equal sectors of 15 degrees, sector k centred on bearing 15 k
+#: (clockwise from north) and folded into perimeter cell k. ``"nearest"``: each hex goes to the
+#: perimeter cell whose own bearing from the centre (in true hex geometry) is nearest its bearing,
+#: so unequal sectors, but a cell always points at what it sums.
+SECTOR_RULES = ("equal", "nearest")
+CONSTANT_CHANNEL_RULES = ("paper", "constant")
+
+
+def bearing_degrees(dx, dy):
+    """Compass bearing (clockwise from north, 0..360) of an offset ``(dx, dy)`` in hex widths,
+    ``y`` growing southwards as board rows do."""
+    return np.mod(np.degrees(np.arctan2(dx, -np.asarray(dy, dtype=np.float64))), 360.0)
+
+
+def _cell_bearings() -> np.ndarray:
+    """Bearings of the perimeter cells from the centre cell, with the cells taken as hexes."""
+    rows = np.array([r for r, _ in PERIMETER_CELLS], dtype=np.float64)
+    cols = np.array([c for _, c in PERIMETER_CELLS], dtype=np.float64)
+    cr, cc = LOCAL_CENTRE
+    dx = (3 * (cols - cc)) / 6 * SQRT3
+    dy = (2 * (rows - cr) + (cols % 2) - (cc % 2)) / 2
+    return bearing_degrees(dx, dy)
+
+
+#: The true bearing of each perimeter cell; with ``sectors="equal"`` sector k is centred on 15 k.
+PERIMETER_BEARINGS = _cell_bearings()
+
+
+def sector_of(bearing, sectors: str = "equal"):
+    """The perimeter index 0..23 for a bearing (degrees) under a :data:`SECTOR_RULES` rule."""
+    bearing = np.asarray(bearing, dtype=np.float64)
+    if sectors == "equal":
+        k = np.floor((bearing + SECTOR_DEGREES / 2) / SECTOR_DEGREES).astype(np.intp) % NUM_SECTORS
+    elif sectors == "nearest":
+        gap = np.abs(np.mod(bearing[..., None] - PERIMETER_BEARINGS + 180.0, 360.0) - 180.0)
+        k = np.argmin(gap, axis=-1)
+    else:
+        raise ValueError(f"sectors must be one of {SECTOR_RULES}, got {sectors!r}")
+    return int(k) if np.ndim(k) == 0 else k
+
+
+@dataclass(frozen=True)
+class LocalFrame:
+    """Where every hex of a ``width`` x ``height`` board goes in the window around ``centre``.
+
+    ``cell`` is the flat window cell (``row * 7 + col``) for hexes of the inner 5 x 5 and -1
+    for the rest; ``sector`` the perimeter index 0..23 for the rest and -1 for inner hexes;
+    ``distance`` the rules' Euclidean distance from the centre; ``weight`` the decay weight of
+    each outer hex (1 for inner ones). ``matrix`` is the same facts as one ``(num_hexes, 49)``
+    float32 map, so that folding all 18 planes is a single matrix product (each hex row has
+    one non-zero entry: the scatter-add of its value into its cell).
+    """
+
+    centre: int
+    cell: np.ndarray
+    sector: np.ndarray
+    distance: np.ndarray
+    weight: np.ndarray
+    matrix: np.ndarray
+
+
+def build_frame(width: int, height: int, centre: int, profile: DecayProfile = PAPER_DECAY,
+                sectors: str = "equal") -> LocalFrame:
+    """The :class:`LocalFrame` of one centre hex (uncached; see :func:`local_frame`)."""
+    size = width * height
+    if not 0 <= centre < size:
+        raise ValueError(f"centre hex {centre} is off a {width} x {height} board")
+    index = np.arange(size)
+    col, row = index % width, index // width
+    c_col, c_row = centre % width, centre // width
+    # doubled rows: the same offset means the same neighbour whatever the column parity
+    dcol = col - c_col
+    dy2 = (2 * row + col % 2) - (2 * c_row + c_col % 2)
+    w_col = LOCAL_CENTRE[1] + dcol
+    w_y2 = 2 * LOCAL_CENTRE[0] + _CENTRE_PARITY + dy2
+    w_row = (w_y2 - w_col % 2) // 2  # exact: w_y2 and w_col have the same parity
+    inner = (w_row >= INNER_LO) & (w_row <= INNER_HI) & (w_col >= INNER_LO) & (w_col <= INNER_HI)
+    cell = np.where(inner, w_row * LOCAL_SIZE + w_col, -1)
+    # true geometry, in the rules' units and order (see hexgrid.hex_distance)
+    x = (2 + 3 * col).astype(np.float64)
+    y = (2 + 2 * row + col % 2).astype(np.float64)
+    dx = (x - x[centre]) / 6 * SQRT3
+    dy = (y - y[centre]) / 2
+    distance = np.sqrt(dx * dx + dy * dy)
+    sector = np.where(inner, -1, sector_of(bearing_degrees(dx, dy), sectors))
+    weight = np.where(inner, 1.0, profile(distance))
+    matrix = np.zeros((size, LOCAL_SIZE * LOCAL_SIZE), dtype=np.float32)
+    target = np.where(inner, cell, _PERIMETER_FLAT[np.maximum(sector, 0)])
+    matrix[index, target] = weight
+    frame = LocalFrame(int(centre), cell, sector, distance, weight, matrix)
+    for a in (cell, sector, distance, weight, matrix):
+        a.setflags(write=False)
+    return frame
+
+
+class _FrameCache:
+    """Least-recently-used frames, bounded by the bytes their matrices hold."""
+
+    def __init__(self, max_bytes: int = 256 * 2**20):
+        self.max_bytes = max_bytes
+        self._frames: OrderedDict = OrderedDict()
+        self._bytes = 0
+
+    def get(self, key) -> LocalFrame:
+        frame = self._frames.get(key)
+        if frame is not None:
+            self._frames.move_to_end(key)
+            return frame
+        frame = build_frame(*key)
+        self._frames[key] = frame
+        self._bytes += frame.matrix.nbytes
+        while self._bytes > self.max_bytes and len(self._frames) > 1:
+            _, old = self._frames.popitem(last=False)
+            self._bytes -= old.matrix.nbytes
+        return frame
+
+    def clear(self) -> None:
+        self._frames.clear()
+        self._bytes = 0
+
+
+_FRAMES = _FrameCache()
+
+
+def local_frame(width: int, height: int, centre: int, profile: DecayProfile = PAPER_DECAY,
+                sectors: str = "equal") -> LocalFrame:
+    """The cached :class:`LocalFrame`: built once per board size, centre, profile and rule."""
+    return _FRAMES.get((int(width), int(height), int(centre), profile, sectors))
+
+
+def localize(planes: np.ndarray, width: int, height: int, centre: int,
+             profile: DecayProfile = PAPER_DECAY, constant_channels: str = "paper",
+             sectors: str = "equal") -> np.ndarray:
+    """Fold per-hex planes ``(C, width * height)`` into the ``(C, 7, 7)`` window around ``centre``.
+
+    Inner 5 x 5: the board to scale (cells off the board are zero). Perimeter cell k: the sum of
+    ``value * w(d)`` over the hexes outside the inner window in sector k. Every cell is then
+    clipped at 1.0 from above, as the paper does. With ``constant_channels="constant"`` the
+    phase and score channels (when ``C`` is 18) instead hold their value on all 49 cells.
+    """
+    if constant_channels not in CONSTANT_CHANNEL_RULES:
+        raise ValueError(f"constant_channels must be one of {CONSTANT_CHANNEL_RULES}, got {constant_channels!r}")
+    frame = local_frame(width, height, centre, profile, sectors)
+    planes = np.asarray(planes, dtype=np.float32)
+    out = planes @ frame.matrix
+    np.minimum(out, 1.0, out=out)
+    if constant_channels == "constant" and planes.shape[0] == NUM_CHANNELS:
+        for ch in CONSTANT_CHANNELS:
+            out[ch] = planes[ch, 0]
+    return out.reshape(planes.shape[0], LOCAL_SIZE, LOCAL_SIZE)
+
+
+def default_centre_unit(state: GameState, faction: int) -> int:
+    """The unit a local observation centres on when none is named, or -1 for none.
+
+    The unit on move while the observer is on move; otherwise (the other faction's phase, or
+    the game is over) the observer's first effective unit in unit order, the one its next
+    phase will usually put first.
+    """
+    if state.unit_on_move >= 0 and state.faction_on_move == faction:
+        return int(state.unit_on_move)
+    own = np.flatnonzero(state.unit_alive & (state.game.unit_faction == faction))
+    return int(own[0]) if own.size else -1
+
+
+def local_observation(state: GameState, faction: int, unit: int | None = None,
+                      profile: DecayProfile = PAPER_DECAY, constant_channels: str = "paper",
+                      sectors: str = "equal") -> np.ndarray:
+    """The paper's localized observation, ``float32`` of shape ``(18, 7, 7)``, around ``unit``.
+
+    ``unit`` defaults to :func:`default_centre_unit`; when the observer has no effective unit
+    left the window centres on the middle hex of the board. Any effective unit of either
+    faction may be named (an agent-centric view); channels 0-2 still describe the unit on move.
+    """
+    game = state.game
+    if unit is None:
+        unit = default_centre_unit(state, faction)
+        centre = int(state.unit_hex[unit]) if unit >= 0 else (game.height // 2) * game.width + game.width // 2
+    else:
+        unit = int(unit)
+        if not (0 <= unit < game.num_units and state.unit_alive[unit]):
+            raise ValueError(f"unit {unit} is not an effective unit on the map")
+        centre = int(state.unit_hex[unit])
+    return localize(hex_planes(state, faction), game.width, game.height, centre, profile,
+                    constant_channels, sectors)
+
+
+def local_shape(game: Game) -> tuple[int, int, int]:
+    return LOCAL_SHAPE
+
+
+def local_observer(profile: DecayProfile | str = PAPER_DECAY, constant_channels: str = "paper",
+                   sectors: str = "equal"):
+    """``(function(state, faction), shape(game))`` for a local observation with other options,
+    ready for the env: ``env(size=L, observation=fn, observation_shape=shape)``."""
+    if isinstance(profile, str):
+        profile = DECAY_PROFILES[profile]
+    if constant_channels not in CONSTANT_CHANNEL_RULES:
+        raise ValueError(f"constant_channels must be one of {CONSTANT_CHANNEL_RULES}, got {constant_channels!r}")
+    if sectors not in SECTOR_RULES:
+        raise ValueError(f"sectors must be one of {SECTOR_RULES}, got {sectors!r}")
+
+    def observe(state: GameState, faction: int) -> np.ndarray:
+        return local_observation(state, faction, None, profile, constant_channels, sectors)
+
+    observe.__name__ = f"local[{profile.name},{constant_channels},{sectors}]"
+    return observe, local_shape
 
 
 #: Observation functions by name: ``(function(state, faction), shape(game))``.
 OBSERVATIONS = {
     "global": (global_observation, global_shape),
+    "local": (local_observation, local_shape),
 }
