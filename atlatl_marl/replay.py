@@ -246,7 +246,7 @@ def _check_shape(record, name: str = "record") -> None:
         value = record.get(key)
         if not isinstance(value, kind) or isinstance(value, bool):
             raise ReplayError(f"{name}: '{key}' is missing or not a {kind.__name__}")
-    for i, d in enumerate(record["decisions"]):
+    for i, d in enumerate(record["decisions"], start=1):
         if not isinstance(d, dict):
             raise ReplayError(f"{name}: decision {i} is not an object")
         action = d.get("action")
@@ -287,7 +287,8 @@ def replay_states(record: dict, name: str | None = None) -> Iterator[tuple[GameS
     event ``None``) and after each decision, checking every decision against the rules.
 
     The state yielded is the live one: clone it to keep it. Raises :class:`ReplayError` at the
-    first decision the rules do not reproduce exactly.
+    first decision the rules do not reproduce exactly, numbering decisions from 1 as the
+    viewer's steps do.
     """
     label = name or str(record.get("name") or "record")
     game = game_of(record, label)
@@ -300,7 +301,7 @@ def replay_states(record: dict, name: str | None = None) -> Iterator[tuple[GameS
         if problem:
             raise ReplayError(f"{label}: start: {problem}")
     yield state, None
-    for i, recorded in enumerate(record["decisions"]):
+    for i, recorded in enumerate(record["decisions"], start=1):  # decision i leads to step i
         if state.unit_on_move < 0:
             raise ReplayError(f"{label}: decision {i}: the game is already over")
         on_move = {"faction": FACTIONS[state.faction_on_move], "unit": int(state.unit_on_move)}

@@ -670,3 +670,13 @@ def test_viewer_opens_at_the_step_in_the_url(browser, tmp_path):
         assert browser.step() == step
         phase, score = _shown(browser)
         assert (phase, score) == (_expect(states[step])[0], pytest.approx(states[step].score, abs=5e-4))
+
+
+def test_docs_sample_is_a_true_record(tmp_path):
+    """The replay in the docs is `atlatl pit --record` of game 0, seed 0, and still replays."""
+    path = os.path.join(REPO, "docs", "replay-mobile-defense.json")
+    documented = replay.load_record(path)
+    replay.replay_record(documented)
+    source = ScenarioSource(scenario=sample("mobile-defense.scn"))
+    (again,) = replay.record_pit_games(tmp_path, "pass-agg", "pass-agg", source, 1, seed=0)
+    assert replay.load_record(again) == documented
