@@ -29,7 +29,8 @@ decision played before the learner's next one, the opponent's replies included)
     same ratio; ``"raw"``: the score delta. The delta is the change of the learner's own score
     (red's score is minus blue's) -- never the opponent's, which is the bug PettingZoo's SB3
     tutorial had (PettingZoo issue 1147). The step that the opponent's move ends carries the
-    learner's reward for it.
+    learner's reward for it. A reset returns no reward, so what the opponent scores before the
+    learner's first decision (red's case) is part of the learner's starting position.
 
 Episodes end (``terminated``) when the game does; there is no truncation. ``info`` carries
 ``action_mask`` (for the returned observation), ``score`` (the learner's score so far) and, on
