@@ -685,8 +685,15 @@ h1 { font-size: 16px; margin: 0 0 2px 0; }
     else return;
     e.preventDefault();
   });
-  const m = /step=(\\d+)/.exec(location.hash);
-  show(m ? +m[1] : 0);
+  function fromHash() {
+    const m = /step=(\\d+)/.exec(location.hash);
+    return m ? +m[1] : null;
+  }
+  window.addEventListener("hashchange", function () {
+    const n = fromHash();
+    if (n !== null && n !== step) { pause(); show(n); }
+  });
+  show(fromHash() || 0);
   document.body.setAttribute("data-ready", "1");
 })();
 </script>

@@ -23,7 +23,7 @@ from hypothesis import strategies as st
 
 from atlatl_marl import cli, render, replay, rules
 from atlatl_marl.aec import raw_env
-from atlatl_marl.play import ScenarioSource, game_seeds, pit, play_game
+from atlatl_marl.play import ScenarioSource, pit, play_game
 from atlatl_marl.rules import Game
 from atlatl_marl.scenario import generate, load_scenario
 from conftest import REPO, make_scenario, sample_dir
@@ -145,6 +145,16 @@ def test_record_from_env_events():
         events.append(env.infos[agent]["event"])
     record = replay.record_from_events(env.unwrapped.game, events, players={"blue": "env", "red": "env"})
     assert replay.replay_record(record).score == env.unwrapped.state.score
+
+
+def test_a_game_with_no_decision():
+    """A board where nobody can ever act: every phase ends at once, and the record is empty."""
+    scenario = make_scenario(["#~."], [("inf", "blue", 0, 0), ("inf", "red", 2, 0)], max_phases=6)
+    record = replay.record_game(scenario, "pass-agg", "random", 0, 0)
+    assert record["decisions"] == [] and record["start"]["phases_complete"] == 6
+    assert record["final"]["score"] == 6 * 24.0  # blue holds the only city every phase
+    data = replay.viewer_data(json.loads(replay.dumps_record(record)))
+    assert len(data["frames"]) == 1 and data["frames"][0]["p"].endswith("(game over)")
 
 
 def test_events_that_do_not_follow_are_refused():
@@ -408,6 +418,9 @@ BROWSER_TIMEOUT_S = 30.0
 BLOCK = 8
 SAME_PICTURE_MAX = 64.0
 VIEWPORT = (900, 500)
+#: How far (a fraction of the game) a click on the slider may land from where it points: the
+#: thumb's width makes the track a little shorter than the element.
+SLIDER_SLACK = 0.1
 
 
 def chromium_binary() -> str | None:
@@ -521,9 +534,10 @@ class Browser:
                              ".getBoundingClientRect(); return [r.left, r.top, r.width, r.height]; })()")
         return {"x": x, "y": y, "width": w, "height": h}
 
-    def click(self, selector: str) -> None:
+    def click(self, selector: str, across: float = 0.5) -> None:
+        """Click ``selector`` at the fraction ``across`` of its width, half way down."""
         r = self.rect(selector)
-        x, y = r["x"] + r["width"] / 2, r["y"] + r["height"] / 2
+        x, y = r["x"] + r["width"] * across, r["y"] + r["height"] / 2
         for kind in ("mouseMoved", "mousePressed", "mouseReleased"):
             self.send("Input.dispatchMouseEvent", {"type": kind, "x": x, "y": y, "button": "left",
                                                    "clickCount": 1})
@@ -646,6 +660,11 @@ def test_viewer_in_headless_chromium(browser, tmp_path):
     browser.click("#prev")
     check(1)
     assert browser.js("location.hash") == "#step=1"
+    # A click three quarters along the slider jumps to about three quarters of the game.
+    browser.click("#slider", across=0.75)
+    jumped = browser.step()
+    assert abs(jumped - 0.75 * last) <= SLIDER_SLACK * last
+    check(jumped)
 
     # Space plays, space again pauses.
     browser.press(" ")
@@ -670,6 +689,11 @@ def test_viewer_opens_at_the_step_in_the_url(browser, tmp_path):
         assert browser.step() == step
         phase, score = _shown(browser)
         assert (phase, score) == (_expect(states[step])[0], pytest.approx(states[step].score, abs=5e-4))
+    browser.js("location.hash = '#step=3'")  # editing the address moves the viewer too
+    deadline = time.monotonic() + BROWSER_TIMEOUT_S
+    while browser.step() != 3 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert browser.step() == 3 and _shown(browser)[0] == _expect(states[3])[0]
 
 
 def test_docs_sample_still_replays():
