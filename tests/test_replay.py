@@ -702,3 +702,13 @@ def test_docs_sample_still_replays():
     documented = replay.load_record(os.path.join(REPO, "docs", "replay-mobile-defense.json"))
     final = replay.replay_record(documented)
     assert final.is_terminal() and documented["players"] == {"blue": "pass-agg", "red": "pass-agg"}
+
+
+def test_docs_page_is_the_current_viewer():
+    """The sample page in the docs is what this viewer writes for the sample record."""
+    docs = os.path.join(REPO, "docs")
+    record = replay.load_record(os.path.join(docs, "replay-mobile-defense.json"))
+    with open(os.path.join(docs, "replay-mobile-defense.html"), encoding="utf-8") as f:
+        page = f.read()
+    assert page == replay.replay_html(record, "replay-mobile-defense.json"), (
+        "regenerate it: atlatl replay docs/replay-mobile-defense.json -o docs/replay-mobile-defense.html")
