@@ -30,13 +30,13 @@ The design, its conventions and its readings of the paper are in ``docs/observat
 
 from __future__ import annotations
 
-import weakref
 from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
 
 from . import rules
+from ._jit import COMPILED, kernel
 from .hexgrid import NEIGHBOUR_OFFSETS, RING2_OFFSETS, SQRT3
 from .rules import Game, GameState
 
@@ -65,90 +65,56 @@ SCORE_SCALE = 1000.0
 
 # --- The 18 planes --------------------------------------------------------------------------
 
-# What never changes during a game is worked out once per Game: the terrain planes, each
-# faction's unit mask, and which terrain each unit may enter.
-_SCRATCH = NUM_CHANNELS  # an extra plane that absorbs writes meant for no channel (neutral cities)
+@kernel
+def fill_planes(planes, faction, static, dynamic):
+    """Write ``faction``'s view into ``planes`` (zeros, ``(18, num_hexes)``), all but the legal
+    targets (see :func:`hex_planes`).
 
-
-class _Static:
-    def __init__(self, game: Game):
-        planes = np.zeros((NUM_CHANNELS + 1, game.grid.size), dtype=np.float32)
-        for t in range(rules.UNUSED):
-            planes[CH_TERRAIN + t] = game.terrain == t
-        planes.setflags(write=False)
-        self.planes = planes
-        self.faction_units = tuple(game.unit_faction == f for f in range(len(rules.FACTIONS)))
-        cost = rules.MOVE_COST[game.unit_type]  # (num_units, terrains)
-        self.enterable = (cost != rules.IMPASSABLE) & (cost <= rules.MOVEMENT_POINTS)
-        self.unit_type_channel = (CH_UNIT_TYPE + game.unit_type).astype(np.intp)
-        # city channel by observer and by owner + 1 (neutral, blue, red)
-        self.city_channel = tuple(
-            np.array([_SCRATCH, CH_OWN_CITY if f == rules.BLUE else CH_ENEMY_CITY,
-                      CH_OWN_CITY if f == rules.RED else CH_ENEMY_CITY], dtype=np.intp)
-            for f in range(len(rules.FACTIONS)))
-
-
-_STATIC: "weakref.WeakKeyDictionary[Game, _Static]" = weakref.WeakKeyDictionary()
-
-
-def _static(game: Game) -> _Static:
-    static = _STATIC.get(game)
-    if static is None:
-        static = _STATIC[game] = _Static(game)
-    return static
-
-
-def units_that_can_act(state: GameState) -> np.ndarray:
-    """Indices of the units that :meth:`GameState.can_act` accepts, in unit order.
-
-    The same answer as calling ``can_act`` on every unit, without running the move search: the
-    search's first step finds a target exactly when some neighbour is empty and enterable, so a
-    unit without one can act only if it has a fire target. A test pins the equivalence on
-    random playouts of every unit type and terrain. (A vectorised ``can_act`` could move into
-    the rules module later; it lives here because only the observation needs all units at once.)
+    A kernel over the rules' ``static``/``dynamic`` arrays (their layout is documented in
+    :mod:`atlatl_marl.rules`), so that it compiles with them; "can still act" asks the rules'
+    own ``can_act``.
     """
-    game = state.game
-    static = _static(game)
-    candidates = np.flatnonzero((state.unit_alive > state.unit_done)
-                                & static.faction_units[state.faction_on_move])
-    if candidates.size == 0:
-        return candidates
-    neighbours = game.grid.neighbours[state.unit_hex[candidates]]
-    step = (state.occupant[neighbours] < 0) & static.enterable[candidates[:, None], game.terrain[neighbours]]
-    step &= neighbours >= 0
-    free_step = step.any(axis=1)
-    if free_step.all():
-        return candidates
-    # Without a free first step the move search finds nothing: only a fire target remains.
-    keep = free_step.copy()
-    for k in np.flatnonzero(~free_step):
-        keep[k] = bool(state.fire_targets(int(candidates[k])))
-    return candidates[keep]
+    terrain, neighbours, action_hexes, distance, unit_type, unit_faction, city_hexes, params = static
+    unit_strength, unit_hex, unit_alive, unit_done, unit_skipped, occupant, city_owner, clock, score = dynamic
+    phase = PHASE_DECAY ** clock[rules.CLOCK_PHASES]
+    own_score = (score[0] if faction == rules.BLUE else -score[0]) / SCORE_SCALE
+    for h in range(terrain.shape[0]):
+        if terrain[h] < rules.UNUSED:
+            planes[CH_TERRAIN + terrain[h], h] = 1.0
+        planes[CH_PHASE, h] = phase
+        planes[CH_SCORE, h] = own_score
+    for u in range(unit_hex.shape[0]):
+        if unit_alive[u]:
+            h = unit_hex[u]
+            side = CH_OWN_STRENGTH if unit_faction[u] == faction else CH_ENEMY_STRENGTH
+            planes[side, h] = unit_strength[u] / rules.FULL_STRENGTH
+            planes[CH_UNIT_TYPE + unit_type[u], h] = 1.0
+    for k in range(city_hexes.shape[0]):
+        h = city_hexes[k]
+        if city_owner[h] == faction:
+            planes[CH_OWN_CITY, h] = 1.0
+        elif city_owner[h] != rules.NEUTRAL:
+            planes[CH_ENEMY_CITY, h] = 1.0
+    on_move = clock[rules.CLOCK_ON_MOVE]
+    if on_move >= 0 and clock[rules.CLOCK_FACTION] == faction:
+        planes[CH_ON_MOVE, unit_hex[on_move]] = 1.0
+        for u in range(unit_hex.shape[0]):
+            if rules.can_act(u, static, dynamic):
+                planes[CH_CAN_ACT, unit_hex[u]] = 1.0
 
 
 def hex_planes(state: GameState, faction: int) -> np.ndarray:
     """The 18 channels, one value per hex (``float32``, shape ``(18, num_hexes)``)."""
     game = state.game
-    static = _static(game)
-    planes = static.planes.copy()
-    alive = np.flatnonzero(state.unit_alive)
-    hexes = state.unit_hex[alive]
-    enemy = static.faction_units[1 - faction][alive]
-    planes[CH_OWN_STRENGTH + enemy, hexes] = state.unit_strength[alive] / rules.FULL_STRENGTH
-    planes[static.unit_type_channel[alive], hexes] = 1.0
-    if game.city_hexes.size:
-        planes[static.city_channel[faction][state.city_owner[game.city_hexes] + 1], game.city_hexes] = 1.0
-    planes[CH_PHASE] = PHASE_DECAY ** state.phases_complete
-    planes[CH_SCORE] = (state.score if faction == rules.BLUE else -state.score) / SCORE_SCALE
+    planes = np.zeros((NUM_CHANNELS, game.grid.size), dtype=np.float32)
+    fill_planes(planes, int(faction), game.static, state.dynamic)
     u = state.unit_on_move
     if u >= 0 and state.faction_on_move == faction:
-        planes[CH_ON_MOVE, state.unit_hex[u]] = 1.0
-        planes[CH_CAN_ACT, state.unit_hex[units_that_can_act(state)]] = 1.0
         planes[CH_LEGAL, state.move_targets(u)] = 1.0
         targets = state.fire_targets(u)
         if targets:
             planes[CH_LEGAL, state.unit_hex[targets]] = 1.0
-    return planes[:NUM_CHANNELS]
+    return planes
 
 
 def global_observation(state: GameState, faction: int) -> np.ndarray:
@@ -314,9 +280,8 @@ class LocalFrame:
     ``cell`` is the flat window cell (``row * 7 + col``) for hexes of the inner 5 x 5 and -1
     for the rest; ``sector`` the perimeter index 0..23 for the rest and -1 for inner hexes;
     ``distance`` the rules' Euclidean distance from the centre; ``weight`` the decay weight of
-    each outer hex (1 for inner ones). ``matrix`` is the same facts as one ``(num_hexes, 49)``
-    float32 map, so that folding all 18 planes is a single matrix product (each hex row has
-    one non-zero entry: the scatter-add of its value into its cell).
+    each outer hex (1 for inner ones). ``target`` (the flat cell every hex adds into, inner or
+    perimeter) and ``weight32`` are what :func:`fold_window` reads.
     """
 
     centre: int
@@ -324,7 +289,13 @@ class LocalFrame:
     sector: np.ndarray
     distance: np.ndarray
     weight: np.ndarray
-    matrix: np.ndarray
+    target: np.ndarray
+    weight32: np.ndarray
+
+    @property
+    def nbytes(self) -> int:
+        return sum(a.nbytes for a in (self.cell, self.sector, self.distance, self.weight, self.target,
+                                      self.weight32))
 
 
 def build_frame(width: int, height: int, centre: int, profile: DecayProfile = PAPER_DECAY,
@@ -352,17 +323,15 @@ def build_frame(width: int, height: int, centre: int, profile: DecayProfile = PA
     distance = np.sqrt(dx * dx + dy * dy)
     sector = np.where(inner, -1, sector_of(bearing_degrees(dx, dy), sectors))
     weight = np.where(inner, 1.0, profile(distance))
-    matrix = np.zeros((size, LOCAL_SIZE * LOCAL_SIZE), dtype=np.float32)
-    target = np.where(inner, cell, _PERIMETER_FLAT[np.maximum(sector, 0)])
-    matrix[index, target] = weight
-    frame = LocalFrame(int(centre), cell, sector, distance, weight, matrix)
-    for a in (cell, sector, distance, weight, matrix):
+    target = np.where(inner, cell, _PERIMETER_FLAT[np.maximum(sector, 0)]).astype(np.intp)
+    frame = LocalFrame(int(centre), cell, sector, distance, weight, target, weight.astype(np.float32))
+    for a in (frame.cell, frame.sector, frame.distance, frame.weight, frame.target, frame.weight32):
         a.setflags(write=False)
     return frame
 
 
 class _FrameCache:
-    """Least-recently-used frames, bounded by the bytes their matrices hold."""
+    """Least-recently-used frames, bounded by the bytes they hold."""
 
     def __init__(self, max_bytes: int = 256 * 2**20):
         self.max_bytes = max_bytes
@@ -376,10 +345,10 @@ class _FrameCache:
             return frame
         frame = build_frame(*key)
         self._frames[key] = frame
-        self._bytes += frame.matrix.nbytes
+        self._bytes += frame.nbytes
         while self._bytes > self.max_bytes and len(self._frames) > 1:
             _, old = self._frames.popitem(last=False)
-            self._bytes -= old.matrix.nbytes
+            self._bytes -= old.nbytes
         return frame
 
     def clear(self) -> None:
@@ -393,7 +362,39 @@ _FRAMES = _FrameCache()
 def local_frame(width: int, height: int, centre: int, profile: DecayProfile = PAPER_DECAY,
                 sectors: str = "equal") -> LocalFrame:
     """The cached :class:`LocalFrame`: built once per board size, centre, profile and rule."""
-    return _FRAMES.get((int(width), int(height), int(centre), profile, sectors))
+    return _FRAMES.get((width, height, centre, profile, sectors))
+
+
+@kernel
+def fold_window(planes, target, weight, out, keep_constant):
+    """Add ``planes[c, h] * weight[h]`` into ``out[c, target[h]]``, then clip every cell at 1.0
+    (or, with ``keep_constant``, set the phase and score channels to their board value)."""
+    channels, num_hexes = planes.shape
+    for c in range(channels):
+        for h in range(num_hexes):
+            out[c, target[h]] += planes[c, h] * weight[h]
+        for k in range(out.shape[1]):
+            if out[c, k] > 1.0:
+                out[c, k] = 1.0
+    if keep_constant:
+        for c in CONSTANT_CHANNELS:
+            for k in range(out.shape[1]):
+                out[c, k] = planes[c, 0]
+
+
+def _fold_numpy(planes, target, weight, out, keep_constant):
+    """:func:`fold_window` in whole-array numpy, for when numba is not installed."""
+    channels = planes.shape[0]
+    cells = out.shape[1]
+    flat = (np.arange(channels)[:, None] * cells + target[None, :]).ravel()
+    sums = np.bincount(flat, weights=(planes * weight).ravel(), minlength=channels * cells)
+    np.minimum(sums.reshape(channels, cells), 1.0, out=out, casting="same_kind")
+    if keep_constant:
+        for c in CONSTANT_CHANNELS:
+            out[c] = planes[c, 0]
+
+
+_FOLD = fold_window if COMPILED else _fold_numpy
 
 
 def localize(planes: np.ndarray, width: int, height: int, centre: int,
@@ -408,13 +409,13 @@ def localize(planes: np.ndarray, width: int, height: int, centre: int,
     """
     if constant_channels not in CONSTANT_CHANNEL_RULES:
         raise ValueError(f"constant_channels must be one of {CONSTANT_CHANNEL_RULES}, got {constant_channels!r}")
-    frame = local_frame(width, height, centre, profile, sectors)
-    planes = np.asarray(planes, dtype=np.float32)
-    out = planes @ frame.matrix
-    np.minimum(out, 1.0, out=out)
-    if constant_channels == "constant" and planes.shape[0] == NUM_CHANNELS:
-        for ch in CONSTANT_CHANNELS:
-            out[ch] = planes[ch, 0]
+    planes = np.ascontiguousarray(planes, dtype=np.float32)
+    if planes.ndim != 2 or planes.shape[1] != width * height:
+        raise ValueError(f"planes must be (channels, {width * height}), got {planes.shape}")
+    frame = local_frame(int(width), int(height), int(centre), profile, sectors)
+    out = np.zeros((planes.shape[0], LOCAL_SIZE * LOCAL_SIZE), dtype=np.float32)
+    keep = constant_channels == "constant" and planes.shape[0] == NUM_CHANNELS
+    _FOLD(planes, frame.target, frame.weight32, out, keep)
     return out.reshape(planes.shape[0], LOCAL_SIZE, LOCAL_SIZE)
 
 

@@ -365,15 +365,36 @@ def test_default_centre_and_named_units():
                           obs.hex_planes(state, rules.RED)[:, frame.cell >= 0].clip(max=1))
 
 
-def test_can_act_channel_matches_the_rules(samples):
+def test_can_act_and_legal_channels_match_the_rules(samples):
     games = sample_games(samples) + [Game(generate(size, size)) for size in (4, 8)]
     for game in games:
         for state in playout(game, 3):
-            expected = [u for u in range(game.num_units) if state.can_act(u)]
-            assert obs.units_that_can_act(state).tolist() == expected
-            if state.unit_on_move >= 0:
-                planes = obs.hex_planes(state, state.faction_on_move)
-                assert np.flatnonzero(planes[obs.CH_CAN_ACT]).tolist() == sorted(state.unit_hex[expected].tolist())
+            for faction in (rules.BLUE, rules.RED):
+                planes = obs.hex_planes(state, faction)
+                if state.unit_on_move < 0 or faction != state.faction_on_move:
+                    assert not planes[:obs.CH_LEGAL + 1].any()
+                    continue
+                can_act = [u for u in range(game.num_units) if state.can_act(u)]
+                assert np.flatnonzero(planes[obs.CH_CAN_ACT]).tolist() == sorted(state.unit_hex[can_act].tolist())
+                u = state.unit_on_move
+                legal = set(state.move_targets(u)) | {int(state.unit_hex[t]) for t in state.fire_targets(u)}
+                assert set(np.flatnonzero(planes[obs.CH_LEGAL]).tolist()) == legal
+
+
+@settings(max_examples=40, deadline=None)
+@given(width=st.integers(1, 14), height=st.integers(1, 14), keep=st.booleans(), data=st.data())
+def test_numpy_fold_matches_the_kernel(width, height, keep, data):
+    size = width * height
+    centre = data.draw(st.integers(0, size - 1))
+    seed = data.draw(st.integers(0, 2**16))
+    planes = np.random.default_rng(seed).uniform(-0.5, 1.0, (obs.NUM_CHANNELS, size)).astype(np.float32)
+    frame = obs.local_frame(width, height, centre)
+    a = np.zeros((obs.NUM_CHANNELS, 49), np.float32)
+    b = np.zeros((obs.NUM_CHANNELS, 49), np.float32)
+    obs.fold_window(planes, frame.target, frame.weight32, a, keep)
+    obs._fold_numpy(planes, frame.target, frame.weight32, b, keep)
+    np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-5)
+    assert a.max() <= 1.0
 
 
 def test_bad_options_are_refused():
