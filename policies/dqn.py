@@ -256,8 +256,7 @@ def pit_batched(blue, red, source, games: int, seed: int = 0, batch: int = DEFAU
             raise ValueError("a policy object without act_batch needs batch=1; pass its name instead")
     spare: list[list] = [[], []]  # per-game instances of unbatched policies, reused across games
 
-    def players_for(i):
-        _, blue_seed, red_seed = game_seeds(seed, i)
+    def players_for(blue_seed, red_seed):
         players = []
         for side, game_seed in ((0, blue_seed), (1, red_seed)):
             if batched[side]:
@@ -269,9 +268,11 @@ def pit_batched(blue, red, source, games: int, seed: int = 0, batch: int = DEFAU
         return players
 
     def start(i) -> _Slot:
-        scenario_seed = game_seeds(seed, i)[0]
+        # as pit does it: the scenario is drawn first, then the policies are seeded (the seeds
+        # may be one shared generator)
+        scenario_seed, blue_seed, red_seed = game_seeds(seed, i)
         game = source.game_for(np.random.default_rng(scenario_seed))
-        return _Slot(i, game.new_initial_state(), players_for(i))
+        return _Slot(i, game.new_initial_state(), players_for(blue_seed, red_seed))
 
     scores = np.empty(games)
     decisions = 0

@@ -1,0 +1,194 @@
+"""Tiny training runs (a few hundred steps): save, load, pit; masking; checkpoints and resume."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import torch
+
+from atlatl_marl.play import ScenarioSource, pit
+from atlatl_marl.train import (CHECKPOINT_DIR, LATEST_FILE, METADATA_FILE, MODEL_FILE, Checkpointer, TrainConfig,
+                               build_model, current_policy, inference_state_dict, make_training_env, train)
+from policies import make_policy
+from policies.dqn import ModelError, load_model, pit_batched, save_model
+
+TINY = dict(size=3, net="small", steps=300, learning_starts=50, target_update_interval=50,
+            eval_every=150, eval_games=10, checkpoint_every=100, progress=False, tensorboard=False, threads=1)
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("run") / "dqn")
+    return train(TrainConfig(out=out, obs="global", **TINY))
+
+
+def test_tiny_run_writes_model_and_metadata(tiny_run):
+    meta = json.load(open(os.path.join(tiny_run.out, METADATA_FILE)))
+    assert meta == tiny_run.metadata
+    assert (meta["obs"], meta["size"], meta["net"], meta["steps"], meta["algo"]) == ("global", 3, "small", 300, "dqn")
+    assert meta["hyperparameters"]["gamma"] == 0.93 and meta["hyperparameters"]["learning_rate"] == 2e-4
+    assert {"torch", "stable_baselines3", "atlatl_marl"} <= set(meta["versions"])
+    assert [e["step"] for e in meta["evaluations"]][:1] == [152]  # the first rollout end past 150
+    assert os.path.exists(os.path.join(tiny_run.out, CHECKPOINT_DIR, LATEST_FILE))
+
+
+def test_saved_model_plays_both_colours_by_name(tiny_run):
+    name = f"dqn:{tiny_run.model_path}"
+    source = ScenarioSource(size=3)
+    for blue, red in ((name, "pass-agg"), ("random", name)):
+        result = pit(blue, red, source, games=12, seed=3)
+        batched = pit_batched(blue, red, source, games=12, seed=3, batch=5)
+        assert np.array_equal(result.scores, batched.scores)  # same games, same decisions
+        assert result.decisions == batched.decisions
+
+
+def test_loaded_network_equals_the_trained_one(tiny_run):
+    net, config = load_model(tiny_run.model_path)
+    assert config["obs_shape"] == [18, 3, 3] and config["n_actions"] == 7 and not config["masked"]
+    env = make_training_env(TrainConfig(out="unused", obs="global", **TINY), seed=0)
+    obs = env.reset()
+    policy = make_policy(f"dqn:{tiny_run.model_path}")
+    state = env.envs[0].unwrapped.state
+    with torch.no_grad():
+        q = net(torch.as_tensor(obs)).numpy()[0]
+    expected = int(np.argmax(q))
+    assert policy.act(state) == (expected if state.legal_action_mask()[expected] else 0)
+    assert policy.act(state) == 0  # the paper's interface: this unit already had its turn
+
+
+def test_model_loading_runs_no_code(tmp_path):
+    """A file pickling an arbitrary object is refused by the weights-only loader."""
+    marker = tmp_path / "ran"
+    evil = tmp_path / "evil.pt"
+
+    class Payload:
+        def __reduce__(self):
+            return (os.system, (f"touch {marker}",))
+
+    torch.save({"format": "atlatl-marl-model", "config": Payload()}, evil)
+    with pytest.raises(ModelError):
+        load_model(evil)
+    assert not marker.exists()
+    with pytest.raises(ModelError):
+        load_model(tmp_path / "missing.pt")
+
+
+@pytest.mark.parametrize("field, value", [("obs_shape", [18, 100000, 3]), ("net", "huge"),
+                                          ("observation", "telepathy"), ("n_actions", 1000)])
+def test_hostile_model_config_is_refused(tiny_run, tmp_path, field, value):
+    payload = torch.load(tiny_run.model_path, weights_only=True)
+    payload["config"][field] = value
+    path = tmp_path / "bad.pt"
+    save_model(path, payload["state_dict"], payload["config"])
+    with pytest.raises(ModelError):
+        load_model(path)
+
+
+def test_masked_dqn_never_takes_an_illegal_action(tmp_path):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    config = TrainConfig(out=str(tmp_path / "masked"), obs="global", algo="masked-dqn", **TINY)
+    model = build_model(config, make_training_env(config, seed=1), "cpu")
+    illegal = []
+
+    class Watch(BaseCallback):
+        def _on_step(self):
+            illegal.extend(info["illegal"] for info in self.locals["infos"])
+            return True
+
+    model.learn(200, callback=Watch())
+    assert len(illegal) == 200 and not any(illegal)
+    buffer = model.replay_buffer
+    assert buffer.next_action_masks[: buffer.pos, 0, 0].all()  # skip is always legal
+    assert not buffer.next_action_masks[: buffer.pos].all()  # and some moves were not
+    policy = current_policy(config, model)
+    assert policy.mask
+
+
+def test_maskable_ppo_export_matches_its_actor(tmp_path):
+    config = TrainConfig(out=str(tmp_path / "ppo"), obs="global", algo="maskable-ppo", ppo_n_steps=64,
+                         batch_size=32, **{**TINY, "steps": 64, "eval_games": 4})
+    result = train(config)
+    net, cfg = load_model(result.model_path)
+    assert cfg["activation"] == "tanh" and cfg["masked"]
+    env = make_training_env(config, seed=2)
+    obs = torch.as_tensor(env.reset())
+    ppo = build_model(config, env, "cpu")
+    exported = _net_from(ppo, config)
+    with torch.no_grad():
+        features = ppo.policy.extract_features(obs)
+        logits = ppo.policy.action_net(ppo.policy.mlp_extractor.forward_actor(features))
+        assert torch.allclose(exported(obs), logits, atol=1e-6)
+
+
+def _net_from(model, config):
+    from policies.dqn import build_network
+    from atlatl_marl.train import model_config
+
+    net = build_network(model_config(config, model))
+    net.load_state_dict(inference_state_dict(model))
+    return net.eval()
+
+
+def test_checkpoint_round_trip(tmp_path):
+    config = TrainConfig(out=str(tmp_path / "ck"), obs="global", algo="masked-dqn", **TINY)
+    model = build_model(config, make_training_env(config, seed=1), "cpu")
+    model.learn(120)
+    ck = Checkpointer(config.out)
+    ck.save(model, {"evaluations": []})
+    model.learn(80, reset_num_timesteps=False)
+    ck.save(model, {"evaluations": [1]})  # a second chunk
+    fresh = build_model(config, make_training_env(config, seed=9), "cpu")
+    extra = Checkpointer(config.out).restore(fresh)
+    assert extra == {"evaluations": [1]}
+    assert fresh.num_timesteps == model.num_timesteps == 200 and fresh._n_calls == model._n_calls
+    for a, b in zip(model.policy.state_dict().values(), fresh.policy.state_dict().values()):
+        assert torch.equal(a, b)
+    n = model.replay_buffer.pos
+    assert fresh.replay_buffer.pos == n
+    for name in ("observations", "next_observations", "actions", "rewards", "dones", "next_action_masks"):
+        assert np.array_equal(getattr(fresh.replay_buffer, name)[:n], getattr(model.replay_buffer, name)[:n])
+
+
+def test_resume_after_sigkill(tmp_path):
+    """Kill a CLI run with SIGKILL after its first checkpoint; --resume finishes it."""
+    out = str(tmp_path / "killed")
+    cli = "import sys; from atlatl_marl.cli import main; sys.exit(main())"  # the `atlatl` command
+    base = [sys.executable, "-c", cli, "train", "--out", out, "--threads", "1", "--no-progress"]
+    args = base + ["--size", "3", "--obs", "global", "--net", "small", "--steps", "3000",
+                   "--learning-starts", "50", "--checkpoint-every", "200", "--eval-every", "0",
+                   "--eval-games", "0", "--no-tensorboard"]
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    latest = os.path.join(out, CHECKPOINT_DIR, LATEST_FILE)
+    deadline = time.monotonic() + 60
+    while not os.path.exists(latest) and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert proc.poll() is None, proc.stderr.read().decode()
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    killed_at = json.load(open(latest))["step"]
+    assert 200 <= killed_at < 3000
+    assert not os.path.exists(os.path.join(out, MODEL_FILE))
+    done = subprocess.run(base + ["--resume"], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    meta = json.load(open(os.path.join(out, METADATA_FILE)))
+    assert meta["steps"] == 3000 and meta["resumes"] == 1
+    assert json.load(open(latest))["step"] > killed_at
+    # an existing run is not overwritten by a fresh start
+    again = subprocess.run(args, capture_output=True, text=True, timeout=60)
+    assert again.returncode == 2 and "--resume" in again.stderr
+
+
+def test_train_help_is_registered():
+    from atlatl_marl.cli import build_parser
+
+    parser = build_parser()
+    args = parser.parse_args(["train", "--size", "4", "--obs", "global", "--net", "small"])
+    assert args.func.__name__ == "run_train" and args.size == 4
