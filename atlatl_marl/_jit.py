@@ -19,10 +19,11 @@ except ImportError:  # pragma: no cover
 
 #: True when kernels are compiled.
 COMPILED = _numba is not None
+_INLINE = "never"
 
 
 def kernel(fn):
     """Compile ``fn`` in nopython mode with an on-disk cache, or return it unchanged."""
     if _numba is None:
         return fn
-    return _numba.njit(cache=True, fastmath=False, nogil=True)(fn)
+    return _numba.njit(cache=True, fastmath=False, nogil=True, inline=_INLINE)(fn)

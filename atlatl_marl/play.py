@@ -1,8 +1,10 @@
 """Playing games between policies: one game, or many (``pit``), over several processes.
 
-Game ``i`` of a run with seed ``S`` draws everything from ``SeedSequence([S, i])``: its
-scenario (for generated boards) and each policy's generator. Results therefore do not depend on
-how games are spread over workers.
+Game ``i`` of a run with seed ``S`` draws everything from one generator,
+``default_rng([S, i])`` (:func:`game_rng`): first its scenario (for generated boards), then
+every random decision of both policies, in the order the game makes them. Results therefore
+do not depend on how games are spread over workers, and the compiled loop of
+:mod:`atlatl_marl.fast` (used when both policies are built-in) plays the very same games.
 """
 
 from __future__ import annotations
@@ -50,9 +52,20 @@ def _fixed_game(scenario: Scenario) -> Game:
     return game
 
 
-def game_seeds(seed: int, index: int) -> tuple[np.random.SeedSequence, ...]:
-    """(scenario, blue, red) seed sequences of game ``index`` of a run seeded ``seed``."""
-    return tuple(np.random.SeedSequence([int(seed), int(index)]).spawn(3))
+def game_rng(seed: int, index: int) -> np.random.Generator:
+    """The one generator of game ``index`` of a run seeded ``seed``."""
+    return np.random.default_rng([int(seed), int(index)])
+
+
+def game_seeds(seed: int, index: int) -> tuple[np.random.Generator, np.random.Generator, np.random.Generator]:
+    """(scenario, blue, red) seeds of game ``index``: the game's one generator, three times.
+
+    ``np.random.default_rng(g)`` and ``policy.reset(g)`` keep a generator as it is, so code
+    written as "scenario from the first, policies from the others" shares the one stream, as
+    long as it draws the scenario first (as :func:`pit` does).
+    """
+    rng = game_rng(seed, index)
+    return rng, rng, rng
 
 
 @dataclass
@@ -81,15 +94,24 @@ def _play_range(args) -> tuple[int, np.ndarray, np.ndarray]:
     source, blue_name, red_name, seed, start, stop = args
     from policies import make_policy  # policies import the rules, not the other way round
 
+    from .fast import fast_kinds, play_fixed, play_generated
+
     blue = make_policy(blue_name)
     red = make_policy(red_name)
+    kinds = fast_kinds(blue, red)
     scores = np.empty(stop - start)
     decisions = np.empty(stop - start, dtype=np.int64)
     for k, i in enumerate(range(start, stop)):
-        scenario_seed, blue_seed, red_seed = game_seeds(seed, i)
-        game = source.game_for(np.random.default_rng(scenario_seed))
-        blue.reset(blue_seed)
-        red.reset(red_seed)
+        rng = game_rng(seed, i)
+        if kinds is not None and source.scenario is None:
+            scores[k], decisions[k] = play_generated(source.size, rng, *kinds)
+            continue
+        game = source.game_for(rng)
+        if kinds is not None:
+            scores[k], decisions[k] = play_fixed(game, rng, *kinds)
+            continue
+        blue.reset(rng)
+        red.reset(rng)
         result = play_game(game.new_initial_state(), blue, red)
         scores[k] = result.score
         decisions[k] = result.decisions

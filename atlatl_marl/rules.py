@@ -114,24 +114,26 @@ EVENT_KINDS = {DID_SKIP: "skip", DID_MOVE: "move", DID_FIRE: "fire"}
 # --- Kernels: the rules as functions over arrays ------------------------------------------
 
 @kernel
-def move_targets(origin, unit_type, terrain, neighbours, occupant, out):
+def move_targets(origin, unit_type, terrain, neighbours, occupant, out, totals):
     """Write the hexes a unit may move to into ``out``, in Atlatl's order; return their count.
 
     A first-in-first-out breadth-first search from ``origin``, neighbours in direction order;
     occupied hexes are never entered or passed through; a hex whose total cost is at most
     ``MOVEMENT_POINTS`` is a target, and the search continues from it only while the total is
-    under ``MOVEMENT_POINTS``.
+    under ``MOVEMENT_POINTS``. The search queue is the origin followed by the targets whose
+    total is under ``MOVEMENT_POINTS``, in the order found, so ``out`` (with the totals in
+    ``totals``) doubles as the queue.
     """
     count = 0
-    queue_hex = np.empty(out.shape[0] + 1, np.int64)
-    queue_cost = np.empty(out.shape[0] + 1, np.int64)
-    queue_hex[0] = origin
-    queue_cost[0] = 0
-    head, tail = 0, 1
-    while head < tail:
-        here = queue_hex[head]
-        spent = queue_cost[head]
+    head = -1  # -1: the origin, then positions in ``out``
+    while head < count:
+        if head < 0:
+            here, spent = origin, 0
+        else:
+            here, spent = out[head], totals[head]
         head += 1
+        if spent >= MOVEMENT_POINTS:
+            continue
         for direction in range(6):
             there = neighbours[here, direction]
             if there < 0 or occupant[there] >= 0:  # off the map, or occupied (the origin too)
@@ -144,14 +146,10 @@ def move_targets(origin, unit_type, terrain, neighbours, occupant, out):
                 if out[k] == there:
                     already = True
                     break
-            if already:
-                continue
-            out[count] = there
-            count += 1
-            if spent + cost < MOVEMENT_POINTS:
-                queue_hex[tail] = there
-                queue_cost[tail] = spent + cost
-                tail += 1
+            if not already:
+                out[count] = there
+                totals[count] = spent + cost
+                count += 1
     return count
 
 
@@ -195,12 +193,8 @@ def action_towards(here, there, action_hexes, num_actions):
 
 
 @kernel
-def can_act(u, static, dynamic):
-    """Effective, of the faction on move, not yet acted this phase, and with a move or fire target."""
-    terrain, neighbours, action_hexes, distance, unit_type, unit_faction, city_hexes, params = static
-    unit_strength, unit_hex, unit_alive, unit_done, unit_skipped, occupant, city_owner, clock, score = dynamic
-    if not unit_alive[u] or unit_done[u] or unit_faction[u] != clock[CLOCK_FACTION]:
-        return False
+def has_target(u, unit_type, unit_faction, unit_hex, terrain, neighbours, action_hexes, occupant, distance):
+    """Whether unit ``u`` has any move target or fire target."""
     here = unit_hex[u]
     # A move target exists iff some neighbour can be entered: a longer move passes through one.
     for direction in range(6):
@@ -214,6 +208,16 @@ def can_act(u, static, dynamic):
         if there >= 0 and in_fire_range(u, occupant[there], unit_type, unit_faction, unit_hex, occupant, distance):
             return True
     return False
+
+
+@kernel
+def can_act(u, static, dynamic):
+    """Effective, of the faction on move, not yet acted this phase, and with a move or fire target."""
+    terrain, neighbours, action_hexes, distance, unit_type, unit_faction, city_hexes, params = static
+    unit_strength, unit_hex, unit_alive, unit_done, unit_skipped, occupant, city_owner, clock, score = dynamic
+    if not unit_alive[u] or unit_done[u] or unit_faction[u] != clock[CLOCK_FACTION]:
+        return False
+    return has_target(u, unit_type, unit_faction, unit_hex, terrain, neighbours, action_hexes, occupant, distance)
 
 
 @kernel
@@ -259,12 +263,14 @@ def end_phase(static, dynamic):
 @kernel
 def advance(static, dynamic):
     """Find the next unit on move, ending phases (and the game) as needed."""
-    params = static[7]
-    unit_skipped, clock = dynamic[4], dynamic[7]
-    num_units = unit_skipped.shape[0]
+    terrain, neighbours, action_hexes, distance, unit_type, unit_faction, city_hexes, params = static
+    unit_strength, unit_hex, unit_alive, unit_done, unit_skipped, occupant, city_owner, clock, score = dynamic
     while clock[CLOCK_PHASES] < params[PARAM_MAX_PHASES]:
-        for u in range(num_units):
-            if not unit_skipped[u] and can_act(u, static, dynamic):
+        faction = clock[CLOCK_FACTION]
+        for u in range(unit_faction.shape[0]):  # can_act(u), unrolled: cheap tests first
+            if (unit_alive[u] and not unit_done[u] and not unit_skipped[u] and unit_faction[u] == faction
+                    and has_target(u, unit_type, unit_faction, unit_hex, terrain, neighbours, action_hexes,
+                                   occupant, distance)):
                 clock[CLOCK_ON_MOVE] = u
                 return
         end_phase(static, dynamic)
@@ -284,14 +290,14 @@ def legal_action_mask(static, dynamic, mask, scratch):
     mask[SKIP] = 1
     here = unit_hex[u]
     num_actions = int(params[PARAM_NUM_ACTIONS])
-    n = move_targets(here, unit_type[u], terrain, neighbours, occupant, scratch)
+    n = move_targets(here, unit_type[u], terrain, neighbours, occupant, scratch[0], scratch[1])
     for k in range(n):
-        a = action_towards(here, scratch[k], action_hexes, num_actions)
+        a = action_towards(here, scratch[0, k], action_hexes, num_actions)
         if a > 0:
             mask[a] = 1
-    n = fire_targets(u, unit_type, unit_faction, unit_hex, action_hexes, occupant, distance, scratch)
+    n = fire_targets(u, unit_type, unit_faction, unit_hex, action_hexes, occupant, distance, scratch[0])
     for k in range(n):
-        a = action_towards(here, unit_hex[scratch[k]], action_hexes, num_actions)
+        a = action_towards(here, unit_hex[scratch[0, k]], action_hexes, num_actions)
         if a > 0:
             mask[a] = 1
 
@@ -339,9 +345,9 @@ def apply_decision(action, static, dynamic, scratch):
             score[0] += params[PARAM_LOSS_PENALTY] * scored
         did = DID_FIRE
     elif target < 0:
-        n = move_targets(here, unit_type[u], terrain, neighbours, occupant, scratch)
+        n = move_targets(here, unit_type[u], terrain, neighbours, occupant, scratch[0], scratch[1])
         for k in range(n):
-            if scratch[k] == there:
+            if scratch[0, k] == there:
                 occupant[here] = -1
                 occupant[there] = u
                 unit_hex[u] = there
@@ -355,6 +361,11 @@ def apply_decision(action, static, dynamic, scratch):
             unit_skipped[v] = False
     advance(static, dynamic)
     return did, target if did == DID_FIRE else -1, scored, killed, here, there
+
+
+def new_scratch(num_hexes: int) -> np.ndarray:
+    """Work space the kernels that search (``scratch`` arguments) write into: 2 rows of hexes."""
+    return np.empty((2, num_hexes), dtype=np.int64)
 
 
 # --- Game and state -------------------------------------------------------------------------
@@ -465,7 +476,7 @@ class GameState:
         self.dynamic = dynamic
         (self.unit_strength, self.unit_hex, self.unit_alive, self.unit_done, self.unit_skipped,
          self.occupant, self.city_owner, self._clock, self._score) = dynamic
-        self._scratch = np.empty(self.game.grid.size, dtype=np.int64)
+        self._scratch = new_scratch(self.game.grid.size)
 
     # -- queries ------------------------------------------------------------------------------
 
@@ -500,14 +511,14 @@ class GameState:
     def move_targets(self, unit: int) -> list[int]:
         g = self.game
         n = move_targets(int(self.unit_hex[unit]), int(g.unit_type[unit]), g.terrain, g.grid.neighbours,
-                         self.occupant, self._scratch)
-        return [int(h) for h in self._scratch[:n]]
+                         self.occupant, self._scratch[0], self._scratch[1])
+        return [int(h) for h in self._scratch[0, :n]]
 
     def fire_targets(self, unit: int) -> list[int]:
         g = self.game
         n = fire_targets(unit, g.unit_type, g.unit_faction, self.unit_hex, g.grid.action_hexes, self.occupant,
-                         g.grid.distance, self._scratch)
-        return [int(t) for t in self._scratch[:n]]
+                         g.grid.distance, self._scratch[0])
+        return [int(t) for t in self._scratch[0, :n]]
 
     def can_act(self, unit: int) -> bool:
         """Effective, of the faction on move, not yet acted this phase, and with a target."""

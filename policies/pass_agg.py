@@ -21,16 +21,14 @@ import numpy as np
 
 from atlatl_marl._jit import kernel
 from atlatl_marl.rules import (BLUE, CLOCK_FACTION, CLOCK_ON_MOVE, PARAM_NUM_ACTIONS, SKIP, GameState,
-                               action_towards, faction_strength, fire_targets, move_targets)
+                               action_towards, fire_targets, move_targets)
 
 from .base import SeededPolicy
 
 
 @kernel
-def hex_score(hex_index, attack, me, static, dynamic):
+def hex_score(hex_index, attack, me, distance, unit_faction, unit_hex, unit_alive, city_hexes):
     """Pass-Agg's score of a hex (lower is better); ``inf`` when it has no term at all."""
-    distance, unit_faction, city_hexes = static[3], static[5], static[6]
-    unit_hex, unit_alive = dynamic[1], dynamic[2]
     score = 0.0
     terms = 0
     if attack:
@@ -58,23 +56,30 @@ def hex_score(hex_index, attack, me, static, dynamic):
 def pass_agg_decision(static, dynamic, rng, scratch):
     """Pass-Agg's action for the unit on move (``rng`` picks among several fire targets)."""
     terrain, neighbours, action_hexes, distance, unit_type, unit_faction, city_hexes, params = static
-    unit_hex, occupant, clock = dynamic[1], dynamic[5], dynamic[7]
+    unit_strength, unit_hex, unit_alive, unit_done, unit_skipped, occupant, city_owner, clock, score = dynamic
     u = clock[CLOCK_ON_MOVE]
     here = unit_hex[u]
     num_actions = int(params[PARAM_NUM_ACTIONS])
-    n = fire_targets(u, unit_type, unit_faction, unit_hex, action_hexes, occupant, distance, scratch)
+    n = fire_targets(u, unit_type, unit_faction, unit_hex, action_hexes, occupant, distance, scratch[0])
     if n > 0:
         pick = rng.integers(0, n) if n > 1 else 0
-        return action_towards(here, unit_hex[scratch[pick]], action_hexes, num_actions)
+        return action_towards(here, unit_hex[scratch[0, pick]], action_hexes, num_actions)
     me = clock[CLOCK_FACTION]
-    attack = faction_strength(me, static, dynamic) >= faction_strength(1 - me, static, dynamic)
+    own = enemy = 0.0  # effective strengths, summed in unit order
+    for v in range(unit_faction.shape[0]):
+        if unit_alive[v]:
+            if unit_faction[v] == me:
+                own += unit_strength[v]
+            else:
+                enemy += unit_strength[v]
+    attack = own >= enemy
     best_hex = -1
-    best = hex_score(here, attack, me, static, dynamic)
-    n = move_targets(here, unit_type[u], terrain, neighbours, occupant, scratch)
+    best = hex_score(here, attack, me, distance, unit_faction, unit_hex, unit_alive, city_hexes)
+    n = move_targets(here, unit_type[u], terrain, neighbours, occupant, scratch[0], scratch[1])
     for k in range(n):
-        s = hex_score(scratch[k], attack, me, static, dynamic)
+        s = hex_score(scratch[0, k], attack, me, distance, unit_faction, unit_hex, unit_alive, city_hexes)
         if s < best:
-            best_hex = scratch[k]
+            best_hex = scratch[0, k]
             best = s
     if best_hex < 0:
         return SKIP
