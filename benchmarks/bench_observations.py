@@ -1,9 +1,10 @@
 """Time the observation functions, and the env's step rate with each observation.
 
 Prints one line per figure: microseconds to build an observation of a state from a random
-playout (best of several repeats, so other load on the machine inflates it least), and raw-env
-steps per second (random legal actions, including the env's own rules work). Run it pinned
-to one core, e.g. ``taskset -c 1 python benchmarks/bench_observations.py``.
+playout (best of several repeats, so other load on the machine inflates it least), and env
+steps per second (random legal actions, including the env's own rules work; ``raw_env``, and
+once the PettingZoo-wrapped ``env``). Run it pinned to one core, e.g.
+``taskset -c 1 python benchmarks/bench_observations.py``.
 """
 
 from __future__ import annotations
@@ -49,8 +50,8 @@ def time_observation(fn, states, number: int) -> float:
     return min(timeit.repeat(run, number=1, repeat=REPEATS)) / number * 1e6
 
 
-def env_steps_per_second(size: int, observation, steps: int, seed: int, **kw) -> float:
-    env = atlatl_marl.raw_env(size=size, observation=observation, **kw)
+def env_steps_per_second(size: int, observation, steps: int, seed: int, wrapped: bool = False, **kw) -> float:
+    env = (atlatl_marl.env if wrapped else atlatl_marl.raw_env)(size=size, observation=observation, **kw)
     env.reset(seed=seed)
     rng = np.random.default_rng(seed)
     best = 0.0
@@ -97,6 +98,8 @@ def main() -> None:
                 ("local constant", constant_fn, {"observation_shape": constant_shape})):
             rate = env_steps_per_second(size, observation, args.steps, args.seed, **kw)
             print(f"L={size:2d}  raw env, {label:15s} {rate:8.0f} steps/s")
+        rate = env_steps_per_second(size, "local", args.steps, args.seed, wrapped=True)
+        print(f"L={size:2d}  wrapped env (atlatl_marl.env), local {rate:8.0f} steps/s")
 
 
 if __name__ == "__main__":
