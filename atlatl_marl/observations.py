@@ -146,6 +146,9 @@ class DecayProfile:
     floor: float | None = None
 
     def __post_init__(self):
+        # plain tuples of floats, so that a profile can key the frame cache
+        object.__setattr__(self, "breakpoints", tuple(float(x) for x in self.breakpoints))
+        object.__setattr__(self, "pieces", tuple((float(a), float(z)) for a, z in self.pieces))
         b = self.breakpoints
         if len(self.pieces) != len(b) + 1:
             raise ValueError(f"{self.name}: {len(b)} breakpoints need {len(b) + 1} pieces, got {len(self.pieces)}")
@@ -164,7 +167,7 @@ class DecayProfile:
         piece = np.searchsorted(b, d, side="right")
         # Bounds of each piece; the unbounded ends get a dummy span (their slope is zero).
         lo = np.concatenate([[0.0], b])[piece]
-        hi = np.concatenate([b, [b[-1] + 1.0]])[piece]
+        hi = np.concatenate([b, [b[-1] + 1.0 if b.size else 1.0]])[piece]
         inner = (piece > 0) & (piece < len(b))
         t = np.where(inner, (d - lo) / np.where(inner, hi - lo, 1.0), 0.0)
         w = start[piece] + (end[piece] - start[piece]) * t
@@ -463,6 +466,8 @@ def local_observer(profile: DecayProfile | str = PAPER_DECAY, constant_channels:
     """``(function(state, faction), shape(game))`` for a local observation with other options,
     ready for the env: ``env(size=L, observation=fn, observation_shape=shape)``."""
     if isinstance(profile, str):
+        if profile not in DECAY_PROFILES:
+            raise ValueError(f"profile must be a DecayProfile or one of {sorted(DECAY_PROFILES)}, got {profile!r}")
         profile = DECAY_PROFILES[profile]
     if constant_channels not in CONSTANT_CHANNEL_RULES:
         raise ValueError(f"constant_channels must be one of {CONSTANT_CHANNEL_RULES}, got {constant_channels!r}")

@@ -300,6 +300,17 @@ def test_decay_is_non_increasing_and_bounded(ds):
         assert np.all((w >= 0.01 - 1e-12) & (w <= 1.0))
 
 
+def test_profiles_from_lists_and_without_breakpoints():
+    flat = DecayProfile("flat", [], [[0.5, 0.5]])
+    assert flat(0.0) == flat(1e3) == 0.5
+    ramp = DecayProfile("ramp", [1, 3], [(1, 1), (1, 0), (0, 0)])
+    assert ramp.breakpoints == (1.0, 3.0) and ramp(2.0) == pytest.approx(0.5)
+    sc = make_scenario(["." * 9] * 9, [("inf", "blue", 4, 4), ("inf", "red", 4, 0)])  # north, d = 4
+    state = Game(sc).new_initial_state()
+    view = obs.local_observation(state, rules.BLUE, profile=flat)
+    assert view[obs.CH_ENEMY_STRENGTH][0, 3] == pytest.approx(0.5)  # hashable: it keys the cache
+
+
 @pytest.mark.parametrize("breakpoints, pieces", [
     ((3.0,), ((1.0, 1.0),)),  # too few pieces
     ((3.0, 3.0), ((1.0, 1.0), (1.0, 0.5), (0.5, 0.5))),  # not increasing
@@ -365,6 +376,45 @@ def test_default_centre_and_named_units():
                           obs.hex_planes(state, rules.RED)[:, frame.cell >= 0].clip(max=1))
 
 
+def reference_planes(state, faction):
+    """The channel table of the module docstring, written out hex by hex from the public API."""
+    game = state.game
+    planes = np.zeros((18, game.grid.size), dtype=np.float32)
+    for h in range(game.grid.size):
+        t = int(game.terrain[h])
+        if t != rules.UNUSED:
+            planes[obs.CH_TERRAIN + t, h] = 1
+        planes[obs.CH_PHASE, h] = 0.9 ** state.phases_complete
+        planes[obs.CH_SCORE, h] = (state.score if faction == rules.BLUE else -state.score) / 1000
+        if t == rules.URBAN and state.city_owner[h] != rules.NEUTRAL:
+            planes[obs.CH_OWN_CITY if state.city_owner[h] == faction else obs.CH_ENEMY_CITY, h] = 1
+    for u in range(game.num_units):
+        if state.unit_alive[u]:
+            h = state.unit_hex[u]
+            own = game.unit_faction[u] == faction
+            planes[obs.CH_OWN_STRENGTH if own else obs.CH_ENEMY_STRENGTH, h] = state.unit_strength[u] / 100
+            planes[obs.CH_UNIT_TYPE + game.unit_type[u], h] = 1
+            if state.unit_on_move >= 0 and state.faction_on_move == faction and state.can_act(u):
+                planes[obs.CH_CAN_ACT, h] = 1
+    u = state.unit_on_move
+    if u >= 0 and state.faction_on_move == faction:
+        planes[obs.CH_ON_MOVE, state.unit_hex[u]] = 1
+        for h in state.move_targets(u):
+            planes[obs.CH_LEGAL, h] = 1
+        for t in state.fire_targets(u):
+            planes[obs.CH_LEGAL, state.unit_hex[t]] = 1
+    return planes
+
+
+def test_planes_follow_the_channel_table(samples):
+    games = sample_games(samples) + [Game(generate(size, size)) for size in (3, 7)]
+    for game in games:
+        for state in playout(game, 4, every=2):
+            for faction in (rules.BLUE, rules.RED):
+                np.testing.assert_allclose(obs.hex_planes(state, faction), reference_planes(state, faction),
+                                           rtol=1e-6, atol=1e-7)
+
+
 def test_can_act_and_legal_channels_match_the_rules(samples):
     games = sample_games(samples) + [Game(generate(size, size)) for size in (4, 8)]
     for game in games:
@@ -405,6 +455,10 @@ def test_bad_options_are_refused():
         obs.local_observation(state, 0, sectors="nope")
     with pytest.raises(ValueError):
         obs.localize(np.zeros((18, 16), np.float32), 4, 4, 16)
+    with pytest.raises(ValueError):
+        obs.localize(np.zeros((18, 15), np.float32), 4, 4, 0)
+    with pytest.raises(ValueError):
+        obs.local_observer("nope")
 
 
 # --- in the env -------------------------------------------------------------------------------
