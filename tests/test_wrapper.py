@@ -241,3 +241,27 @@ def test_bad_arguments_fail_early():
         AtlatlEnv(size=3, learner="green")
     with pytest.raises(ValueError):
         AtlatlEnv()
+
+
+@pytest.mark.parametrize("stack, dtype", [(3, None), (2, np.float16)])
+def test_aec_env_composes_with_supersuit_stacking(stack, dtype):
+    from pettingzoo.test import api_test
+
+    import atlatl_marl
+    from atlatl_marl.wrapper import aec_frame_stack
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        api_test(aec_frame_stack(atlatl_marl.env(size=3), stack, dtype=dtype), num_cycles=100)
+    env = aec_frame_stack(atlatl_marl.env(size=3), stack, dtype=dtype)
+    env.reset(seed=2)
+    inner = env.unwrapped.observe(env.agent_selection)
+    outer = env.observe(env.agent_selection)
+    frames = np.split(outer["observation"], stack, axis=0)
+    for frame in frames:  # a fresh stack holds the first frame in every slot
+        assert np.array_equal(frame, inner["observation"].astype(frame.dtype))
+    assert np.array_equal(outer["action_mask"], inner["action_mask"])
+    env.step(int(np.flatnonzero(outer["action_mask"])[-1]))
+    agent = env.agent_selection
+    newest = np.split(env.observe(agent)["observation"], stack, axis=0)[-1]
+    assert np.array_equal(newest, env.unwrapped.observe(agent)["observation"].astype(newest.dtype))
