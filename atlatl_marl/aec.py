@@ -145,6 +145,7 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
             scenario = generate(self.size, self._np_random)
             self.game = Game(scenario, num_actions=self.num_actions)
         self.state = self.game.new_initial_state()
+        self._last_event = None
         self.agents = list(self.possible_agents)
         self.rewards = {a: 0.0 for a in self.agents}
         self._cumulative_rewards = {a: 0.0 for a in self.agents}
@@ -171,6 +172,7 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
         event = self.state.apply_action(int(action))
         self.infos = {a: {} for a in self.agents}
         self.infos[agent] = {"event": event}
+        self._last_event = event
         self._sync_after_transition(event.score_delta)
         self._accumulate_rewards()
 
@@ -192,7 +194,7 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
 
         if self.render_mode == "ansi":
             return render_module.ansi(self.state)
-        return render_module.rgb_array(self.state)
+        return render_module.rgb_array(self.state, event=self._last_event)  # shows the last move or shot
 
     def close(self):
         pass
