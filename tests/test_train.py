@@ -192,3 +192,15 @@ def test_train_help_is_registered():
     parser = build_parser()
     args = parser.parse_args(["train", "--size", "4", "--obs", "global", "--net", "small"])
     assert args.func.__name__ == "run_train" and args.size == 4
+
+
+def test_frame_stacked_run_plays_with_its_own_history(tmp_path):
+    config = TrainConfig(out=str(tmp_path / "stacked"), obs="local", frame_stack=2,
+                         **{**TINY, "steps": 200, "eval_games": 4, "checkpoint_every": 0})
+    result = train(config)
+    _, cfg = load_model(result.model_path)
+    assert cfg["obs_shape"] == [36, 7, 7] and cfg["frame_stack"] == 2
+    name = f"dqn:{result.model_path}"
+    one = pit(name, "pass-agg", ScenarioSource(size=3), games=6, seed=1)
+    many = pit_batched(name, "pass-agg", ScenarioSource(size=3), games=6, seed=1, batch=3)
+    assert np.array_equal(one.scores, many.scores)
