@@ -80,6 +80,12 @@ class SweepConfig:
     eval_batch: int = 256
     learning_starts: int | None = None
     resume_training: bool = False  # continue unfinished training cells from their checkpoints
+    trained_eval_games: int | None = None  # games a cell for trained models (default: eval_games)
+
+    def games_for(self, model: str) -> int:
+        if model in TRAINED and self.trained_eval_games is not None:
+            return self.trained_eval_games
+        return self.eval_games
 
     def learning_starts_for(self) -> int:
         # the paper's 10k random steps, scaled down with the budget (never more than a tenth of it)
@@ -184,15 +190,15 @@ def run_eval_cell(config: SweepConfig, model: str, level: int) -> dict:
 
         torch.set_num_threads(1)
         blue = "dqn:" + os.path.join(model_dir(config, model, level), MODEL_FILE)
-        result = pit_batched(blue, "pass-agg", source, config.eval_games, seed=seed, batch=config.eval_batch,
-                             progress=False)
+        result = pit_batched(blue, "pass-agg", source, config.games_for(model), seed=seed,
+                             batch=config.eval_batch, progress=False)
     else:
         blue = "pass-agg" if model == "rule-based" else config.random_policy
-        result = pit(blue, "pass-agg", source, config.eval_games, seed=seed, workers=1, progress=False)
+        result = pit(blue, "pass-agg", source, config.games_for(model), seed=seed, workers=1, progress=False)
     seconds = time.perf_counter() - started
     os.makedirs(os.path.dirname(path), exist_ok=True)
     meta = {"model": model, "level": level, "blue": blue if model not in TRAINED else model, "red": "pass-agg",
-            "games": int(config.eval_games), "seed": seed, "seconds": seconds}
+            "games": int(config.games_for(model)), "seed": seed, "seconds": seconds}
     _atomic_save_npz(path, scores=result.scores.astype(np.float64), meta=np.array(json.dumps(meta)))
     return _cell_summary(path)
 
@@ -398,14 +404,18 @@ def _report(config, cells, hsd, crossover, wall, t1_md, t2_md) -> str:
     from . import __version__
 
     models = ",".join(config.models)
-    levels = " ".join(str(lv) for lv in config.levels)
+    levels = ",".join(str(lv) for lv in config.levels)
     lines = [
         "# The paper's experiment, regenerated", "",
         "## What was run", "",
         "```", f"atlatl sweep --out {config.out} --levels {levels} --models {models} "
-               f"--train-steps {config.train_steps} --eval-games {config.eval_games} --net {config.net} "
-               f"--seed {config.seed} --workers {config.workers}", "```", "",
-        f"- evaluation: {config.eval_games} games a cell against Pass-Agg (red), boards of level L drawn from "
+               f"--train-steps {config.train_steps} --eval-games {config.eval_games} --net {config.net} --algo {config.algo} "
+               f"--seed {config.seed} --workers {config.workers}"
+               + (f" --trained-eval-games {config.trained_eval_games}" if config.trained_eval_games is not None else "")
+               + (f" --shared-size {config.shared_size}" if "local-shared" in config.models else ""), "```", "",
+        f"- evaluation: {config.eval_games} games a cell against Pass-Agg (red)"
+        + (f", {config.trained_eval_games} for trained models" if config.trained_eval_games is not None else "")
+        + f"; boards of level L drawn from "
         f"seed {config.seed + EVAL_SEED_BASE} + L (the same boards for every model)",
         f"- trained models: DQN ({config.algo}), {config.net} network, {config.train_steps} steps each, "
         f"learning starts {config.learning_starts_for()}, the paper's other hyperparameters",
@@ -463,6 +473,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--models", type=_models, default=d.models, help=f"comma list of {', '.join(MODELS)}")
     p.add_argument("--train-steps", type=int, default=d.train_steps, help="DQN steps per trained model")
     p.add_argument("--eval-games", type=int, default=d.eval_games, help="games per evaluation cell")
+    p.add_argument("--trained-eval-games", type=int, default=None,
+                   help="games per cell for the trained models (default: --eval-games)")
     p.add_argument("--net", choices=("paper", "small"), default=d.net, help="network of trained models")
     p.add_argument("--algo", choices=("dqn", "masked-dqn"), default=d.algo, help="learning algorithm")
     p.add_argument("--seed", type=int, default=d.seed, help="seed of the whole sweep")
@@ -488,7 +500,7 @@ def run_sweep_command(args) -> int:
                          eval_games=args.eval_games, net=args.net, algo=args.algo, seed=args.seed,
                          workers=args.workers, random_policy=args.random_policy, shared_size=args.shared_size,
                          backend=args.backend, ray_address=args.ray_address,
-                         resume_training=args.resume_training)
+                         resume_training=args.resume_training, trained_eval_games=args.trained_eval_games)
     try:
         cells = run_sweep(config, progress=False if args.no_progress else None)
     except (ValueError, RuntimeError) as exc:
