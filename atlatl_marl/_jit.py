@@ -22,8 +22,16 @@ COMPILED = _numba is not None
 _INLINE = "never"
 
 
-def kernel(fn):
-    """Compile ``fn`` in nopython mode with an on-disk cache, or return it unchanged."""
+def kernel(fn=None, *, allocates=True):
+    """Compile ``fn`` in nopython mode with an on-disk cache, or return it unchanged.
+
+    ``@kernel(allocates=False)`` marks a kernel that creates no arrays: it is compiled without
+    numba's reference counting, which otherwise costs an atomic increment and decrement of every
+    array argument on each call (measured at 30-100 ns a call, more than a small kernel's work).
+    numba refuses to compile such a kernel if it does allocate, so the mark cannot be wrong silently.
+    """
+    if fn is None:
+        return lambda f: kernel(f, allocates=allocates)
     if _numba is None:
         return fn
-    return _numba.njit(cache=True, fastmath=False, nogil=True, inline=_INLINE)(fn)
+    return _numba.njit(cache=True, fastmath=False, nogil=True, inline=_INLINE, _nrt=bool(allocates))(fn)

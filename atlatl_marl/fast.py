@@ -22,7 +22,7 @@ from policies.random_actor import random_actor_decision, random_uniform_decision
 PASS_AGG, RANDOM, RANDOM_UNIFORM = 0, 1, 2
 
 
-@kernel
+@kernel(allocates=False)
 def policy_decision(kind, static, dynamic, rng, memory, mask, scratch):
     """The built-in policy ``kind``'s action for the unit on move."""
     if kind == PASS_AGG:
@@ -32,23 +32,35 @@ def policy_decision(kind, static, dynamic, rng, memory, mask, scratch):
     return random_uniform_decision(static, dynamic, rng, memory, mask, scratch)
 
 
-@kernel
-def play_to_end(static, dynamic, rng, blue_kind, red_kind):
-    """Play the state ``dynamic`` to the end; returns (blue's score, decisions taken)."""
+@kernel(allocates=False)
+def play_loop(static, dynamic, rng, blue_kind, red_kind, memory, mask, scratch):
+    """Decide and apply until the game is over; returns (blue's score, decisions taken).
+
+    Returns -1 decisions when a policy chose an illegal action (a bug: raising here would
+    need the reference counting this loop is compiled without).
+    """
     clock, score = dynamic[7], dynamic[8]
-    scratch = np.empty((2, static[0].shape[0]), np.int64)
-    mask = np.empty(int(static[7][PARAM_NUM_ACTIONS]), np.int8)
-    memory = np.full((2, 2), -1, np.int64)  # random-uniform's turn memory, one row a faction
     decisions = 0
     while clock[CLOCK_ON_MOVE] >= 0:
         faction = clock[CLOCK_FACTION]
         kind = blue_kind if faction == 0 else red_kind
         action = policy_decision(kind, static, dynamic, rng, memory[faction], mask, scratch)
-        did = apply_decision(action, static, dynamic, scratch)[0]
-        if did == DID_ILLEGAL:
-            raise ValueError("a built-in policy chose an illegal action")
+        if apply_decision(action, static, dynamic, scratch)[0] == DID_ILLEGAL:
+            return score[0], -1
         decisions += 1
     return score[0], decisions
+
+
+@kernel
+def play_to_end(static, dynamic, rng, blue_kind, red_kind):
+    """Play the state ``dynamic`` to the end; returns (blue's score, decisions taken)."""
+    scratch = np.empty((2, static[0].shape[0]), np.int64)
+    mask = np.empty(int(static[7][PARAM_NUM_ACTIONS]), np.int8)
+    memory = np.full((2, 2), -1, np.int64)  # random-uniform's turn memory, one row a faction
+    result = play_loop(static, dynamic, rng, blue_kind, red_kind, memory, mask, scratch)
+    if result[1] < 0:
+        raise ValueError("a built-in policy chose an illegal action")
+    return result
 
 
 @kernel

@@ -113,7 +113,7 @@ EVENT_KINDS = {DID_SKIP: "skip", DID_MOVE: "move", DID_FIRE: "fire"}
 
 # --- Kernels: the rules as functions over arrays ------------------------------------------
 
-@kernel
+@kernel(allocates=False)
 def move_targets(origin, unit_type, terrain, neighbours, occupant, out, totals):
     """Write the hexes a unit may move to into ``out``, in Atlatl's order; return their count.
 
@@ -153,7 +153,7 @@ def move_targets(origin, unit_type, terrain, neighbours, occupant, out, totals):
     return count
 
 
-@kernel
+@kernel(allocates=False)
 def in_fire_range(shooter, target, unit_type, unit_faction, unit_hex, occupant, distance):
     """Whether ``target`` is an effective enemy of ``shooter`` within its fire range."""
     if target < 0 or unit_faction[target] == unit_faction[shooter] or occupant[unit_hex[target]] != target:
@@ -161,7 +161,7 @@ def in_fire_range(shooter, target, unit_type, unit_faction, unit_hex, occupant, 
     return distance[unit_hex[shooter], unit_hex[target]] <= FIRE_RANGE[unit_type[shooter]]
 
 
-@kernel
+@kernel(allocates=False)
 def fire_targets(shooter, unit_type, unit_faction, unit_hex, action_hexes, occupant, distance, out):
     """Write the enemy units in range of ``shooter`` into ``out`` (in action order of their
     hexes); return their count."""
@@ -176,14 +176,14 @@ def fire_targets(shooter, unit_type, unit_faction, unit_hex, action_hexes, occup
     return count
 
 
-@kernel
+@kernel(allocates=False)
 def fire_damage(shooter_strength, shooter_type, target_type, target_terrain):
     """Strength the target loses (Atlatl's defensive term is all zeros and is left out)."""
     return (shooter_strength * FIREPOWER[shooter_type, target_type]
             * TERRAIN_DAMAGE[target_type, target_terrain] * DAMAGE_SCALE)
 
 
-@kernel
+@kernel(allocates=False)
 def action_towards(here, there, action_hexes, num_actions):
     """The action (1..num_actions-1) from hex ``here`` that points at hex ``there``, or -1."""
     for k in range(num_actions - 1):
@@ -192,7 +192,7 @@ def action_towards(here, there, action_hexes, num_actions):
     return -1
 
 
-@kernel
+@kernel(allocates=False)
 def has_target(u, unit_type, unit_faction, unit_hex, terrain, neighbours, action_hexes, occupant, distance):
     """Whether unit ``u`` has any move target or fire target."""
     here = unit_hex[u]
@@ -210,7 +210,7 @@ def has_target(u, unit_type, unit_faction, unit_hex, terrain, neighbours, action
     return False
 
 
-@kernel
+@kernel(allocates=False)
 def can_act(u, static, dynamic):
     """Effective, of the faction on move, not yet acted this phase, and with a move or fire target."""
     terrain, neighbours, action_hexes, distance, unit_type, unit_faction, city_hexes, params = static
@@ -220,7 +220,7 @@ def can_act(u, static, dynamic):
     return has_target(u, unit_type, unit_faction, unit_hex, terrain, neighbours, action_hexes, occupant, distance)
 
 
-@kernel
+@kernel(allocates=False)
 def faction_strength(faction, static, dynamic):
     """Total strength of the faction's effective units, summed in unit order."""
     unit_faction = static[5]
@@ -232,7 +232,7 @@ def faction_strength(faction, static, dynamic):
     return total
 
 
-@kernel
+@kernel(allocates=False)
 def update_city_owners(static, dynamic):
     """Each city hex occupied by a unit becomes that unit's faction's."""
     city_hexes, unit_faction = static[6], static[5]
@@ -242,7 +242,7 @@ def update_city_owners(static, dynamic):
             city_owner[h] = unit_faction[occupant[h]]
 
 
-@kernel
+@kernel(allocates=False)
 def end_phase(static, dynamic):
     """Cities change hands, the city score is added (one city at a time), the other faction moves."""
     city_hexes, params = static[6], static[7]
@@ -260,7 +260,7 @@ def end_phase(static, dynamic):
     unit_skipped[:] = False
 
 
-@kernel
+@kernel(allocates=False)
 def advance(static, dynamic):
     """Find the next unit on move, ending phases (and the game) as needed."""
     terrain, neighbours, action_hexes, distance, unit_type, unit_faction, city_hexes, params = static
@@ -277,7 +277,7 @@ def advance(static, dynamic):
     clock[CLOCK_ON_MOVE] = -1
 
 
-@kernel
+@kernel(allocates=False)
 def legal_action_mask(static, dynamic, mask, scratch):
     """Fill the int8 ``mask`` for the unit on move (all zeros when the game is over)."""
     action_hexes, unit_type, unit_faction, params = static[2], static[4], static[5], static[7]
@@ -302,7 +302,7 @@ def legal_action_mask(static, dynamic, mask, scratch):
             mask[a] = 1
 
 
-@kernel
+@kernel(allocates=False)
 def apply_decision(action, static, dynamic, scratch):
     """Apply ``action`` to the unit on move and advance to the next decision.
 
@@ -361,6 +361,16 @@ def apply_decision(action, static, dynamic, scratch):
             unit_skipped[v] = False
     advance(static, dynamic)
     return did, target if did == DID_FIRE else -1, scored, killed, here, there
+
+
+@kernel
+def draw_integer(rng, low, high):
+    """One integer drawn uniformly from ``low..high-1`` by the game's generator: ``rng.integers``.
+
+    Kernels draw through this one call, so they carry no reference counting themselves
+    (see ``kernel(allocates=False)``): numpy's ``Generator.integers`` allocates under numba.
+    """
+    return rng.integers(low, high)
 
 
 def new_scratch(num_hexes: int) -> np.ndarray:

@@ -21,12 +21,12 @@ import numpy as np
 
 from atlatl_marl._jit import kernel
 from atlatl_marl.rules import (BLUE, CLOCK_FACTION, CLOCK_ON_MOVE, PARAM_NUM_ACTIONS, SKIP, GameState,
-                               action_towards, fire_targets, move_targets)
+                               action_towards, draw_integer, fire_targets, move_targets)
 
 from .base import SeededPolicy
 
 
-@kernel
+@kernel(allocates=False)
 def hex_score(hex_index, attack, me, distance, unit_faction, unit_hex, unit_alive, city_hexes):
     """Pass-Agg's score of a hex (lower is better); ``inf`` when it has no term at all."""
     score = 0.0
@@ -52,7 +52,7 @@ def hex_score(hex_index, attack, me, distance, unit_faction, unit_hex, unit_aliv
     return score if terms > 0 else math.inf
 
 
-@kernel
+@kernel(allocates=False)
 def pass_agg_decision(static, dynamic, rng, scratch):
     """Pass-Agg's action for the unit on move (``rng`` picks among several fire targets)."""
     terrain, neighbours, action_hexes, distance, unit_type, unit_faction, city_hexes, params = static
@@ -62,7 +62,7 @@ def pass_agg_decision(static, dynamic, rng, scratch):
     num_actions = int(params[PARAM_NUM_ACTIONS])
     n = fire_targets(u, unit_type, unit_faction, unit_hex, action_hexes, occupant, distance, scratch[0])
     if n > 0:
-        pick = rng.integers(0, n) if n > 1 else 0
+        pick = draw_integer(rng, 0, n) if n > 1 else 0
         return action_towards(here, unit_hex[scratch[0, pick]], action_hexes, num_actions)
     me = clock[CLOCK_FACTION]
     own = enemy = 0.0  # effective strengths, summed in unit order

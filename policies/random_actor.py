@@ -17,12 +17,13 @@ from __future__ import annotations
 import numpy as np
 
 from atlatl_marl._jit import kernel
-from atlatl_marl.rules import CLOCK_ON_MOVE, CLOCK_PHASES, NUM_ACTIONS_RING1, SKIP, GameState, legal_action_mask
+from atlatl_marl.rules import (CLOCK_ON_MOVE, CLOCK_PHASES, NUM_ACTIONS_RING1, SKIP, GameState, draw_integer,
+                               legal_action_mask)
 
 from .base import SeededPolicy
 
 
-@kernel
+@kernel(allocates=False)
 def random_actor_decision(static, dynamic, rng, mask, scratch):
     """One of the unit on move's legal non-skip actions, uniformly."""
     legal_action_mask(static, dynamic, mask, scratch)
@@ -31,7 +32,7 @@ def random_actor_decision(static, dynamic, rng, mask, scratch):
         count += mask[a]
     if count == 0:
         return SKIP
-    pick = rng.integers(0, count)
+    pick = draw_integer(rng, 0, count)
     for a in range(1, mask.shape[0]):
         if mask[a]:
             if pick == 0:
@@ -40,7 +41,7 @@ def random_actor_decision(static, dynamic, rng, mask, scratch):
     return SKIP
 
 
-@kernel
+@kernel(allocates=False)
 def once_per_unit_turn(dynamic, memory):
     """The paper's interface: is it the unit on move's turn? ``memory`` = [phase, last decided].
 
@@ -57,12 +58,12 @@ def once_per_unit_turn(dynamic, memory):
     return True
 
 
-@kernel
+@kernel(allocates=False)
 def random_uniform_decision(static, dynamic, rng, memory, mask, scratch):
     """A uniform draw of the 7 learner actions for a unit's turn; illegal draws do nothing."""
     if not once_per_unit_turn(dynamic, memory):
         return SKIP
-    action = rng.integers(0, NUM_ACTIONS_RING1)
+    action = draw_integer(rng, 0, NUM_ACTIONS_RING1)
     legal_action_mask(static, dynamic, mask, scratch)
     return action if mask[action] else SKIP
 
