@@ -94,22 +94,18 @@ def _play_range(args) -> tuple[int, np.ndarray, np.ndarray]:
     source, blue_name, red_name, seed, start, stop = args
     from policies import make_policy  # policies import the rules, not the other way round
 
-    from .fast import fast_kinds, play_fixed, play_generated
+    from .fast import fast_kinds, play_range
 
     blue = make_policy(blue_name)
     red = make_policy(red_name)
     kinds = fast_kinds(blue, red)
+    if kinds is not None:  # the whole range in one compiled call, same games
+        return (start, *play_range(source, seed, start, stop, *kinds))
     scores = np.empty(stop - start)
     decisions = np.empty(stop - start, dtype=np.int64)
     for k, i in enumerate(range(start, stop)):
         rng = game_rng(seed, i)
-        if kinds is not None and source.scenario is None:
-            scores[k], decisions[k] = play_generated(source.size, rng, *kinds)
-            continue
         game = source.game_for(rng)
-        if kinds is not None:
-            scores[k], decisions[k] = play_fixed(game, rng, *kinds)
-            continue
         blue.reset(rng)
         red.reset(rng)
         result = play_game(game.new_initial_state(), blue, red)
