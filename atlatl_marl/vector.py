@@ -1,0 +1,505 @@
+"""Many games of the single-agent wrapper stepped in lockstep, inside compiled kernels.
+
+:class:`AtlatlVecEnv` is a Stable-Baselines3 ``VecEnv`` of ``n_envs`` games of
+:class:`atlatl_marl.wrapper.AtlatlEnv` against a built-in opponent (``pass-agg``, ``random``,
+``random-uniform``). One ``step`` takes the N learner actions and returns the N next
+observations stacked (``(N, 18, H, W)`` global or ``(N, 18, 7, 7)`` local, float32), rewards,
+dones and infos; :meth:`AtlatlVecEnv.masks` gives the N legal-action masks as one int8 array, so
+a batched policy (DQN evaluation, PPO with several envs) does one forward pass for all games.
+Finished games reset themselves, SB3's way: the returned observation is the next game's first,
+and ``infos[k]["terminal_observation"]`` holds the last one.
+
+Why a second implementation of the wrapper's ``step``: ``DummyVecEnv`` over N wrappers
+(:func:`atlatl_marl.wrapper.make_vec_env`) pays Python's cost per env per step (the opponent's
+decisions, the observation, the bookkeeping), tens of microseconds each. Here the N games live
+as rows of padded arrays and one compiled call steps them all; the rules, the policies and the
+observation planes are the same kernels the wrapper calls.
+
+The games are the wrapper's, to the bit: env ``k`` of a vector env seeded ``S`` plays what an
+``AtlatlEnv`` reset with ``seed=S + k`` plays (``make_vec_env(n, seed=S)``), drawing its boards
+and its opponent's seeds from the same SeedSequence/PCG64 streams (re-implemented in
+:mod:`atlatl_marl.fast`), and gives the same observations, rewards and masks (a test compares
+them step by step).
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any, Sequence
+
+import numpy as np
+
+from . import observations as obs_module
+from . import rules
+from ._jit import COMPILED, kernel
+from .fast import (STREAM_SIZE, as_stream, entropy_words, policy_decision, reset_dynamic, set_game_index,
+                   stream_seed)
+from .rules import (BLUE, CLEAR, CLOCK_FACTION, CLOCK_ON_MOVE, CLOCK_PHASES, INFANTRY, NEUTRAL, PARAM_NUM_ACTIONS,
+                    SKIP, URBAN, advance, apply_decision, faction_strength, fire_targets, legal_action_mask,
+                    move_targets, update_city_owners)
+from .scenario import PAPER_CITY_SCORE, PAPER_LOSS_PENALTY, Scenario, draw_generated
+from .wrapper import INTERFACES, MAX_RESET_DRAWS, REWARDS, SEED_BOUND, TERMINAL_BONUS, AtlatlEnv
+
+try:  # SB3 is an optional dependency (the ``learn`` extra)
+    from stable_baselines3.common.vec_env import VecEnv as _VecEnvBase
+except ImportError:  # pragma: no cover
+    _VecEnvBase = object
+
+#: Observation names the lockstep env builds, and their codes in the kernels.
+OBS_GLOBAL, OBS_LOCAL = 0, 1
+OBSERVATION_KINDS = {"global": OBS_GLOBAL, "local": OBS_LOCAL}
+REWARD_PAPER, REWARD_ATLATL, REWARD_RAW = (REWARDS.index(k) for k in ("paper", "atlatl", "raw"))
+#: Indices into the settings array the kernels read.
+(SET_SIZE, SET_LEARNER, SET_PAPER_INTERFACE, SET_OPPONENT, SET_REWARD, SET_NUM_ACTIONS, SET_OBSERVATION,
+ SET_WIDTH, SET_HEIGHT, SET_MAX_UNITS) = range(10)
+NUM_SETTINGS = 10
+#: Per-env flags of a step's outcome.
+OUT_ILLEGAL, OUT_DONE = 0, 1
+#: A turn memory (``[phase, last unit decided]``) at the start of a game.
+NO_TURN = -1
+
+
+# --- One game of the batch -----------------------------------------------------------------
+
+@kernel
+def game_views(k, batch_static, batch_dynamic, geometry):
+    """Game ``k``'s ``(static, dynamic)`` tuples (the rules' layout) as views of the batch rows."""
+    terrain, unit_type, unit_faction, city_hexes, n_cities, params, n_units = batch_static
+    strength, unit_hex, alive, done, skipped, occupant, city_owner, clock, score = batch_dynamic
+    neighbours, action_hexes, distance = geometry
+    n, c = n_units[k], n_cities[k]
+    static = (terrain[k], neighbours, action_hexes, distance, unit_type[k, :n], unit_faction[k, :n],
+              city_hexes[k, :c], params[k])
+    dynamic = (strength[k, :n], unit_hex[k, :n], alive[k, :n], done[k, :n], skipped[k, :n], occupant[k],
+               city_owner[k], clock[k], score[k])
+    return static, dynamic
+
+
+@kernel(allocates=False)
+def play_until_learner(static, dynamic, settings, opp_rng, opp_memory, learner_memory, mask, scratch):
+    """The wrapper's ``_play_until_learner``: the opponent's decisions, and the learner's
+    automatic skips of units it has decided this phase (paper interface), until the learner
+    has a fresh decision or the game is over."""
+    clock = dynamic[7]
+    learner = settings[SET_LEARNER]
+    while clock[CLOCK_ON_MOVE] >= 0:
+        if clock[CLOCK_FACTION] != learner:
+            action = policy_decision(settings[SET_OPPONENT], static, dynamic, opp_rng, opp_memory, mask, scratch)
+            apply_decision(action, static, dynamic, scratch)
+        elif (settings[SET_PAPER_INTERFACE] and clock[CLOCK_PHASES] == learner_memory[0]
+              and clock[CLOCK_ON_MOVE] <= learner_memory[1]):
+            apply_decision(SKIP, static, dynamic, scratch)
+        else:
+            return
+
+
+@kernel(allocates=False)
+def transition_reward(delta, strength_now, strength_start, terminal, kind):
+    """:func:`atlatl_marl.wrapper.paper_reward`, the same operations in the same order."""
+    if kind == REWARD_RAW:
+        return delta
+    ratio = strength_now / strength_start if strength_start > 0 else 0.0
+    gain = (0.0 if 0.0 > delta else delta) * ratio
+    if not terminal:
+        return gain
+    return gain + (TERMINAL_BONUS * ratio if kind == REWARD_ATLATL else TERMINAL_BONUS)
+
+
+@kernel(allocates=False)
+def learner_step(action, static, dynamic, settings, opp_rng, opp_memory, learner_memory, start_strength, mask,
+                 scratch):
+    """The wrapper's ``step`` for one game: returns (reward, illegal, score delta)."""
+    clock, score = dynamic[7], dynamic[8]
+    learner = settings[SET_LEARNER]
+    sign = 1.0 if learner == BLUE else -1.0
+    score_before = score[0]
+    legal_action_mask(static, dynamic, mask, scratch)
+    illegal = not (0 <= action < settings[SET_NUM_ACTIONS] and mask[action] != 0)
+    learner_memory[0] = clock[CLOCK_PHASES]
+    learner_memory[1] = clock[CLOCK_ON_MOVE]
+    apply_decision(SKIP if illegal else action, static, dynamic, scratch)
+    play_until_learner(static, dynamic, settings, opp_rng, opp_memory, learner_memory, mask, scratch)
+    delta = sign * (score[0] - score_before)
+    reward = transition_reward(delta, faction_strength(learner, static, dynamic), start_strength,
+                               clock[CLOCK_ON_MOVE] < 0, settings[SET_REWARD])
+    return reward, illegal, delta
+
+
+@kernel
+def observe(static, dynamic, settings, planes, out, frame_target, frame_weight, scratch):
+    """The learner's observation of one game: the 18 planes (``observations.hex_planes``) into
+    ``planes``, folded into ``out`` (18 x 49) around the wrapper's centre for ``"local"``."""
+    unit_hex, unit_alive, clock = dynamic[1], dynamic[2], dynamic[7]
+    unit_faction, unit_type, terrain, neighbours, occupant = static[5], static[4], static[0], static[1], dynamic[5]
+    learner = settings[SET_LEARNER]
+    planes[:] = 0.0
+    obs_module.fill_planes(planes, learner, static, dynamic)
+    u = clock[CLOCK_ON_MOVE]
+    on_move = u >= 0 and clock[CLOCK_FACTION] == learner
+    if on_move:
+        n = move_targets(unit_hex[u], unit_type[u], terrain, neighbours, occupant, scratch[0], scratch[1])
+        for i in range(n):
+            planes[obs_module.CH_LEGAL, scratch[0, i]] = 1.0
+        n = fire_targets(u, unit_type, unit_faction, unit_hex, static[2], occupant, static[3], scratch[0])
+        for i in range(n):
+            planes[obs_module.CH_LEGAL, unit_hex[scratch[0, i]]] = 1.0
+    if settings[SET_OBSERVATION] == OBS_LOCAL:
+        centre = -1  # observations.default_centre_unit, then the board's middle hex
+        if on_move:
+            centre = unit_hex[u]
+        else:
+            for v in range(unit_faction.shape[0]):
+                if unit_alive[v] and unit_faction[v] == learner:
+                    centre = unit_hex[v]
+                    break
+        if centre < 0:
+            centre = (settings[SET_HEIGHT] // 2) * settings[SET_WIDTH] + settings[SET_WIDTH] // 2
+        out[:] = 0.0
+        obs_module.fold_window(planes, frame_target[centre], frame_weight[centre], out, False)
+
+
+@kernel
+def reset_game(k, batch_static, batch_dynamic, geometry, env_state, settings, fixed_static, fixed_dynamic,
+               mask, scratch, work):
+    """The wrapper's ``reset`` for game ``k``: a board (drawn from the env's stream, or the
+    fixed scenario), the opponent's seed drawn next, then the opponent's play up to the
+    learner's first decision; boards on which the learner never decides are redrawn. Returns
+    False when no board gave the learner a decision."""
+    terrain, unit_type, unit_faction, city_hexes, n_cities, params, n_units = batch_static
+    env_stream, opp_stream, opp_memory, learner_memory, start_strength, seed_words = env_state
+    size = settings[SET_SIZE]
+    env_rng = as_stream(env_stream[k])
+    opp_rng = as_stream(opp_stream[k])
+    for _ in range(MAX_RESET_DRAWS):
+        if size > 0:  # a fresh board, as scenario.generate and rules.GameState build it
+            unit_hex_drawn, unit_faction_drawn, zone = work[0], work[1], work[2]
+            n, city, _ = draw_generated(size, env_rng, unit_hex_drawn, unit_faction_drawn, zone)
+            n_units[k] = n
+            n_cities[k] = 1
+            terrain[k, :] = CLEAR
+            terrain[k, city] = URBAN
+            city_hexes[k, 0] = city
+            params[k, 0] = 4.0 * size
+            params[k, 1] = PAPER_CITY_SCORE
+            params[k, 2] = PAPER_LOSS_PENALTY
+            params[k, 3] = settings[SET_NUM_ACTIONS]
+            static, dynamic = game_views(k, batch_static, batch_dynamic, geometry)
+            strength, unit_hex, alive, done, skipped, occupant, city_owner, clock, score = dynamic
+            occupant[:] = -1
+            city_owner[:] = NEUTRAL
+            for u in range(n):
+                unit_type[k, u] = INFANTRY
+                unit_faction[k, u] = unit_faction_drawn[u]
+                strength[u] = rules.FULL_STRENGTH
+                unit_hex[u] = unit_hex_drawn[u]
+                alive[u] = True
+                done[u] = False
+                skipped[u] = False
+                occupant[unit_hex_drawn[u]] = u
+            clock[CLOCK_PHASES] = 0
+            clock[CLOCK_FACTION] = BLUE
+            clock[CLOCK_ON_MOVE] = -1
+            score[0] = 0.0
+            update_city_owners(static, dynamic)
+            advance(static, dynamic)
+        else:
+            static, dynamic = game_views(k, batch_static, batch_dynamic, geometry)
+            reset_dynamic(dynamic, fixed_dynamic)
+        # the opponent's generator: default_rng(env_rng.integers(SEED_BOUND))
+        opp_seed = env_rng.integers(0, SEED_BOUND)
+        stream_seed(opp_stream[k], seed_words, set_game_index(seed_words, 0, opp_seed))
+        opp_memory[k, :] = NO_TURN
+        learner_memory[k, :] = NO_TURN
+        start_strength[k] = faction_strength(settings[SET_LEARNER], static, dynamic)
+        play_until_learner(static, dynamic, settings, opp_rng, opp_memory[k], learner_memory[k], mask, scratch)
+        if dynamic[7][CLOCK_ON_MOVE] >= 0:
+            return True
+        if size == 0:
+            return False
+    return False
+
+
+@kernel
+def vec_reset(indices, batch_static, batch_dynamic, geometry, env_state, settings, fixed_static, fixed_dynamic,
+              planes, out, frame_target, frame_weight, ok):
+    """Reset the games ``indices`` and observe them."""
+    mask = np.empty(settings[SET_NUM_ACTIONS], np.int8)
+    scratch = np.empty((2, batch_dynamic[5].shape[1]), np.int64)
+    work = np.empty((3, batch_dynamic[5].shape[1]), np.int64)
+    for i in range(indices.shape[0]):
+        k = indices[i]
+        ok[k] = reset_game(k, batch_static, batch_dynamic, geometry, env_state, settings, fixed_static,
+                           fixed_dynamic, mask, scratch, work)
+        static, dynamic = game_views(k, batch_static, batch_dynamic, geometry)
+        observe(static, dynamic, settings, planes[k], out[k], frame_target, frame_weight, scratch)
+
+
+@kernel
+def vec_step(actions, batch_static, batch_dynamic, geometry, env_state, settings, fixed_static, fixed_dynamic,
+             planes, out, terminal_planes, terminal_out, frame_target, frame_weight, rewards, deltas, final_scores,
+             flags, ok):
+    """One learner decision in every game; finished games are observed into the terminal
+    buffers, reset and observed again (SB3's auto-reset)."""
+    env_stream, opp_stream, opp_memory, learner_memory, start_strength, seed_words = env_state
+    mask = np.empty(settings[SET_NUM_ACTIONS], np.int8)
+    scratch = np.empty((2, batch_dynamic[5].shape[1]), np.int64)
+    work = np.empty((3, batch_dynamic[5].shape[1]), np.int64)
+    sign = 1.0 if settings[SET_LEARNER] == BLUE else -1.0
+    for k in range(actions.shape[0]):
+        static, dynamic = game_views(k, batch_static, batch_dynamic, geometry)
+        opp_rng = as_stream(opp_stream[k])
+        reward, illegal, delta = learner_step(actions[k], static, dynamic, settings, opp_rng, opp_memory[k],
+                                              learner_memory[k], start_strength[k], mask, scratch)
+        rewards[k] = reward
+        deltas[k] = delta
+        flags[k, OUT_ILLEGAL] = illegal
+        done = dynamic[7][CLOCK_ON_MOVE] < 0
+        flags[k, OUT_DONE] = done
+        final_scores[k] = sign * dynamic[8][0]
+        if done:
+            observe(static, dynamic, settings, terminal_planes[k], terminal_out[k], frame_target, frame_weight,
+                    scratch)
+            ok[k] = reset_game(k, batch_static, batch_dynamic, geometry, env_state, settings, fixed_static,
+                               fixed_dynamic, mask, scratch, work)
+            static, dynamic = game_views(k, batch_static, batch_dynamic, geometry)
+        observe(static, dynamic, settings, planes[k], out[k], frame_target, frame_weight, scratch)
+
+
+@kernel
+def vec_masks(batch_static, batch_dynamic, geometry, num_actions, masks):
+    """Every game's legal-action mask (all zeros for a finished game)."""
+    scratch = np.empty((2, batch_dynamic[5].shape[1]), np.int64)
+    for k in range(masks.shape[0]):
+        static, dynamic = game_views(k, batch_static, batch_dynamic, geometry)
+        legal_action_mask(static, dynamic, masks[k], scratch)
+
+
+# --- The VecEnv -----------------------------------------------------------------------------
+
+class AtlatlVecEnv(_VecEnvBase):
+    """``n_envs`` lockstep games of :class:`~atlatl_marl.wrapper.AtlatlEnv` (same arguments;
+    ``opponent`` must be a built-in policy name) as one Stable-Baselines3 ``VecEnv``.
+
+    ``seed`` seeds env ``k`` with ``seed + k`` at the first reset (like ``VecEnv.seed``);
+    without it each env draws fresh entropy. ``step`` returns ``(obs, rewards, dones, infos)``;
+    infos carry ``score``, ``score_delta`` and ``illegal`` and, for finished games,
+    ``final_score``, ``terminal_observation`` and ``TimeLimit.truncated`` (always False). Wrap it
+    in SB3's ``VecMonitor`` for episode statistics.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, n_envs: int, size: int | None = None, scenario: str | os.PathLike | Scenario | None = None,
+                 learner="blue", opponent: str = "pass-agg", observation: str = "global", reward: str = "paper",
+                 interface: str = "paper", num_actions: int | None = None, seed: int | None = None):
+        if not COMPILED:
+            raise RuntimeError("the lockstep vector env needs numba; use atlatl_marl.wrapper.make_vec_env instead")
+        n_envs = int(n_envs)
+        if n_envs < 1:
+            raise ValueError(f"n_envs must be at least 1, got {n_envs}")
+        if observation not in OBSERVATION_KINDS:
+            raise ValueError(f"the vector env builds the observations {sorted(OBSERVATION_KINDS)}, not "
+                             f"{observation!r}; use atlatl_marl.wrapper.make_vec_env for others")
+        if not isinstance(opponent, str) or ":" in opponent:
+            raise ValueError("the vector env's opponent must be a built-in policy name "
+                             "(pass-agg, random, random-uniform); use atlatl_marl.wrapper.make_vec_env for others")
+        # The wrapper checks every argument and defines the spaces: one template env.
+        template = AtlatlEnv(size=size, scenario=scenario, learner=learner, opponent=opponent,
+                             observation=observation, reward=reward, interface=interface, num_actions=num_actions)
+        kind = getattr(template.opponent, "fast_kind", None)
+        if kind is None:
+            raise ValueError(f"opponent {opponent!r} is not a built-in policy; the vector env plays "
+                             "pass-agg, random or random-uniform (use atlatl_marl.wrapper.make_vec_env for others)")
+        super().__init__(n_envs, template.observation_space, template.action_space)
+        self.template = template
+        self.opponent_name = opponent
+        self.learner = template.learner
+        self.sign = template.sign
+        self.num_actions = template.num_actions
+        self.observation_name = observation
+        self.render_mode = None
+        fixed = template.fixed_scenario
+        if fixed is not None:
+            game = template.game
+            width, height, max_units = game.width, game.height, game.num_units
+            max_cities = max(1, len(game.city_hexes))
+        else:
+            game = None
+            width = height = template.size
+            max_units, max_cities = 2 * template.size, 1
+        grid = rules.grid_of(width, height)
+        hexes = grid.size
+        self.width, self.height = width, height
+        self._geometry = (grid.neighbours, grid.action_hexes, grid.distance)
+        self._settings = np.zeros(NUM_SETTINGS, np.int64)
+        self._settings[[SET_SIZE, SET_LEARNER, SET_PAPER_INTERFACE, SET_OPPONENT, SET_REWARD, SET_NUM_ACTIONS,
+                        SET_OBSERVATION, SET_WIDTH, SET_HEIGHT, SET_MAX_UNITS]] = [
+            0 if fixed is not None else template.size, self.learner, interface == INTERFACES[0], kind,
+            REWARDS.index(reward), self.num_actions, OBSERVATION_KINDS[observation], width, height, max_units]
+        n = n_envs
+        self._static = (np.full((n, hexes), CLEAR, np.int8), np.zeros((n, max_units), np.int8),
+                        np.zeros((n, max_units), np.int8), np.zeros((n, max_cities), np.int32),
+                        np.zeros(n, np.int64), np.zeros((n, 4), np.float64), np.zeros(n, np.int64))
+        self._dynamic = (np.zeros((n, max_units)), np.full((n, max_units), -1, np.int32),
+                         np.zeros((n, max_units), bool), np.zeros((n, max_units), bool),
+                         np.zeros((n, max_units), bool), np.full((n, hexes), -1, np.int32),
+                         np.full((n, hexes), NEUTRAL, np.int8), np.zeros((n, 3), np.int64), np.zeros((n, 1)))
+        if game is not None:
+            state = game.new_initial_state()
+            self._fixed_static, self._fixed_dynamic = game.static, state.dynamic
+            for row, value in zip(self._static, (game.terrain, game.unit_type, game.unit_faction,
+                                                 game.city_hexes if len(game.city_hexes) else [0],
+                                                 len(game.city_hexes), game.static[7], game.num_units)):
+                row[:] = value
+        else:  # placeholders of the right types: generated boards never read them
+            probe = rules.Game(Scenario(width, height, (CLEAR,) * hexes, (), max_phases=0))
+            self._fixed_static = probe.static
+            self._fixed_dynamic = probe.new_initial_state().dynamic
+        self._env_state = (np.zeros((n, STREAM_SIZE), np.uint64), np.zeros((n, STREAM_SIZE), np.uint64),
+                           np.full((n, 2), NO_TURN, np.int64), np.full((n, 2), NO_TURN, np.int64), np.zeros(n),
+                           np.zeros(entropy_words(0)[0].shape, np.uint64))
+        self._seeded = np.zeros(n, bool)
+        if observation == "local":
+            frames = [obs_module.local_frame(width, height, c) for c in range(hexes)]
+            self._frame_target = np.stack([f.target for f in frames]).astype(np.int64)
+            self._frame_weight = np.stack([f.weight32 for f in frames])
+            cells = obs_module.LOCAL_SIZE * obs_module.LOCAL_SIZE
+        else:
+            self._frame_target = np.zeros((1, hexes), np.int64)
+            self._frame_weight = np.zeros((1, hexes), np.float32)
+            cells = 1
+        self._planes = np.zeros((n, obs_module.NUM_CHANNELS, hexes), np.float32)
+        self._folded = np.zeros((n, obs_module.NUM_CHANNELS, cells), np.float32)
+        self._terminal_planes = np.zeros_like(self._planes)
+        self._terminal_folded = np.zeros_like(self._folded)
+        self._rewards = np.zeros(n)
+        self._deltas = np.zeros(n)
+        self._final_scores = np.zeros(n)
+        self._flags = np.zeros((n, 2), bool)
+        self._ok = np.ones(n, bool)
+        self._actions: np.ndarray | None = None
+        if seed is not None:
+            self.seed(seed)
+
+    # -- seeding and observations ----------------------------------------------------------------
+
+    def _seed_streams(self) -> None:
+        """Seed the envs that were given seeds (or that never had one) before a reset."""
+        env_stream = self._env_state[0]
+        for k in range(self.num_envs):
+            seed = self._seeds[k]
+            if seed is None and self._seeded[k]:
+                continue  # keep drawing from the env's stream, as a gymnasium env does
+            if seed is None:
+                seed = np.random.SeedSequence().entropy
+            words, n_words = entropy_words(int(seed))
+            stream_seed(env_stream[k], words, n_words)
+            self._seeded[k] = True
+        self._reset_seeds()
+
+    def _observations(self, planes: np.ndarray, folded: np.ndarray, indices=slice(None)) -> np.ndarray:
+        if self.observation_name == "local":
+            obs = folded[indices]
+        else:
+            obs = planes[indices]
+        return obs.reshape((-1,) + self.observation_space.shape).copy()
+
+    def _check_ok(self) -> None:
+        if not self._ok.all():
+            raise RuntimeError("the learner never gets a decision in this scenario "
+                               f"({rules.FACTIONS[self.learner]} against {self.opponent_name})")
+
+    # -- VecEnv API -------------------------------------------------------------------------------
+
+    def reset(self):
+        self._seed_streams()
+        self._reset_options()
+        indices = np.arange(self.num_envs)
+        vec_reset(indices, self._static, self._dynamic, self._geometry, self._env_state, self._settings,
+                  self._fixed_static, self._fixed_dynamic, self._planes, self._folded, self._frame_target,
+                  self._frame_weight, self._ok)
+        self._check_ok()
+        self.reset_infos = [self._info(k) for k in range(self.num_envs)]
+        return self._observations(self._planes, self._folded)
+
+    def step_async(self, actions) -> None:
+        self._actions = np.asarray(actions, dtype=np.int64).reshape(self.num_envs)
+
+    def step_wait(self):
+        if self._actions is None:
+            raise RuntimeError("step_wait() without step_async()")
+        if not self._seeded.all():
+            raise RuntimeError("step() before reset(): call reset() first")
+        vec_step(self._actions, self._static, self._dynamic, self._geometry, self._env_state, self._settings,
+                 self._fixed_static, self._fixed_dynamic, self._planes, self._folded, self._terminal_planes,
+                 self._terminal_folded, self._frame_target, self._frame_weight, self._rewards, self._deltas,
+                 self._final_scores, self._flags, self._ok)
+        self._actions = None
+        self._check_ok()
+        dones = self._flags[:, OUT_DONE].copy()
+        infos = []
+        for k in range(self.num_envs):
+            info = {"illegal": bool(self._flags[k, OUT_ILLEGAL]), "score_delta": float(self._deltas[k])}
+            if dones[k]:
+                info["score"] = info["final_score"] = float(self._final_scores[k])
+                info["terminal_observation"] = self._observations(self._terminal_planes, self._terminal_folded,
+                                                                  slice(k, k + 1))[0]
+                info["TimeLimit.truncated"] = False
+            else:
+                info["score"] = self.sign * float(self._dynamic[8][k, 0])
+            infos.append(info)
+        obs = self._observations(self._planes, self._folded)
+        return obs, self._rewards.astype(np.float32), dones, infos
+
+    def masks(self) -> np.ndarray:
+        """int8 ``(n_envs, num_actions)``: the legal actions of each game's learner unit on move."""
+        masks = np.zeros((self.num_envs, self.num_actions), np.int8)
+        vec_masks(self._static, self._dynamic, self._geometry, self.num_actions, masks)
+        return masks
+
+    def action_masks(self) -> np.ndarray:
+        """Bool masks for maskable algorithms (sb3-contrib's MaskablePPO)."""
+        return self.masks().astype(bool)
+
+    def close(self) -> None:
+        pass
+
+    def _info(self, k: int) -> dict[str, Any]:
+        return {"score": self.sign * float(self._dynamic[8][k, 0])}
+
+    def _attribute(self, name: str, k: int):
+        if name == "action_masks":
+            return lambda: self.action_masks()[k]
+        if name == "render_mode":
+            return None  # the compiled games do not render
+        if name in ("num_actions", "learner", "observation_name", "opponent_name"):
+            return getattr(self, name)
+        if name in ("observation_space", "action_space"):
+            return getattr(self.template, name)
+        raise AttributeError(f"the vector env's games have no attribute {name!r}")
+
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        return [self._attribute(attr_name, k) for k in self._get_indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        raise AttributeError(f"the vector env's games are compiled state: {attr_name!r} cannot be set")
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
+        if method_name != "action_masks" or method_args or method_kwargs:
+            raise AttributeError(f"the vector env's games offer only action_masks(), not {method_name!r}")
+        masks = self.action_masks()
+        return [masks[k] for k in self._get_indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        return [None for _ in range(self.num_envs)]
+
+
+def vector_env(n_envs: int, seed: int | None = None, **env_kwargs) -> AtlatlVecEnv:
+    """The lockstep :class:`AtlatlVecEnv`, with ``wrapper.make_vec_env``'s arguments."""
+    return AtlatlVecEnv(n_envs, seed=seed, **env_kwargs)
+
+
+__all__ = ["AtlatlVecEnv", "vector_env", "OBSERVATION_KINDS"]

@@ -1,0 +1,259 @@
+"""The lockstep vector env and the compiled loop's generator.
+
+The vector env must play exactly the wrapper's games: env k seeded S against an
+``AtlatlEnv`` reset with seed S + k (``wrapper.make_vec_env``), compared step by step on
+observations, rewards, dones, infos and masks. The generator must draw exactly what numpy's
+``default_rng([seed, i]).integers`` draws.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from atlatl_marl import _jit
+from atlatl_marl.observations import CH_PHASE
+from atlatl_marl.play import ScenarioSource, pit
+
+needs_numba = pytest.mark.skipif(not _jit.COMPILED, reason="numba is not installed: there is no compiled path")
+pytest.importorskip("stable_baselines3")
+
+if _jit.COMPILED:
+    import numba
+
+    from atlatl_marl.fast import STREAM_SIZE, as_stream, entropy_words, set_game_index, stream_seed
+
+    @numba.njit(cache=False)
+    def _draws(entropy, n_seed_words, index, lows, highs, out):
+        state = np.empty(STREAM_SIZE, np.uint64)
+        stream_seed(state, entropy, set_game_index(entropy, n_seed_words, index))
+        rng = as_stream(state)
+        for k in range(lows.shape[0]):
+            out[k] = rng.integers(lows[k], highs[k])
+
+
+def stream_draws(seed: int, index: int, lows, highs) -> np.ndarray:
+    entropy, n_words = entropy_words(seed)
+    out = np.empty(len(lows), np.int64)
+    _draws(entropy, n_words, index, np.asarray(lows, np.int64), np.asarray(highs, np.int64), out)
+    return out
+
+
+def numpy_draws(seed: int, index: int, lows, highs) -> np.ndarray:
+    rng = np.random.default_rng([seed, index])
+    return np.array([rng.integers(lo, hi) for lo, hi in zip(lows, highs)], dtype=np.int64)
+
+
+# --- the generator ---------------------------------------------------------------------------
+
+# (seed, game index): one 32-bit word each, the word boundaries, several-word seeds.
+SEEDS = [(0, 0), (0, 1), (11, 7), (2**32 - 1, 2**32 - 1), (2**32, 2**32), (2**40 + 5, 3),
+         (12345678901234567, 99), (2**127 + 3, 1)]
+# Spans: a single value, small counts (32-bit Lemire), the 32-bit edge, 64-bit spans.
+SPANS = [1, 2, 3, 6, 7, 18, 2**31, 2**32 - 1, 2**32, 2**32 + 1, 2**62, 2**63 - 2]
+
+
+@needs_numba
+@pytest.mark.parametrize("seed,index", SEEDS)
+def test_stream_draws_what_numpy_draws(seed, index):
+    spans = np.array(SPANS * 20, dtype=np.int64)
+    lows = np.resize(np.array([0, -3, 5, 1]), spans.size)
+    highs = lows + spans
+    assert np.array_equal(stream_draws(seed, index, lows, highs), numpy_draws(seed, index, lows, highs))
+
+
+@needs_numba
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**96), index=st.integers(0, 2**40),
+       bounds=st.lists(st.tuples(st.integers(-1000, 1000), st.integers(1, 2**40)), min_size=1, max_size=40))
+def test_stream_matches_numpy_for_any_seed(seed, index, bounds):
+    lows = [lo for lo, _ in bounds]
+    highs = [lo + span for lo, span in bounds]
+    assert np.array_equal(stream_draws(seed, index, lows, highs), numpy_draws(seed, index, lows, highs))
+
+
+@needs_numba
+def test_negative_seed_is_refused_as_numpy_does():
+    with pytest.raises(ValueError):
+        np.random.default_rng([-1, 0])
+    with pytest.raises(ValueError):
+        entropy_words(-1)
+
+
+@needs_numba
+@pytest.mark.parametrize("chunk", [1, 7, 500])
+def test_pit_scores_do_not_depend_on_the_chunking(chunk):
+    source = ScenarioSource(size=4)
+    one = pit("pass-agg", "random", source, 30, seed=5, progress=False, chunk=1).scores
+    assert np.array_equal(pit("pass-agg", "random", source, 30, seed=5, progress=False, chunk=chunk).scores, one)
+
+
+# --- the vector env --------------------------------------------------------------------------
+
+if _jit.COMPILED:
+    from stable_baselines3.common.vec_env import VecEnv
+
+    from atlatl_marl.vector import AtlatlVecEnv
+    from atlatl_marl.wrapper import make_vec_env
+
+
+def samples_path(samples, name):
+    return os.path.join(samples, name)
+
+
+def pick_actions(rng, masks, illegal_share=0.15, num_actions=7):
+    """Mostly legal actions, some illegal ones (they use up the unit's turn)."""
+    out = []
+    for m in masks:
+        if rng.random() < illegal_share:
+            out.append(int(rng.integers(num_actions)))
+        else:
+            out.append(int(rng.choice(np.flatnonzero(m))))
+    return np.array(out)
+
+
+def assert_same_games(kwargs, n_envs=3, steps=150, seed=4):
+    """Step the lockstep env and make_vec_env side by side with the same actions."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fast = AtlatlVecEnv(n_envs, seed=seed, **kwargs)
+        ref = make_vec_env(n_envs, seed=seed, **kwargs)
+    obs, ref_obs = fast.reset(), ref.reset()
+    assert obs.dtype == np.float32 and obs.shape == (n_envs,) + fast.observation_space.shape
+    assert np.array_equal(obs, ref_obs)
+    rng = np.random.default_rng(seed)
+    finished = 0
+    for step in range(steps):
+        masks = fast.masks()
+        assert masks.dtype == np.int8
+        assert np.array_equal(masks.astype(bool), np.stack(ref.env_method("action_masks"))), step
+        actions = pick_actions(rng, masks, num_actions=fast.num_actions)
+        obs, rewards, dones, infos = fast.step(actions)
+        ref_obs, ref_rewards, ref_dones, ref_infos = ref.step(actions)
+        assert np.array_equal(obs, ref_obs), step
+        assert np.array_equal(rewards, ref_rewards), step
+        assert np.array_equal(dones, ref_dones), step
+        for info, ref_info in zip(infos, ref_infos):
+            for key in ("score", "score_delta", "illegal", "final_score"):
+                assert info.get(key) == ref_info.get(key), (step, key)
+            if "terminal_observation" in ref_info:
+                assert np.array_equal(info["terminal_observation"], ref_info["terminal_observation"])
+                finished += 1
+    return finished
+
+
+GENERATED = [
+    dict(size=4, observation="global"),
+    dict(size=5, observation="local", learner="red"),
+    dict(size=6, observation="local", opponent="random", reward="atlatl"),
+    dict(size=4, observation="global", opponent="random-uniform", interface="free", reward="raw"),
+]
+
+
+@needs_numba
+@pytest.mark.parametrize("kwargs", GENERATED, ids=lambda k: "-".join(f"{v}" for v in k.values()))
+def test_lockstep_env_plays_the_wrappers_games(kwargs):
+    assert assert_same_games(kwargs) > 0  # some games finished and were reset
+
+
+@needs_numba
+@pytest.mark.parametrize("name,observation", [("mobile-defense.scn", "local"), ("harder.scn", "global")])
+def test_lockstep_env_on_a_scenario_file(samples, name, observation):
+    assert_same_games(dict(scenario=samples_path(samples, name), observation=observation), steps=100)
+
+
+@needs_numba
+def test_auto_reset_returns_the_next_games_first_observation():
+    env = AtlatlVecEnv(2, size=3, observation="global", seed=1)
+    obs = env.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        obs, rewards, dones, infos = env.step(pick_actions(rng, env.masks(), 0.0))
+        for k in np.flatnonzero(dones):
+            info = infos[k]
+            assert info["TimeLimit.truncated"] is False
+            assert info["score"] == info["final_score"]
+            assert info["terminal_observation"].shape == env.observation_space.shape
+            # the returned observation is the next game's first decision (blue moves in phase 0)
+            assert (obs[k][CH_PHASE] == 1.0).all()
+            assert (info["terminal_observation"][CH_PHASE] < 1.0).all()
+            assert env.masks()[k][0] == 1
+        if dones.any():
+            return
+    pytest.fail("no game finished")
+
+
+@needs_numba
+def test_same_seed_same_trajectory_other_seed_other_boards():
+    def trajectory(seed):
+        env = AtlatlVecEnv(3, size=5, observation="local", seed=seed)
+        out = [env.reset()]
+        rng = np.random.default_rng(9)
+        for _ in range(40):
+            obs, rewards, dones, _ = env.step(pick_actions(rng, env.masks()))
+            out += [obs, rewards, dones]
+        return out
+
+    a, b, c = trajectory(3), trajectory(3), trajectory(4)
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    assert not np.array_equal(a[0], c[0])
+
+
+@needs_numba
+def test_reseeding_restarts_the_streams():
+    env = AtlatlVecEnv(2, size=4, seed=8)
+    first = env.reset()
+    env.step(np.zeros(2, np.int64))
+    env.seed(8)
+    assert np.array_equal(env.reset(), first)
+
+
+@needs_numba
+def test_masks_for_maskable_ppo():
+    from sb3_contrib.common.maskable.utils import get_action_masks, is_masking_supported
+
+    env = AtlatlVecEnv(4, size=5, observation="local", seed=0)
+    env.reset()
+    assert isinstance(env, VecEnv)
+    assert is_masking_supported(env)
+    masks = get_action_masks(env)
+    assert masks.shape == (4, env.num_actions) and masks.dtype == bool
+    assert np.array_equal(masks, env.masks().astype(bool))
+    assert masks[:, 0].all()  # skipping is always legal for the unit on move
+    assert env.env_method("action_masks", indices=[2])[0].tolist() == masks[2].tolist()
+
+
+@needs_numba
+def test_sb3_wrappers_and_a_short_maskable_ppo_run():
+    from sb3_contrib import MaskablePPO
+    from stable_baselines3.common.utils import check_for_correct_spaces
+    from stable_baselines3.common.vec_env import VecCheckNan, VecMonitor
+
+    env = VecMonitor(VecCheckNan(AtlatlVecEnv(4, size=4, observation="local", seed=2), raise_exception=True))
+    check_for_correct_spaces(env, env.observation_space, env.action_space)
+    model = MaskablePPO("MlpPolicy", env, n_steps=16, batch_size=32, n_epochs=1, seed=0, device="cpu")
+    model.learn(total_timesteps=128)
+    assert model.num_timesteps >= 128
+
+
+@needs_numba
+@pytest.mark.parametrize("kwargs,message", [
+    (dict(size=4, opponent="dqn:nothing.pt"), "built-in"),
+    (dict(size=4, observation="nope"), "observation"),
+    (dict(size=4, interface="nope"), "interface"),
+])
+def test_refuses_what_it_cannot_play(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        AtlatlVecEnv(2, **kwargs)
+
+
+@needs_numba
+def test_step_before_reset_is_an_error():
+    env = AtlatlVecEnv(1, size=3)
+    with pytest.raises(RuntimeError):
+        env.step(np.zeros(1, np.int64))
