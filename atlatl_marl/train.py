@@ -468,8 +468,12 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
     wall = state["wall_before"] + time.perf_counter() - state["started"]
     final_eval = None
     if config.eval_games:
-        final_eval = evaluate(config, model, config.eval_games, config.seed + EVAL_SEED_OFFSET)
-        state["evaluations"].append(final_eval)
+        last = state["evaluations"][-1] if state["evaluations"] else None
+        if last is not None and last["step"] == int(model.num_timesteps):
+            final_eval = last  # the last rollout's evaluation already saw the final network
+        else:
+            final_eval = evaluate(config, model, config.eval_games, config.seed + EVAL_SEED_OFFSET)
+            state["evaluations"].append(final_eval)
 
     from policies.dqn import save_model
 
