@@ -470,7 +470,7 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
     if config.eval_games:
         last = state["evaluations"][-1] if state["evaluations"] else None
         if last is not None and last["step"] == int(model.num_timesteps):
-            final_eval = last  # the last rollout's evaluation already saw the final network
+            final_eval = last  # taken at the last rollout end, one gradient step before the end
         else:
             final_eval = evaluate(config, model, config.eval_games, config.seed + EVAL_SEED_OFFSET)
             state["evaluations"].append(final_eval)
