@@ -8,6 +8,7 @@ on disk, IEEE semantics: no fastmath), or leaves it as it is when numba is missi
 
 from __future__ import annotations
 
+import hashlib
 import os
 
 try:  # pragma: no cover - depends on the install
@@ -20,6 +21,38 @@ except ImportError:  # pragma: no cover
 #: True when kernels are compiled.
 COMPILED = _numba is not None
 _INLINE = "never"
+#: The packages whose modules define kernels (this one and the policies beside it).
+_KERNEL_PACKAGES = ("atlatl_marl", "policies")
+
+
+def _kernel_sources_digest() -> str:
+    """A hash of every module that defines kernels, for the name of the cache folder.
+
+    numba checks a cached function against its own file only: a kernel that calls a kernel of
+    another file (the game loop calls the rules) keeps running the old callee from its cache
+    after that file changes. Keying the whole cache on all kernel sources makes any such edit
+    start a fresh cache (one compile) instead.
+    """
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    digest = hashlib.sha256()
+    for package in _KERNEL_PACKAGES:
+        folder = os.path.join(root, package)
+        if not os.path.isdir(folder):
+            continue
+        for name in sorted(os.listdir(folder)):
+            if not name.endswith(".py"):
+                continue
+            with open(os.path.join(folder, name), "rb") as f:
+                text = f.read()
+            if b"@kernel" in text:
+                digest.update(f"{package}/{name}\0".encode())
+                digest.update(text)
+    return digest.hexdigest()[:16]
+
+
+if _numba is not None and not os.environ.get("NUMBA_CACHE_DIR"):  # pragma: no branch
+    _numba.config.CACHE_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "__pycache__",
+                                           "numba-" + _kernel_sources_digest())
 
 
 def kernel(fn=None, *, allocates=True):

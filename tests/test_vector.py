@@ -257,3 +257,36 @@ def test_step_before_reset_is_an_error():
     env = AtlatlVecEnv(1, size=3)
     with pytest.raises(RuntimeError):
         env.step(np.zeros(1, np.int64))
+
+
+# --- the compiled cache --------------------------------------------------------------------
+
+CACHE_DIR_SCRIPT = "import numba, atlatl_marl._jit; print(numba.config.CACHE_DIR)"
+
+
+@needs_numba
+def test_editing_any_kernel_file_starts_a_fresh_cache(tmp_path):
+    """numba checks a cached kernel against its own file only, so the cache folder is keyed on
+    every kernel source: an edit of the rules must not leave the game loop's old copy in use."""
+    import shutil
+    import subprocess
+    import sys
+
+    from conftest import REPO
+
+    for package in ("atlatl_marl", "policies"):
+        shutil.copytree(os.path.join(REPO, package), tmp_path / package,
+                        ignore=shutil.ignore_patterns("__pycache__"))
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["PYTHONPATH"] = str(tmp_path)
+
+    def cache_dir():
+        return subprocess.run([sys.executable, "-c", CACHE_DIR_SCRIPT], env=env, cwd=tmp_path, check=True,
+                              capture_output=True, text=True).stdout.strip()
+
+    before = cache_dir()
+    assert before.startswith(str(tmp_path))
+    assert cache_dir() == before  # stable while nothing changes
+    with open(tmp_path / "atlatl_marl" / "rules.py", "a") as f:
+        f.write("\n# an edit\n")
+    assert cache_dir() != before
