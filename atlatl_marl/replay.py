@@ -44,6 +44,7 @@ from typing import Iterable, Iterator
 import numpy as np
 
 from . import render, rules
+from ._files import read_json_file
 from .rules import FACTIONS, Event, Game, GameState
 from .scenario import Scenario, ScenarioError, scenario_from_dict, scenario_to_dict
 
@@ -219,19 +220,7 @@ def load_record(path: str | os.PathLike) -> dict:
     Only the file's shape is checked here; :func:`replay_states` checks it against the rules.
     """
     name = os.path.basename(os.fspath(path))
-    try:
-        size = os.path.getsize(path)
-        if size > MAX_RECORD_BYTES:
-            raise ReplayError(f"{name}: file is {size} bytes, more than the {MAX_RECORD_BYTES} allowed")
-        with open(path, "rb") as f:
-            raw = f.read()
-    except OSError as exc:
-        raise ReplayError(f"{name}: cannot read file ({exc.strerror or exc})") from None
-    try:
-        record = json.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
-        where = f" (line {exc.lineno}, column {exc.colno})" if isinstance(exc, json.JSONDecodeError) else ""
-        raise ReplayError(f"{name}: not a JSON game record{where}") from None
+    record = read_json_file(path, MAX_RECORD_BYTES, "game record", ReplayError)
     _check_shape(record, name)
     return record
 

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import rules
+from ._files import read_json_file
 from ._jit import kernel
 from .hexgrid import HexGrid
 
@@ -272,19 +273,7 @@ def scenario_from_dict(data, name: str = "scenario") -> Scenario:
 def load_scenario(path: str | os.PathLike) -> Scenario:
     """Read an Atlatl ``.scn`` file; raise :class:`ScenarioError` with one clear line on any problem."""
     name = os.path.basename(os.fspath(path))
-    try:
-        size = os.path.getsize(path)
-        if size > MAX_FILE_BYTES:
-            raise ScenarioError(f"{name}: file is {size} bytes, more than the {MAX_FILE_BYTES} allowed")
-        with open(path, "rb") as f:
-            raw = f.read()
-    except OSError as exc:
-        raise ScenarioError(f"{name}: cannot read file ({exc.strerror or exc})") from None
-    try:
-        data = json.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
-        where = f" (line {exc.lineno}, column {exc.colno})" if isinstance(exc, json.JSONDecodeError) else ""
-        raise ScenarioError(f"{name}: not a JSON scenario file{where}") from None
+    data = read_json_file(path, MAX_FILE_BYTES, "scenario file", ScenarioError)
     scenario = scenario_from_dict(data, name=os.path.splitext(name)[0])
     return scenario
 
