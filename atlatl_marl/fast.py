@@ -3,9 +3,10 @@
 The per-decision path (:func:`atlatl_marl.play.play_game`) asks Python policy objects for
 each action. When both policies are built-in (Pass-Agg, ``random``, ``random-uniform``: they
 carry a ``fast_kind``) and numba is installed, a game is instead played start to finish by
-:func:`play_to_end`, calling the *same* rule and policy kernels without returning to Python.
-Both paths draw from the game's one generator in the same order, so they give identical
-games for the same seed (a test plays both).
+:func:`play_loop`, calling the *same* rule and policy kernels without returning to Python, and
+:func:`play_range` plays a whole range of a run's games in one call. Both paths draw from the
+game's one generator in the same order, so they give identical games for the same seed (a test
+plays both). Where the time goes, and the figures: ``docs/speed.md``.
 """
 
 from __future__ import annotations

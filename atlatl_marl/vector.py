@@ -34,9 +34,9 @@ from . import rules
 from ._jit import COMPILED, kernel
 from .fast import (STREAM_SIZE, as_stream, entropy_words, policy_decision, reset_dynamic, set_game_index,
                    stream_seed)
-from .rules import (BLUE, CLEAR, CLOCK_FACTION, CLOCK_ON_MOVE, CLOCK_PHASES, INFANTRY, NEUTRAL, PARAM_NUM_ACTIONS,
-                    SKIP, URBAN, advance, apply_decision, faction_strength, fire_targets, legal_action_mask,
-                    move_targets, update_city_owners)
+from .rules import (BLUE, CLEAR, CLOCK_FACTION, CLOCK_ON_MOVE, CLOCK_PHASES, INFANTRY, NEUTRAL, SKIP, URBAN,
+                    advance, apply_decision, faction_strength, fire_targets, legal_action_mask, move_targets,
+                    update_city_owners)
 from .scenario import PAPER_CITY_SCORE, PAPER_LOSS_PENALTY, Scenario, draw_generated
 from .wrapper import INTERFACES, MAX_RESET_DRAWS, REWARDS, SEED_BOUND, TERMINAL_BONUS, AtlatlEnv
 
