@@ -48,8 +48,8 @@ SCORE_WINDOW = 100
 
 
 def default_threads() -> int:
-    """Torch threads: at most 2 (the network's matrix products gain little beyond on small
-    boards, and more threads oversubscribe a small machine that also steps the env)."""
+    """Torch threads: the CPU count, at most 2 (more oversubscribes a small machine that also
+    steps the env in the same process, SB3 issues 283 and 90)."""
     return max(1, min(2, os.cpu_count() or 1))
 
 
