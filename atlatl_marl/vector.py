@@ -294,6 +294,9 @@ class AtlatlVecEnv(_VecEnvBase):
                  interface: str = "paper", num_actions: int | None = None, seed: int | None = None):
         if not COMPILED:
             raise RuntimeError("the lockstep vector env needs numba; use atlatl_marl.wrapper.make_vec_env instead")
+        if _VecEnvBase is object:
+            raise ImportError("the vector env is a Stable-Baselines3 VecEnv: install the learn extra "
+                              "(pip install 'atlatl-marl[learn]')")
         n_envs = int(n_envs)
         if n_envs < 1:
             raise ValueError(f"n_envs must be at least 1, got {n_envs}")

@@ -21,7 +21,12 @@ from atlatl_marl.observations import CH_PHASE
 from atlatl_marl.play import ScenarioSource, pit
 
 needs_numba = pytest.mark.skipif(not _jit.COMPILED, reason="numba is not installed: there is no compiled path")
-pytest.importorskip("stable_baselines3")
+try:
+    import stable_baselines3  # noqa: F401 - the vector env is an SB3 VecEnv (the ``learn`` extra)
+    HAVE_SB3 = True
+except ImportError:  # pragma: no cover
+    HAVE_SB3 = False
+needs_sb3 = pytest.mark.skipif(not (_jit.COMPILED and HAVE_SB3), reason="the vector env needs numba and SB3")
 
 if _jit.COMPILED:
     import numba
@@ -95,7 +100,7 @@ def test_pit_scores_do_not_depend_on_the_chunking(chunk):
 
 # --- the vector env --------------------------------------------------------------------------
 
-if _jit.COMPILED:
+if _jit.COMPILED and HAVE_SB3:
     from stable_baselines3.common.vec_env import VecEnv
 
     from atlatl_marl.vector import AtlatlVecEnv
@@ -155,19 +160,19 @@ GENERATED = [
 ]
 
 
-@needs_numba
+@needs_sb3
 @pytest.mark.parametrize("kwargs", GENERATED, ids=lambda k: "-".join(f"{v}" for v in k.values()))
 def test_lockstep_env_plays_the_wrappers_games(kwargs):
     assert assert_same_games(kwargs) > 0  # some games finished and were reset
 
 
-@needs_numba
+@needs_sb3
 @pytest.mark.parametrize("name,observation", [("mobile-defense.scn", "local"), ("harder.scn", "global")])
 def test_lockstep_env_on_a_scenario_file(samples, name, observation):
     assert_same_games(dict(scenario=samples_path(samples, name), observation=observation), steps=100)
 
 
-@needs_numba
+@needs_sb3
 def test_auto_reset_returns_the_next_games_first_observation():
     env = AtlatlVecEnv(2, size=3, observation="global", seed=1)
     obs = env.reset()
@@ -188,7 +193,7 @@ def test_auto_reset_returns_the_next_games_first_observation():
     pytest.fail("no game finished")
 
 
-@needs_numba
+@needs_sb3
 def test_same_seed_same_trajectory_other_seed_other_boards():
     def trajectory(seed):
         env = AtlatlVecEnv(3, size=5, observation="local", seed=seed)
@@ -204,7 +209,7 @@ def test_same_seed_same_trajectory_other_seed_other_boards():
     assert not np.array_equal(a[0], c[0])
 
 
-@needs_numba
+@needs_sb3
 def test_reseeding_restarts_the_streams():
     env = AtlatlVecEnv(2, size=4, seed=8)
     first = env.reset()
@@ -213,7 +218,7 @@ def test_reseeding_restarts_the_streams():
     assert np.array_equal(env.reset(), first)
 
 
-@needs_numba
+@needs_sb3
 def test_masks_for_maskable_ppo():
     from sb3_contrib.common.maskable.utils import get_action_masks, is_masking_supported
 
@@ -228,7 +233,7 @@ def test_masks_for_maskable_ppo():
     assert env.env_method("action_masks", indices=[2])[0].tolist() == masks[2].tolist()
 
 
-@needs_numba
+@needs_sb3
 def test_sb3_wrappers_and_a_short_maskable_ppo_run():
     from sb3_contrib import MaskablePPO
     from stable_baselines3.common.utils import check_for_correct_spaces
@@ -241,7 +246,7 @@ def test_sb3_wrappers_and_a_short_maskable_ppo_run():
     assert model.num_timesteps >= 128
 
 
-@needs_numba
+@needs_sb3
 @pytest.mark.parametrize("kwargs,message", [
     (dict(size=4, opponent="dqn:nothing.pt"), "built-in"),
     (dict(size=4, observation="nope"), "observation"),
@@ -252,7 +257,7 @@ def test_refuses_what_it_cannot_play(kwargs, message):
         AtlatlVecEnv(2, **kwargs)
 
 
-@needs_numba
+@needs_sb3
 def test_step_before_reset_is_an_error():
     env = AtlatlVecEnv(1, size=3)
     with pytest.raises(RuntimeError):
