@@ -47,10 +47,15 @@ EVAL_SEED_OFFSET = 10_000
 SCORE_WINDOW = 100
 
 
+#: Most torch threads chosen by default.
+MAX_DEFAULT_THREADS = 4
+
+
 def default_threads() -> int:
-    """Torch threads: the CPU count, at most 2 (more oversubscribes a small machine that also
-    steps the env in the same process, SB3 issues 283 and 90)."""
-    return max(1, min(2, os.cpu_count() or 1))
+    """Torch threads: half the CPUs, at least 1, at most 4. On a 2-core machine that is 1: with
+    2 threads, and anything else running, the small net's training fell from 86 to 19 steps/s
+    (oversubscription, SB3 issues 283 and 90)."""
+    return max(1, min(MAX_DEFAULT_THREADS, (os.cpu_count() or 1) // 2))
 
 
 @dataclass
