@@ -162,7 +162,7 @@ def test_resume_after_sigkill(tmp_path):
     out = str(tmp_path / "killed")
     cli = "import sys; from atlatl_marl.cli import main; sys.exit(main())"  # the `atlatl` command
     base = [sys.executable, "-c", cli, "train", "--out", out, "--threads", "1", "--no-progress"]
-    args = base + ["--size", "3", "--obs", "global", "--net", "small", "--steps", "3000",
+    args = base + ["--size", "3", "--obs", "global", "--net", "small", "--steps", "1200",
                    "--learning-starts", "50", "--checkpoint-every", "200", "--eval-every", "0",
                    "--eval-games", "0", "--no-tensorboard"]
     proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
@@ -174,12 +174,12 @@ def test_resume_after_sigkill(tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     killed_at = json.load(open(latest))["step"]
-    assert 200 <= killed_at < 3000
+    assert 200 <= killed_at < 1200
     assert not os.path.exists(os.path.join(out, MODEL_FILE))
     done = subprocess.run(base + ["--resume"], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     meta = json.load(open(os.path.join(out, METADATA_FILE)))
-    assert meta["steps"] == 3000 and meta["resumes"] == 1
+    assert meta["steps"] == 1200 and meta["resumes"] == 1
     assert json.load(open(latest))["step"] > killed_at
     # an existing run is not overwritten by a fresh start
     again = subprocess.run(args, capture_output=True, text=True, timeout=60)
