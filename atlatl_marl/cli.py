@@ -75,6 +75,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--games", "-n", type=_positive_int, default=1000, help="number of games")
     p.add_argument("--seed", type=int, default=0, help="seed of the whole run")
     p.add_argument("--workers", "-j", type=_positive_int, default=1, help="processes to play in")
+    p.add_argument("--batch", type=_positive_int, default=256,
+                   help="games played in lockstep when a policy answers in batches (dqn:PATH): one "
+                        "forward pass for all of them; such runs use one process")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     p.add_argument("--no-progress", action="store_true", help="no progress bar even on a terminal")
     p.add_argument("--record", metavar="DIR",
@@ -82,13 +85,25 @@ def add_parser(subparsers) -> None:
     p.set_defaults(func=run_pit)
 
 
+def _batched(name: str) -> bool:
+    """Whether a policy name is one that answers many games at once (a trained network)."""
+    return name.startswith("dqn:")
+
+
 def run_pit(args) -> int:
     from .play import pit
 
     source = scenario_source(args)
+    progress = False if args.no_progress or args.json else None
     try:
-        result = pit(args.blue, args.red, source, args.games, seed=args.seed, workers=args.workers,
-                     progress=False if args.no_progress or args.json else None)
+        if _batched(args.blue) or _batched(args.red):
+            from policies.dqn import pit_batched
+
+            result = pit_batched(args.blue, args.red, source, args.games, seed=args.seed, batch=args.batch,
+                                 progress=progress)
+        else:
+            result = pit(args.blue, args.red, source, args.games, seed=args.seed, workers=args.workers,
+                         progress=progress)
     except ValueError as exc:
         raise CommandError(str(exc)) from None
     if args.record:
@@ -148,4 +163,8 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    # run as ``python -m atlatl_marl.cli``: use the importable module's main, so that the
+    # CommandError raised by subcommands (imported from atlatl_marl.cli) is the one caught
+    from atlatl_marl.cli import main as _main
+
+    sys.exit(_main())
