@@ -187,14 +187,9 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
             self.agent_selection = FACTIONS[self.state.faction_on_move]
 
     def render(self):
-        if self.render_mode is None:
-            gymnasium.logger.warn("render() called without a render_mode; pass render_mode='ansi' or 'rgb_array'")
-            return None
-        from . import render as render_module
+        from .render import render_frame
 
-        if self.render_mode == "ansi":
-            return render_module.ansi(self.state)
-        return render_module.rgb_array(self.state, event=self._last_event)  # shows the last move or shot
+        return render_frame(self.render_mode, self.state, event=self._last_event)
 
     def close(self):
         pass

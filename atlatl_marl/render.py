@@ -218,3 +218,15 @@ def _draw_unit(draw, state: GameState, u: int, centre, font) -> None:
         draw.ellipse([cx - rd, by - rd, cx + rd, by + rd], fill=white)
     draw.text((cx, cy + s["label_dy"] * r), strength_label(state.unit_strength[u]), fill=tuple(s["text"]),
               font=font, anchor="mm")
+
+
+def render_frame(render_mode: str | None, state: GameState, event: "rules.Event | None" = None):
+    """What an env's ``render()`` returns for ``render_mode`` (shared by the AEC env and the wrapper)."""
+    if render_mode is None:
+        import gymnasium
+
+        gymnasium.logger.warn("render() called without a render_mode; pass render_mode='ansi' or 'rgb_array'")
+        return None
+    if render_mode == "ansi":
+        return ansi(state)
+    return rgb_array(state, event=event)

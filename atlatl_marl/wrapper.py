@@ -191,14 +191,9 @@ class AtlatlEnv(gymnasium.Env):
         return self.state.legal_action_mask().astype(bool)
 
     def render(self):
-        if self.render_mode is None:
-            gymnasium.logger.warn("render() called without a render_mode; pass render_mode='ansi' or 'rgb_array'")
-            return None
-        from . import render as render_module
+        from .render import render_frame
 
-        if self.render_mode == "ansi":
-            return render_module.ansi(self.state)
-        return render_module.rgb_array(self.state)
+        return render_frame(self.render_mode, self.state)
 
     # -- internals -------------------------------------------------------------------------------
 
