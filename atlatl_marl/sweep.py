@@ -347,6 +347,7 @@ def crossover_level(config, cells, model: str = "local", baseline: str = "rule-b
 
 
 def _figures(config, cells) -> None:
+    """Figure 7 (mean score vs level) and Figure 8 (normalised to Random: (x - mean) / sd)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -355,21 +356,24 @@ def _figures(config, cells) -> None:
     levels = list(config.levels)
     for name, normalise in (("fig7.png", False), ("fig8.png", True)):
         fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=110)
-        for model in config.models:
-            means = np.array([cells[(model, lv)]["mean"] for lv in levels])
-            sems = np.array([cells[(model, lv)]["sem"] for lv in levels])
-            if normalise:
-                if "random" not in config.models:
-                    break
-                ref_mean = np.array([cells[("random", lv)]["mean"] for lv in levels])
-                ref_sd = np.array([cells[("random", lv)]["std"] for lv in levels])
-                means, sems = (means - ref_mean) / ref_sd, sems / ref_sd
-            ax.errorbar(levels, means, yerr=sems, marker="o", capsize=3, label=model)
-        ax.set_xlabel("complexity level (board side L)")
-        ax.set_ylabel("normalised mean score ((x - mean Random) / sd Random)" if normalise else "mean score")
-        ax.set_title("Figure 8: normalised to Random" if normalise else "Figure 7: mean score vs complexity")
-        ax.axhline(0, color="grey", lw=0.8)
-        ax.legend()
+        if normalise and "random" not in config.models:
+            ax.text(0.5, 0.5, "Figure 8 normalises to the random model:\nadd random to --models",
+                    ha="center", va="center", transform=ax.transAxes)
+            ax.set_axis_off()
+        else:
+            for model in config.models:
+                means = np.array([cells[(model, lv)]["mean"] for lv in levels])
+                sems = np.array([cells[(model, lv)]["sem"] for lv in levels])
+                if normalise:
+                    ref_mean = np.array([cells[("random", lv)]["mean"] for lv in levels])
+                    ref_sd = np.array([cells[("random", lv)]["std"] for lv in levels])
+                    means, sems = (means - ref_mean) / ref_sd, sems / ref_sd
+                ax.errorbar(levels, means, yerr=sems, marker="o", capsize=3, label=model)
+            ax.set_xlabel("complexity level (board side L)")
+            ax.set_ylabel("(mean - mean Random) / sd Random" if normalise else "mean score")
+            ax.set_title("Figure 8: normalised to Random" if normalise else "Figure 7: mean score vs complexity")
+            ax.axhline(0, color="grey", lw=0.8)
+            ax.legend()
         fig.tight_layout()
         tmp = os.path.join(config.out, name + ".tmp.png")
         fig.savefig(tmp)
@@ -398,6 +402,18 @@ def write_outputs(config: SweepConfig, cells: dict, wall: float) -> None:
     _atomic_write_text(os.path.join(out, "report.md"), _report(config, cells, hsd, crossover, wall, t1_md, t2_md))
 
 
+def _training_seconds(config: SweepConfig) -> float:
+    from .train import METADATA_FILE
+
+    total = 0.0
+    for model, level in train_cells(config):
+        path = os.path.join(model_dir(config, model, level), METADATA_FILE)
+        if os.path.exists(path):
+            with open(path) as f:
+                total += float(json.load(f).get("wall_seconds") or 0.0)
+    return total
+
+
 def _report(config, cells, hsd, crossover, wall, t1_md, t2_md) -> str:
     import platform
 
@@ -421,13 +437,18 @@ def _report(config, cells, hsd, crossover, wall, t1_md, t2_md) -> str:
         f"learning starts {config.learning_starts_for()}, the paper's other hyperparameters",
         f"- random model: `{config.random_policy}`",
         f"- atlatl-marl {__version__}, Python {platform.python_version()}, numpy {np.__version__}",
-        f"- wall time of this invocation: {wall:.0f} s (cells already on disk are not re-run)", "",
+        f"- compute in the cells: training {_training_seconds(config):.0f} s (sum of the trained models' wall "
+        f"times), evaluation {sum(c.get('seconds', 0.0) for c in cells.values()):.0f} s (sum over cells); "
+        f"wall time of this invocation: {wall:.0f} s (cells already on disk are not re-run)", "",
         "## Results", "", t1_md, t2_md,
         "![Figure 7](fig7.png)", "", "![Figure 8](fig8.png)", "",
     ]
     if "local" in config.models and "global" in config.models:
         wins = [lv for lv in config.levels if cells[("local", lv)]["mean"] > cells[("global", lv)]["mean"]]
-        lines.append(f"- Local beats Global at levels {wins or 'none'} of {list(config.levels)}.")
+        significant_wins = [r["level"] for r in hsd if r["a"] == "local" and r["b"] == "global"
+                            and r["significant"] and r["mean_diff"] > 0]
+        lines.append(f"- Local's mean is above Global's at levels {wins or 'none'} of {list(config.levels)}; "
+                     f"significantly (HSD, alpha {HSD_ALPHA}) at {significant_wins or 'none'}.")
     if crossover is not None or ("local" in config.models and "rule-based" in config.models):
         lines.append(f"- Rule-Based first overtakes Local at level {crossover}." if crossover is not None
                      else "- Rule-Based never overtakes Local in these levels.")
