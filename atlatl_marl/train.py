@@ -368,6 +368,27 @@ class Checkpointer:
 
 # --- the callback ---------------------------------------------------------------------------------
 
+#: Steps between returns of freed memory to the system (see :func:`release_free_memory`).
+MALLOC_TRIM_EVERY = 250
+
+
+def release_free_memory() -> None:
+    """Hand memory that torch has freed back to the operating system (glibc only).
+
+    Training allocates and frees multi-megabyte activations at every gradient step; glibc keeps
+    the freed blocks in its heap, and a run's resident memory grew without bound (4.3 GB after
+    8,000 steps of the small net at L = 7, 14 GB later on). ``malloc_trim`` releases them.
+    """
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        libc.malloc_trim(0)
+    except (OSError, AttributeError):  # not glibc: nothing to do
+        pass
+
+
 def make_callback(config: TrainConfig, checkpointer: Checkpointer, state: dict):
     """One SB3 callback: progress bar, score logging, periodic evaluation and checkpoints.
 
@@ -389,6 +410,7 @@ def make_callback(config: TrainConfig, checkpointer: Checkpointer, state: dict):
                 self.bar = tqdm(total=config.steps, initial=self.model.num_timesteps, unit="step",
                                 desc="train", file=sys.stderr, dynamic_ncols=True)
             self.last_seen = self.model.num_timesteps
+            self.next_trim = self.model.num_timesteps + MALLOC_TRIM_EVERY
 
         def _on_step(self) -> bool:
             for done, info in zip(self.locals["dones"], self.locals["infos"]):
@@ -411,6 +433,9 @@ def make_callback(config: TrainConfig, checkpointer: Checkpointer, state: dict):
 
         def _on_rollout_end(self) -> None:
             now = self.model.num_timesteps
+            if now >= self.next_trim:
+                self.next_trim = now + MALLOC_TRIM_EVERY
+                release_free_memory()
             if config.eval_every and config.eval_games and now >= state["next_eval"]:
                 result = evaluate(config, self.model, config.eval_games, config.seed + EVAL_SEED_OFFSET)
                 state["evaluations"].append(result)
