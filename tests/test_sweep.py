@@ -83,3 +83,16 @@ def test_killed_sweep_restarted_gives_the_same_files(straight, tmp_path):
     before = {p: os.path.getmtime(p) for p in glob.glob(os.path.join(out_b, "scores", "*.npz"))}
     assert _sweep(out_b).returncode == 0
     assert before == {p: os.path.getmtime(p) for p in glob.glob(os.path.join(out_b, "scores", "*.npz"))}
+
+
+def test_ray_backend_gives_the_same_cells(straight, tmp_path):
+    """--backend ray (a local Ray instance here) computes the very same cells as local processes."""
+    pytest.importorskip("ray")
+    out_a, _ = straight
+    out_r = tmp_path / "ray"
+    proc = _sweep(out_r, "--backend", "ray")
+    assert proc.returncode == 0, proc.stderr
+    a, r = _scores(out_a), _scores(out_r)
+    assert a.keys() == r.keys()
+    for name in a:
+        assert np.array_equal(a[name], r[name]), name
