@@ -168,7 +168,6 @@ def pit(blue: str, red: str, source: ScenarioSource, games: int, seed: int = 0, 
         chunk = max(1, min(500, math.ceil(games / (workers * 8))))
     tasks = [(source, blue, red, seed, s, min(s + chunk, games)) for s in range(0, games, chunk)]
     scores = np.empty(games)
-    decisions = 0
     if progress is None:
         progress = sys.stderr.isatty()
     bar = None
@@ -177,23 +176,25 @@ def pit(blue: str, red: str, source: ScenarioSource, games: int, seed: int = 0, 
 
         bar = tqdm(total=games, unit="game", desc=f"{blue} vs {red}", file=sys.stderr)
     started = time.perf_counter()
+
+    def collect(results) -> int:
+        played = 0
+        for start, s, d in results:
+            scores[start:start + len(s)] = s
+            played += int(d.sum())
+            if bar is not None:
+                bar.update(len(s))
+        return played
+
     try:
         if workers == 1:
-            results = map(_play_range, tasks)
-            pool = None
+            decisions = collect(map(_play_range, tasks))
         else:
             import multiprocessing as mp
 
-            pool = mp.get_context("fork" if os.name == "posix" else "spawn").Pool(workers)
-            results = pool.imap_unordered(_play_range, tasks)
-        for start, s, d in results:
-            scores[start:start + len(s)] = s
-            decisions += int(d.sum())
-            if bar is not None:
-                bar.update(len(s))
-        if pool is not None:
-            pool.close()
-            pool.join()
+            # the pool is terminated on the way out, also when interrupted
+            with mp.get_context("fork" if os.name == "posix" else "spawn").Pool(workers) as pool:
+                decisions = collect(pool.imap_unordered(_play_range, tasks))
     finally:
         if bar is not None:
             bar.close()
