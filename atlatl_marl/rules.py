@@ -244,16 +244,22 @@ def update_city_owners(static, dynamic):
 
 @kernel(allocates=False)
 def end_phase(static, dynamic):
-    """Cities change hands, the city score is added (one city at a time), the other faction moves."""
+    """Cities change hands, the city score is added, the other faction moves.
+
+    As Atlatl does it: the phase's city score is summed city by city, then added to the score
+    (the order of the additions decides the last bit when a city is worth 24 / n).
+    """
     city_hexes, params = static[6], static[7]
     unit_done, unit_skipped, city_owner, clock, score = dynamic[3], dynamic[4], dynamic[6], dynamic[7], dynamic[8]
     update_city_owners(static, dynamic)
     each = params[PARAM_CITY_SCORE_EACH]
+    delta = 0.0
     for h in city_hexes:
         if city_owner[h] == BLUE:
-            score[0] += each
+            delta += each
         elif city_owner[h] == RED:
-            score[0] -= each
+            delta -= each
+    score[0] += delta
     clock[CLOCK_PHASES] += 1
     clock[CLOCK_FACTION] = 1 - clock[CLOCK_FACTION]
     unit_done[:] = False

@@ -294,3 +294,23 @@ def test_faction_strength_posture_input():
     assert state.faction_strength(rules.BLUE) == 130.5
     assert state.faction_strength(rules.RED) == 100.0
     assert math.isfinite(state.faction_strength(rules.RED))
+
+
+def test_city_score_of_a_phase_is_summed_before_it_is_added():
+    """Seven cities are worth 24/7 each; Atlatl adds each phase's sum, not each city in turn,
+    and after three phases the two orders differ in the last bit."""
+    sc = make_scenario(["#######", "......."], [("inf", "blue", c, 0) for c in range(6)], max_phases=3,
+                       city_score=24.0, loss_penalty=-1.0)
+    state = Game(sc).new_initial_state()
+    while not state.is_terminal():
+        state.apply_action(0)
+    each = 24.0 / 7
+    phase_sum, by_phase, by_city = 0.0, 0.0, 0.0
+    for _ in range(6):
+        phase_sum += each
+    for _ in range(3):
+        by_phase += phase_sum
+        for _ in range(6):
+            by_city += each
+    assert by_phase != by_city  # the test can tell the two orders apart
+    assert state.score == by_phase
