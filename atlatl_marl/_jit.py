@@ -20,7 +20,6 @@ except ImportError:  # pragma: no cover
 
 #: True when kernels are compiled.
 COMPILED = _numba is not None
-_INLINE = "never"
 #: The packages whose modules define kernels (this one and the policies beside it).
 _KERNEL_PACKAGES = ("atlatl_marl", "policies")
 
@@ -67,4 +66,4 @@ def kernel(fn=None, *, allocates=True):
         return lambda f: kernel(f, allocates=allocates)
     if _numba is None:
         return fn
-    return _numba.njit(cache=True, fastmath=False, nogil=True, inline=_INLINE, _nrt=bool(allocates))(fn)
+    return _numba.njit(cache=True, fastmath=False, nogil=True, _nrt=bool(allocates))(fn)
