@@ -49,9 +49,35 @@ def _kernel_sources_digest() -> str:
     return digest.hexdigest()[:16]
 
 
+#: Cache folders of earlier kernel sources older than this are removed at import.
+STALE_CACHE_SECONDS = 24 * 3600
+
+
+def _prune_stale_caches(folder: str, keep: str) -> None:
+    """Remove the cache folders of earlier kernel sources (about 6 MB each), once a day old, so
+    that editing a rule does not pile them up; a young one may still serve a running process."""
+    import shutil
+    import time
+
+    try:
+        names = os.listdir(folder)
+    except OSError:
+        return
+    for name in names:
+        path = os.path.join(folder, name)
+        if name.startswith("numba-") and name != keep:
+            try:
+                if time.time() - os.path.getmtime(path) > STALE_CACHE_SECONDS:
+                    shutil.rmtree(path, ignore_errors=True)
+            except OSError:
+                pass
+
+
 if _numba is not None and not os.environ.get("NUMBA_CACHE_DIR"):  # pragma: no branch
-    _numba.config.CACHE_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "__pycache__",
-                                           "numba-" + _kernel_sources_digest())
+    _CACHE_PARENT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "__pycache__")
+    _CACHE_NAME = "numba-" + _kernel_sources_digest()
+    _numba.config.CACHE_DIR = os.path.join(_CACHE_PARENT, _CACHE_NAME)
+    _prune_stale_caches(_CACHE_PARENT, keep=_CACHE_NAME)
 
 
 def kernel(fn=None, *, allocates=True):

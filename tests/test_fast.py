@@ -76,3 +76,16 @@ def test_compiled_path_equals_interpreted_rules(samples):
             source = ScenarioSource(size=value) if kind == "size" else ScenarioSource(scenario=load_scenario(value))
             fast = pit(blue, red, source, 25, seed=11, progress=False).scores
             assert np.array_equal(plain, fast), (kind, value, blue, red)
+
+
+def test_stale_cache_folders_are_pruned(tmp_path):
+    """Cache folders of earlier kernel sources go once a day old; the current and young ones stay."""
+    import time
+
+    now = time.time()
+    for name, age in (("numba-old", 2 * 86400), ("numba-young", 60), ("numba-current", 3 * 86400),
+                      ("unrelated", 3 * 86400)):
+        (tmp_path / name).mkdir()
+        os.utime(tmp_path / name, (now - age, now - age))
+    _jit._prune_stale_caches(str(tmp_path), keep="numba-current")
+    assert sorted(os.listdir(tmp_path)) == ["numba-current", "numba-young", "unrelated"]
