@@ -391,21 +391,6 @@ def fast_kinds(blue, red):
     return kinds
 
 
-def play_generated(size: int, rng: np.random.Generator, blue_kind: int, red_kind: int) -> tuple[float, int]:
-    """One game on a board drawn from ``rng`` (a numpy Generator), in the compiled loop."""
-    grid = grid_of(size, size)
-    score, decisions = play_generated_game(size, rng, blue_kind, red_kind, grid.neighbours, grid.action_hexes,
-                                           grid.distance)
-    return float(score), int(decisions)
-
-
-def play_fixed(game, rng: np.random.Generator, blue_kind: int, red_kind: int) -> tuple[float, int]:
-    """Play ``game`` from its initial state (a fresh copy) in the compiled loop."""
-    state = game.new_initial_state()
-    score, decisions = play_to_end(game.static, state.dynamic, rng, blue_kind, red_kind)
-    return float(score), int(decisions)
-
-
 def play_range(source, seed: int, start: int, stop: int, blue_kind: int, red_kind: int):
     """Games ``start..stop-1`` of a run seeded ``seed`` (``play.ScenarioSource``), all in one
     compiled call; returns (scores, decision counts). Game i draws exactly what

@@ -17,10 +17,9 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 
 from atlatl_marl._jit import kernel
-from atlatl_marl.rules import (BLUE, CLOCK_FACTION, CLOCK_ON_MOVE, PARAM_NUM_ACTIONS, SKIP, GameState,
+from atlatl_marl.rules import (CLOCK_FACTION, CLOCK_ON_MOVE, PARAM_NUM_ACTIONS, SKIP, GameState,
                                action_towards, draw_integer, fire_targets, move_targets)
 
 from .base import SeededPolicy
@@ -94,9 +93,4 @@ class PassAgg(SeededPolicy):
         return int(pass_agg_decision(state.game.static, state.dynamic, self.rng, state._scratch))
 
 
-def pass_agg_action(state: GameState, rng: np.random.Generator) -> int:
-    """Pass-Agg's decision about the unit on move of ``state``."""
-    return int(pass_agg_decision(state.game.static, state.dynamic, rng, state._scratch))
-
-
-__all__ = ["PassAgg", "pass_agg_action", "pass_agg_decision", "hex_score", "BLUE"]
+__all__ = ["PassAgg", "pass_agg_decision", "hex_score"]
