@@ -57,15 +57,13 @@ def game_rng(seed: int, index: int) -> np.random.Generator:
     return np.random.default_rng([int(seed), int(index)])
 
 
-def game_seeds(seed: int, index: int) -> tuple[np.random.Generator, np.random.Generator, np.random.Generator]:
-    """(scenario, blue, red) seeds of game ``index``: the game's one generator, three times.
-
-    ``np.random.default_rng(g)`` and ``policy.reset(g)`` keep a generator as it is, so code
-    written as "scenario from the first, policies from the others" shares the one stream, as
-    long as it draws the scenario first (as :func:`pit` does).
-    """
+def start_game(source: ScenarioSource, seed: int, index: int) -> tuple[Game, np.random.Generator]:
+    """Game ``index`` of a run seeded ``seed``: its game (the scenario drawn first from the
+    game's generator) and that generator, which then feeds both policies (``policy.reset(rng)``)
+    in the order the game asks them. Every player of runs (``pit``, batched pits, recordings)
+    starts its games here, so they all play the same games."""
     rng = game_rng(seed, index)
-    return rng, rng, rng
+    return source.game_for(rng), rng
 
 
 @dataclass
@@ -104,8 +102,7 @@ def _play_range(args) -> tuple[int, np.ndarray, np.ndarray]:
     scores = np.empty(stop - start)
     decisions = np.empty(stop - start, dtype=np.int64)
     for k, i in enumerate(range(start, stop)):
-        rng = game_rng(seed, i)
-        game = source.game_for(rng)
+        game, rng = start_game(source, seed, i)
         blue.reset(rng)
         red.reset(rng)
         result = play_game(game.new_initial_state(), blue, red)

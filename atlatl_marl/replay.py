@@ -169,19 +169,18 @@ def record_pit_games(directory: str | os.PathLike, blue: str, red: str, source, 
                      seed: int = 0) -> list[Path]:
     """Record games ``0..games-1`` of the pit run ``pit(blue, red, source, games, seed)``.
 
-    Game ``i`` uses the pit's seeds (:func:`atlatl_marl.play.game_seeds`), so its record
+    Game ``i`` uses the pit's seeds (:func:`atlatl_marl.play.start_game`), so its record
     replays to the score that run reports for game ``i``. Files are ``game-000000.json``, ...
     in ``directory`` (created if missing). Returns their paths in game order.
     """
-    from .play import game_seeds
+    from .play import start_game
 
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
     paths = []
     for i in range(int(games)):
-        scenario_seed, blue_seed, red_seed = game_seeds(seed, i)
-        game = source.game_for(np.random.default_rng(scenario_seed))
-        record = record_game(game, blue, red, blue_seed, red_seed,
+        game, rng = start_game(source, seed, i)
+        record = record_game(game, blue, red, rng, rng,
                              info={"seed": int(seed), "game": i, "source": source.describe()})
         path = out / GAME_FILE.format(index=i)
         save_record(record, path)

@@ -5,9 +5,7 @@
 
 import argparse
 
-from atlatl_marl.play import ScenarioSource, game_seeds, play_game, pit
-from atlatl_marl.rules import Game
-from atlatl_marl.scenario import generate
+from atlatl_marl.play import ScenarioSource, pit, play_game, start_game
 from policies import make_policy
 
 parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -19,9 +17,9 @@ parser.add_argument("--seed", type=int, default=0)
 args = parser.parse_args()
 
 # 1. One game, by hand: a generated scenario, two seeded policies, the rules' state.
-scenario_seed, blue_seed, red_seed = game_seeds(args.seed, 0)
-state = Game(generate(args.size, scenario_seed)).new_initial_state()
-blue, red = make_policy(args.blue, blue_seed), make_policy(args.red, red_seed)
+game, rng = start_game(ScenarioSource(size=args.size), args.seed, 0)  # game 0 of the run below
+state = game.new_initial_state()
+blue, red = make_policy(args.blue, rng), make_policy(args.red, rng)
 record = play_game(state, blue, red, record=True)
 print(f"one game: blue's score {record.score:+.1f} after {record.decisions} decisions")
 print("its first decisions:", [(e.kind, e.unit, e.action) for e in record.events[:5]])

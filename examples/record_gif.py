@@ -15,9 +15,8 @@ import argparse
 import sys
 
 from atlatl_marl import replay
-from atlatl_marl.play import game_seeds
-from atlatl_marl.rules import Game
-from atlatl_marl.scenario import generate, load_scenario
+from atlatl_marl.play import ScenarioSource, start_game
+from atlatl_marl.scenario import load_scenario
 
 #: Milliseconds each frame shows, and the last one (so the end can be read).
 FRAME_MS = 300
@@ -40,9 +39,9 @@ def main(argv=None) -> int:
     if args.from_record:
         record = replay.load_record(args.from_record)
     else:
-        scenario_seed, blue_seed, red_seed = game_seeds(args.seed, 0)
-        scenario = load_scenario(args.scenario) if args.scenario else generate(args.size, scenario_seed)
-        record = replay.record_game(Game(scenario), args.blue, args.red, blue_seed, red_seed,
+        source = ScenarioSource(scenario=load_scenario(args.scenario)) if args.scenario else ScenarioSource(size=args.size)
+        game, rng = start_game(source, args.seed, 0)
+        record = replay.record_game(game, args.blue, args.red, rng, rng,
                                     info={"seed": args.seed})
     if args.record:
         replay.save_record(record, args.record)

@@ -240,7 +240,7 @@ def pit_batched(blue, red, source, games: int, seed: int = 0, batch: int = DEFAU
     policy without ``act_batch`` is used for one game at a time only when ``batch == 1``."""
     from policies import make_policy
 
-    from atlatl_marl.play import PitResult, game_seeds
+    from atlatl_marl.play import PitResult, start_game
 
     if games < 1:
         raise ValueError("games must be at least 1")
@@ -268,11 +268,8 @@ def pit_batched(blue, red, source, games: int, seed: int = 0, batch: int = DEFAU
         return players
 
     def start(i) -> _Slot:
-        # as pit does it: the scenario is drawn first, then the policies are seeded (the seeds
-        # may be one shared generator)
-        scenario_seed, blue_seed, red_seed = game_seeds(seed, i)
-        game = source.game_for(np.random.default_rng(scenario_seed))
-        return _Slot(i, game.new_initial_state(), players_for(blue_seed, red_seed))
+        game, rng = start_game(source, seed, i)  # as pit starts it: the same game
+        return _Slot(i, game.new_initial_state(), players_for(rng, rng))
 
     scores = np.empty(games)
     decisions = 0

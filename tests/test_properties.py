@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from atlatl_marl import rules
-from atlatl_marl.play import ScenarioSource, game_seeds, pit, play_game
+from atlatl_marl.play import ScenarioSource, pit, play_game, start_game
 from atlatl_marl.rules import Game
 from atlatl_marl.scenario import Scenario, UnitSpec, generate
 from policies import make_policy
@@ -91,10 +91,9 @@ def test_invariants_hold_at_every_step(scenario, seed, blue, red):
 @given(size=st.integers(3, 8), seed=st.integers(0, 2**31))
 def test_whole_game_is_determined_by_the_seed(size, seed):
     def run():
-        scenario_seed, blue_seed, red_seed = game_seeds(seed, 0)
-        game = ScenarioSource(size=size).game_for(np.random.default_rng(scenario_seed))
-        record = play_game(game.new_initial_state(), make_policy("random", blue_seed),
-                           make_policy("pass-agg", red_seed), record=True)
+        game, rng = start_game(ScenarioSource(size=size), seed, 0)
+        record = play_game(game.new_initial_state(), make_policy("random", rng),
+                           make_policy("pass-agg", rng), record=True)
         return record.score, [(e.kind, e.unit, e.action, e.to_hex) for e in record.events]
 
     assert run() == run()
