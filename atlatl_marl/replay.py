@@ -78,13 +78,6 @@ def _cities(state: GameState) -> dict[str, str]:
     return {hex_name(state.game, h): _OWNER_NAMES[int(state.city_owner[h])] for h in state.game.city_hexes}
 
 
-def _city_points(state: GameState) -> float:
-    """Points one phase end gives blue for the cities as they are owned in ``state``."""
-    each = state.game.city_score_each
-    owners = state.city_owner[state.game.city_hexes]
-    return each * float(np.sum(owners == rules.BLUE)) - each * float(np.sum(owners == rules.RED))
-
-
 def _entry(event: Event, after: GameState) -> dict:
     """The record of one decision, from the rules' event and the state right after it."""
     game = after.game
@@ -100,7 +93,7 @@ def _entry(event: Event, after: GameState) -> dict:
     if event.phases_ended:
         entry["phases_ended"] = int(event.phases_ended)
         # No unit moves between phase ends triggered by one decision, so each scored the same.
-        entry["city_score"] = event.phases_ended * _city_points(after)
+        entry["city_score"] = event.phases_ended * after.city_points()
         entry["cities"] = _cities(after)
     entry["score"] = float(after.score)
     return entry

@@ -243,15 +243,14 @@ def update_city_owners(static, dynamic):
 
 
 @kernel(allocates=False)
-def end_phase(static, dynamic):
-    """Cities change hands, the city score is added, the other faction moves.
+def city_points(static, dynamic):
+    """What a phase end adds to blue's score for the cities as they are owned now.
 
-    As Atlatl does it: the phase's city score is summed city by city, then added to the score
-    (the order of the additions decides the last bit when a city is worth 24 / n).
+    As Atlatl does it: summed city by city, then added to the score in one go (the order of the
+    additions decides the last bit when a city is worth 24 / n).
     """
     city_hexes, params = static[6], static[7]
-    unit_done, unit_skipped, city_owner, clock, score = dynamic[3], dynamic[4], dynamic[6], dynamic[7], dynamic[8]
-    update_city_owners(static, dynamic)
+    city_owner = dynamic[6]
     each = params[PARAM_CITY_SCORE_EACH]
     delta = 0.0
     for h in city_hexes:
@@ -259,7 +258,15 @@ def end_phase(static, dynamic):
             delta += each
         elif city_owner[h] == RED:
             delta -= each
-    score[0] += delta
+    return delta
+
+
+@kernel(allocates=False)
+def end_phase(static, dynamic):
+    """Cities change hands, the city score is added, the other faction moves."""
+    unit_done, unit_skipped, clock, score = dynamic[3], dynamic[4], dynamic[7], dynamic[8]
+    update_city_owners(static, dynamic)
+    score[0] += city_points(static, dynamic)
     clock[CLOCK_PHASES] += 1
     clock[CLOCK_FACTION] = 1 - clock[CLOCK_FACTION]
     unit_done[:] = False
@@ -561,6 +568,10 @@ class GameState:
     def faction_strength(self, faction: int) -> float:
         """Total strength of the faction's effective units, summed in unit order."""
         return float(faction_strength(faction, self.game.static, self.dynamic))
+
+    def city_points(self) -> float:
+        """What a phase end would add to blue's score for the cities as they are owned now."""
+        return float(city_points(self.game.static, self.dynamic))
 
     # -- transitions ---------------------------------------------------------------------------
 
