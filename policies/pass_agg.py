@@ -20,7 +20,8 @@ import math
 
 from atlatl_marl._jit import kernel
 from atlatl_marl.rules import (CLOCK_FACTION, CLOCK_ON_MOVE, PARAM_NUM_ACTIONS, SKIP, GameState,
-                               action_towards, draw_integer, fire_targets, move_targets)
+                               action_towards, draw_integer, faction_strength, fire_targets,
+                               move_targets)
 
 from .base import SeededPolicy
 
@@ -64,14 +65,7 @@ def pass_agg_decision(static, dynamic, rng, scratch):
         pick = draw_integer(rng, 0, n) if n > 1 else 0
         return action_towards(here, unit_hex[scratch[0, pick]], action_hexes, num_actions)
     me = clock[CLOCK_FACTION]
-    own = enemy = 0.0  # effective strengths, summed in unit order
-    for v in range(unit_faction.shape[0]):
-        if unit_alive[v]:
-            if unit_faction[v] == me:
-                own += unit_strength[v]
-            else:
-                enemy += unit_strength[v]
-    attack = own >= enemy
+    attack = faction_strength(me, static, dynamic) >= faction_strength(1 - me, static, dynamic)
     best_hex = -1
     best = hex_score(here, attack, me, distance, unit_faction, unit_hex, unit_alive, city_hexes)
     n = move_targets(here, unit_type[u], terrain, neighbours, occupant, scratch[0], scratch[1])
