@@ -347,7 +347,8 @@ def apply_decision(action, static, dynamic, scratch):
         scored = damage
         if unit_strength[target] < INEFFECTIVE_BELOW:
             killed = True
-            scored += unit_strength[target]  # what is left of the unit is scored too
+            if unit_strength[target] > 0.0:  # what is left of the unit is scored too; a hit
+                scored += unit_strength[target]  # larger than the unit is scored in full
             unit_strength[target] = 0.0
             unit_alive[target] = False
             unit_hex[target] = -1

@@ -97,8 +97,14 @@ def test_decision_entries_describe_what_happened():
         if entry["kind"] == "fire":
             target = entry["target"]
             assert rules.FACTIONS[state.game.unit_faction[target]] != entry["faction"]
-            lost = before.unit_strength[target] - state.unit_strength[target]
-            assert entry["damage"] == lost and entry["killed"] == (not state.unit_alive[target])
+            g = state.game
+            hit = rules.fire_damage(before.unit_strength[entry["unit"]], g.unit_type[entry["unit"]],
+                                    g.unit_type[target], g.terrain[before.unit_hex[target]])
+            assert entry["killed"] == (not state.unit_alive[target])
+            if entry["killed"]:  # the hit and whatever strength it left are scored
+                assert entry["damage"] == max(hit, before.unit_strength[target])
+            else:
+                assert entry["damage"] == hit == before.unit_strength[target] - state.unit_strength[target]
         elif entry["kind"] == "move":
             assert replay.hex_name(state.game, state.unit_hex[entry["unit"]]) == entry["to"]
         if "phases_ended" in entry:

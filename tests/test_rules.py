@@ -163,6 +163,26 @@ def test_fire_on_a_board(shooter_type, target_type, target_terrain, damage):
         assert event.damage == damage
 
 
+@pytest.mark.parametrize("target_type,target_terrain,strength,scored", [
+    ("inf", ".", 75.0, 75.0),     # 50 damage leaves 25 (< 50): 50 + the 25 left
+    ("art", ".", 60.0, 75.0),     # 75 damage on 60: the whole hit, nothing left to add
+    ("mech", ",", 56.25, 100.0),  # marsh doubles: 100 on 56.25
+    ("art", ",", 100.0, 150.0),   # 150 on a full-strength unit
+])
+def test_a_kill_scores_the_whole_hit_plus_any_strength_left(target_type, target_terrain, strength, scored):
+    # Atlatl adds max(strength left, 0) to the hit: a hit bigger than the unit is scored in full.
+    sc = make_scenario([target_terrain, "."], [("inf", "blue", 0, 1), (target_type, "red", 0, 0, strength)],
+                       loss_penalty=-2.0)
+    state = Game(sc).new_initial_state()
+    event = state.apply_action(1)
+    assert event.killed and event.damage == scored and state.score == scored
+    sc = make_scenario([target_terrain, "."], [(target_type, "blue", 0, 0, strength), ("inf", "red", 0, 1)],
+                       loss_penalty=-2.0)
+    state = Game(sc).new_initial_state()
+    state.apply_action(0)  # blue skips; red fires north
+    assert state.apply_action(1).killed and state.score == -2.0 * scored
+
+
 def test_exactly_fifty_stays_and_below_fifty_goes():
     sc = make_scenario([".", ".", "."], [("inf", "blue", 0, 2), ("inf", "blue", 0, 0), ("inf", "red", 0, 1)],
                        max_phases=3)
