@@ -1,9 +1,23 @@
-"""Reading untrusted JSON files (scenarios, game records) with one-line errors."""
+"""Reading untrusted files (scenarios, game records, Atlatl logs) with one-line errors."""
 
 from __future__ import annotations
 
 import json
 import os
+
+
+def read_bytes(path: str | os.PathLike, max_bytes: int, error: type[Exception]) -> bytes:
+    """The bytes of the file at ``path``, refused before reading when larger than ``max_bytes``;
+    any problem raises ``error`` with one line naming the file."""
+    name = os.path.basename(os.fspath(path))
+    try:
+        size = os.path.getsize(path)
+        if size > max_bytes:
+            raise error(f"{name}: file is {size} bytes, more than the {max_bytes} allowed")
+        with open(path, "rb") as f:
+            return f.read()
+    except OSError as exc:
+        raise error(f"{name}: cannot read file ({exc.strerror or exc})") from None
 
 
 def read_json_file(path: str | os.PathLike, max_bytes: int, kind: str, error: type[Exception]):
@@ -13,14 +27,7 @@ def read_json_file(path: str | os.PathLike, max_bytes: int, kind: str, error: ty
     ``max_bytes`` are refused before they are read.
     """
     name = os.path.basename(os.fspath(path))
-    try:
-        size = os.path.getsize(path)
-        if size > max_bytes:
-            raise error(f"{name}: file is {size} bytes, more than the {max_bytes} allowed")
-        with open(path, "rb") as f:
-            raw = f.read()
-    except OSError as exc:
-        raise error(f"{name}: cannot read file ({exc.strerror or exc})") from None
+    raw = read_bytes(path, max_bytes, error)
     try:
         return json.loads(raw.decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:

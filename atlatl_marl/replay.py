@@ -438,11 +438,17 @@ def add_parser(subparsers) -> None:
         "replay", help="check a recorded game against the rules and write a browser viewer",
         description="Replay a recorded game (from `atlatl pit --record DIR`) through the rules, "
                     "checking every decision, and write one self-contained HTML file that shows "
-                    "it: arrows step, Home/End, space plays; open GAME.html#step=N for step N.",
+                    "it: arrows step, Home/End, space plays; open GAME.html#step=N for step N. "
+                    "GAME may also be a game log written by the Atlatl engine's server "
+                    "(--blueReplay/--redReplay FILE): every observation in it is checked against "
+                    "this engine's rules, and the first difference is reported.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("record", metavar="GAME.json", help="a recorded game")
+    p.add_argument("record", metavar="GAME", help="a recorded game (.json), or an Atlatl game log")
     p.add_argument("-o", "--output", metavar="HTML", help="the page to write (default: GAME.html)")
-    p.add_argument("--check", action="store_true", help="only check the record; write no page")
+    p.add_argument("--check", action="store_true", help="only check the game; write no page")
+    p.add_argument("--game", type=int, default=0, help="which game of an Atlatl log (0 = its first)")
+    p.add_argument("--save-record", metavar="JSON",
+                   help="with an Atlatl log: also save the game as this project's record")
     p.set_defaults(func=run_replay)
 
 
@@ -453,8 +459,20 @@ def run_replay(args) -> int:
     from .cli import CommandError
 
     try:
-        record = load_record(args.record)
         name = os.path.basename(args.record)
+        from .atlatl_log import import_log, is_atlatl_log
+
+        if is_atlatl_log(args.record):
+            record, checked = import_log(args.record, args.game)
+            print(f"{name} game {args.game}: {checked} observations match this engine "
+                  f"({len(record['decisions'])} decisions); final score {score_text(record['final']['score'])}")
+            if args.save_record:
+                save_record(record, args.save_record)
+                print(f"wrote {args.save_record}")
+            if args.check:
+                return 0
+        else:
+            record = load_record(args.record)
         if args.check:
             state = replay_record(record, name)
             print(f"{name}: {len(record['decisions'])} decisions replay exactly; "
