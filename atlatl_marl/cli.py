@@ -14,6 +14,7 @@ import sys
 
 from . import __version__
 from .scenario import ScenarioError
+from ._help import DefaultsHelpFormatter
 
 #: Modules contributing subcommands, in the order ``--help`` lists them.
 SUBCOMMAND_MODULES = (
@@ -68,7 +69,7 @@ def add_parser(subparsers) -> None:
         description="Play N games of BLUE against RED and print blue's mean score, its standard "
                     "error and spread, wins/draws/losses and speed. Game i of seed S is the same "
                     "game whatever the worker count. Policies: " + names,
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        formatter_class=DefaultsHelpFormatter)
     p.add_argument("--blue", default="pass-agg", help="blue's policy")
     p.add_argument("--red", default="pass-agg", help="red's policy")
     add_scenario_arguments(p)

@@ -47,6 +47,7 @@ from . import render, rules
 from ._files import read_json_file
 from .rules import FACTIONS, Event, Game, GameState
 from .scenario import Scenario, ScenarioError, scenario_from_dict, scenario_to_dict
+from ._help import DefaultsHelpFormatter
 
 FORMAT = "atlatl-replay"
 VERSION = 1
@@ -442,7 +443,7 @@ def add_parser(subparsers) -> None:
                     "GAME may also be a game log written by the Atlatl engine's server "
                     "(--blueReplay/--redReplay FILE): every observation in it is checked against "
                     "this engine's rules, and the first difference is reported.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        formatter_class=DefaultsHelpFormatter)
     p.add_argument("record", metavar="GAME", help="a recorded game (.json), or an Atlatl game log")
     p.add_argument("-o", "--output", metavar="HTML", help="the page to write (default: GAME.html)")
     p.add_argument("--check", action="store_true", help="only check the game; write no page")

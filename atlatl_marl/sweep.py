@@ -39,6 +39,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from ._help import DefaultsHelpFormatter
+
 MODELS = ("local", "global", "rule-based", "random", "local-shared")
 DEFAULT_MODELS = ("local", "global", "rule-based", "random")
 TRAINED = {"local": "local", "global": "global", "local-shared": "local"}
@@ -488,7 +490,7 @@ def add_parser(subparsers) -> None:
         description="Train what needs training and evaluate every model against Pass-Agg at every level; "
                     "writes tables (Markdown, CSV, the paper's numbers beside ours), figures, the HSD "
                     "test and a report to --out. Re-running continues a killed sweep.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        formatter_class=DefaultsHelpFormatter)
     p.add_argument("--out", default="runs/sweep", help="output folder")
     p.add_argument("--levels", type=_levels, default=d.levels, help="levels, e.g. 3-12 or 3,5,8")
     p.add_argument("--models", type=_models, default=d.models, help=f"comma list of {', '.join(MODELS)}")

@@ -33,6 +33,8 @@ import sys
 import time
 from dataclasses import asdict, dataclass, field, fields
 
+from ._help import DefaultsHelpFormatter
+
 RUN_FILE = "run.json"
 MODEL_FILE = "model.pt"
 METADATA_FILE = "model.json"
@@ -543,7 +545,7 @@ def add_parser(subparsers) -> None:
                     "(Pass-Agg by default) with the paper's DQN hyperparameters. Writes DIR/model.pt "
                     "(play it with --blue dqn:DIR/model.pt), DIR/model.json, TensorBoard logs and "
                     "checkpoints; --resume continues a killed run from its last checkpoint.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        formatter_class=DefaultsHelpFormatter)
     where = p.add_mutually_exclusive_group()
     where.add_argument("--size", "-L", type=int, default=None, metavar="L",
                        help="the paper's generated L x L boards (default 3)")

@@ -1,0 +1,15 @@
+"""The ``--help`` layout shared by every ``atlatl`` command."""
+
+from __future__ import annotations
+
+import argparse
+
+
+class DefaultsHelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows each option's default, except the uninformative ones: ``None`` (the help says what
+    happens then) and ``False`` (an off switch)."""
+
+    def _get_help_string(self, action):
+        if action.default is None or action.default is False:
+            return action.help
+        return super()._get_help_string(action)
