@@ -97,10 +97,11 @@ def main():
         values = np.array([[m for _, m in c] for c in curves[algo]])
         ax.plot(steps, values.mean(axis=0), label=f"{label} (mean of {len(values)} seeds)")
         ax.fill_between(steps, values.min(axis=0), values.max(axis=0), alpha=0.2)
-    ax.axhline(bar["mean"], color="grey", linestyle="--", label="Pass-Agg")
+    ax.axhline(bar["mean"], color="grey", linestyle="--", label=f"Pass-Agg ({args.games:,} games)")
     ax.set_xlabel("training steps")
     ax.set_ylabel("score against Pass-Agg")
-    ax.set_title(f"L = {args.size}: in-training evaluations (200 games each)")
+    ax.set_title(f"L = {args.size}: evaluations during training (200 games each; band: min-max of seeds)",
+                 fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()
     path = os.path.join(args.out, "curves.png")
