@@ -215,7 +215,7 @@ def import_game(scenario_doc: dict, messages: list[dict], name: str = "log", gam
     game = Game(dataclasses.replace(scenario, units=units))
     state = game.new_initial_state()
     events: list[rules.Event] = []
-    _compare(state, first, label, score=True)
+    _compare(state, first, label, same_phase=True)
     for k in range(start + 1, len(steps)):
         action, seen = steps[k]
         before = steps[k - 1][1]
@@ -225,7 +225,7 @@ def import_game(scenario_doc: dict, messages: list[dict], name: str = "log", gam
                 events.append(state.apply_action(SKIP))
         else:
             _act(state, unit, target_hex, kind, before, events, label)
-        _compare(state, seen, label, score=state.phases_complete == seen.phases)
+        _compare(state, seen, label, same_phase=state.phases_complete == seen.phases)
     last = steps[-1][1]
     if not last.over:
         raise ReplayError(f"{label}: the log ends before the game does (observation {last.number})")
@@ -266,14 +266,17 @@ def _transition(action, before: _Seen, seen: _Seen, state: GameState, unit_index
 
 
 def _shooter(target: int, before: _Seen, seen: _Seen, state: GameState, where: str) -> int:
-    """The unit that fired at ``target``: one that could, whose hit matches the strength lost."""
+    """The unit that fired at ``target``: one that could, whose hit matches the strength lost.
+
+    ``state`` stands where ``before`` does (compared at the last transition), so the rules'
+    own ``fire_targets`` says who had ``target`` in range.
+    """
     game = state.game
     candidates = []
     for u in range(len(before.hexes)):
-        if (before.hexes[u] < 0 or not before.can_move[u] or game.unit_faction[u] != before.on_move
-                or game.unit_faction[u] == game.unit_faction[target]):
+        if before.hexes[u] < 0 or not before.can_move[u] or game.unit_faction[u] != before.on_move:
             continue
-        if game.grid.distance[before.hexes[u], before.hexes[target]] > rules.FIRE_RANGE[game.unit_type[u]]:
+        if target not in state.fire_targets(u):
             continue
         hit = rules.fire_damage(before.strength[u], game.unit_type[u], game.unit_type[target],
                                 game.terrain[before.hexes[target]])
@@ -307,7 +310,7 @@ def _act(state: GameState, unit: int, target_hex: int, kind: str, before: _Seen,
     events.append(event)
 
 
-def _compare(state: GameState, seen: _Seen, label: str, score: bool) -> None:
+def _compare(state: GameState, seen: _Seen, label: str, same_phase: bool) -> None:
     where = f"{label}: observation {seen.number}"
     if state.phases_complete < seen.phases:
         raise ReplayError(f"{where}: Atlatl has completed {seen.phases} phases, this engine {state.phases_complete}")
@@ -319,7 +322,7 @@ def _compare(state: GameState, seen: _Seen, label: str, score: bool) -> None:
         if here >= 0 and float(state.unit_strength[u]) != seen.strength[u]:
             raise ReplayError(f"{where}: unit {u} has strength {seen.strength[u]!r} in Atlatl, "
                               f"{float(state.unit_strength[u])!r} here")
-    if score:
+    if same_phase:  # cities and score only once both engines stand at the same phase end
         for h, owner in seen.owners.items():
             if int(state.city_owner[h]) != owner:
                 raise ReplayError(f"{where}: the city at {_name(state.game, h)} is "

@@ -19,7 +19,7 @@ from multiprocessing import Pool
 import numpy as np
 
 from atlatl_marl.play import ScenarioSource, pit
-from atlatl_marl.train import METADATA_FILE, MODEL_FILE, TrainConfig, train
+from atlatl_marl.train import METADATA_FILE, MODEL_FILE, RUN_FILE, TrainConfig, train
 
 ALGOS = ("dqn", "masked-dqn")
 
@@ -43,7 +43,7 @@ def train_one(job):
         return out  # finished earlier
     config = TrainConfig(out=out, obs="local", size=args.size, steps=args.steps, seed=seed, net="small",
                          algo=algo, threads=1, progress=False, tensorboard=False)
-    train(config, resume=os.path.exists(os.path.join(out, "run.json")))
+    train(config, resume=os.path.exists(os.path.join(out, RUN_FILE)))
     return out
 
 

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import math
 
-
 from atlatl_marl._jit import kernel
 from atlatl_marl.rules import (CLOCK_FACTION, CLOCK_ON_MOVE, PARAM_NUM_ACTIONS, SKIP, GameState,
                                action_towards, draw_integer, faction_strength, fire_targets,
