@@ -35,10 +35,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import rules
-from ._jit import COMPILED, kernel
-from .hexgrid import NEIGHBOUR_OFFSETS, RING2_OFFSETS, SQRT3
-from .rules import Game, GameState
+from atlatl_marl.engine import rules
+from atlatl_marl.engine.compile import COMPILED, kernel
+from atlatl_marl.engine.hexgrid import NEIGHBOUR_OFFSETS, RING2_OFFSETS, SQRT3
+from atlatl_marl.engine.rules import Game, GameState
 
 NUM_CHANNELS = 18
 CH_ON_MOVE = 0
@@ -71,7 +71,7 @@ def fill_planes(planes, faction, static, dynamic):
     targets (see :func:`hex_planes`).
 
     A kernel over the rules' ``static``/``dynamic`` arrays (their layout is documented in
-    :mod:`atlatl_marl.rules`), so that it compiles with them; "can still act" asks the rules'
+    :mod:`atlatl_marl.engine.rules`), so that it compiles with them; "can still act" asks the rules'
     own ``can_act``.
     """
     terrain, neighbours, action_hexes, distance, unit_type, unit_faction, city_hexes, params = static

@@ -10,8 +10,8 @@ import math
 
 import numpy as np
 
-from . import rules
-from .rules import GameState
+from atlatl_marl.engine import rules
+from atlatl_marl.engine.rules import GameState
 
 TERRAIN_LETTER = {"clear": ".", "water": "~", "rough": "^", "marsh": ",", "urban": "#", "unused": " "}
 TYPE_LETTER = {"infantry": "i", "mechinf": "m", "armor": "a", "artillery": "r"}

@@ -39,7 +39,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from ._help import DefaultsHelpFormatter
+from atlatl_marl.cli.help_format import DefaultsHelpFormatter
 
 MODELS = ("local", "global", "rule-based", "random", "local-shared")
 DEFAULT_MODELS = ("local", "global", "rule-based", "random")
@@ -151,7 +151,7 @@ def eval_cells(config: SweepConfig) -> list[tuple[str, int]]:
 
 def run_train_cell(config: SweepConfig, model: str, level: int) -> dict:
     """Train (or resume, or skip when done) one model; returns its metadata."""
-    from .train import MODEL_FILE, METADATA_FILE, RUN_FILE, TrainConfig, train
+    from atlatl_marl.learn.train import MODEL_FILE, METADATA_FILE, RUN_FILE, TrainConfig, train
 
     out = model_dir(config, model, level)
     meta_path = os.path.join(out, METADATA_FILE)
@@ -179,7 +179,7 @@ def run_eval_cell(config: SweepConfig, model: str, level: int) -> dict:
     path = scores_path(config, model, level)
     if os.path.exists(path):
         return _cell_summary(path)
-    from .play import ScenarioSource, pit
+    from atlatl_marl.play import ScenarioSource, pit
 
     source = ScenarioSource(size=level)
     seed = eval_seed(config, level)
@@ -187,8 +187,8 @@ def run_eval_cell(config: SweepConfig, model: str, level: int) -> dict:
     if model in TRAINED:
         import torch
 
-        from .train import MODEL_FILE
-        from policies.dqn import pit_batched
+        from atlatl_marl.learn.train import MODEL_FILE
+        from atlatl_marl.play.batched import pit_batched
 
         torch.set_num_threads(1)
         blue = "dqn:" + os.path.join(model_dir(config, model, level), MODEL_FILE)
@@ -405,7 +405,7 @@ def write_outputs(config: SweepConfig, cells: dict, wall: float) -> None:
 
 
 def _training_seconds(config: SweepConfig) -> float:
-    from .train import METADATA_FILE
+    from atlatl_marl.learn.train import METADATA_FILE
 
     total = 0.0
     for model, level in train_cells(config):
@@ -419,7 +419,7 @@ def _training_seconds(config: SweepConfig) -> float:
 def _report(config, cells, hsd, crossover, wall, t1_md, t2_md) -> str:
     import platform
 
-    from . import __version__
+    from atlatl_marl import __version__
 
     models = ",".join(config.models)
     levels = ",".join(str(lv) for lv in config.levels)
@@ -515,7 +515,7 @@ def add_parser(subparsers) -> None:
 
 
 def run_sweep_command(args) -> int:
-    from .cli import CommandError
+    from atlatl_marl.cli import CommandError
 
     if args.eval_games < 2 or args.train_steps < 1:
         raise CommandError("--eval-games must be at least 2 and --train-steps at least 1")

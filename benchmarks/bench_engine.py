@@ -8,7 +8,7 @@ kind of machine):
   in-process after a warm-up (the engine alone);
 * steps/s of the PettingZoo AEC env with local observations (a legal action drawn from the
   mask each step; every ``env.step`` counts), as a whole process and in-process;
-* env steps/s of the lockstep vector env (:mod:`atlatl_marl.vector`) beside SB3's
+* env steps/s of the lockstep vector env (:mod:`atlatl_marl.envs.vector`) beside SB3's
   ``DummyVecEnv`` over the single-agent wrapper, in-process.
 
 Every process runs pinned to one core (``--cpu``, default 0) so the figures are one core's.
@@ -85,7 +85,7 @@ def whole_process(cmd: list[str], cpu: int, repeat: int) -> tuple[float, str]:
 
 
 def pit_command(level: int, games: int, blue: str = "pass-agg", red: str = "pass-agg") -> list[str]:
-    return [sys.executable, "-m", "atlatl_marl.cli", "pit", "--blue", blue, "--red", red, "--size", str(level),
+    return [sys.executable, "-m", "atlatl_marl", "pit", "--blue", blue, "--red", red, "--size", str(level),
             "--games", str(games), "--json"]
 
 
@@ -184,8 +184,8 @@ def main(argv=None) -> int:
 
     import warnings
 
-    from atlatl_marl.vector import AtlatlVecEnv
-    from atlatl_marl.wrapper import make_vec_env
+    from atlatl_marl.envs.vector import AtlatlVecEnv
+    from atlatl_marl.envs.single_agent import make_vec_env
 
     n = args.n_envs
     print(f"\nSingle-agent wrapper against Pass-Agg, local observations, {n} envs, in-process, one core\n")

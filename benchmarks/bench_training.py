@@ -46,7 +46,7 @@ class Timer:
 
 
 def bench_config(net: str, obs: str, size: int, steps: int) -> dict:
-    from atlatl_marl.train import TrainConfig, build_model, make_training_env
+    from atlatl_marl.learn.train import TrainConfig, build_model, make_training_env
 
     config = TrainConfig(out=tempfile.mkdtemp(prefix="bench-train-"), obs=obs, size=size, net=net,
                          steps=WARMUP + steps, learning_starts=LEARNING_STARTS, exploration_initial_eps=MEASURE_EPS,
@@ -70,9 +70,9 @@ def bench_env(obs: str, size: int, steps: int) -> float:
     """The wrapper alone (random legal actions, Pass-Agg replying): steps/s."""
     import numpy as np
 
-    from atlatl_marl.wrapper import AtlatlEnv
+    from atlatl_marl.envs.single_agent import SingleAgentEnv
 
-    env = AtlatlEnv(size=size, observation=obs)
+    env = SingleAgentEnv(size=size, observation=obs)
     rng = np.random.default_rng(0)
     env.reset(seed=0)
     t = time.perf_counter()
@@ -86,8 +86,9 @@ def bench_env(obs: str, size: int, steps: int) -> float:
 def bench_eval(net: str, obs: str, size: int, games: int) -> dict:
     """Games/s of a model file against Pass-Agg: per decision (pit) and in lockstep (pit_batched)."""
     from atlatl_marl.play import ScenarioSource, pit
-    from atlatl_marl.train import TrainConfig, build_model, inference_state_dict, make_training_env, model_config
-    from policies.dqn import pit_batched, save_model
+    from atlatl_marl.learn.train import TrainConfig, build_model, inference_state_dict, make_training_env, model_config
+    from atlatl_marl.learn.model_policy import save_model
+    from atlatl_marl.play.batched import pit_batched
 
     config = TrainConfig(out="unused", obs=obs, size=size, net=net, tensorboard=False)
     model = build_model(config, make_training_env(config, seed=0), "cpu")

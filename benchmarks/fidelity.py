@@ -17,7 +17,7 @@ import os
 import sys
 
 from atlatl_marl.play import ScenarioSource, pit
-from atlatl_marl.scenario import ScenarioError, load_scenario
+from atlatl_marl.engine.scenario import ScenarioError, load_scenario
 
 #: Atlatl engine, Pass-Agg as red, 3,000 games a cell: (mean, sem) for Pass-Agg and random blue.
 REFERENCE_BOARDS = {

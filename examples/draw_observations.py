@@ -20,9 +20,9 @@ import math
 import numpy as np
 
 from atlatl_marl import observations as obs
-from atlatl_marl import rules
-from atlatl_marl.rules import Game
-from atlatl_marl.scenario import PAPER_CITY_SCORE, PAPER_LOSS_PENALTY, Scenario, UnitSpec, generate, load_scenario
+from atlatl_marl.engine import rules
+from atlatl_marl.engine.rules import Game
+from atlatl_marl.engine.scenario import PAPER_CITY_SCORE, PAPER_LOSS_PENALTY, Scenario, UnitSpec, generate, load_scenario
 
 TERRAIN_COLOURS = {"clear": "#d6e6b2", "water": "#6096d6", "rough": "#b08c60", "marsh": "#96bea0",
                    "urban": "#a0a0a0", "unused": "#282828"}

@@ -19,7 +19,7 @@ from multiprocessing import Pool
 import numpy as np
 
 from atlatl_marl.play import ScenarioSource, pit
-from atlatl_marl.train import METADATA_FILE, MODEL_FILE, RUN_FILE, TrainConfig, train
+from atlatl_marl.learn.train import METADATA_FILE, MODEL_FILE, RUN_FILE, TrainConfig, train
 
 ALGOS = ("dqn", "masked-dqn")
 
@@ -48,7 +48,8 @@ def train_one(job):
 
 
 def evaluate(path, mask, args):
-    from policies.dqn import DQNPolicy, pit_batched
+    from atlatl_marl.learn.model_policy import DQNPolicy
+    from atlatl_marl.play.batched import pit_batched
 
     policy = DQNPolicy(path, mask=mask, threads=1)
     result = pit_batched(policy, "pass-agg", ScenarioSource(size=args.size), args.games, seed=0, progress=False)

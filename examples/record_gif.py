@@ -14,9 +14,9 @@ from __future__ import annotations
 import argparse
 import sys
 
-from atlatl_marl import replay
+from atlatl_marl.replay import record as replay
 from atlatl_marl.play import ScenarioSource, start_game
-from atlatl_marl.scenario import load_scenario
+from atlatl_marl.engine.scenario import load_scenario
 
 #: Milliseconds each frame shows, and the last one (so the end can be read).
 FRAME_MS = 300

@@ -31,7 +31,7 @@ def register(name: str, factory: Callable[..., Policy], prefixed: bool = False) 
 
 
 def _make_dqn(argument: str, seed=None) -> Policy:
-    from .dqn import make_dqn_policy  # torch loads only when a dqn policy is built
+    from atlatl_marl.learn.model_policy import make_dqn_policy  # torch loads only when a dqn policy is built
 
     return make_dqn_policy(argument, seed=seed)
 

@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import math
 
-from atlatl_marl._jit import kernel
-from atlatl_marl.rules import (CLOCK_FACTION, CLOCK_ON_MOVE, PARAM_NUM_ACTIONS, SKIP, GameState,
+from atlatl_marl.engine.compile import kernel
+from atlatl_marl.engine.rules import (CLOCK_FACTION, CLOCK_ON_MOVE, PARAM_NUM_ACTIONS, SKIP, GameState,
                                action_towards, draw_integer, faction_strength, fire_targets,
                                move_targets)
 
@@ -80,7 +80,7 @@ def pass_agg_decision(static, dynamic, rng, scratch):
 
 class PassAgg(SeededPolicy):
     name = "pass-agg"
-    fast_kind = 0  # index in atlatl_marl.fast's compiled game loop
+    fast_kind = 0  # index in atlatl_marl.play.compiled's compiled game loop
 
     def act(self, state: GameState) -> int:
         return int(pass_agg_decision(state.game.static, state.dynamic, self.rng, state._scratch))

@@ -16,8 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from atlatl_marl._jit import kernel
-from atlatl_marl.rules import (CLOCK_ON_MOVE, CLOCK_PHASES, NUM_ACTIONS_RING1, SKIP, GameState, draw_integer,
+from atlatl_marl.engine.compile import kernel
+from atlatl_marl.engine.rules import (CLOCK_ON_MOVE, CLOCK_PHASES, NUM_ACTIONS_RING1, SKIP, GameState, draw_integer,
                                legal_action_mask)
 
 from .base import SeededPolicy

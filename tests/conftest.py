@@ -6,8 +6,8 @@ import os
 
 import pytest
 
-from atlatl_marl import rules
-from atlatl_marl.scenario import Scenario, UnitSpec
+from atlatl_marl.engine import rules
+from atlatl_marl.engine.scenario import Scenario, UnitSpec
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 REPO = os.path.dirname(HERE)

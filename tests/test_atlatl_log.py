@@ -15,11 +15,15 @@ import sys
 
 import pytest
 
-from atlatl_marl import atlatl_log, replay, rules
+from atlatl_marl.replay import atlatl_log
+
+from atlatl_marl.replay import record as replay
+
+from atlatl_marl.engine import rules
 from atlatl_marl.play import play_game
-from atlatl_marl.replay import ReplayError
-from atlatl_marl.rules import FACTIONS, Game
-from atlatl_marl.scenario import generate, scenario_to_dict
+from atlatl_marl.replay.record import ReplayError
+from atlatl_marl.engine.rules import FACTIONS, Game
+from atlatl_marl.engine.scenario import generate, scenario_to_dict
 from policies import make_policy
 
 HERE = os.path.dirname(__file__)
@@ -207,7 +211,7 @@ def test_fog_and_missing_game(tmp_path):
 # --- The command line -----------------------------------------------------------------------------
 
 def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "atlatl_marl.cli", *args], capture_output=True, text=True)
+    return subprocess.run([sys.executable, "-m", "atlatl_marl", *args], capture_output=True, text=True)
 
 
 def test_cli_checks_a_log_writes_a_page_and_a_record(tmp_path):

@@ -9,8 +9,8 @@ import pytest
 from pettingzoo.test import api_test, seed_test
 
 import atlatl_marl
-from atlatl_marl import rules
-from atlatl_marl.aec import raw_env
+from atlatl_marl.engine import rules
+from atlatl_marl.envs.aec import raw_env
 
 from conftest import make_scenario
 

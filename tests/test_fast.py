@@ -10,9 +10,9 @@ import sys
 import numpy as np
 import pytest
 
-from atlatl_marl import _jit
+from atlatl_marl.engine import compile as _jit
 from atlatl_marl.play import ScenarioSource, game_rng, pit, play_game
-from atlatl_marl.scenario import load_scenario
+from atlatl_marl.engine.scenario import load_scenario
 from policies import make_policy
 
 from conftest import REPO
@@ -54,9 +54,9 @@ def test_compiled_loop_equals_per_decision_play(samples, kind, value, blue, red)
 
 PLAIN_SCRIPT = """
 import json, sys
-from atlatl_marl import _jit
+from atlatl_marl.engine import compile as _jit
 from atlatl_marl.play import ScenarioSource, pit
-from atlatl_marl.scenario import load_scenario
+from atlatl_marl.engine.scenario import load_scenario
 assert not _jit.COMPILED
 kind, value, blue, red, games = sys.argv[1:6]
 source = ScenarioSource(size=int(value)) if kind == "size" else ScenarioSource(scenario=load_scenario(value))

@@ -9,8 +9,8 @@ from gymnasium import spaces
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from atlatl_marl.hexgrid import HexGrid
-from atlatl_marl.nets import (CENTRE_TAP, KERNEL_TAPS, NETS, ActionValueNet, HexConv2d, PaperHexExtractor,
+from atlatl_marl.engine.hexgrid import HexGrid
+from atlatl_marl.learn.nets import (CENTRE_TAP, KERNEL_TAPS, NETS, ActionValueNet, HexConv2d, PaperHexExtractor,
                               SmallHexExtractor, hex_kernel_index)
 
 

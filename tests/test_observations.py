@@ -17,11 +17,11 @@ from pettingzoo.test import api_test
 
 import atlatl_marl
 from atlatl_marl import observations as obs
-from atlatl_marl import rules
-from atlatl_marl.hexgrid import HexGrid
-from atlatl_marl.rules import Game
+from atlatl_marl.engine import rules
+from atlatl_marl.engine.hexgrid import HexGrid
+from atlatl_marl.engine.rules import Game
 from atlatl_marl.observations import DecayProfile
-from atlatl_marl.scenario import generate, load_scenario
+from atlatl_marl.engine.scenario import generate, load_scenario
 from conftest import hex_of, make_scenario
 
 PLAYABLE_SAMPLES = ("2v1-5x5", "3v3-3x3c", "atomic-city", "column-5x5-water", "harder",

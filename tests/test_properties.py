@@ -6,10 +6,10 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from atlatl_marl import rules
+from atlatl_marl.engine import rules
 from atlatl_marl.play import ScenarioSource, pit, play_game, start_game
-from atlatl_marl.rules import Game
-from atlatl_marl.scenario import Scenario, UnitSpec, generate
+from atlatl_marl.engine.rules import Game
+from atlatl_marl.engine.scenario import Scenario, UnitSpec, generate
 from policies import make_policy
 
 

@@ -21,11 +21,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from atlatl_marl import cli, render, replay, rules
-from atlatl_marl.aec import raw_env
+from atlatl_marl import cli, render
+
+from atlatl_marl.replay import record as replay
+
+from atlatl_marl.engine import rules
+from atlatl_marl.envs.aec import raw_env
 from atlatl_marl.play import ScenarioSource, pit, play_game
-from atlatl_marl.rules import Game
-from atlatl_marl.scenario import generate, load_scenario
+from atlatl_marl.engine.rules import Game
+from atlatl_marl.engine.scenario import generate, load_scenario
 from conftest import REPO, make_scenario, sample_dir
 from policies import make_policy
 

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from atlatl_marl import rules
-from atlatl_marl.hexgrid import HexGrid, hex_centre, hex_distance
-from atlatl_marl.rules import Game
+from atlatl_marl.engine import rules
+from atlatl_marl.engine.hexgrid import HexGrid, hex_centre, hex_distance
+from atlatl_marl.engine.rules import Game
 
 from conftest import TERRAIN_CODES, TYPE_CODES, hex_of, make_scenario
 

@@ -11,9 +11,9 @@ import sys
 import numpy as np
 import pytest
 
-from atlatl_marl import rules
-from atlatl_marl.rules import Game
-from atlatl_marl.scenario import (ScenarioError, generate, load_scenario, save_scenario, scenario_from_dict,
+from atlatl_marl.engine import rules
+from atlatl_marl.engine.rules import Game
+from atlatl_marl.engine.scenario import (ScenarioError, generate, load_scenario, save_scenario, scenario_from_dict,
                                   scenario_to_dict, start_zone, unit_count_range)
 
 # --- generator ----------------------------------------------------------------------------
@@ -201,7 +201,7 @@ def test_generated_scenario_round_trips_through_scn():
 def test_cli_reports_bad_file_without_traceback(tmp_path):
     path = tmp_path / "bad.scn"
     path.write_text(json.dumps(_edit(lambda d: d["units"][0].update(type="ddg"))))
-    proc = subprocess.run([sys.executable, "-m", "atlatl_marl.cli", "pit", "--scenario", str(path), "--games", "1"],
+    proc = subprocess.run([sys.executable, "-m", "atlatl_marl", "pit", "--scenario", str(path), "--games", "1"],
                           capture_output=True, text=True)
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1

@@ -25,7 +25,7 @@ COMPARED = ["table1.csv", "table2.csv", "hsd.csv"]
 
 
 def _sweep(out, *extra, wait=True):
-    cmd = [sys.executable, "-m", "atlatl_marl.cli", "sweep", "--out", str(out), *TINY, *extra]
+    cmd = [sys.executable, "-m", "atlatl_marl", "sweep", "--out", str(out), *TINY, *extra]
     env = dict(os.environ, PYTHONPATH=REPO)
     if wait:
         return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)

@@ -1,7 +1,7 @@
 """The lockstep vector env and the compiled loop's generator.
 
 The vector env must play exactly the wrapper's games: env k seeded S against an
-``AtlatlEnv`` reset with seed S + k (``wrapper.make_vec_env``), compared step by step on
+``SingleAgentEnv`` reset with seed S + k (``wrapper.make_vec_env``), compared step by step on
 observations, rewards, dones, infos and masks. The generator must draw exactly what numpy's
 ``default_rng([seed, i]).integers`` draws.
 """
@@ -16,7 +16,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from atlatl_marl import _jit
+from atlatl_marl.engine import compile as _jit
 from atlatl_marl.observations import CH_PHASE
 from atlatl_marl.play import ScenarioSource, pit
 
@@ -31,7 +31,7 @@ needs_sb3 = pytest.mark.skipif(not (_jit.COMPILED and HAVE_SB3), reason="the vec
 if _jit.COMPILED:
     import numba
 
-    from atlatl_marl.fast import STREAM_SIZE, as_stream, entropy_words, set_game_index, stream_seed
+    from atlatl_marl.engine.random_stream import STREAM_SIZE, as_stream, entropy_words, set_game_index, stream_seed
 
     @numba.njit(cache=False)
     def _draws(entropy, n_seed_words, index, lows, highs, out):
@@ -103,8 +103,8 @@ def test_pit_scores_do_not_depend_on_the_chunking(chunk):
 if _jit.COMPILED and HAVE_SB3:
     from stable_baselines3.common.vec_env import VecEnv
 
-    from atlatl_marl.vector import AtlatlVecEnv
-    from atlatl_marl.wrapper import make_vec_env
+    from atlatl_marl.envs.vector import AtlatlVecEnv
+    from atlatl_marl.envs.single_agent import make_vec_env
 
 
 def samples_path(samples, name):
@@ -266,7 +266,7 @@ def test_step_before_reset_is_an_error():
 
 # --- the compiled cache --------------------------------------------------------------------
 
-CACHE_DIR_SCRIPT = "import numba, atlatl_marl._jit; print(numba.config.CACHE_DIR)"
+CACHE_DIR_SCRIPT = "import numba, atlatl_marl.engine.compile; print(numba.config.CACHE_DIR)"
 
 
 @needs_numba
@@ -292,6 +292,6 @@ def test_editing_any_kernel_file_starts_a_fresh_cache(tmp_path):
     before = cache_dir()
     assert before.startswith(str(tmp_path))
     assert cache_dir() == before  # stable while nothing changes
-    with open(tmp_path / "atlatl_marl" / "rules.py", "a") as f:
+    with open(tmp_path / "atlatl_marl" / "engine" / "rules.py", "a") as f:
         f.write("\n# an edit\n")
     assert cache_dir() != before

@@ -9,11 +9,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from atlatl_marl import rules
+from atlatl_marl.engine import rules
 from atlatl_marl.observations import OBSERVATIONS
-from atlatl_marl.rules import BLUE, CLEAR, INFANTRY, RED, SKIP
-from atlatl_marl.scenario import Scenario, UnitSpec
-from atlatl_marl.wrapper import TERMINAL_BONUS, AtlatlEnv, FrameHistory, frame_stack, paper_reward
+from atlatl_marl.engine.rules import BLUE, CLEAR, INFANTRY, RED, SKIP
+from atlatl_marl.engine.scenario import Scenario, UnitSpec
+from atlatl_marl.envs.single_agent import TERMINAL_BONUS, SingleAgentEnv, paper_reward
+from atlatl_marl.envs.stacking import FrameHistory, frame_stack
 
 W = 3  # the hand-built boards are 3 x 3, all clear, without a city
 N_DIR, S_DIR = 0, 3  # direction indices; action = direction + 1
@@ -34,7 +35,7 @@ CENTRE, NORTH = hexat(1, 1), hexat(1, 0)
 
 
 def run(scenario, learner, actions, reward, opponent="pass-agg"):
-    env = AtlatlEnv(scenario=scenario, learner=learner, opponent=opponent, reward=reward)
+    env = SingleAgentEnv(scenario=scenario, learner=learner, opponent=opponent, reward=reward)
     env.reset(seed=0)
     out = []
     for a in actions:
@@ -96,7 +97,7 @@ def test_engineered_reward_scales_gains_by_own_strength():
 def test_illegal_action_does_nothing_and_uses_the_turn():
     # Blue in the north-west corner: direction N (action 1) is off the map.
     scenario = board([(BLUE, 100, hexat(0, 0)), (BLUE, 100, hexat(2, 2)), (RED, 100, hexat(2, 0))], 6)
-    env = AtlatlEnv(scenario=scenario, opponent="pass-agg")
+    env = SingleAgentEnv(scenario=scenario, opponent="pass-agg")
     env.reset(seed=0)
     assert env.state.unit_on_move == 0 and not env.action_masks()[N_DIR + 1]
     _, _, _, _, info = env.step(N_DIR + 1)
@@ -109,7 +110,7 @@ def test_paper_interface_asks_each_unit_once_per_phase_in_order():
     # Two blue units; when unit 1 moves, the rules would put skipped unit 0 on move again.
     scenario = board([(BLUE, 100, hexat(0, 2)), (BLUE, 100, hexat(2, 2)), (RED, 100, hexat(1, 0))], 8)
     for interface, second_ask in (("paper", None), ("free", 0)):
-        env = AtlatlEnv(scenario=scenario, opponent="pass-agg", interface=interface)
+        env = SingleAgentEnv(scenario=scenario, opponent="pass-agg", interface=interface)
         env.reset(seed=0)
         assert env.state.unit_on_move == 0 and env.state.phases_complete == 0
         env.step(SKIP)
@@ -128,7 +129,7 @@ def test_raw_rewards_sum_to_the_learners_score(seed, size, learner):
     move scored it (what red's opponent scores before red first moves is part of red's starting
     position: a reset returns no reward); and in each phase the learner decides units in strictly
     increasing unit order."""
-    env = AtlatlEnv(size=size, learner=learner, opponent="pass-agg", reward="raw")
+    env = SingleAgentEnv(size=size, learner=learner, opponent="pass-agg", reward="raw")
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
     score_at_start = env.state.score
@@ -149,7 +150,7 @@ def test_raw_rewards_sum_to_the_learners_score(seed, size, learner):
 @settings(max_examples=10, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1))
 def test_paper_reward_is_never_negative_and_ends_with_the_bonus(seed):
-    env = AtlatlEnv(size=4, opponent="random")
+    env = SingleAgentEnv(size=4, opponent="random")
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
     terminated = False
@@ -162,7 +163,7 @@ def test_paper_reward_is_never_negative_and_ends_with_the_bonus(seed):
 
 def test_same_seed_same_episode():
     def episode(seed):
-        env = AtlatlEnv(size=4, opponent="random")
+        env = SingleAgentEnv(size=4, opponent="random")
         obs, _ = env.reset(seed=seed)
         trace, terminated = [obs], False
         while not terminated:
@@ -176,7 +177,7 @@ def test_same_seed_same_episode():
 
 
 def test_info_mask_matches_action_masks_and_skip_is_always_legal():
-    env = AtlatlEnv(size=3)
+    env = SingleAgentEnv(size=3)
     _, info = env.reset(seed=3)
     terminated = False
     while not terminated:
@@ -195,12 +196,12 @@ def test_gymnasium_and_sb3_checkers(observation, kw):
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # SB3 warns that 18 x H x W float planes are no image
-        check_env(AtlatlEnv(observation=observation, **kw), skip_render_check=True)
-        sb3_check_env(AtlatlEnv(observation=observation, **kw))
+        check_env(SingleAgentEnv(observation=observation, **kw), skip_render_check=True)
+        sb3_check_env(SingleAgentEnv(observation=observation, **kw))
 
 
 def test_observation_is_the_learners_view():
-    env = AtlatlEnv(size=3, learner="red", observation="global")
+    env = SingleAgentEnv(size=3, learner="red", observation="global")
     obs, _ = env.reset(seed=2)
     expected = OBSERVATIONS["global"][0](env.state, RED)
     assert np.array_equal(obs, expected) and env.observation_space.contains(obs)
@@ -209,15 +210,15 @@ def test_observation_is_the_learners_view():
 def test_scenario_needing_ring2_has_19_actions():
     scenario = Scenario(W, W, (CLEAR,) * 9, (UnitSpec(rules.ARMOR, BLUE, 100, 0), UnitSpec(INFANTRY, RED, 100, 8)),
                         max_phases=4)
-    env = AtlatlEnv(scenario=scenario)
+    env = SingleAgentEnv(scenario=scenario)
     env.reset(seed=0)
     assert env.action_space.n == 19 and env.action_masks().shape == (19,)
 
 
 def test_frame_stack_matches_frame_history():
     """SuperSuit's stack (what training sees) equals FrameHistory (what a trained policy builds)."""
-    stacked = frame_stack(AtlatlEnv(size=3), 3)
-    plain = AtlatlEnv(size=3)
+    stacked = frame_stack(SingleAgentEnv(size=3), 3)
+    plain = SingleAgentEnv(size=3)
     history = FrameHistory(3)
     s_obs, _ = stacked.reset(seed=4)
     p_obs, _ = plain.reset(seed=4)
@@ -234,13 +235,13 @@ def test_frame_stack_matches_frame_history():
 
 def test_bad_arguments_fail_early():
     with pytest.raises(ValueError):
-        AtlatlEnv(size=3, reward="nope")
+        SingleAgentEnv(size=3, reward="nope")
     with pytest.raises(ValueError):
-        AtlatlEnv(size=3, observation="nope")
+        SingleAgentEnv(size=3, observation="nope")
     with pytest.raises(ValueError):
-        AtlatlEnv(size=3, learner="green")
+        SingleAgentEnv(size=3, learner="green")
     with pytest.raises(ValueError):
-        AtlatlEnv()
+        SingleAgentEnv()
 
 
 @pytest.mark.parametrize("stack, dtype", [(3, None), (2, np.float16)])
@@ -248,7 +249,7 @@ def test_aec_env_composes_with_supersuit_stacking(stack, dtype):
     from pettingzoo.test import api_test
 
     import atlatl_marl
-    from atlatl_marl.wrapper import aec_frame_stack
+    from atlatl_marl.envs.stacking import aec_frame_stack
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

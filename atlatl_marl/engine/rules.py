@@ -18,7 +18,7 @@ or moving there when it is a move target. When every unit that can still act has
 since the faction's last action, the phase ends.
 
 Layout. The rules are *kernels*: plain functions over numpy arrays, compiled by numba when it
-is installed (see :mod:`atlatl_marl._jit`) and interpreted otherwise, so a whole game can run
+is installed (see :mod:`atlatl_marl.engine.compile`) and interpreted otherwise, so a whole game can run
 compiled without a second copy of any rule. A state is two tuples of arrays:
 
 * ``static`` (per game): ``(terrain, neighbours, action_hexes, distance, unit_type,
@@ -36,11 +36,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ._jit import kernel
-from .hexgrid import HexGrid
+from atlatl_marl.engine.compile import kernel
+from atlatl_marl.engine.hexgrid import HexGrid
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .scenario import Scenario
+    from atlatl_marl.engine.scenario import Scenario
 
 # --- Names ---------------------------------------------------------------------------------
 

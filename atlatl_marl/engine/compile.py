@@ -1,7 +1,7 @@
 """Compiling the rule kernels with numba, when it is installed.
 
 Every rule is written once, as a plain Python function over numpy arrays (the "kernels" in
-:mod:`atlatl_marl.rules` and the policies). ``@kernel`` compiles it with ``numba.njit`` (cached
+:mod:`atlatl_marl.engine.rules`, the policies, the compiled loops). ``@kernel`` compiles it with ``numba.njit`` (cached
 on disk, IEEE semantics: no fastmath), or leaves it as it is when numba is missing or
 ``ATLATL_NO_JIT=1`` is set, so the compiled path and the plain interpreter run the same source.
 """
@@ -20,8 +20,11 @@ except ImportError:  # pragma: no cover
 
 #: True when kernels are compiled.
 COMPILED = _numba is not None
-#: The packages whose modules define kernels (this one and the policies beside it).
+#: The packages whose modules define kernels (this one and the policies beside it), searched
+#: with their subpackages.
 _KERNEL_PACKAGES = ("atlatl_marl", "policies")
+#: ``atlatl_marl/``: the compiled cache lives in its ``__pycache__``.
+_PACKAGE_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def _kernel_sources_digest() -> str:
@@ -32,20 +35,21 @@ def _kernel_sources_digest() -> str:
     after that file changes. Keying the whole cache on all kernel sources makes any such edit
     start a fresh cache (one compile) instead.
     """
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    root = os.path.dirname(_PACKAGE_DIR)
     digest = hashlib.sha256()
     for package in _KERNEL_PACKAGES:
-        folder = os.path.join(root, package)
-        if not os.path.isdir(folder):
-            continue
-        for name in sorted(os.listdir(folder)):
-            if not name.endswith(".py"):
-                continue
-            with open(os.path.join(folder, name), "rb") as f:
-                text = f.read()
-            if b"@kernel" in text:
-                digest.update(f"{package}/{name}\0".encode())
-                digest.update(text)
+        top = os.path.join(root, package)
+        for folder, subfolders, names in sorted(os.walk(top)):
+            subfolders[:] = sorted(d for d in subfolders if d != "__pycache__")
+            for name in sorted(names):
+                if not name.endswith(".py"):
+                    continue
+                path = os.path.join(folder, name)
+                with open(path, "rb") as f:
+                    text = f.read()
+                if b"@kernel" in text:
+                    digest.update(f"{os.path.relpath(path, root)}\0".encode())
+                    digest.update(text)
     return digest.hexdigest()[:16]
 
 
@@ -74,7 +78,7 @@ def _prune_stale_caches(folder: str, keep: str) -> None:
 
 
 if _numba is not None and not os.environ.get("NUMBA_CACHE_DIR"):  # pragma: no branch
-    _CACHE_PARENT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "__pycache__")
+    _CACHE_PARENT = os.path.join(_PACKAGE_DIR, "__pycache__")
     _CACHE_NAME = "numba-" + _kernel_sources_digest()
     _numba.config.CACHE_DIR = os.path.join(_CACHE_PARENT, _CACHE_NAME)
     _prune_stale_caches(_CACHE_PARENT, keep=_CACHE_NAME)

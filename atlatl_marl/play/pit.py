@@ -1,10 +1,8 @@
-"""Playing games between policies: one game, or many (``pit``), over several processes.
+"""Many games between two policies (``pit``), over several processes.
 
-Game ``i`` of a run with seed ``S`` draws everything from one generator,
-``default_rng([S, i])`` (:func:`game_rng`): first its scenario (for generated boards), then
-every random decision of both policies, in the order the game makes them. Results therefore
-do not depend on how games are spread over workers, and the compiled loop of
-:mod:`atlatl_marl.fast` (used when both policies are built-in) plays the very same games.
+Game ``i`` of a run seeded ``S`` is :func:`atlatl_marl.play.games.start_game`'s, whoever plays
+it: a worker process, the compiled loop, or the batched runner; so results do not depend on how
+games are spread over workers.
 """
 
 from __future__ import annotations
@@ -13,92 +11,24 @@ import math
 import os
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from .rules import BLUE, Game, GameState
-from .scenario import Scenario, generate
-
-
-@dataclass(frozen=True)
-class ScenarioSource:
-    """Where each game's scenario comes from: the generator at ``size``, or one fixed scenario."""
-
-    size: int | None = None
-    scenario: Scenario | None = None
-
-    def __post_init__(self):
-        if (self.size is None) == (self.scenario is None):
-            raise ValueError("give exactly one of size or scenario")
-
-    def game_for(self, rng: np.random.Generator) -> Game:
-        if self.scenario is not None:
-            return _fixed_game(self.scenario)
-        return Game(generate(self.size, rng))
-
-    def describe(self) -> str:
-        return f"L={self.size}" if self.size is not None else (self.scenario.name or "scenario")
-
-
-_GAME_CACHE: dict[int, Game] = {}
-
-
-def _fixed_game(scenario: Scenario) -> Game:
-    key = id(scenario)
-    game = _GAME_CACHE.get(key)
-    if game is None or game.scenario is not scenario:
-        game = _GAME_CACHE[key] = Game(scenario)
-    return game
-
-
-def game_rng(seed: int, index: int) -> np.random.Generator:
-    """The one generator of game ``index`` of a run seeded ``seed``."""
-    return np.random.default_rng([int(seed), int(index)])
-
-
-def start_game(source: ScenarioSource, seed: int, index: int) -> tuple[Game, np.random.Generator]:
-    """Game ``index`` of a run seeded ``seed``: its game (the scenario drawn first from the
-    game's generator) and that generator, which then feeds both policies (``policy.reset(rng)``)
-    in the order the game asks them. Every player of runs (``pit``, batched pits, recordings)
-    starts its games here, so they all play the same games."""
-    rng = game_rng(seed, index)
-    return source.game_for(rng), rng
-
-
-@dataclass
-class GameRecord:
-    score: float
-    decisions: int
-    events: list = field(default_factory=list)
-
-
-def play_game(state: GameState, blue, red, record: bool = False) -> GameRecord:
-    """Play ``state`` to the end with the two policies (already reset). Returns blue's score."""
-    players = (blue, red)
-    decisions = 0
-    events = []
-    while state.unit_on_move >= 0:
-        action = players[state.faction_on_move].act(state)
-        event = state.apply_action(action)
-        decisions += 1
-        if record:
-            events.append(event)
-    return GameRecord(state.score, decisions, events)
+from atlatl_marl.play.compiled import play_compiled_range
+from atlatl_marl.play.games import ScenarioSource, play_game, start_game
+from policies import make_policy
+from policies.builtin import compiled_kinds
 
 
 def _play_range(args) -> tuple[int, np.ndarray, np.ndarray]:
     """Worker body: play games ``start..stop-1``; returns their scores and decision counts."""
     source, blue_name, red_name, seed, start, stop = args
-    from policies import make_policy  # policies import the rules, not the other way round
-
-    from .fast import fast_kinds, play_range
-
     blue = make_policy(blue_name)
     red = make_policy(red_name)
-    kinds = fast_kinds(blue, red)
+    kinds = compiled_kinds(blue, red)
     if kinds is not None:  # the whole range in one compiled call, same games
-        return (start, *play_range(source, seed, start, stop, *kinds))
+        return (start, *play_compiled_range(source, seed, start, stop, *kinds))
     scores = np.empty(stop - start)
     decisions = np.empty(stop - start, dtype=np.int64)
     for k, i in enumerate(range(start, stop)):
@@ -155,8 +85,6 @@ class PitResult:
 def pit(blue: str, red: str, source: ScenarioSource, games: int, seed: int = 0, workers: int = 1,
         progress: bool | None = None, chunk: int | None = None) -> PitResult:
     """Play ``games`` games of ``blue`` against ``red`` (policy names); blue's scores in game order."""
-    from policies import make_policy
-
     if games < 1:
         raise ValueError("games must be at least 1")
     make_policy(blue), make_policy(red)  # fail fast on a bad name, before any worker starts

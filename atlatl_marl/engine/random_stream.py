@@ -1,34 +1,20 @@
-"""Whole games played inside one compiled kernel, for the built-in policies.
+"""A bit-exact copy of numpy's game generator that compiled kernels can seed and draw from.
 
-The per-decision path (:func:`atlatl_marl.play.play_game`) asks Python policy objects for
-each action. When both policies are built-in (Pass-Agg, ``random``, ``random-uniform``: they
-carry a ``fast_kind``) and numba is installed, a game is instead played start to finish by
-:func:`play_loop`, calling the *same* rule and policy kernels without returning to Python, and
-:func:`play_range` plays a whole range of a run's games in one call. Both paths draw from the
-game's one generator in the same order, so they give identical games for the same seed (a test
-plays both). Where the time goes, and the figures: ``docs/speed.md``.
+Game i of a run seeded S draws from numpy's ``default_rng([S, i])``: a PCG64 bit generator
+seeded through a SeedSequence, drawn by ``Generator.integers``. Creating that object costs
+about 15 us and handing it to a compiled kernel another 11 us, a third of an L=5 game, so the
+compiled loops re-implement the three published algorithms on a small uint64 array and seed
+each game themselves. The draws are bit-identical to numpy's (tests compare them).
+
+:func:`as_stream` views such a state array as an object with ``integers(low, high)``, so every
+kernel that draws through ``rng.integers`` takes it exactly as it takes a numpy Generator.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ._jit import COMPILED, kernel
-from .rules import (CLEAR, CLOCK_FACTION, CLOCK_ON_MOVE, DID_ILLEGAL, INFANTRY, NEUTRAL, NUM_ACTIONS_RING1,
-                    PARAM_NUM_ACTIONS, URBAN, advance, apply_decision, grid_of, update_city_owners)
-from .scenario import PAPER_CITY_SCORE, PAPER_LOSS_PENALTY, draw_generated
-from policies.pass_agg import pass_agg_decision
-from policies.random_actor import random_actor_decision, random_uniform_decision
-
-PASS_AGG, RANDOM, RANDOM_UNIFORM = 0, 1, 2
-
-# --- The game's generator, inside the compiled loop ------------------------------------------
-#
-# Game i of a run seeded S draws from numpy's ``default_rng([S, i])``: a PCG64 bit generator
-# seeded through a SeedSequence, drawn by ``Generator.integers``. Creating that object costs
-# about 15 us and handing it to a compiled kernel another 11 us, a third of an L=5 game, so
-# the compiled loop re-implements the three published algorithms on a small uint64 array and
-# seeds each game itself. The draws are bit-identical to numpy's (tests compare them).
+from atlatl_marl.engine.compile import COMPILED, kernel
 
 U64 = np.uint64
 MASK32 = U64(0xFFFFFFFF)
@@ -262,148 +248,3 @@ if COMPILED:  # pragma: no branch - the type exists only where kernels are compi
 else:  # pragma: no cover
     def as_stream(state):
         raise RuntimeError("the game stream exists only where kernels are compiled")
-
-
-@kernel(allocates=False)
-def policy_decision(kind, static, dynamic, rng, memory, mask, scratch):
-    """The built-in policy ``kind``'s action for the unit on move."""
-    if kind == PASS_AGG:
-        return pass_agg_decision(static, dynamic, rng, scratch)
-    if kind == RANDOM:
-        return random_actor_decision(static, dynamic, rng, mask, scratch)
-    return random_uniform_decision(static, dynamic, rng, memory, mask, scratch)
-
-
-@kernel(allocates=False)
-def play_loop(static, dynamic, rng, blue_kind, red_kind, memory, mask, scratch):
-    """Decide and apply until the game is over; returns (blue's score, decisions taken).
-
-    Returns -1 decisions when a policy chose an illegal action (a bug: raising here would
-    need the reference counting this loop is compiled without).
-    """
-    clock, score = dynamic[7], dynamic[8]
-    decisions = 0
-    while clock[CLOCK_ON_MOVE] >= 0:
-        faction = clock[CLOCK_FACTION]
-        kind = blue_kind if faction == 0 else red_kind
-        action = policy_decision(kind, static, dynamic, rng, memory[faction], mask, scratch)
-        if apply_decision(action, static, dynamic, scratch)[0] == DID_ILLEGAL:
-            return score[0], -1
-        decisions += 1
-    return score[0], decisions
-
-
-@kernel
-def play_to_end(static, dynamic, rng, blue_kind, red_kind):
-    """Play the state ``dynamic`` to the end; returns (blue's score, decisions taken)."""
-    scratch = np.empty((2, static[0].shape[0]), np.int64)
-    mask = np.empty(int(static[7][PARAM_NUM_ACTIONS]), np.int8)
-    memory = np.full((2, 2), -1, np.int64)  # random-uniform's turn memory, one row a faction
-    result = play_loop(static, dynamic, rng, blue_kind, red_kind, memory, mask, scratch)
-    if result[1] < 0:
-        raise ValueError("a built-in policy chose an illegal action")
-    return result
-
-
-@kernel
-def play_generated_game(size, rng, blue_kind, red_kind, neighbours, action_hexes, distance):
-    """Draw one of the paper's L x L scenarios from ``rng`` and play it to the end."""
-    n_hexes = size * size
-    unit_hex = np.empty(2 * size, np.int64)
-    unit_faction = np.empty(2 * size, np.int64)
-    zone = np.empty(n_hexes, np.int64)
-    n, city, _ = draw_generated(size, rng, unit_hex, unit_faction, zone)
-    terrain = np.full(n_hexes, CLEAR, np.int8)
-    terrain[city] = URBAN
-    city_hexes = np.full(1, city, np.int32)
-    params = np.array([4.0 * size, PAPER_CITY_SCORE, PAPER_LOSS_PENALTY, NUM_ACTIONS_RING1 * 1.0])
-    static = (terrain, neighbours, action_hexes, distance, np.full(n, INFANTRY, np.int8),
-              unit_faction[:n].astype(np.int8), city_hexes, params)
-    occupant = np.full(n_hexes, -1, np.int32)
-    for u in range(n):
-        occupant[unit_hex[u]] = u
-    city_owner = np.full(n_hexes, NEUTRAL, np.int8)
-    dynamic = (np.full(n, 100.0), unit_hex[:n].astype(np.int32), np.ones(n, np.bool_), np.zeros(n, np.bool_),
-               np.zeros(n, np.bool_), occupant, city_owner, np.array([0, 0, -1], np.int64), np.zeros(1))
-    update_city_owners(static, dynamic)
-    advance(static, dynamic)
-    return play_to_end(static, dynamic, rng, blue_kind, red_kind)
-
-
-@kernel(allocates=False)
-def _copy_into(target, source):
-    for i in range(source.shape[0]):
-        target[i] = source[i]
-
-
-@kernel(allocates=False)
-def reset_dynamic(dynamic, initial):
-    """Copy the state ``initial`` into ``dynamic`` (same shapes), array by array."""
-    _copy_into(dynamic[0], initial[0])
-    _copy_into(dynamic[1], initial[1])
-    _copy_into(dynamic[2], initial[2])
-    _copy_into(dynamic[3], initial[3])
-    _copy_into(dynamic[4], initial[4])
-    _copy_into(dynamic[5], initial[5])
-    _copy_into(dynamic[6], initial[6])
-    _copy_into(dynamic[7], initial[7])
-    _copy_into(dynamic[8], initial[8])
-
-
-@kernel
-def play_generated_games(size, blue_kind, red_kind, entropy, n_seed_words, start, scores, decisions,
-                         neighbours, action_hexes, distance):
-    """Games ``start, start+1, ...`` of a run on generated L x L boards, each seeded as
-    ``default_rng([seed, i])`` (``entropy`` holds the seed's words); scores and decision
-    counts into the two arrays."""
-    state = np.empty(STREAM_SIZE, np.uint64)
-    rng = as_stream(state)
-    for k in range(scores.shape[0]):
-        stream_seed(state, entropy, set_game_index(entropy, n_seed_words, start + k))
-        scores[k], decisions[k] = play_generated_game(size, rng, blue_kind, red_kind, neighbours, action_hexes,
-                                                      distance)
-
-
-@kernel
-def play_fixed_games(static, initial, blue_kind, red_kind, entropy, n_seed_words, start, scores, decisions):
-    """Like :func:`play_generated_games`, every game from the state ``initial`` of one scenario."""
-    state = np.empty(STREAM_SIZE, np.uint64)
-    rng = as_stream(state)
-    dynamic = (initial[0].copy(), initial[1].copy(), initial[2].copy(), initial[3].copy(), initial[4].copy(),
-               initial[5].copy(), initial[6].copy(), initial[7].copy(), initial[8].copy())
-    scratch = np.empty((2, static[0].shape[0]), np.int64)
-    mask = np.empty(int(static[7][PARAM_NUM_ACTIONS]), np.int8)
-    memory = np.empty((2, 2), np.int64)
-    for k in range(scores.shape[0]):
-        stream_seed(state, entropy, set_game_index(entropy, n_seed_words, start + k))
-        reset_dynamic(dynamic, initial)
-        memory[:] = -1
-        scores[k], decisions[k] = play_loop(static, dynamic, rng, blue_kind, red_kind, memory, mask, scratch)
-        if decisions[k] < 0:
-            raise ValueError("a built-in policy chose an illegal action")
-
-
-def fast_kinds(blue, red):
-    """(blue kind, red kind) when both policies run in the compiled loop, else None."""
-    kinds = (getattr(blue, "fast_kind", None), getattr(red, "fast_kind", None))
-    if not COMPILED or None in kinds:
-        return None
-    return kinds
-
-
-def play_range(source, seed: int, start: int, stop: int, blue_kind: int, red_kind: int):
-    """Games ``start..stop-1`` of a run seeded ``seed`` (``play.ScenarioSource``), all in one
-    compiled call; returns (scores, decision counts). Game i draws exactly what
-    ``default_rng([seed, i])`` would."""
-    entropy, n_words = entropy_words(seed)
-    scores = np.empty(stop - start)
-    decisions = np.empty(stop - start, dtype=np.int64)
-    if source.scenario is None:
-        grid = grid_of(source.size, source.size)
-        play_generated_games(source.size, blue_kind, red_kind, entropy, n_words, start, scores, decisions,
-                             grid.neighbours, grid.action_hexes, grid.distance)
-    else:
-        game = source.game_for(None)
-        play_fixed_games(game.static, game.new_initial_state().dynamic, blue_kind, red_kind, entropy, n_words,
-                         start, scores, decisions)
-    return scores, decisions

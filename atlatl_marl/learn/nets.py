@@ -4,7 +4,7 @@ A 7-hex kernel (a hex and its six neighbours, HexagDLy's ``kernel_size=1``) is a
 linear map once each hex's neighbourhood is gathered: :class:`HexConv2d` gathers the centre and
 directions 0..5 through a precomputed index table (off-map neighbours read a zero pad slot) and
 applies one ``Linear(7 * C_in, C_out)``. The table follows Atlatl's offset layout (odd columns
-half a hex lower, see :mod:`atlatl_marl.hexgrid`); ``column_parity=1`` serves a layout whose
+half a hex lower, see :mod:`atlatl_marl.engine.hexgrid`); ``column_parity=1`` serves a layout whose
 column 0 behaves as an odd column. Tests prove a kernel one-hot on direction ``d`` shifts the
 input exactly as the board's neighbour table does, at both parities and at the edges.
 
@@ -22,7 +22,7 @@ import torch
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
-from .hexgrid import NEIGHBOUR_OFFSETS
+from atlatl_marl.engine.hexgrid import NEIGHBOUR_OFFSETS
 
 #: The kernel's taps: the centre, then directions 0..5 (N, NE, SE, S, SW, NW).
 KERNEL_TAPS = 7

@@ -43,11 +43,13 @@ from typing import Iterable, Iterator
 
 import numpy as np
 
-from . import render, rules
-from ._files import read_json_file
-from .rules import FACTIONS, Event, Game, GameState
-from .scenario import Scenario, ScenarioError, scenario_from_dict, scenario_to_dict
-from ._help import DefaultsHelpFormatter
+from atlatl_marl import render
+
+from atlatl_marl.engine import rules
+from atlatl_marl.files import read_json_file
+from atlatl_marl.engine.rules import FACTIONS, Event, Game, GameState
+from atlatl_marl.engine.scenario import Scenario, ScenarioError, scenario_from_dict, scenario_to_dict
+from atlatl_marl.cli.help_format import DefaultsHelpFormatter
 
 FORMAT = "atlatl-replay"
 VERSION = 1
@@ -143,7 +145,7 @@ def record_game(scenario: Scenario | Game, blue, red, blue_seed=None, red_seed=N
     """
     from policies import make_policy
 
-    from .play import play_game
+    from atlatl_marl.play import play_game
 
     game = scenario if isinstance(scenario, Game) else Game(scenario, num_actions=num_actions)
     players, names = [], {}
@@ -167,7 +169,7 @@ def record_pit_games(directory: str | os.PathLike, blue: str, red: str, source, 
     replays to the score that run reports for game ``i``. Files are ``game-000000.json``, ...
     in ``directory`` (created if missing). Returns their paths in game order.
     """
-    from .play import start_game
+    from atlatl_marl.play import start_game
 
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
@@ -457,11 +459,11 @@ add_replay_parser = add_parser
 
 
 def run_replay(args) -> int:
-    from .cli import CommandError
+    from atlatl_marl.cli import CommandError
 
     try:
         name = os.path.basename(args.record)
-        from .atlatl_log import import_log, is_atlatl_log
+        from atlatl_marl.replay.atlatl_log import import_log, is_atlatl_log
 
         if is_atlatl_log(args.record):
             record, checked = import_log(args.record, args.game)

@@ -32,11 +32,11 @@ import dataclasses
 import json
 import os
 
-from . import rules
-from ._files import read_bytes
-from .replay import ReplayError, record_from_events
-from .rules import FACTIONS, SKIP, Game, GameState
-from .scenario import ScenarioError, scenario_from_dict
+from atlatl_marl.engine import rules
+from atlatl_marl.files import read_bytes
+from atlatl_marl.replay.record import ReplayError, record_from_events
+from atlatl_marl.engine.rules import FACTIONS, SKIP, Game, GameState
+from atlatl_marl.engine.scenario import ScenarioError, scenario_from_dict
 
 #: First text of an Atlatl log file.
 LOG_PREFIX = "replayData = ["

@@ -33,7 +33,7 @@ import sys
 import time
 from dataclasses import asdict, dataclass, field, fields
 
-from ._help import DefaultsHelpFormatter
+from atlatl_marl.cli.help_format import DefaultsHelpFormatter
 
 RUN_FILE = "run.json"
 MODEL_FILE = "model.pt"
@@ -140,14 +140,14 @@ def env_kwargs(config: TrainConfig) -> dict:
 
 
 def make_training_env(config: TrainConfig, seed: int):
-    from .wrapper import make_vec_env
+    from atlatl_marl.envs.single_agent import make_vec_env
 
     return make_vec_env(config.n_envs, seed=seed, stack=config.frame_stack, **env_kwargs(config))
 
 
 def build_model(config: TrainConfig, env, device: str):
     """The SB3 algorithm object of a config, on ``env``."""
-    from .nets import NETS
+    from atlatl_marl.learn.nets import NETS
 
     policy_kwargs = dict(features_extractor_class=NETS[config.net], normalize_images=False)
     tb = os.path.join(config.out, TENSORBOARD_DIR) if config.tensorboard else None
@@ -160,7 +160,7 @@ def build_model(config: TrainConfig, env, device: str):
                            policy_kwargs=policy_kwargs, tensorboard_log=tb, device=device, verbose=0)
     from stable_baselines3 import DQN
 
-    from .masked_dqn import MaskedDQN
+    from atlatl_marl.learn.masked_dqn import MaskedDQN
 
     cls = MaskedDQN if config.algo == "masked-dqn" else DQN
     policy_kwargs["net_arch"] = list(config.net_arch)
@@ -201,7 +201,7 @@ def inference_state_dict(model) -> dict:
 
 def current_policy(config: TrainConfig, model):
     """The model's current greedy policy as a :class:`policies.dqn.DQNPolicy` (weights copied)."""
-    from policies.dqn import DQNPolicy, build_network
+    from atlatl_marl.learn.model_policy import DQNPolicy, build_network
 
     cfg = model_config(config, model)
     net = build_network(cfg)
@@ -212,8 +212,8 @@ def current_policy(config: TrainConfig, model):
 
 
 def evaluation_source(config: TrainConfig):
-    from .play import ScenarioSource
-    from .scenario import load_scenario
+    from atlatl_marl.play import ScenarioSource
+    from atlatl_marl.engine.scenario import load_scenario
 
     if config.scenario is not None:
         return ScenarioSource(scenario=load_scenario(config.scenario))
@@ -222,7 +222,7 @@ def evaluation_source(config: TrainConfig):
 
 def evaluate(config: TrainConfig, model, games: int, seed: int) -> dict:
     """The current greedy policy against the opponent on ``games`` games; the learner's side."""
-    from policies.dqn import pit_batched
+    from atlatl_marl.play.batched import pit_batched
 
     learner = current_policy(config, model)
     pair = (learner, config.opponent) if config.learner == "blue" else (config.opponent, learner)
@@ -240,7 +240,7 @@ def versions() -> dict:
     import stable_baselines3
     import torch
 
-    from . import __version__
+    from atlatl_marl import __version__
 
     out = {"atlatl_marl": __version__, "python": platform.python_version(), "numpy": numpy.__version__,
            "torch": torch.__version__, "stable_baselines3": stable_baselines3.__version__,
@@ -507,7 +507,7 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
             final_eval = evaluate(config, model, config.eval_games, config.seed + EVAL_SEED_OFFSET)
             state["evaluations"].append(final_eval)
 
-    from policies.dqn import save_model
+    from atlatl_marl.learn.model_policy import save_model
 
     model_path = os.path.join(config.out, MODEL_FILE)
     save_model(model_path, inference_state_dict(model), model_config(config, model))
@@ -590,7 +590,7 @@ def add_parser(subparsers) -> None:
 
 
 def run_train(args) -> int:
-    from .cli import CommandError
+    from atlatl_marl.cli import CommandError
 
     if args.resume:
         if not args.out:

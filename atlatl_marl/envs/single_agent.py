@@ -1,7 +1,7 @@
 """A single-agent Gymnasium view of Atlatl, for Stable-Baselines3 and other single-agent learners.
 
 The learner plays one faction (blue by default) against any registered policy. Like the AEC env
-(:mod:`atlatl_marl.aec`) this is a thin adapter over the rules' :class:`~atlatl_marl.rules.GameState`:
+(:mod:`atlatl_marl.envs.aec`) this is a thin adapter over the rules' :class:`~atlatl_marl.engine.rules.GameState`:
 between two of the learner's decisions, ``step`` plays the opponent's decisions itself.
 
 Interface
@@ -16,7 +16,7 @@ Actions
     ``Discrete(7)``: 0 leaves the unit, 1..6 act on the neighbour in direction 0..5 (move there
     or fire at the enemy there); ``Discrete(19)`` adds the ring-2 hexes for scenarios that need
     them. An illegal action does nothing and uses up the unit's turn, as in the paper.
-    :meth:`AtlatlEnv.action_masks` gives the legal actions for maskable algorithms.
+    :meth:`SingleAgentEnv.action_masks` gives the legal actions for maskable algorithms.
 
 Observations
     Any entry of :data:`atlatl_marl.observations.OBSERVATIONS` (``"global"``, ``"local"``), from
@@ -46,9 +46,10 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from . import observations as obs_module
-from .rules import BLUE, FACTIONS, SKIP, Game, GameState
-from .scenario import Scenario, generate, load_scenario
+from atlatl_marl import observations as obs_module
+from atlatl_marl.engine.rules import BLUE, FACTIONS, SKIP, Game, GameState
+from atlatl_marl.engine.scenario import Scenario, generate, load_scenario
+from atlatl_marl.envs.stacking import frame_stack
 
 #: The paper's terminal bonus, added on the game's final transition.
 TERMINAL_BONUS = 25.0
@@ -87,7 +88,7 @@ def _faction_index(faction) -> int:
     return int(faction)
 
 
-class AtlatlEnv(gymnasium.Env):
+class SingleAgentEnv(gymnasium.Env):
     """The learner's faction against an opponent policy, one learner decision per ``step``."""
 
     metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 4}
@@ -191,7 +192,7 @@ class AtlatlEnv(gymnasium.Env):
         return self.state.legal_action_mask().astype(bool)
 
     def render(self):
-        from .render import render_frame
+        from atlatl_marl.render import render_frame
 
         return render_frame(self.render_mode, self.state)
 
@@ -229,35 +230,6 @@ class AtlatlEnv(gymnasium.Env):
 
 # --- Vectorised training helpers --------------------------------------------------------------
 
-def frame_stack(env: gymnasium.Env, stack: int) -> gymnasium.Env:
-    """SuperSuit's frame stacking along the channel axis (the first), reset to copies of the
-    first frame. :class:`FrameHistory` reproduces it for a trained policy.
-
-    SuperSuit hands back the same stack array on every call (updated in place); the copy keeps
-    an observation a caller holds from changing under it (Gymnasium's checker rejects that).
-    """
-    import supersuit
-
-    stacked = supersuit.frame_stack_v2(env, stack_size=int(stack), stack_dim=0)
-    return gymnasium.wrappers.TransformObservation(stacked, np.copy, stacked.observation_space)
-
-
-class FrameHistory:
-    """The last ``stack`` observations concatenated on the channel axis, as :func:`frame_stack`
-    builds them: the first frame of a game fills every slot."""
-
-    def __init__(self, stack: int):
-        self.stack = int(stack)
-        self.frames: list[np.ndarray] = []
-
-    def push(self, frame: np.ndarray) -> np.ndarray:
-        if not self.frames:
-            self.frames = [frame] * self.stack
-        else:
-            self.frames = self.frames[1:] + [frame]
-        return np.concatenate(self.frames, axis=0) if self.stack > 1 else frame
-
-
 def make_env_fn(rank: int = 0, seed: int | None = None, stack: int = 1, monitor: bool = True,
                 **env_kwargs) -> Callable[[], gymnasium.Env]:
     """A thunk building one (optionally frame-stacked, Monitor-wrapped) env for a VecEnv.
@@ -266,7 +238,7 @@ def make_env_fn(rank: int = 0, seed: int | None = None, stack: int = 1, monitor:
     """
 
     def build() -> gymnasium.Env:
-        env: gymnasium.Env = AtlatlEnv(**env_kwargs)
+        env: gymnasium.Env = SingleAgentEnv(**env_kwargs)
         if stack > 1:
             env = frame_stack(env, stack)
         if monitor:
@@ -288,63 +260,3 @@ def make_vec_env(n_envs: int = 1, seed: int | None = None, stack: int = 1, **env
     if seed is not None:
         vec.seed(seed)
     return vec
-
-
-# --- SuperSuit's stacking for the AEC env -----------------------------------------------------
-
-def aec_frame_stack(env, stack: int = 4, dtype=None):
-    """Frame stacking (and optionally a dtype) for the AEC env, keeping its action masks.
-
-    SuperSuit's ``frame_stack_v2`` and ``dtype_v0`` accept only Box or Discrete observations, so
-    they refuse the AEC env's ``{"observation", "action_mask"}`` dicts. This applies SuperSuit's
-    own stacking (``supersuit.utils.frame_stack``, channel axis first, the first frame repeated)
-    to the ``"observation"`` entry and passes the mask through untouched. As in SuperSuit's AEC
-    wrappers, an agent's stack takes a new frame each time the agent is selected.
-    """
-    from gymnasium import spaces as gspaces
-    from pettingzoo.utils import BaseWrapper
-    from supersuit.utils.frame_stack import stack_init, stack_obs, stack_obs_space
-
-    class MaskedFrameStack(BaseWrapper):
-        def __init__(self, inner):
-            super().__init__(inner)
-            self._stack = int(stack)
-            self._inner_spaces = {a: inner.observation_space(a)["observation"] for a in inner.possible_agents}
-            self._spaces = {}
-            for a, box in self._inner_spaces.items():
-                stacked = stack_obs_space(box, self._stack, 0)
-                if dtype is not None:
-                    stacked = gspaces.Box(stacked.low.astype(dtype), stacked.high.astype(dtype), dtype=dtype)
-                self._spaces[a] = gspaces.Dict({"observation": stacked,
-                                                "action_mask": inner.observation_space(a)["action_mask"]})
-            self._stacks: dict = {}
-            self._fresh: dict = {}
-
-        def observation_space(self, agent):
-            return self._spaces[agent]
-
-        def reset(self, seed=None, options=None):
-            super().reset(seed=seed, options=options)
-            self._stacks = {a: stack_init(self._inner_spaces[a], self._stack, 0) for a in self.possible_agents}
-            self._fresh = {a: True for a in self.possible_agents}
-            self._take_frame()
-
-        def step(self, action):
-            super().step(action)
-            if self.agents:
-                self._take_frame()
-
-        def _take_frame(self):
-            agent = self.agent_selection
-            frame = self.env.observe(agent)["observation"]
-            box = self._inner_spaces[agent]
-            for _ in range(self._stack if self._fresh[agent] else 1):
-                self._stacks[agent] = stack_obs(self._stacks[agent], frame, box, self._stack, 0)
-            self._fresh[agent] = False
-
-        def observe(self, agent):
-            inner = self.env.observe(agent)
-            stacked = np.array(self._stacks[agent], dtype=dtype if dtype is not None else None)
-            return {"observation": stacked, "action_mask": inner["action_mask"]}
-
-    return MaskedFrameStack(env)

@@ -56,9 +56,9 @@ from gymnasium import spaces
 from pettingzoo import AECEnv
 from pettingzoo.utils import wrappers
 
-from . import observations as obs_module
-from .rules import FACTIONS, NUM_ACTIONS_RING1, NUM_ACTIONS_RING2, Game, GameState
-from .scenario import Scenario, generate, load_scenario
+from atlatl_marl import observations as obs_module
+from atlatl_marl.engine.rules import FACTIONS, NUM_ACTIONS_RING1, NUM_ACTIONS_RING2, Game, GameState
+from atlatl_marl.engine.scenario import Scenario, generate, load_scenario
 
 
 def env(**kwargs) -> AECEnv:
@@ -187,7 +187,7 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
             self.agent_selection = FACTIONS[self.state.faction_on_move]
 
     def render(self):
-        from .render import render_frame
+        from atlatl_marl.render import render_frame
 
         return render_frame(self.render_mode, self.state, event=self._last_event)
 

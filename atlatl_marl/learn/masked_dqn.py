@@ -9,7 +9,7 @@ Stock SB3 DQN explores with ``action_space.sample()`` and acts by ``argmax`` ove
 * the TD target: the max over next actions runs over the next state's legal actions, so the
   replay buffer stores the next state's mask (:class:`MaskedReplayBuffer`).
 
-The env must provide ``action_masks()`` (the wrapper's :meth:`~atlatl_marl.wrapper.AtlatlEnv.action_masks`)
+The env must provide ``action_masks()`` (the wrapper's :meth:`~atlatl_marl.envs.single_agent.SingleAgentEnv.action_masks`)
 and put the mask of the observation it returns into ``info["action_mask"]``; the wrapper does
 both. A mask is never empty: skip (action 0) is always legal, and a finished game reports skip.
 """

@@ -14,10 +14,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import rules
-from ._files import read_json_file
-from ._jit import kernel
-from .hexgrid import HexGrid
+from atlatl_marl.engine import rules
+from atlatl_marl.files import read_json_file
+from atlatl_marl.engine.compile import kernel
+from atlatl_marl.engine.hexgrid import HexGrid
 
 #: Largest map a file may describe, and largest file read (guards against hostile input).
 MAX_MAP_SIDE = 256

@@ -1,7 +1,7 @@
 """Many games of the single-agent wrapper stepped in lockstep, inside compiled kernels.
 
 :class:`AtlatlVecEnv` is a Stable-Baselines3 ``VecEnv`` of ``n_envs`` games of
-:class:`atlatl_marl.wrapper.AtlatlEnv` against a built-in opponent (``pass-agg``, ``random``,
+:class:`atlatl_marl.envs.single_agent.SingleAgentEnv` against a built-in opponent (``pass-agg``, ``random``,
 ``random-uniform``). One ``step`` takes the N learner actions and returns the N next
 observations stacked (``(N, 18, H, W)`` global or ``(N, 18, 7, 7)`` local, float32), rewards,
 dones and infos; :meth:`AtlatlVecEnv.masks` gives the N legal-action masks as one int8 array, so
@@ -10,15 +10,15 @@ Finished games reset themselves, SB3's way: the returned observation is the next
 and ``infos[k]["terminal_observation"]`` holds the last one.
 
 Why a second implementation of the wrapper's ``step``: ``DummyVecEnv`` over N wrappers
-(:func:`atlatl_marl.wrapper.make_vec_env`) pays Python's cost per env per step (the opponent's
+(:func:`atlatl_marl.envs.make_vec_env`) pays Python's cost per env per step (the opponent's
 decisions, the observation, the bookkeeping), tens of microseconds each. Here the N games live
 as rows of padded arrays and one compiled call steps them all; the rules, the policies and the
 observation planes are the same kernels the wrapper calls.
 
 The games are the wrapper's, to the bit: env ``k`` of a vector env seeded ``S`` plays what an
-``AtlatlEnv`` reset with ``seed=S + k`` plays (``make_vec_env(n, seed=S)``), drawing its boards
+``SingleAgentEnv`` reset with ``seed=S + k`` plays (``make_vec_env(n, seed=S)``), drawing its boards
 and its opponent's seeds from the same SeedSequence/PCG64 streams (re-implemented in
-:mod:`atlatl_marl.fast`), and gives the same observations, rewards and masks (a test compares
+:mod:`atlatl_marl.play.compiled`), and gives the same observations, rewards and masks (a test compares
 them step by step).
 """
 
@@ -29,16 +29,17 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from . import observations as obs_module
-from . import rules
-from ._jit import COMPILED, kernel
-from .fast import (STREAM_SIZE, as_stream, entropy_words, policy_decision, reset_dynamic, set_game_index,
-                   stream_seed)
-from .rules import (BLUE, CLEAR, CLOCK_FACTION, CLOCK_ON_MOVE, CLOCK_PHASES, INFANTRY, NEUTRAL, SKIP, URBAN,
-                    advance, apply_decision, faction_strength, fire_targets, legal_action_mask, move_targets,
-                    update_city_owners)
-from .scenario import PAPER_CITY_SCORE, PAPER_LOSS_PENALTY, Scenario, draw_generated
-from .wrapper import INTERFACES, MAX_RESET_DRAWS, REWARDS, SEED_BOUND, TERMINAL_BONUS, AtlatlEnv
+from atlatl_marl import observations as obs_module
+from atlatl_marl.engine import rules
+from atlatl_marl.engine.compile import COMPILED, kernel
+from atlatl_marl.engine.random_stream import STREAM_SIZE, as_stream, entropy_words, set_game_index, stream_seed
+from atlatl_marl.engine.rules import (BLUE, CLEAR, CLOCK_FACTION, CLOCK_ON_MOVE, CLOCK_PHASES, INFANTRY, NEUTRAL,
+                                      SKIP, URBAN, advance, apply_decision, faction_strength, fire_targets,
+                                      legal_action_mask, move_targets, update_city_owners)
+from atlatl_marl.play.compiled import reset_dynamic
+from policies.builtin import policy_decision
+from atlatl_marl.engine.scenario import PAPER_CITY_SCORE, PAPER_LOSS_PENALTY, Scenario, draw_generated
+from atlatl_marl.envs.single_agent import INTERFACES, MAX_RESET_DRAWS, REWARDS, SEED_BOUND, TERMINAL_BONUS, SingleAgentEnv
 
 try:  # SB3 is an optional dependency (the ``learn`` extra)
     from stable_baselines3.common.vec_env import VecEnv as _VecEnvBase
@@ -95,7 +96,7 @@ def play_until_learner(static, dynamic, settings, opp_rng, opp_memory, learner_m
 
 @kernel(allocates=False)
 def transition_reward(delta, strength_now, strength_start, terminal, kind):
-    """:func:`atlatl_marl.wrapper.paper_reward`, the same operations in the same order."""
+    """:func:`atlatl_marl.envs.single_agent.paper_reward`, the same operations in the same order."""
     if kind == REWARD_RAW:
         return delta
     ratio = strength_now / strength_start if strength_start > 0 else 0.0
@@ -277,7 +278,7 @@ def vec_masks(batch_static, batch_dynamic, geometry, num_actions, masks):
 # --- The VecEnv -----------------------------------------------------------------------------
 
 class AtlatlVecEnv(_VecEnvBase):
-    """``n_envs`` lockstep games of :class:`~atlatl_marl.wrapper.AtlatlEnv` (same arguments;
+    """``n_envs`` lockstep games of :class:`~atlatl_marl.envs.single_agent.SingleAgentEnv` (same arguments;
     ``opponent`` must be a built-in policy name) as one Stable-Baselines3 ``VecEnv``.
 
     ``seed`` seeds env ``k`` with ``seed + k`` at the first reset (like ``VecEnv.seed``);
@@ -293,7 +294,7 @@ class AtlatlVecEnv(_VecEnvBase):
                  learner="blue", opponent: str = "pass-agg", observation: str = "global", reward: str = "paper",
                  interface: str = "paper", num_actions: int | None = None, seed: int | None = None):
         if not COMPILED:
-            raise RuntimeError("the lockstep vector env needs numba; use atlatl_marl.wrapper.make_vec_env instead")
+            raise RuntimeError("the lockstep vector env needs numba; use atlatl_marl.envs.make_vec_env instead")
         if _VecEnvBase is object:
             raise ImportError("the vector env is a Stable-Baselines3 VecEnv: install the learn extra "
                               "(pip install 'atlatl-marl[learn]')")
@@ -302,17 +303,17 @@ class AtlatlVecEnv(_VecEnvBase):
             raise ValueError(f"n_envs must be at least 1, got {n_envs}")
         if observation not in OBSERVATION_KINDS:
             raise ValueError(f"the vector env builds the observations {sorted(OBSERVATION_KINDS)}, not "
-                             f"{observation!r}; use atlatl_marl.wrapper.make_vec_env for others")
+                             f"{observation!r}; use atlatl_marl.envs.make_vec_env for others")
         if not isinstance(opponent, str) or ":" in opponent:
             raise ValueError("the vector env's opponent must be a built-in policy name "
-                             "(pass-agg, random, random-uniform); use atlatl_marl.wrapper.make_vec_env for others")
+                             "(pass-agg, random, random-uniform); use atlatl_marl.envs.make_vec_env for others")
         # The wrapper checks every argument and defines the spaces: one template env.
-        template = AtlatlEnv(size=size, scenario=scenario, learner=learner, opponent=opponent,
+        template = SingleAgentEnv(size=size, scenario=scenario, learner=learner, opponent=opponent,
                              observation=observation, reward=reward, interface=interface, num_actions=num_actions)
         kind = getattr(template.opponent, "fast_kind", None)
         if kind is None:
             raise ValueError(f"opponent {opponent!r} is not a built-in policy; the vector env plays "
-                             "pass-agg, random or random-uniform (use atlatl_marl.wrapper.make_vec_env for others)")
+                             "pass-agg, random or random-uniform (use atlatl_marl.envs.make_vec_env for others)")
         super().__init__(n_envs, template.observation_space, template.action_space)
         self.template = template
         self.opponent_name = opponent

@@ -3,7 +3,7 @@
 The policy builds its own observation from the game state (from the side of the faction on
 move, so one model plays either colour) and plays the learner's interface it was trained with
 (the paper's: each unit once per phase, in unit order). :meth:`DQNPolicy.act_batch` answers many
-games' decisions with one forward pass, and :func:`pit_batched` plays thousands of games in
+games' decisions with one forward pass, and :func:`atlatl_marl.play.batched.pit_batched` plays thousands of games in
 lockstep so that evaluation is not bound by single-state inference.
 
 Model files
@@ -20,13 +20,11 @@ Model files
 from __future__ import annotations
 
 import os
-import sys
-import time
 import weakref
 
 import numpy as np
 
-from atlatl_marl.rules import SKIP, GameState
+from atlatl_marl.engine.rules import SKIP, GameState
 
 MODEL_FORMAT = "atlatl-marl-model"
 MODEL_FORMAT_VERSION = 1
@@ -34,8 +32,6 @@ MODEL_FORMAT_VERSION = 1
 MAX_MODEL_SIDE = 256
 MAX_MODEL_CHANNELS = 4096
 MAX_ACTIONS = 19
-#: Default number of games evaluated in lockstep by :func:`pit_batched`.
-DEFAULT_BATCH = 256
 CONFIG_KEYS = ("algo", "observation", "obs_shape", "frame_stack", "n_actions", "net", "net_arch",
                "activation", "extractor_kwargs", "masked", "interface")
 
@@ -61,7 +57,7 @@ def save_model(path: str | os.PathLike, state_dict: dict, config: dict) -> None:
 
 def _check_config(config, where: str) -> dict:
     from atlatl_marl import observations as obs_module
-    from atlatl_marl.nets import NETS
+    from atlatl_marl.learn.nets import NETS
 
     if not isinstance(config, dict) or any(k not in config for k in CONFIG_KEYS):
         raise ModelError(f"{where}: the model config lacks some of {list(CONFIG_KEYS)}")
@@ -95,7 +91,7 @@ def build_network(config: dict):
     """The inference network (:class:`~atlatl_marl.nets.ActionValueNet`) a config describes."""
     from gymnasium import spaces
 
-    from atlatl_marl.nets import ActionValueNet
+    from atlatl_marl.learn.nets import ActionValueNet
 
     space = spaces.Box(-np.inf, np.inf, shape=tuple(config["obs_shape"]), dtype=np.float32)
     return ActionValueNet(space, config["net"], config["n_actions"], config["net_arch"],
@@ -131,7 +127,7 @@ class _Turns:
     """Per game and faction: the paper's once-per-unit bookkeeping and the frame history."""
 
     def __init__(self, stack: int):
-        from atlatl_marl.wrapper import FrameHistory
+        from atlatl_marl.envs.stacking import FrameHistory
 
         self.phase = -1
         self.last_decided = -1
@@ -223,108 +219,4 @@ def make_dqn_policy(argument: str, seed=None) -> DQNPolicy:
     return DQNPolicy(argument, seed=seed, threads=1)
 
 
-# --- Batched evaluation ---------------------------------------------------------------------
-
-class _Slot:
-    __slots__ = ("index", "state", "players")
-
-    def __init__(self, index, state, players):
-        self.index, self.state, self.players = index, state, players
-
-
-def pit_batched(blue, red, source, games: int, seed: int = 0, batch: int = DEFAULT_BATCH,
-                progress: bool | None = None):
-    """Like :func:`atlatl_marl.play.pit` (same games, same seeds, same scores), with up to
-    ``batch`` games in lockstep: every policy that has ``act_batch`` answers all of them with one
-    forward pass per round. ``blue``/``red`` are policy names or built policies; a built
-    policy without ``act_batch`` is used for one game at a time only when ``batch == 1``."""
-    from policies import make_policy
-
-    from atlatl_marl.play import PitResult, start_game
-
-    if games < 1:
-        raise ValueError("games must be at least 1")
-    batch = max(1, min(int(batch), games))
-
-    def build(spec):
-        return make_policy(spec) if isinstance(spec, str) else spec
-
-    shared = [build(blue), build(red)]
-    batched = [hasattr(p, "act_batch") for p in shared]
-    for side, spec in enumerate((blue, red)):
-        if not batched[side] and not isinstance(spec, str) and batch > 1:
-            raise ValueError("a policy object without act_batch needs batch=1; pass its name instead")
-    spare: list[list] = [[], []]  # per-game instances of unbatched policies, reused across games
-
-    def players_for(blue_seed, red_seed):
-        players = []
-        for side, game_seed in ((0, blue_seed), (1, red_seed)):
-            if batched[side]:
-                p = shared[side]  # deterministic; its per-game bookkeeping is keyed by the state
-            else:
-                p = spare[side].pop() if spare[side] else (shared[side] if batch == 1 else build((blue, red)[side]))
-                p.reset(game_seed)
-            players.append(p)
-        return players
-
-    def start(i) -> _Slot:
-        game, rng = start_game(source, seed, i)  # as pit starts it: the same game
-        return _Slot(i, game.new_initial_state(), players_for(rng, rng))
-
-    scores = np.empty(games)
-    decisions = 0
-    bar = None
-    if progress is None:
-        progress = sys.stderr.isatty()
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=games, unit="game", desc="batched pit", file=sys.stderr)
-    started = time.perf_counter()
-    next_game = 0
-    active: list[_Slot] = []
-    while active or next_game < games:
-        while len(active) < batch and next_game < games:
-            active.append(start(next_game))
-            next_game += 1
-        waiting: dict[int, list[_Slot]] = {}
-        still = []
-        for slot in active:
-            state = slot.state
-            while state.unit_on_move >= 0 and not batched[state.faction_on_move]:
-                state.apply_action(slot.players[state.faction_on_move].act(state))
-                decisions += 1
-            if state.unit_on_move < 0:
-                scores[slot.index] = state.score
-                for side in (0, 1):
-                    if not batched[side]:
-                        spare[side].append(slot.players[side])
-                if bar is not None:
-                    bar.update(1)
-                continue
-            waiting.setdefault(state.faction_on_move, []).append(slot)
-            still.append(slot)
-        active = still
-        for side, group in waiting.items():
-            states = [slot.state for slot in group]
-            for state, action in zip(states, shared[side].act_batch(states)):
-                state.apply_action(action)
-                decisions += 1
-    if bar is not None:
-        bar.close()
-    seconds = time.perf_counter() - started
-    return PitResult(_policy_label(blue), _policy_label(red), source.describe(), seed, scores, decisions, seconds, 1)
-
-
-def _policy_label(spec) -> str:
-    return spec if isinstance(spec, str) else getattr(spec, "name", type(spec).__name__)
-
-
-def summary_line(result) -> str:
-    s = result.summary()
-    return (f"{s['blue']} vs {s['red']} on {s['scenario']}: mean {s['mean']:+.2f} +- {s['sem']:.2f} "
-            f"over {s['games']} games ({s['games_per_s']:.0f} games/s)")
-
-
-__all__ = ["DQNPolicy", "ModelError", "load_model", "save_model", "build_network", "pit_batched",
-           "make_dqn_policy", "MODEL_FORMAT", "DEFAULT_BATCH"]
+__all__ = ["DQNPolicy", "ModelError", "load_model", "save_model", "build_network", "make_dqn_policy", "MODEL_FORMAT"]

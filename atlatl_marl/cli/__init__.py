@@ -12,15 +12,15 @@ import importlib
 import json
 import sys
 
-from . import __version__
-from .scenario import ScenarioError
-from ._help import DefaultsHelpFormatter
+from atlatl_marl import __version__
+from atlatl_marl.engine.scenario import ScenarioError
+from atlatl_marl.cli.help_format import DefaultsHelpFormatter
 
 #: Modules contributing subcommands, in the order ``--help`` lists them.
 SUBCOMMAND_MODULES = (
     "atlatl_marl.cli",  # pit (below)
-    "atlatl_marl.replay",
-    "atlatl_marl.train",
+    "atlatl_marl.replay.record",
+    "atlatl_marl.learn.train",
     "atlatl_marl.sweep",
 )
 
@@ -52,8 +52,8 @@ def add_scenario_arguments(parser: argparse.ArgumentParser, required: bool = Tru
 
 
 def scenario_source(args):
-    from .play import ScenarioSource
-    from .scenario import load_scenario
+    from atlatl_marl.play import ScenarioSource
+    from atlatl_marl.engine.scenario import load_scenario
 
     if args.scenario is not None:
         return ScenarioSource(scenario=load_scenario(args.scenario))
@@ -92,13 +92,13 @@ def _batched(name: str) -> bool:
 
 
 def run_pit(args) -> int:
-    from .play import pit
+    from atlatl_marl.play import pit
 
     source = scenario_source(args)
     progress = False if args.no_progress or args.json else None
     try:
         if _batched(args.blue) or _batched(args.red):
-            from policies.dqn import pit_batched
+            from atlatl_marl.play.batched import pit_batched
 
             result = pit_batched(args.blue, args.red, source, args.games, seed=args.seed, batch=args.batch,
                                  progress=progress)
@@ -108,7 +108,7 @@ def run_pit(args) -> int:
     except ValueError as exc:
         raise CommandError(str(exc)) from None
     if args.record:
-        from .replay import record_pit_games
+        from atlatl_marl.replay.record import record_pit_games
 
         try:
             record_pit_games(args.record, args.blue, args.red, source, args.games, seed=args.seed)
@@ -161,11 +161,3 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print(f"atlatl {args.command}: interrupted", file=sys.stderr)
         return 130
-
-
-if __name__ == "__main__":  # pragma: no cover
-    # run as ``python -m atlatl_marl.cli``: use the importable module's main, so that the
-    # CommandError raised by subcommands (imported from atlatl_marl.cli) is the one caught
-    from atlatl_marl.cli import main as _main
-
-    sys.exit(_main())

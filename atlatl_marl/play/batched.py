@@ -1,0 +1,111 @@
+"""Many games in lockstep, so that policies which answer a batch of states at once (a network's
+forward pass) are asked once per round for all the games waiting on them.
+
+:func:`pit_batched` plays the same games as :func:`atlatl_marl.play.pit.pit` (same seeds, same
+scores); policies without ``act_batch`` are asked game by game in between.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+
+from atlatl_marl.play.games import start_game
+from atlatl_marl.play.pit import PitResult
+from policies import make_policy
+
+#: Default number of games evaluated in lockstep by :func:`pit_batched`.
+DEFAULT_BATCH = 256
+
+
+class _Slot:
+    __slots__ = ("index", "state", "players")
+
+    def __init__(self, index, state, players):
+        self.index, self.state, self.players = index, state, players
+
+
+def pit_batched(blue, red, source, games: int, seed: int = 0, batch: int = DEFAULT_BATCH,
+                progress: bool | None = None):
+    """Like :func:`atlatl_marl.play.pit` (same games, same seeds, same scores), with up to
+    ``batch`` games in lockstep: every policy that has ``act_batch`` answers all of them with one
+    forward pass per round. ``blue``/``red`` are policy names or built policies; a built
+    policy without ``act_batch`` is used for one game at a time only when ``batch == 1``."""
+    if games < 1:
+        raise ValueError("games must be at least 1")
+    batch = max(1, min(int(batch), games))
+
+    def build(spec):
+        return make_policy(spec) if isinstance(spec, str) else spec
+
+    shared = [build(blue), build(red)]
+    batched = [hasattr(p, "act_batch") for p in shared]
+    for side, spec in enumerate((blue, red)):
+        if not batched[side] and not isinstance(spec, str) and batch > 1:
+            raise ValueError("a policy object without act_batch needs batch=1; pass its name instead")
+    spare: list[list] = [[], []]  # per-game instances of unbatched policies, reused across games
+
+    def players_for(blue_seed, red_seed):
+        players = []
+        for side, game_seed in ((0, blue_seed), (1, red_seed)):
+            if batched[side]:
+                p = shared[side]  # deterministic; its per-game bookkeeping is keyed by the state
+            else:
+                p = spare[side].pop() if spare[side] else (shared[side] if batch == 1 else build((blue, red)[side]))
+                p.reset(game_seed)
+            players.append(p)
+        return players
+
+    def start(i) -> _Slot:
+        game, rng = start_game(source, seed, i)  # as pit starts it: the same game
+        return _Slot(i, game.new_initial_state(), players_for(rng, rng))
+
+    scores = np.empty(games)
+    decisions = 0
+    bar = None
+    if progress is None:
+        progress = sys.stderr.isatty()
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=games, unit="game", desc="batched pit", file=sys.stderr)
+    started = time.perf_counter()
+    next_game = 0
+    active: list[_Slot] = []
+    while active or next_game < games:
+        while len(active) < batch and next_game < games:
+            active.append(start(next_game))
+            next_game += 1
+        waiting: dict[int, list[_Slot]] = {}
+        still = []
+        for slot in active:
+            state = slot.state
+            while state.unit_on_move >= 0 and not batched[state.faction_on_move]:
+                state.apply_action(slot.players[state.faction_on_move].act(state))
+                decisions += 1
+            if state.unit_on_move < 0:
+                scores[slot.index] = state.score
+                for side in (0, 1):
+                    if not batched[side]:
+                        spare[side].append(slot.players[side])
+                if bar is not None:
+                    bar.update(1)
+                continue
+            waiting.setdefault(state.faction_on_move, []).append(slot)
+            still.append(slot)
+        active = still
+        for side, group in waiting.items():
+            states = [slot.state for slot in group]
+            for state, action in zip(states, shared[side].act_batch(states)):
+                state.apply_action(action)
+                decisions += 1
+    if bar is not None:
+        bar.close()
+    seconds = time.perf_counter() - started
+    return PitResult(_policy_label(blue), _policy_label(red), source.describe(), seed, scores, decisions, seconds, 1)
+
+
+def _policy_label(spec) -> str:
+    return spec if isinstance(spec, str) else getattr(spec, "name", type(spec).__name__)
