@@ -20,7 +20,6 @@ TERRAIN_RGB = {
     "marsh": (150, 190, 160), "urban": (160, 160, 160), "unused": (40, 40, 40),
 }
 FACTION_RGB = ((40, 90, 220), (210, 40, 40))
-OWNER_RGB = {rules.BLUE: (40, 90, 220), rules.RED: (210, 40, 40), rules.NEUTRAL: (250, 250, 250)}
 
 
 def status_line(state: GameState) -> str:

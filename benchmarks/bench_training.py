@@ -87,7 +87,7 @@ def bench_eval(net: str, obs: str, size: int, games: int) -> dict:
     """Games/s of a model file against Pass-Agg: per decision (pit) and in lockstep (pit_batched)."""
     from atlatl_marl.play import ScenarioSource, pit
     from atlatl_marl.learn.train import TrainConfig, build_model, inference_state_dict, make_training_env, model_config
-    from atlatl_marl.learn.model_policy import save_model
+    from atlatl_marl.learn.model_file import save_model
     from atlatl_marl.play.batched import pit_batched
 
     config = TrainConfig(out="unused", obs=obs, size=size, net=net, tensorboard=False)

@@ -48,10 +48,10 @@ def train_one(job):
 
 
 def evaluate(path, mask, args):
-    from atlatl_marl.learn.model_policy import DQNPolicy
+    from atlatl_marl.learn.model_policy import ModelPolicy
     from atlatl_marl.play.batched import pit_batched
 
-    policy = DQNPolicy(path, mask=mask, threads=1)
+    policy = ModelPolicy(path, mask=mask, threads=1)
     result = pit_batched(policy, "pass-agg", ScenarioSource(size=args.size), args.games, seed=0, progress=False)
     return result.mean, result.sem
 

@@ -41,9 +41,5 @@ class SeededPolicy:
     def act(self, state: GameState) -> int:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def act_env(self, env, agent: str | None = None) -> int:
-        """Convenience for AEC loops: the action for ``env``'s agent on move."""
-        return self.act(env.unwrapped.state)
-
     def __repr__(self) -> str:
         return f"{type(self).__name__}()"

@@ -17,10 +17,10 @@ from __future__ import annotations
 import numpy as np
 
 from atlatl_marl.engine.compile import kernel
-from atlatl_marl.engine.rules import (CLOCK_ON_MOVE, CLOCK_PHASES, NUM_ACTIONS_RING1, SKIP, GameState, draw_integer,
-                               legal_action_mask)
+from atlatl_marl.engine.rules import NUM_ACTIONS_RING1, SKIP, GameState, draw_integer, legal_action_mask
 
 from .base import SeededPolicy
+from .turns import TurnMemory, take_turn
 
 
 @kernel(allocates=False)
@@ -42,46 +42,13 @@ def random_actor_decision(static, dynamic, rng, mask, scratch):
 
 
 @kernel(allocates=False)
-def once_per_unit_turn(dynamic, memory):
-    """The paper's interface: is it the unit on move's turn? ``memory`` = [phase, last decided].
-
-    In each phase each unit is decided once, in unit order: a unit at or before the last unit
-    decided this phase has had its turn. A fresh phase resets the memory.
-    """
-    clock = dynamic[7]
-    if memory[0] != clock[CLOCK_PHASES]:
-        memory[0] = clock[CLOCK_PHASES]
-        memory[1] = -1
-    if clock[CLOCK_ON_MOVE] <= memory[1]:
-        return False
-    memory[1] = clock[CLOCK_ON_MOVE]
-    return True
-
-
-@kernel(allocates=False)
 def random_uniform_decision(static, dynamic, rng, memory, mask, scratch):
     """A uniform draw of the 7 learner actions for a unit's turn; illegal draws do nothing."""
-    if not once_per_unit_turn(dynamic, memory):
+    if not take_turn(dynamic, memory):
         return SKIP
     action = draw_integer(rng, 0, NUM_ACTIONS_RING1)
     legal_action_mask(static, dynamic, mask, scratch)
     return action if mask[action] else SKIP
-
-
-def new_turn_memory() -> np.ndarray:
-    """Fresh memory for :func:`once_per_unit_turn` (start of a game)."""
-    return np.array([-1, -1], dtype=np.int64)
-
-
-class OncePerUnit:
-    """Python face of :func:`once_per_unit_turn`, for policies and wrappers that keep turns."""
-
-    def __init__(self):
-        self.memory = new_turn_memory()
-
-    def take_turn(self, state: GameState) -> bool:
-        """True (and the turn is used) when the unit on move has not been decided this phase."""
-        return bool(once_per_unit_turn(state.dynamic, self.memory))
 
 
 class RandomActor(SeededPolicy):
@@ -99,11 +66,11 @@ class RandomUniform(SeededPolicy):
 
     def __init__(self, seed=None):
         super().__init__(seed)
-        self.turns = OncePerUnit()
+        self.turns = TurnMemory()
 
     def reset(self, seed=None) -> None:
         super().reset(seed)
-        self.turns = OncePerUnit()
+        self.turns = TurnMemory()
 
     def act(self, state: GameState) -> int:
         mask = np.empty(state.game.num_actions, dtype=np.int8)

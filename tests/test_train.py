@@ -17,7 +17,7 @@ from atlatl_marl.play import ScenarioSource, pit
 from atlatl_marl.learn.train import (CHECKPOINT_DIR, LATEST_FILE, METADATA_FILE, MODEL_FILE, Checkpointer, TrainConfig,
                                build_model, current_policy, inference_state_dict, make_training_env, train)
 from policies import make_policy
-from atlatl_marl.learn.model_policy import ModelError, load_model, save_model
+from atlatl_marl.learn.model_file import ModelError, load_model, save_model
 from atlatl_marl.play.batched import pit_batched
 
 TINY = dict(size=3, net="small", steps=300, learning_starts=50, target_update_interval=50,
@@ -130,7 +130,7 @@ def test_maskable_ppo_export_matches_its_actor(tmp_path):
 
 
 def _net_from(model, config):
-    from atlatl_marl.learn.model_policy import build_network
+    from atlatl_marl.learn.model_file import build_network
     from atlatl_marl.learn.train import model_config
 
     net = build_network(model_config(config, model))

@@ -15,6 +15,7 @@ import sys
 from atlatl_marl import __version__
 from atlatl_marl.engine.scenario import ScenarioError
 from atlatl_marl.cli.help_format import DefaultsHelpFormatter
+from policies import is_model_name
 
 #: Modules contributing subcommands, in the order ``--help`` lists them.
 SUBCOMMAND_MODULES = (
@@ -86,18 +87,13 @@ def add_parser(subparsers) -> None:
     p.set_defaults(func=run_pit)
 
 
-def _batched(name: str) -> bool:
-    """Whether a policy name is one that answers many games at once (a trained network)."""
-    return name.startswith("dqn:")
-
-
 def run_pit(args) -> int:
     from atlatl_marl.play import pit
 
     source = scenario_source(args)
     progress = False if args.no_progress or args.json else None
     try:
-        if _batched(args.blue) or _batched(args.red):
+        if is_model_name(args.blue) or is_model_name(args.red):
             from atlatl_marl.play.batched import pit_batched
 
             result = pit_batched(args.blue, args.red, source, args.games, seed=args.seed, batch=args.batch,

@@ -18,6 +18,7 @@ Tables hold ``-1`` for a neighbour that is off the map.
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 
@@ -36,6 +37,23 @@ RING2_OFFSETS: tuple[tuple[tuple[int, int], ...], tuple[tuple[int, int], ...]] =
 )
 
 SQRT3 = math.sqrt(3.0)
+
+#: Atlatl's name of a hex, ``hex-COL-ROW`` (ASCII digits, at most four each).
+_HEX_NAME = re.compile(r"hex-([0-9]{1,4})-([0-9]{1,4})")
+
+
+def hex_name(col: int, row: int) -> str:
+    """Atlatl's name of the hex at ``(col, row)``: ``"hex-COL-ROW"``."""
+    return f"hex-{col}-{row}"
+
+
+def parse_hex_name(value) -> tuple[int, int]:
+    """``(col, row)`` of an Atlatl hex name; ValueError with one line for anything else."""
+    match = _HEX_NAME.fullmatch(value) if isinstance(value, str) else None
+    if match is None:
+        shown = repr(value) if len(repr(value)) <= 40 else repr(value)[:37] + "..."
+        raise ValueError(f"malformed hex name {shown} (expected 'hex-COL-ROW')")
+    return int(match.group(1)), int(match.group(2))
 
 
 def hex_centre(col: int, row: int) -> tuple[int, int]:
@@ -85,6 +103,10 @@ class HexGrid:
 
     def coords(self, hex_index: int) -> tuple[int, int]:
         return int(self.col[hex_index]), int(self.row[hex_index])
+
+    def name(self, hex_index: int) -> str:
+        """Atlatl's name of the hex at flat index ``hex_index``."""
+        return hex_name(*self.coords(hex_index))
 
     def _offset_table(self, offsets) -> np.ndarray:
         table = np.full((self.size, len(offsets[0])), -1, dtype=np.int32)

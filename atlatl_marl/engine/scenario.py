@@ -15,9 +15,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from atlatl_marl.engine import rules
-from atlatl_marl.files import read_json_file
+from atlatl_marl.errors import AtlatlError
+from atlatl_marl.files import atomic_write_text, read_json_file
 from atlatl_marl.engine.compile import kernel
-from atlatl_marl.engine.hexgrid import HexGrid
+from atlatl_marl.engine.hexgrid import HexGrid, hex_name, parse_hex_name
 
 #: Largest map a file may describe, and largest file read (guards against hostile input).
 MAX_MAP_SIDE = 256
@@ -27,7 +28,7 @@ PAPER_CITY_SCORE = 24.0
 PAPER_LOSS_PENALTY = -1.0
 
 
-class ScenarioError(ValueError):
+class ScenarioError(AtlatlError, ValueError):
     """A scenario file or description that cannot be played; the message is one line."""
 
 
@@ -161,17 +162,11 @@ def generate(size: int, rng: np.random.Generator | int | None = None) -> Scenari
 
 # --- Atlatl .scn files ----------------------------------------------------------------------
 
-def _hex_name(col: int, row: int) -> str:
-    return f"hex-{col}-{row}"
-
-
 def _parse_hex_name(value, where: str) -> tuple[int, int]:
-    if not isinstance(value, str):
-        raise ScenarioError(f"{where}: hex must be a string like 'hex-3-1', got {value!r}")
-    parts = value.split("-")
-    if len(parts) != 3 or parts[0] != "hex" or not all(p.isdigit() for p in parts[1:]):
-        raise ScenarioError(f"{where}: malformed hex name {value!r} (expected 'hex-COL-ROW')")
-    return int(parts[1]), int(parts[2])
+    try:
+        return parse_hex_name(value)
+    except ValueError as exc:
+        raise ScenarioError(f"{where}: {exc}") from None
 
 
 def _number(value, where: str) -> float:
@@ -207,7 +202,7 @@ def scenario_from_dict(data, name: str = "scenario") -> Scenario:
             raise ScenarioError(f"{where}: unknown terrain {terrain!r} (this model knows "
                                 f"{', '.join(rules.TERRAINS)})")
         if (col, row) in cells:
-            raise ScenarioError(f"{where}: hex {_hex_name(col, row)} is listed twice")
+            raise ScenarioError(f"{where}: hex {hex_name(col, row)} is listed twice")
         cells[(col, row)] = rules.TERRAINS.index(terrain)
     width = 1 + max(c for c, _ in cells)
     height = 1 + max(r for _, r in cells)
@@ -296,7 +291,7 @@ def scenario_to_dict(scenario: Scenario) -> dict:
             "type": rules.UNIT_TYPES[u.type], "faction": faction, "name": label, "longName": label,
             "uniqueId": f"{faction} {label}", "currentStrength": u.strength,
             "fullStrength": rules.FULL_STRENGTH,
-            "hex": _hex_name(*grid.coords(u.hex)) if u.hex >= 0 else None,
+            "hex": grid.name(u.hex) if u.hex >= 0 else None,
             "canMove": False, "ineffective": u.hex < 0,
         })
     owner = "neutral" if scenario.initial_city_owner == rules.NEUTRAL else rules.FACTIONS[scenario.initial_city_owner]
@@ -309,8 +304,5 @@ def scenario_to_dict(scenario: Scenario) -> dict:
 
 
 def save_scenario(scenario: Scenario, path: str | os.PathLike) -> None:
-    """Write a scenario as an Atlatl ``.scn`` file (atomically: a temporary file, then a rename)."""
-    tmp = f"{os.fspath(path)}.tmp{os.getpid()}"
-    with open(tmp, "w", encoding="utf-8") as f:
-        json.dump(scenario_to_dict(scenario), f, indent=1)
-    os.replace(tmp, path)
+    """Write a scenario as an Atlatl ``.scn`` file (atomically)."""
+    atomic_write_text(path, json.dumps(scenario_to_dict(scenario), indent=1))

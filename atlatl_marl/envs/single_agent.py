@@ -8,7 +8,7 @@ Interface
     ``interface="paper"`` (default) is the paper's: in each of its phases every learner unit that
     can act is put to the learner once, in unit order. Units already decided this phase are
     skipped by the wrapper without asking (through the rules' skip semantics, the same way
-    :class:`policies.random_actor.OncePerUnit` does it), and after the last unit the phase ends.
+    :class:`policies.turns.TurnMemory` does it), and after the last unit the phase ends.
     ``interface="free"`` asks the learner every time the rules put one of its units on move
     (skipping every unit ends the phase), which is what faction-level policies see.
 
@@ -50,6 +50,7 @@ from atlatl_marl import observations as obs_module
 from atlatl_marl.engine.rules import BLUE, FACTIONS, SKIP, Game, GameState
 from atlatl_marl.engine.scenario import Scenario, generate, load_scenario
 from atlatl_marl.envs.stacking import frame_stack
+from policies.turns import TurnMemory
 
 #: The paper's terminal bonus, added on the game's final transition.
 TERMINAL_BONUS = 25.0
@@ -139,8 +140,7 @@ class SingleAgentEnv(gymnasium.Env):
         self.game: Game | None = probe if scenario is not None else None
         self.state: GameState | None = None
         self._start_strength = 0.0
-        self._phase = -1
-        self._last_decided = -1
+        self._turns = TurnMemory()
 
     # -- Gymnasium API -------------------------------------------------------------------------
 
@@ -151,7 +151,7 @@ class SingleAgentEnv(gymnasium.Env):
                 self.game = Game(generate(self.size, self.np_random), num_actions=self.num_actions)
             self.state = self.game.new_initial_state()
             self.opponent.reset(int(self.np_random.integers(SEED_BOUND)))
-            self._phase, self._last_decided = -1, -1
+            self._turns = TurnMemory()
             self._start_strength = self.state.faction_strength(self.learner)
             self._play_until_learner()
             if not self.state.is_terminal():
@@ -169,7 +169,7 @@ class SingleAgentEnv(gymnasium.Env):
         score_before = state.score
         mask = state.legal_action_mask()
         illegal = not (0 <= action < self.num_actions and mask[action])
-        self._mark_decided()
+        self._turns.mark(state)
         state.apply_action(SKIP if illegal else action)
         self._play_until_learner()
         delta = self.sign * (state.score - score_before)
@@ -204,17 +204,6 @@ class SingleAgentEnv(gymnasium.Env):
     def _info(self) -> dict[str, Any]:
         return {"action_mask": self.action_masks(), "score": self.sign * self.state.score}
 
-    def _mark_decided(self) -> None:
-        self._phase = self.state.phases_complete
-        self._last_decided = self.state.unit_on_move
-
-    def _already_decided(self) -> bool:
-        """The paper's interface: a unit at or before the last one decided this phase is done."""
-        state = self.state
-        if self.interface != "paper" or state.phases_complete != self._phase:
-            return False
-        return state.unit_on_move <= self._last_decided
-
     def _play_until_learner(self) -> None:
         """Play the opponent's decisions (and the learner's automatic skips) until the learner
         has a fresh decision or the game is over."""
@@ -222,7 +211,7 @@ class SingleAgentEnv(gymnasium.Env):
         while state.unit_on_move >= 0:
             if state.faction_on_move != self.learner:
                 state.apply_action(self.opponent.act(state))
-            elif self._already_decided():
+            elif self.interface == "paper" and self._turns.had_turn(state):
                 state.apply_action(SKIP)
             else:
                 return

@@ -38,6 +38,7 @@ from atlatl_marl.engine.rules import (BLUE, CLEAR, CLOCK_FACTION, CLOCK_ON_MOVE,
                                       legal_action_mask, move_targets, update_city_owners)
 from atlatl_marl.play.compiled import reset_dynamic
 from policies.builtin import policy_decision
+from policies.turns import NO_TURN, had_turn, mark_turn
 from atlatl_marl.engine.scenario import PAPER_CITY_SCORE, PAPER_LOSS_PENALTY, Scenario, draw_generated
 from atlatl_marl.envs.single_agent import INTERFACES, MAX_RESET_DRAWS, REWARDS, SEED_BOUND, TERMINAL_BONUS, SingleAgentEnv
 
@@ -56,8 +57,6 @@ REWARD_PAPER, REWARD_ATLATL, REWARD_RAW = (REWARDS.index(k) for k in ("paper", "
 NUM_SETTINGS = 10
 #: Per-env flags of a step's outcome.
 OUT_ILLEGAL, OUT_DONE = 0, 1
-#: A turn memory (``[phase, last unit decided]``) at the start of a game.
-NO_TURN = -1
 
 
 # --- One game of the batch -----------------------------------------------------------------
@@ -87,8 +86,7 @@ def play_until_learner(static, dynamic, settings, opp_rng, opp_memory, learner_m
         if clock[CLOCK_FACTION] != learner:
             action = policy_decision(settings[SET_OPPONENT], static, dynamic, opp_rng, opp_memory, mask, scratch)
             apply_decision(action, static, dynamic, scratch)
-        elif (settings[SET_PAPER_INTERFACE] and clock[CLOCK_PHASES] == learner_memory[0]
-              and clock[CLOCK_ON_MOVE] <= learner_memory[1]):
+        elif settings[SET_PAPER_INTERFACE] and had_turn(dynamic, learner_memory):
             apply_decision(SKIP, static, dynamic, scratch)
         else:
             return
@@ -116,8 +114,7 @@ def learner_step(action, static, dynamic, settings, opp_rng, opp_memory, learner
     score_before = score[0]
     legal_action_mask(static, dynamic, mask, scratch)
     illegal = not (0 <= action < settings[SET_NUM_ACTIONS] and mask[action] != 0)
-    learner_memory[0] = clock[CLOCK_PHASES]
-    learner_memory[1] = clock[CLOCK_ON_MOVE]
+    mark_turn(dynamic, learner_memory)
     apply_decision(SKIP if illegal else action, static, dynamic, scratch)
     play_until_learner(static, dynamic, settings, opp_rng, opp_memory, learner_memory, mask, scratch)
     delta = sign * (score[0] - score_before)
@@ -501,9 +498,4 @@ class AtlatlVecEnv(_VecEnvBase):
         return [None for _ in range(self.num_envs)]
 
 
-def vector_env(n_envs: int, seed: int | None = None, **env_kwargs) -> AtlatlVecEnv:
-    """The lockstep :class:`AtlatlVecEnv`, with ``wrapper.make_vec_env``'s arguments."""
-    return AtlatlVecEnv(n_envs, seed=seed, **env_kwargs)
-
-
-__all__ = ["AtlatlVecEnv", "vector_env", "OBSERVATION_KINDS"]
+__all__ = ["AtlatlVecEnv", "OBSERVATION_KINDS"]

@@ -177,7 +177,7 @@ def build_model(config: TrainConfig, env, device: str):
 
 
 def model_config(config: TrainConfig, model) -> dict:
-    """The config stored in a model file (see :mod:`policies.dqn`)."""
+    """The config stored in a model file (see :mod:`atlatl_marl.learn.model_file`)."""
     shape = [int(s) for s in model.observation_space.shape]
     return {"algo": config.algo, "observation": config.obs, "obs_shape": shape,
             "frame_stack": int(config.frame_stack), "n_actions": int(model.action_space.n),
@@ -200,14 +200,15 @@ def inference_state_dict(model) -> dict:
 
 
 def current_policy(config: TrainConfig, model):
-    """The model's current greedy policy as a :class:`policies.dqn.DQNPolicy` (weights copied)."""
-    from atlatl_marl.learn.model_policy import DQNPolicy, build_network
+    """The model's current greedy policy as a :class:`atlatl_marl.learn.model_policy.ModelPolicy` (weights copied)."""
+    from atlatl_marl.learn.model_file import build_network
+    from atlatl_marl.learn.model_policy import ModelPolicy
 
     cfg = model_config(config, model)
     net = build_network(cfg)
     net.load_state_dict(inference_state_dict(model))
     net.to(model.device).eval()
-    policy = DQNPolicy(network=net, config=cfg, device=str(model.device))
+    policy = ModelPolicy(network=net, config=cfg, device=str(model.device))
     return policy
 
 
@@ -507,7 +508,7 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
             final_eval = evaluate(config, model, config.eval_games, config.seed + EVAL_SEED_OFFSET)
             state["evaluations"].append(final_eval)
 
-    from atlatl_marl.learn.model_policy import save_model
+    from atlatl_marl.learn.model_file import save_model
 
     model_path = os.path.join(config.out, MODEL_FILE)
     save_model(model_path, inference_state_dict(model), model_config(config, model))
