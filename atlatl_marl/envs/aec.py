@@ -58,7 +58,8 @@ from pettingzoo.utils import wrappers
 
 from atlatl_marl import observations as obs_module
 from atlatl_marl.engine.rules import FACTIONS, NUM_ACTIONS_RING1, NUM_ACTIONS_RING2, Game, GameState
-from atlatl_marl.engine.scenario import Scenario, generate, load_scenario
+from atlatl_marl.engine.scenario import Scenario, generate
+from atlatl_marl.engine.source import ScenarioSource
 
 
 def env(**kwargs) -> AECEnv:
@@ -79,16 +80,11 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
         """``size=L`` plays the paper's generated L x L scenarios (a fresh one each reset);
         ``scenario=`` a ``.scn`` path or a :class:`Scenario` plays that one every time."""
         super().__init__()
-        if (size is None) == (scenario is None):
-            raise ValueError("give exactly one of size=L or scenario=PATH")
+        source = ScenarioSource.of(size, scenario)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
-        self.size = None if size is None else int(size)
-        if self.size is not None:
-            generate(self.size, 0)  # validates size early
-        if isinstance(scenario, (str, os.PathLike)):
-            scenario = load_scenario(scenario)
-        self.fixed_scenario: Scenario | None = scenario
+        self.size = source.size
+        self.fixed_scenario: Scenario | None = source.scenario
         if callable(observation):
             if observation_shape is None:
                 raise ValueError("a custom observation function needs observation_shape=(C, H, W) or a callable of the game")

@@ -48,7 +48,8 @@ from gymnasium import spaces
 
 from atlatl_marl import observations as obs_module
 from atlatl_marl.engine.rules import BLUE, FACTIONS, SKIP, Game, GameState
-from atlatl_marl.engine.scenario import Scenario, generate, load_scenario
+from atlatl_marl.engine.scenario import Scenario, generate
+from atlatl_marl.engine.source import ScenarioSource
 from atlatl_marl.envs.stacking import frame_stack
 from policies.turns import TurnMemory
 
@@ -104,8 +105,7 @@ class SingleAgentEnv(gymnasium.Env):
         ``act(state)`` and ``reset(seed)``.
         """
         super().__init__()
-        if (size is None) == (scenario is None):
-            raise ValueError("give exactly one of size=L or scenario=PATH")
+        source = ScenarioSource.of(size, scenario)
         if reward not in REWARDS:
             raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
         if interface not in INTERFACES:
@@ -114,10 +114,8 @@ class SingleAgentEnv(gymnasium.Env):
             raise ValueError(f"unknown observation {observation!r}; choose one of {sorted(obs_module.OBSERVATIONS)}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
-        self.size = None if size is None else int(size)
-        if isinstance(scenario, (str, os.PathLike)):
-            scenario = load_scenario(scenario)
-        self.fixed_scenario: Scenario | None = scenario
+        self.size = source.size
+        self.fixed_scenario: Scenario | None = source.scenario
         self.learner = _faction_index(learner)
         self.sign = learner_sign(self.learner)
         self.reward_kind = reward
@@ -133,7 +131,8 @@ class SingleAgentEnv(gymnasium.Env):
         else:
             self.opponent_name = getattr(opponent, "name", type(opponent).__name__)
             self.opponent = opponent
-        probe = Game(scenario if scenario is not None else generate(self.size, 0), num_actions=num_actions)
+        probe = Game(self.fixed_scenario if self.fixed_scenario is not None else generate(self.size, 0),
+                     num_actions=num_actions)
         self.num_actions = probe.num_actions
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=tuple(shape_fn(probe)), dtype=np.float32)
         self.action_space = spaces.Discrete(self.num_actions)

@@ -34,6 +34,7 @@ import time
 from dataclasses import asdict, dataclass, field, fields
 
 from atlatl_marl.cli.help_format import DefaultsHelpFormatter
+from atlatl_marl.engine.source import require_one_source
 
 RUN_FILE = "run.json"
 MODEL_FILE = "model.pt"
@@ -104,8 +105,7 @@ class TrainConfig:
     tensorboard: bool = True
 
     def __post_init__(self):
-        if (self.size is None) == (self.scenario is None):
-            raise ValueError("give exactly one of size or scenario")
+        require_one_source(self.size, self.scenario)
         if self.algo not in ALGOS:
             raise ValueError(f"algo must be one of {ALGOS}, got {self.algo!r}")
         if self.steps < 1 or self.frame_stack < 1 or self.n_envs < 1:

@@ -14,38 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from atlatl_marl.engine.rules import BLUE, Game, GameState
-from atlatl_marl.engine.scenario import Scenario, generate
-
-
-@dataclass(frozen=True)
-class ScenarioSource:
-    """Where each game's scenario comes from: the generator at ``size``, or one fixed scenario."""
-
-    size: int | None = None
-    scenario: Scenario | None = None
-
-    def __post_init__(self):
-        if (self.size is None) == (self.scenario is None):
-            raise ValueError("give exactly one of size or scenario")
-
-    def game_for(self, rng: np.random.Generator) -> Game:
-        if self.scenario is not None:
-            return _fixed_game(self.scenario)
-        return Game(generate(self.size, rng))
-
-    def describe(self) -> str:
-        return f"L={self.size}" if self.size is not None else (self.scenario.name or "scenario")
-
-
-_GAME_CACHE: dict[int, Game] = {}
-
-
-def _fixed_game(scenario: Scenario) -> Game:
-    key = id(scenario)
-    game = _GAME_CACHE.get(key)
-    if game is None or game.scenario is not scenario:
-        game = _GAME_CACHE[key] = Game(scenario)
-    return game
+from atlatl_marl.engine.source import ScenarioSource
 
 
 def game_rng(seed: int, index: int) -> np.random.Generator:

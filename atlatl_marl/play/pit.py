@@ -16,7 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from atlatl_marl.play.compiled import play_compiled_range
-from atlatl_marl.play.games import ScenarioSource, play_game, start_game
+from atlatl_marl.engine.source import ScenarioSource
+from atlatl_marl.play.games import play_game, start_game
 from policies import make_policy
 from policies.builtin import compiled_kinds
 

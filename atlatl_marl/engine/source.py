@@ -1,0 +1,61 @@
+"""Where each game's scenario comes from: the paper's generator at one size, or one fixed
+scenario. Every runner of games (envs, pits, training, sweeps, recordings) takes its games
+from a :class:`ScenarioSource`, which is also the one place that checks that exactly one of
+the two was given."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from atlatl_marl.engine.rules import Game
+from atlatl_marl.engine.scenario import Scenario, generate, load_scenario
+
+
+def require_one_source(size, scenario) -> None:
+    """ValueError unless exactly one of ``size`` and ``scenario`` is given."""
+    if (size is None) == (scenario is None):
+        raise ValueError("give exactly one of size=L or scenario=PATH")
+
+
+@dataclass(frozen=True)
+class ScenarioSource:
+    """The generator at ``size`` (a fresh board each game), or one fixed ``scenario``."""
+
+    size: int | None = None
+    scenario: Scenario | None = None
+
+    def __post_init__(self):
+        require_one_source(self.size, self.scenario)
+        if self.size is not None:
+            generate(self.size, 0)  # refuses a size the generator cannot draw, before any game
+
+    @classmethod
+    def of(cls, size: int | None = None, scenario: str | os.PathLike | Scenario | None = None) -> "ScenarioSource":
+        """The source of ``size=L`` or ``scenario=`` (a ``.scn`` path, loaded here, or a Scenario)."""
+        require_one_source(size, scenario)
+        if isinstance(scenario, (str, os.PathLike)):
+            scenario = load_scenario(scenario)
+        return cls(size=None if size is None else int(size), scenario=scenario)
+
+    def game_for(self, rng: np.random.Generator | None) -> Game:
+        """Game of the next draw of ``rng`` (generated boards), or the fixed scenario's game."""
+        if self.scenario is not None:
+            return _fixed_game(self.scenario)
+        return Game(generate(self.size, rng))
+
+    def describe(self) -> str:
+        return f"L={self.size}" if self.size is not None else (self.scenario.name or "scenario")
+
+
+_GAME_CACHE: dict[int, Game] = {}
+
+
+def _fixed_game(scenario: Scenario) -> Game:
+    key = id(scenario)
+    game = _GAME_CACHE.get(key)
+    if game is None or game.scenario is not scenario:
+        game = _GAME_CACHE[key] = Game(scenario)
+    return game
