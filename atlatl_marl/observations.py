@@ -38,7 +38,7 @@ import numpy as np
 from atlatl_marl.engine import rules
 from atlatl_marl.engine.compile import COMPILED, kernel
 from atlatl_marl.engine.hexgrid import NEIGHBOUR_OFFSETS, RING2_OFFSETS, SQRT3
-from atlatl_marl.engine.rules import Game, GameState
+from atlatl_marl.engine.game import Game, GameState
 
 NUM_CHANNELS = 18
 CH_ON_MOVE = 0
@@ -70,12 +70,13 @@ def fill_planes(planes, faction, static, dynamic):
     """Write ``faction``'s view into ``planes`` (zeros, ``(18, num_hexes)``), all but the legal
     targets (see :func:`hex_planes`).
 
-    A kernel over the rules' ``static``/``dynamic`` arrays (their layout is documented in
-    :mod:`atlatl_marl.engine.rules`), so that it compiles with them; "can still act" asks the rules'
-    own ``can_act``.
+    A kernel over the rules' ``static``/``dynamic`` named tuples (their fields are documented in
+    :mod:`atlatl_marl.engine.state`), so that it compiles with them; "can still act" asks the
+    rules' own ``can_act``.
     """
-    terrain, neighbours, action_hexes, distance, unit_type, unit_faction, city_hexes, params = static
-    unit_strength, unit_hex, unit_alive, unit_done, unit_skipped, occupant, city_owner, clock, score = dynamic
+    terrain, unit_type, unit_faction = static.terrain, static.unit_type, static.unit_faction
+    unit_strength, unit_hex, unit_alive = dynamic.unit_strength, dynamic.unit_hex, dynamic.unit_alive
+    city_hexes, city_owner, clock, score = static.city_hexes, dynamic.city_owner, dynamic.clock, dynamic.score
     phase = PHASE_DECAY ** clock[rules.CLOCK_PHASES]
     own_score = (score[0] if faction == rules.BLUE else -score[0]) / SCORE_SCALE
     for h in range(terrain.shape[0]):
@@ -107,7 +108,7 @@ def hex_planes(state: GameState, faction: int) -> np.ndarray:
     """The 18 channels, one value per hex (``float32``, shape ``(18, num_hexes)``)."""
     game = state.game
     planes = np.zeros((NUM_CHANNELS, game.grid.size), dtype=np.float32)
-    fill_planes(planes, int(faction), game.static, state.dynamic)
+    state.run(fill_planes, planes, int(faction), game.static, state.dynamic)
     u = state.unit_on_move
     if u >= 0 and state.faction_on_move == faction:
         planes[CH_LEGAL, state.move_targets(u)] = 1.0

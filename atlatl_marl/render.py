@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 from atlatl_marl.engine import rules
-from atlatl_marl.engine.rules import GameState
+from atlatl_marl.engine.game import Event, GameState
 
 TERRAIN_LETTER = {"clear": ".", "water": "~", "rough": "^", "marsh": ",", "urban": "#", "unused": " "}
 TYPE_LETTER = {"infantry": "i", "mechinf": "m", "armor": "a", "artillery": "r"}
@@ -146,7 +146,7 @@ def _font(size: int):
         return ImageFont.load_default(size=size)
 
 
-def rgb_array(state: GameState, event: "rules.Event | None" = None) -> np.ndarray:
+def rgb_array(state: GameState, event: Event | None = None) -> np.ndarray:
     """A picture of the board as an ``(H, W, 3)`` uint8 array (drawn with Pillow).
 
     ``event``, the decision that led to ``state``, adds its line: shooter to target for fire,
@@ -219,7 +219,7 @@ def _draw_unit(draw, state: GameState, u: int, centre, font) -> None:
               font=font, anchor="mm")
 
 
-def render_frame(render_mode: str | None, state: GameState, event: "rules.Event | None" = None):
+def render_frame(render_mode: str | None, state: GameState, event: Event | None = None):
     """What an env's ``render()`` returns for ``render_mode`` (shared by the AEC env and the wrapper)."""
     if render_mode is None:
         import gymnasium

@@ -17,7 +17,7 @@ import numpy as np
 
 import atlatl_marl
 from atlatl_marl import observations as obs
-from atlatl_marl.engine.rules import Game
+from atlatl_marl.engine.game import Game
 from atlatl_marl.engine.scenario import generate
 
 PLAYOUT_STATES = 50  # states sampled from random playouts, cycled through by the timings

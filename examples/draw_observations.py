@@ -21,8 +21,8 @@ import numpy as np
 
 from atlatl_marl import observations as obs
 from atlatl_marl.engine import rules
-from atlatl_marl.engine.rules import Game
-from atlatl_marl.engine.scenario import PAPER_CITY_SCORE, PAPER_LOSS_PENALTY, Scenario, UnitSpec, generate, load_scenario
+from atlatl_marl.engine.game import Game
+from atlatl_marl.engine.scenario import Scenario, UnitSpec, generate, load_scenario, paper_scoring
 
 TERRAIN_COLOURS = {"clear": "#d6e6b2", "water": "#6096d6", "rough": "#b08c60", "marsh": "#96bea0",
                    "urban": "#a0a0a0", "unused": "#282828"}
@@ -40,8 +40,9 @@ def figure5_board() -> Scenario:
               (rules.RED, 7, 1), (rules.RED, 8, 4), (rules.RED, 6, 8), (rules.RED, 9, 9)]
     units = tuple(UnitSpec(rules.INFANTRY, f, rules.FULL_STRENGTH, row * size + col, f"{rules.FACTIONS[f]} {k}")
                   for k, (f, col, row) in enumerate(placed))
-    return Scenario(size, size, tuple(terrain), units, max_phases=4 * size, city_score=PAPER_CITY_SCORE,
-                    loss_penalty=PAPER_LOSS_PENALTY, name="figure-5 board")
+    max_phases, city_score, loss_penalty = paper_scoring(size)
+    return Scenario(size, size, tuple(terrain), units, max_phases=max_phases, city_score=city_score,
+                    loss_penalty=loss_penalty, name="figure-5 board")
 
 
 def hex_polygons(width: int, height: int, radius: float = 1.0) -> np.ndarray:

@@ -19,7 +19,9 @@ from multiprocessing import Pool
 import numpy as np
 
 from atlatl_marl.play import ScenarioSource, pit
-from atlatl_marl.learn.train import METADATA_FILE, MODEL_FILE, RUN_FILE, TrainConfig, train
+from atlatl_marl.learn.checkpoints import METADATA_FILE, MODEL_FILE, RUN_FILE
+from atlatl_marl.learn.config import TrainConfig
+from atlatl_marl.learn.train import train
 
 ALGOS = ("dqn", "masked-dqn")
 

@@ -14,9 +14,11 @@ from __future__ import annotations
 import argparse
 import sys
 
-from atlatl_marl.replay import record as replay
-from atlatl_marl.play import ScenarioSource, start_game
 from atlatl_marl.engine.scenario import load_scenario
+from atlatl_marl.play import ScenarioSource, start_game
+from atlatl_marl.replay.record import load_record, save_record
+from atlatl_marl.replay.recording import record_game
+from atlatl_marl.replay.viewer import frames_rgb
 
 #: Milliseconds each frame shows, and the last one (so the end can be read).
 FRAME_MS = 300
@@ -37,18 +39,17 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
 
     if args.from_record:
-        record = replay.load_record(args.from_record)
+        record = load_record(args.from_record)
     else:
         source = ScenarioSource(scenario=load_scenario(args.scenario)) if args.scenario else ScenarioSource(size=args.size)
         game, rng = start_game(source, args.seed, 0)
-        record = replay.record_game(game, args.blue, args.red, rng, rng,
-                                    info={"seed": args.seed})
+        record = record_game(game, args.blue, args.red, rng, rng, info={"seed": args.seed})
     if args.record:
-        replay.save_record(record, args.record)
+        save_record(record, args.record)
 
     from PIL import Image
 
-    frames = [Image.fromarray(picture) for picture in replay.frames_rgb(record)]
+    frames = [Image.fromarray(picture) for picture in frames_rgb(record)]
     durations = [FRAME_MS] * (len(frames) - 1) + [LAST_FRAME_MS]
     frames[0].save(args.output, save_all=True, append_images=frames[1:], duration=durations, loop=0,
                    optimize=False, disposal=1)

@@ -1,6 +1,6 @@
 """The policy protocol: a policy is asked for the decision of the faction on move.
 
-A policy sees the rules' :class:`~atlatl_marl.engine.rules.GameState` (from the env:
+A policy sees the rules' :class:`~atlatl_marl.engine.game.GameState` (from the env:
 ``env.unwrapped.state``) and returns an action index for the state's unit on move. Policies
 that need an observation build it themselves from the state, so any two policies can meet.
 Each policy owns its random generator, reseeded by :meth:`Policy.reset`.
@@ -12,7 +12,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from atlatl_marl.engine.rules import GameState
+from atlatl_marl.engine.game import GameState
 
 
 @runtime_checkable

@@ -18,9 +18,9 @@ from __future__ import annotations
 import math
 
 from atlatl_marl.engine.compile import kernel
-from atlatl_marl.engine.rules import (CLOCK_FACTION, CLOCK_ON_MOVE, PARAM_NUM_ACTIONS, SKIP, GameState,
-                               action_towards, draw_integer, faction_strength, fire_targets,
-                               move_targets)
+from atlatl_marl.engine.game import GameState
+from atlatl_marl.engine.rules import (CLOCK_FACTION, CLOCK_ON_MOVE, SKIP, action_towards, draw_integer,
+                                      faction_strength, fire_targets, move_targets)
 
 from .base import SeededPolicy
 
@@ -54,11 +54,11 @@ def hex_score(hex_index, attack, me, distance, unit_faction, unit_hex, unit_aliv
 @kernel(allocates=False)
 def pass_agg_decision(static, dynamic, rng, scratch):
     """Pass-Agg's action for the unit on move (``rng`` picks among several fire targets)."""
-    terrain, neighbours, action_hexes, distance, unit_type, unit_faction, city_hexes, params = static
-    unit_strength, unit_hex, unit_alive, unit_done, unit_skipped, occupant, city_owner, clock, score = dynamic
+    unit_type, unit_faction, city_hexes = static.unit_type, static.unit_faction, static.city_hexes
+    action_hexes, distance, num_actions = static.action_hexes, static.distance, static.num_actions
+    unit_hex, unit_alive, occupant, clock = dynamic.unit_hex, dynamic.unit_alive, dynamic.occupant, dynamic.clock
     u = clock[CLOCK_ON_MOVE]
     here = unit_hex[u]
-    num_actions = int(params[PARAM_NUM_ACTIONS])
     n = fire_targets(u, unit_type, unit_faction, unit_hex, action_hexes, occupant, distance, scratch[0])
     if n > 0:
         pick = draw_integer(rng, 0, n) if n > 1 else 0
@@ -67,7 +67,7 @@ def pass_agg_decision(static, dynamic, rng, scratch):
     attack = faction_strength(me, static, dynamic) >= faction_strength(1 - me, static, dynamic)
     best_hex = -1
     best = hex_score(here, attack, me, distance, unit_faction, unit_hex, unit_alive, city_hexes)
-    n = move_targets(here, unit_type[u], terrain, neighbours, occupant, scratch[0], scratch[1])
+    n = move_targets(here, unit_type[u], static.terrain, static.neighbours, occupant, scratch[0], scratch[1])
     for k in range(n):
         s = hex_score(scratch[0, k], attack, me, distance, unit_faction, unit_hex, unit_alive, city_hexes)
         if s < best:
@@ -83,7 +83,7 @@ class PassAgg(SeededPolicy):
     fast_kind = 0  # index in atlatl_marl.play.compiled's compiled game loop
 
     def act(self, state: GameState) -> int:
-        return int(pass_agg_decision(state.game.static, state.dynamic, self.rng, state._scratch))
+        return int(state.run(pass_agg_decision, state.game.static, state.dynamic, self.rng, state._scratch))
 
 
 __all__ = ["PassAgg", "pass_agg_decision", "hex_score"]

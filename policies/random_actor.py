@@ -17,7 +17,8 @@ from __future__ import annotations
 import numpy as np
 
 from atlatl_marl.engine.compile import kernel
-from atlatl_marl.engine.rules import NUM_ACTIONS_RING1, SKIP, GameState, draw_integer, legal_action_mask
+from atlatl_marl.engine.game import GameState
+from atlatl_marl.engine.rules import NUM_ACTIONS_RING1, SKIP, draw_integer, legal_action_mask
 
 from .base import SeededPolicy
 from .turns import TurnMemory, take_turn
@@ -57,7 +58,7 @@ class RandomActor(SeededPolicy):
 
     def act(self, state: GameState) -> int:
         mask = np.empty(state.game.num_actions, dtype=np.int8)
-        return int(random_actor_decision(state.game.static, state.dynamic, self.rng, mask, state._scratch))
+        return int(state.run(random_actor_decision, state.game.static, state.dynamic, self.rng, mask, state._scratch))
 
 
 class RandomUniform(SeededPolicy):
@@ -74,5 +75,5 @@ class RandomUniform(SeededPolicy):
 
     def act(self, state: GameState) -> int:
         mask = np.empty(state.game.num_actions, dtype=np.int8)
-        return int(random_uniform_decision(state.game.static, state.dynamic, self.rng, self.turns.memory, mask,
-                                           state._scratch))
+        return int(state.run(random_uniform_decision, state.game.static, state.dynamic, self.rng, self.turns.memory,
+                             mask, state._scratch))

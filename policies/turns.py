@@ -23,14 +23,14 @@ MEMORY_PHASE, MEMORY_LAST_DECIDED = 0, 1
 @kernel(allocates=False)
 def had_turn(dynamic, memory):
     """Whether the unit on move was already decided in this phase."""
-    clock = dynamic[7]
+    clock = dynamic.clock
     return memory[MEMORY_PHASE] == clock[CLOCK_PHASES] and clock[CLOCK_ON_MOVE] <= memory[MEMORY_LAST_DECIDED]
 
 
 @kernel(allocates=False)
 def mark_turn(dynamic, memory):
     """Record that the unit on move is being decided now."""
-    clock = dynamic[7]
+    clock = dynamic.clock
     memory[MEMORY_PHASE] = clock[CLOCK_PHASES]
     memory[MEMORY_LAST_DECIDED] = clock[CLOCK_ON_MOVE]
 
@@ -56,10 +56,10 @@ class TurnMemory:
         self.memory = new_turn_memory()
 
     def had_turn(self, state) -> bool:
-        return bool(had_turn(state.dynamic, self.memory))
+        return bool(state.run(had_turn, state.dynamic, self.memory))
 
     def mark(self, state) -> None:
-        mark_turn(state.dynamic, self.memory)
+        state.run(mark_turn, state.dynamic, self.memory)
 
     def take_turn(self, state) -> bool:
-        return bool(take_turn(state.dynamic, self.memory))
+        return bool(state.run(take_turn, state.dynamic, self.memory))

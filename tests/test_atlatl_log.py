@@ -15,15 +15,13 @@ import sys
 
 import pytest
 
-from atlatl_marl.replay import atlatl_log
-
-from atlatl_marl.replay import record as replay
-
-from atlatl_marl.engine import rules
-from atlatl_marl.play import play_game
-from atlatl_marl.replay.record import ReplayError
-from atlatl_marl.engine.rules import FACTIONS, Game
+from atlatl_marl.engine import Game, rules
+from atlatl_marl.engine.rules import FACTIONS
 from atlatl_marl.engine.scenario import generate, scenario_to_dict
+from atlatl_marl.play import play_game
+from atlatl_marl.replay import atlatl_log
+from atlatl_marl.replay import record as replay
+from atlatl_marl.replay.record import ReplayError
 from policies import make_policy
 
 HERE = os.path.dirname(__file__)
@@ -43,11 +41,11 @@ def _observation(state, leftover) -> dict:
         units.append({
             "type": spec["type"], "faction": spec["faction"], "longName": spec["longName"],
             "currentStrength": float(state.unit_strength[u]) if alive else leftover.get(u, 0.0),
-            "hex": replay.hex_name(game, state.unit_hex[u]) if alive else None,
+            "hex": game.grid.name(state.unit_hex[u]) if alive else None,
             "canMove": bool(alive and not state.is_terminal() and game.unit_faction[u] == state.faction_on_move
                             and not state.unit_done[u]),
             "ineffective": not alive, "detected": False})
-    owners = {replay.hex_name(game, h): ("neutral", "blue", "red")[int(state.city_owner[h]) + 1]
+    owners = {game.grid.name(h): ("neutral", "blue", "red")[int(state.city_owner[h]) + 1]
               for h in game.city_hexes}
     status = {"cityOwner": owners, "score": state.score, "phaseCount": state.phases_complete,
               "isTerminal": state.is_terminal(), "onMove": FACTIONS[state.faction_on_move],
@@ -84,7 +82,7 @@ def write_log(path, games, with_actions=False):
             if with_actions:
                 if event.kind == "move":
                     action = {"type": "move", "mover": names[event.unit],
-                              "destination": replay.hex_name(game, event.to_hex)}
+                              "destination": game.grid.name(event.to_hex)}
                 elif event.kind == "fire":
                     action = {"type": "fire", "source": names[event.unit], "target": names[event.target]}
                 else:
@@ -206,6 +204,20 @@ def test_fog_and_missing_game(tmp_path):
     path.write_text("".join(lines))
     with pytest.raises(ReplayError, match="fog of war"):
         atlatl_log.import_log(path)
+
+
+@pytest.mark.parametrize("hex_text,message", [("hex-3-x", "malformed hex name 'hex-3-x'"),
+                                              ("hex-9-1", "'hex-9-1' is not on the map")])
+def test_bad_hex_names_get_one_line(tmp_path, hex_text, message):
+    lines = open(PASS_AGG_LOG, encoding="utf-8").read().splitlines(keepends=True)
+    first_obs = next(i for i, line in enumerate(lines) if line.startswith("'{\"type\": \"observation\""))
+    lines[first_obs + 3] = lines[first_obs + 3].replace('"hex": "hex-3-3"', f'"hex": "{hex_text}"', 1)
+    assert hex_text in lines[first_obs + 3]
+    path = tmp_path / "bad-hex.js"
+    path.write_text("".join(lines))
+    with pytest.raises(ReplayError, match=message) as info:
+        atlatl_log.import_log(path)
+    assert "observation" in str(info.value) and "\n" not in str(info.value)
 
 
 # --- The command line -----------------------------------------------------------------------------

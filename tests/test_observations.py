@@ -19,7 +19,7 @@ import atlatl_marl
 from atlatl_marl import observations as obs
 from atlatl_marl.engine import rules
 from atlatl_marl.engine.hexgrid import HexGrid
-from atlatl_marl.engine.rules import Game
+from atlatl_marl.engine.game import Game
 from atlatl_marl.observations import DecayProfile
 from atlatl_marl.engine.scenario import generate, load_scenario
 from conftest import hex_of, make_scenario

@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 
 from atlatl_marl.engine import rules
 from atlatl_marl.play import ScenarioSource, pit, play_game, start_game
-from atlatl_marl.engine.rules import Game
+from atlatl_marl.engine.game import Game
 from atlatl_marl.engine.scenario import Scenario, UnitSpec, generate
 from policies import make_policy
 

@@ -13,6 +13,7 @@ import re
 import select
 import shutil
 import subprocess
+import sys
 import tempfile
 import time
 
@@ -22,14 +23,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from atlatl_marl import cli, render
-
-from atlatl_marl.replay import record as replay
-
-from atlatl_marl.engine import rules
-from atlatl_marl.envs.aec import raw_env
-from atlatl_marl.play import ScenarioSource, pit, play_game
-from atlatl_marl.engine.rules import Game
+from atlatl_marl.engine import Game, rules
 from atlatl_marl.engine.scenario import generate, load_scenario
+from atlatl_marl.envs.aec import raw_env
+from atlatl_marl.errors import AtlatlError
+from atlatl_marl.play import ScenarioSource, pit, play_game
+from atlatl_marl.replay import record as replay
+from atlatl_marl.replay import recording, viewer
 from conftest import REPO, make_scenario, sample_dir
 from policies import make_policy
 
@@ -54,7 +54,7 @@ def played(game: Game, blue: str, red: str, seeds=(1, 2)):
 
 
 def mobile_record():
-    return replay.record_game(sample("mobile-defense.scn"), "pass-agg", "random", 1, 2)
+    return recording.record_game(sample("mobile-defense.scn"), "pass-agg", "random", 1, 2)
 
 
 # --- Recording and exact replay ---------------------------------------------------------------
@@ -64,7 +64,7 @@ def mobile_record():
 def test_record_replays_exactly(where, blue, red, tmp_path):
     scenario = generate(int(where[1:]), 7) if where.startswith("L") else sample(where)
     game = Game(scenario)
-    record = replay.record_game(game, blue, red, 1, 2)
+    record = recording.record_game(game, blue, red, 1, 2)
     score, decisions = played(game, blue, red)
     assert record["final"]["score"] == score and len(record["decisions"]) == decisions
     path = tmp_path / "game.json"
@@ -82,7 +82,7 @@ def test_record_replays_exactly(where, blue, red, tmp_path):
        pair=st.sampled_from(POLICY_PAIRS))
 def test_any_recorded_game_round_trips(size, seed, pair):
     game = Game(generate(size, seed))
-    record = replay.record_game(game, pair[0], pair[1], seed, seed + 1)
+    record = recording.record_game(game, pair[0], pair[1], seed, seed + 1)
     loaded = json.loads(replay.dumps_record(record))
     final = replay.replay_record(loaded)
     assert final.score == record["final"]["score"] == played(game, *pair, seeds=(seed, seed + 1))[0]
@@ -110,10 +110,10 @@ def test_decision_entries_describe_what_happened():
             else:
                 assert entry["damage"] == hit == before.unit_strength[target] - state.unit_strength[target]
         elif entry["kind"] == "move":
-            assert replay.hex_name(state.game, state.unit_hex[entry["unit"]]) == entry["to"]
+            assert state.game.grid.name(state.unit_hex[entry["unit"]]) == entry["to"]
         if "phases_ended" in entry:
             assert state.phases_complete - before.phases_complete == entry["phases_ended"]
-            owners = {replay.hex_name(state.game, h): ("neutral", "blue", "red")[state.city_owner[h] + 1]
+            owners = {state.game.grid.name(h): ("neutral", "blue", "red")[state.city_owner[h] + 1]
                       for h in state.game.city_hexes}
             assert entry["cities"] == owners
     kinds = {d["kind"] for d in record["decisions"]}
@@ -132,8 +132,8 @@ def test_decision_entries_describe_what_happened():
 def test_record_pit_games_match_the_pit_run(tmp_path):
     source = ScenarioSource(size=4)
     result = pit("pass-agg", "random", source, 5, seed=3)
-    paths = replay.record_pit_games(tmp_path / "games", "pass-agg", "random", source, 5, seed=3)
-    assert [p.name for p in paths] == [replay.GAME_FILE.format(index=i) for i in range(5)]
+    paths = recording.record_pit_games(tmp_path / "games", "pass-agg", "random", source, 5, seed=3)
+    assert [p.name for p in paths] == [recording.GAME_FILE.format(index=i) for i in range(5)]
     scores = [replay.replay_record(replay.load_record(p)).score for p in paths]
     assert scores == list(result.scores)
     info = replay.load_record(paths[2])["info"]
@@ -160,11 +160,11 @@ def test_record_from_env_events():
 def test_a_game_with_no_decision():
     """A board where nobody can ever act: every phase ends at once, and the record is empty."""
     scenario = make_scenario(["#~."], [("inf", "blue", 0, 0), ("inf", "red", 2, 0)], max_phases=6)
-    record = replay.record_game(scenario, "pass-agg", "random", 0, 0)
+    record = recording.record_game(scenario, "pass-agg", "random", 0, 0)
     assert record["decisions"] == [] and record["start"]["phases_complete"] == 6
     assert record["final"]["score"] == 6 * 24.0  # blue holds the only city every phase
-    data = replay.viewer_data(json.loads(replay.dumps_record(record)))
-    assert len(data["frames"]) == 1 and data["frames"][0]["p"].endswith("(game over)")
+    data = viewer.viewer_data(json.loads(replay.dumps_record(record)))
+    assert len(data["frames"]) == 1 and data["frames"][0]["phase_text"].endswith("(game over)")
 
 
 def test_events_that_do_not_follow_are_refused():
@@ -175,6 +175,16 @@ def test_events_that_do_not_follow_are_refused():
     events[0], events[1] = events[1], events[0]
     with pytest.raises(replay.ReplayError):
         replay.record_from_events(game, events)
+
+
+def test_the_record_format_needs_only_the_rules():
+    """The format module imports no game runner, CLI or viewer; its errors are the user's."""
+    assert issubclass(replay.ReplayError, AtlatlError) and issubclass(replay.ReplayError, ValueError)
+    code = ("import sys, atlatl_marl.replay.record, atlatl_marl.replay.atlatl_log; "
+            "print(sorted(m for m in sys.modules if m.startswith(('atlatl_marl.play', 'atlatl_marl.cli', "
+            "'atlatl_marl.replay.viewer', 'argparse'))))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
 
 
 # --- Records that must not replay -----------------------------------------------------------
@@ -306,7 +316,7 @@ def _page_data(page: str) -> dict:
 
 
 def test_page_is_self_contained():
-    page = replay.replay_html(mobile_record())
+    page = viewer.replay_html(mobile_record())
     assert "default-src 'none'" in page
     for needle in ("http://", "https://", "src=", "href=", "url(", "@import", "fetch(", "XMLHttpRequest"):
         assert needle not in page, needle
@@ -319,23 +329,33 @@ def test_page_escapes_hostile_names():
     scenario = make_scenario(["...", ".#.", "..."], [("inf", "blue", 0, 0), ("inf", "red", 2, 2)], max_phases=4)
     units = (dataclasses.replace(scenario.units[0], name=hostile),) + scenario.units[1:]
     scenario = dataclasses.replace(scenario, units=units, name=hostile)
-    record = replay.record_game(scenario, "pass-agg", "pass-agg", 0, 0)
-    page = replay.replay_html(record)
+    record = recording.record_game(scenario, "pass-agg", "pass-agg", 0, 0)
+    page = viewer.replay_html(record)
     assert "<script>window.pwned" not in page and "<b>" not in page
     assert page.count("</script>") == 2  # the data block and the viewer's script
     data = _page_data(page)
     assert hostile in data["units"][0]["name"] and data["title"] == hostile
 
 
+def test_a_placeholder_in_a_name_stays_text():
+    scenario = make_scenario(["...", ".#.", "..."], [("inf", "blue", 0, 0), ("inf", "red", 2, 2)], max_phases=4)
+    scenario = dataclasses.replace(scenario, name="@DATA@ and @TITLE@")
+    page = viewer.replay_html(recording.record_game(scenario, "pass-agg", "pass-agg", 0, 0))
+    assert "<title>@DATA@ and @TITLE@: pass-agg (blue) vs pass-agg (red)</title>" in page
+    assert _page_data(page)["title"] == "@DATA@ and @TITLE@"
+
+
 def test_frames_follow_the_rules():
     record = mobile_record()
-    data = replay.viewer_data(record)
+    data = viewer.viewer_data(record)
     for frame, (state, event) in zip(data["frames"], replay.replay_states(record)):
-        assert frame["s"] == f"{state.score:+.3f}" and frame["m"] == state.unit_on_move
+        assert frame["score_text"] == f"{state.score:+.3f}" and frame["unit_on_move"] == state.unit_on_move
         alive = [int(h) for h in np.where(state.unit_alive, state.unit_hex, -1)]
-        assert frame["u"] == alive
-        assert (frame["x"] is None) == (event is None or event.kind == "skip")
-    assert data["frames"][-1]["p"].endswith("(game over)")
+        assert frame["unit_hex"] == alive
+        assert (frame["line"] is None) == (event is None or event.kind == "skip")
+        if frame["line"] is not None:
+            assert frame["line"] == {"kind": event.kind, "from_hex": event.from_hex, "to_hex": event.to_hex}
+    assert data["frames"][-1]["phase_text"].endswith("(game over)")
 
 
 # --- rgb_array -------------------------------------------------------------------------------
@@ -401,6 +421,9 @@ def test_cli_replay_writes_page_and_checks(tmp_path, capsys):
     assert cli.main(["replay", str(tmp_path / "bad.json")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("atlatl replay: error: bad.json:") and "\n" not in err
+    assert cli.main(["replay", str(path), "-o", str(tmp_path / "no-such-folder" / "game.html")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("atlatl replay: error: cannot write ") and "game.html" in err and "\n" not in err
 
 
 def test_cli_pit_records_its_games(tmp_path, capsys):
@@ -611,7 +634,7 @@ def test_viewer_in_headless_chromium(browser, tmp_path):
     states = [(s.clone(), e) for s, e in replay.replay_states(record)]
     last = len(states) - 1
     page = tmp_path / "game.html"
-    replay.write_html(record, page)
+    viewer.write_html(record, page)
     browser.open(page.as_uri())
     assert browser.js("document.body.dataset.ready") == "1" and browser.step() == 0
     assert int(browser.text("steps")) == last
@@ -656,7 +679,7 @@ def test_viewer_in_headless_chromium(browser, tmp_path):
     browser.press("ArrowLeft")
     check(first_fire - 1)
     browser.press("ArrowRight", shift=True)
-    check(min(last, first_fire - 1 + replay.BIG_STEP))
+    check(min(last, first_fire - 1 + viewer.BIG_STEP))
     browser.press("End")
     check(last)
     assert "game over" in browser.text("phase")
@@ -692,7 +715,7 @@ def test_viewer_in_headless_chromium(browser, tmp_path):
 def test_viewer_opens_at_the_step_in_the_url(browser, tmp_path):
     record = mobile_record()
     page = tmp_path / "game.html"
-    replay.write_html(record, page)
+    viewer.write_html(record, page)
     states = [s.clone() for s, _ in replay.replay_states(record)]
     for step in (5, len(states) - 1):
         browser.open(page.as_uri() + f"#step={step}")
@@ -720,5 +743,5 @@ def test_docs_page_is_the_current_viewer():
     record = replay.load_record(os.path.join(docs, "replay-mobile-defense.json"))
     with open(os.path.join(docs, "replay-mobile-defense.html"), encoding="utf-8") as f:
         page = f.read()
-    assert page == replay.replay_html(record, "replay-mobile-defense.json"), (
+    assert page == viewer.replay_html(record, "replay-mobile-defense.json"), (
         "regenerate it: atlatl replay docs/replay-mobile-defense.json -o docs/replay-mobile-defense.html")

@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 
 from atlatl_marl.engine import rules
+from atlatl_marl.engine.game import Game
 from atlatl_marl.engine.hexgrid import HexGrid, hex_centre, hex_distance
-from atlatl_marl.engine.rules import Game
+from atlatl_marl.engine.scenario import generate
+from atlatl_marl.engine.state import GameDynamic, GameStatic, new_generated_game
 
 from conftest import TERRAIN_CODES, TYPE_CODES, hex_of, make_scenario
 
@@ -334,3 +336,28 @@ def test_city_score_of_a_phase_is_summed_before_it_is_added():
             by_city += each
     assert by_phase != by_city  # the test can tell the two orders apart
     assert state.score == by_phase
+
+
+# --- the game's named tuples and their builder ---------------------------------------------
+
+@pytest.mark.parametrize("size,seed", [(3, 0), (5, 7), (8, 2)])
+def test_a_board_built_inside_a_kernel_is_the_generated_scenarios_game(size, seed):
+    """state.new_generated_game (the compiled loops' board) builds what Game(generate(L, rng))
+    and its initial state hold, field by field, from the same draws."""
+    want = Game(generate(size, np.random.default_rng(seed)))
+    grid = want.grid
+    static, dynamic = new_generated_game(size, np.random.default_rng(seed), grid.neighbours, grid.action_hexes,
+                                         grid.distance, want.num_actions)
+    assert isinstance(static, GameStatic) and isinstance(dynamic, GameDynamic)
+    for name, value in zip(GameStatic._fields, want.static):
+        assert np.array_equal(getattr(static, name), value) and type(getattr(static, name)) is type(value), name
+    for name, value in zip(GameDynamic._fields, want.new_initial_state().dynamic):
+        got = getattr(dynamic, name)
+        assert got.dtype == value.dtype and np.array_equal(got, value), name
+
+
+def test_static_scalars_are_typed_and_shared_out():
+    sc = make_scenario(["#.#", "..."], [("inf", "blue", 1, 1)], max_phases=6, city_score=24.0, loss_penalty=-2.0)
+    static = Game(sc, num_actions=19).static
+    assert (static.max_phases, static.city_score_each, static.loss_penalty, static.num_actions) == (6, 12.0, -2.0, 19)
+    assert [type(v) for v in static[7:]] == [int, float, float, int]

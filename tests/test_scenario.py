@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from atlatl_marl.engine import rules
-from atlatl_marl.engine.rules import Game
+from atlatl_marl.engine.game import Game
 from atlatl_marl.engine.scenario import (ScenarioError, generate, load_scenario, save_scenario, scenario_from_dict,
                                   scenario_to_dict, start_zone, unit_count_range)
 

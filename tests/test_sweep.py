@@ -96,3 +96,46 @@ def test_ray_backend_gives_the_same_cells(straight, tmp_path):
     assert a.keys() == r.keys()
     for name in a:
         assert np.array_equal(a[name], r[name]), name
+
+
+# --- the configuration --------------------------------------------------------------------------
+
+def _sweep_options(argv):
+    from atlatl_marl.cli import build_parser
+    from atlatl_marl.cli.options import config_kwargs
+    from atlatl_marl.sweep import SweepConfig
+
+    return SweepConfig(**config_kwargs(build_parser().parse_args(["sweep", *argv]), SweepConfig))
+
+
+def test_sweep_options_are_the_config_fields():
+    from atlatl_marl.sweep import SweepConfig
+
+    assert _sweep_options([]) == SweepConfig(out="runs/sweep")
+    config = _sweep_options(["--levels", "3-5,8", "--models", "local,random", "--algo", "masked-dqn",
+                             "--train-steps", "300", "--resume-training"])
+    assert config.levels == (3, 4, 5, 8) and config.models == ("local", "random")
+    assert (config.algo, config.train_steps, config.resume_training) == ("masked-dqn", 300, True)
+
+
+def test_training_settings_come_from_train_config():
+    from dataclasses import fields
+
+    from atlatl_marl.learn.config import TrainConfig
+    from atlatl_marl.sweep import SweepConfig
+    from atlatl_marl.sweep.report import command_line
+
+    train_fields = {f.name: f for f in fields(TrainConfig)}
+    derived = {f.name: f.metadata["source_field"] for f in fields(SweepConfig) if "source_field" in f.metadata}
+    assert derived == {"train_steps": "steps", "net": "net", "algo": "algo", "eval_batch": "eval_batch",
+                       "learning_starts": "learning_starts"}
+    sweep_fields = {f.name: f for f in fields(SweepConfig)}
+    assert sweep_fields["train_steps"].metadata["minimum"] == train_fields["steps"].metadata["minimum"]
+    assert sweep_fields["net"].metadata["choices"] == train_fields["net"].metadata["choices"]
+    config = SweepConfig(out="o", train_steps=5000, net="paper", algo="masked-dqn")
+    settings = config.train_settings()
+    assert settings == {"steps": 5000, "net": "paper", "algo": "masked-dqn", "eval_batch": 256,
+                        "learning_starts": 500}
+    TrainConfig(out="o", size=3, **settings)  # they are TrainConfig's keyword arguments
+    assert command_line(config).startswith("atlatl sweep --out o --levels 3,4,5,6,7,8,9,10,11,12 --models ")
+    assert "--train-steps 5000" in command_line(config) and "--resume-training" not in command_line(config)

@@ -14,8 +14,11 @@ import pytest
 import torch
 
 from atlatl_marl.play import ScenarioSource, pit
-from atlatl_marl.learn.train import (CHECKPOINT_DIR, LATEST_FILE, METADATA_FILE, MODEL_FILE, Checkpointer, TrainConfig,
-                               build_model, current_policy, inference_state_dict, make_training_env, train)
+from atlatl_marl.errors import UsageError
+from atlatl_marl.learn.checkpoints import CHECKPOINT_DIR, LATEST_FILE, METADATA_FILE, MODEL_FILE, RUN_FILE, Checkpointer
+from atlatl_marl.learn.config import TrainConfig
+from atlatl_marl.learn.train import (build_model, current_policy, inference_state_dict, make_training_env,
+                                     model_config, train)
 from policies import make_policy
 from atlatl_marl.learn.model_file import ModelError, load_model, save_model
 from atlatl_marl.play.batched import pit_batched
@@ -35,6 +38,13 @@ def test_tiny_run_writes_model_and_metadata(tiny_run):
     assert meta == tiny_run.metadata
     assert (meta["obs"], meta["size"], meta["net"], meta["steps"], meta["algo"]) == ("global", 3, "small", 300, "dqn")
     assert meta["hyperparameters"]["gamma"] == 0.93 and meta["hyperparameters"]["learning_rate"] == 2e-4
+    assert meta["hyperparameters"] == TrainConfig(out="x", obs="global", **TINY).hyperparameters()
+    assert set(meta["hyperparameters"]) == {
+        "learning_rate", "buffer_size", "learning_starts", "batch_size", "gamma", "target_update_interval",
+        "exploration_initial_eps", "exploration_final_eps", "exploration_fraction", "train_freq",
+        "gradient_steps", "net_arch", "n_envs", "ppo_n_steps"}
+    run = json.load(open(os.path.join(tiny_run.out, RUN_FILE)))
+    assert TrainConfig.from_dict(run) == TrainConfig(out=tiny_run.out, obs="global", **TINY)
     assert {"torch", "stable_baselines3", "atlatl_marl"} <= set(meta["versions"])
     assert [e["step"] for e in meta["evaluations"]][:1] == [152]  # the first rollout end past 150
     assert os.path.exists(os.path.join(tiny_run.out, CHECKPOINT_DIR, LATEST_FILE))
@@ -131,7 +141,6 @@ def test_maskable_ppo_export_matches_its_actor(tmp_path):
 
 def _net_from(model, config):
     from atlatl_marl.learn.model_file import build_network
-    from atlatl_marl.learn.train import model_config
 
     net = build_network(model_config(config, model))
     net.load_state_dict(inference_state_dict(model))
@@ -192,7 +201,45 @@ def test_train_help_is_registered():
 
     parser = build_parser()
     args = parser.parse_args(["train", "--size", "4", "--obs", "global", "--net", "small"])
-    assert args.func.__name__ == "run_train" and args.size == 4
+    assert args.func.__module__ == "atlatl_marl.cli.train" and args.size == 4
+
+
+def _train_options(argv):
+    from atlatl_marl.cli import build_parser
+    from atlatl_marl.cli.options import config_kwargs
+
+    return config_kwargs(build_parser().parse_args(["train", *argv]), TrainConfig)
+
+
+def test_train_options_are_the_config_fields():
+    """The command line's defaults are the dataclass's, and its options map onto the fields by name."""
+    defaults = TrainConfig(**_train_options([]))
+    assert defaults == TrainConfig(out=None)  # --out's default is chosen by the command
+    assert (defaults.size, defaults.scenario) == (3, None)
+    config = TrainConfig(**_train_options(["--scenario", "x.scn", "--lr", "0.001", "--envs", "2", "--buffer", "50",
+                                           "--target-update", "7", "--final-eps", "0.2", "--frame-stack", "3",
+                                           "--no-tensorboard", "--no-progress", "--algo", "masked-dqn"]))
+    assert (config.size, config.scenario) == (None, "x.scn")
+    assert (config.learning_rate, config.n_envs, config.buffer_size, config.target_update_interval) == (0.001, 2, 50, 7)
+    assert (config.exploration_final_eps, config.frame_stack, config.algo) == (0.2, 3, "masked-dqn")
+    assert not config.tensorboard and not config.progress
+
+
+def test_train_config_checks_its_fields():
+    with pytest.raises(UsageError, match="algo"):
+        TrainConfig(out="x", algo="ppo")
+    with pytest.raises(UsageError, match="steps must be at least 1"):
+        TrainConfig(out="x", steps=0)
+
+
+def test_user_errors_are_one_line(tmp_path, capsys):
+    from atlatl_marl.cli import main
+
+    assert main(["train", "--resume"]) == 2
+    assert capsys.readouterr().err.strip() == "atlatl train: error: --resume needs --out DIR of the run to continue"
+    assert main(["train", "--resume", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "holds no run.json" in err and "\n" not in err
 
 
 def test_frame_stacked_run_plays_with_its_own_history(tmp_path):

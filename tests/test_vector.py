@@ -264,6 +264,26 @@ def test_step_before_reset_is_an_error():
         env.step(np.zeros(1, np.int64))
 
 
+@needs_sb3
+@pytest.mark.parametrize("kwargs", [dict(size=4), dict(scenario="3v3-3x3c")])
+def test_batch_views_have_the_games_numba_types(samples, kwargs):
+    """A game of the batch reaches the rules with the numba types of Game.static and
+    GameState.dynamic, so each rule kernel is compiled once for both (scalars included)."""
+    from atlatl_marl.engine import Game, generate, load_scenario
+    from atlatl_marl.envs.vector import game_views
+
+    if "scenario" in kwargs:
+        kwargs = dict(scenario=load_scenario(os.path.join(samples, kwargs["scenario"] + ".scn")))
+        game = Game(kwargs["scenario"])
+    else:
+        game = Game(generate(kwargs["size"], 0))
+    env = AtlatlVecEnv(2, seed=0, **kwargs)
+    env.reset()
+    static, dynamic = game_views(1, env._static, env._dynamic, env._geometry)
+    assert numba.typeof(static) == numba.typeof(game.static)
+    assert numba.typeof(dynamic) == numba.typeof(game.new_initial_state().dynamic)
+
+
 # --- the compiled cache --------------------------------------------------------------------
 
 CACHE_DIR_SCRIPT = "import numba, atlatl_marl.engine.compile; print(numba.config.CACHE_DIR)"

@@ -7,9 +7,9 @@ import argparse
 
 class DefaultsHelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
     """Shows each option's default, except the uninformative ones: ``None`` (the help says what
-    happens then) and ``False`` (an off switch)."""
+    happens then), ``False`` and those of switches (``--no-progress``: an on or off switch)."""
 
     def _get_help_string(self, action):
-        if action.default is None or action.default is False:
+        if action.default is None or action.default is False or action.nargs == 0:
             return action.help
         return super()._get_help_string(action)

@@ -4,6 +4,8 @@ Every rule is written once, as a plain Python function over numpy arrays (the "k
 :mod:`atlatl_marl.engine.rules`, the policies, the compiled loops). ``@kernel`` compiles it with ``numba.njit`` (cached
 on disk, IEEE semantics: no fastmath), or leaves it as it is when numba is missing or
 ``ATLATL_NO_JIT=1`` is set, so the compiled path and the plain interpreter run the same source.
+:func:`entry_point` gives a kernel's compiled code for fixed argument types, for Python callers
+that call it often (``GameState.run``, the lockstep vector env).
 """
 
 from __future__ import annotations
@@ -97,3 +99,29 @@ def kernel(fn=None, *, allocates=True):
     if _numba is None:
         return fn
     return _numba.njit(cache=True, fastmath=False, nogil=True, _nrt=bool(allocates))(fn)
+
+
+def type_key(value):
+    """A key that tells apart the numba types of values (numba's own type fingerprint), or None
+    when kernels are not compiled."""
+    if _numba is None:
+        return None
+    from numba._dispatcher import compute_fingerprint
+
+    return compute_fingerprint(value)
+
+
+def entry_point(fn, *args):
+    """The compiled code of kernel ``fn`` for arguments of the types of ``args`` (loaded from the
+    cache or compiled now if need be), callable as ``fn`` is; ``fn`` itself when kernels are not
+    compiled.
+
+    Calling it skips numba's dispatch on the arguments' types, which a kernel call pays from
+    Python every time: about 1.5 us more for each of the game's named tuples than for a plain
+    tuple. The caller must keep it for arguments of exactly these types (dtypes, layouts, tuple
+    classes): it checks nothing. Finding it costs a Python ``typeof`` of every argument (tens
+    of microseconds): keep what it returns.
+    """
+    if _numba is None:
+        return fn
+    return fn.compile(tuple(fn.typeof_pyval(a) for a in args))

@@ -1,12 +1,12 @@
-"""The Atlatl combat model: rule tables, a static :class:`Game` and a mutable :class:`GameState`.
+"""The Atlatl combat model: names, rule tables and the rules as kernels.
 
 This module is the single home of every rule. It imports nothing from gymnasium or pettingzoo:
-the env, the observations and the policies all read the game through :class:`GameState`.
-
-Shape of the API, in the spirit of OpenSpiel: ``Game(scenario)`` is the static description
-(map, unit roster, scoring) and ``game.new_initial_state()`` gives a ``GameState`` with
-``legal_actions()``, ``apply_action()``, ``clone()``, ``score``, ``returns()`` and
-``is_terminal()``.
+the env, the observations and the policies all read the game through the kernels here, or
+through their Python faces in :mod:`atlatl_marl.engine.game` (``Game``, ``GameState``,
+``Event``), which offer an API in the spirit of OpenSpiel: ``Game(scenario)`` is the static
+description (map, unit roster, scoring) and ``game.new_initial_state()`` gives a
+``GameState`` with ``legal_actions()``, ``apply_action()``, ``clone()``, ``score``,
+``returns()`` and ``is_terminal()``.
 
 Decisions. A phase belongs to one faction. Each decision is about that faction's *unit on
 move*: the first unit, in unit order, that can still act (effective, not yet moved or fired
@@ -18,29 +18,28 @@ or moving there when it is a move target. When every unit that can still act has
 since the faction's last action, the phase ends.
 
 Layout. The rules are *kernels*: plain functions over numpy arrays, compiled by numba when it
-is installed (see :mod:`atlatl_marl.engine.compile`) and interpreted otherwise, so a whole game can run
-compiled without a second copy of any rule. A state is two tuples of arrays:
+is installed (see :mod:`atlatl_marl.engine.compile`) and interpreted otherwise, so a whole game
+can run compiled without a second copy of any rule. A game is two named tuples of arrays,
+defined (with their one builder) in :mod:`atlatl_marl.engine.state`:
 
-* ``static`` (per game): ``(terrain, neighbours, action_hexes, distance, unit_type,
-  unit_faction, city_hexes, params)`` with ``params = [max_phases, city_score_each,
-  loss_penalty, num_actions]``;
-* ``dynamic`` (per state): ``(unit_strength, unit_hex, unit_alive, unit_done, unit_skipped,
-  occupant, city_owner, clock, score)`` with ``clock = [phases_complete, faction_on_move,
-  unit_on_move]`` and ``score = [blue's score]``.
+* ``static``, a ``GameStatic`` (per game): ``terrain``, ``neighbours``, ``action_hexes``,
+  ``distance``, ``unit_type``, ``unit_faction``, ``city_hexes``, and the scalars
+  ``max_phases`` (int), ``city_score_each`` (float), ``loss_penalty`` (float) and
+  ``num_actions`` (int);
+* ``dynamic``, a ``GameDynamic`` (per position): ``unit_strength``, ``unit_hex``,
+  ``unit_alive``, ``unit_done``, ``unit_skipped``, ``occupant``, ``city_owner``, ``clock``
+  and ``score``; ``clock`` is ``[phases complete, faction on move, unit on move]`` (int64,
+  indexed by ``CLOCK_PHASES``, ``CLOCK_FACTION``, ``CLOCK_ON_MOVE``; the unit is -1 once the
+  game is over) and ``score`` is ``[blue's score]``, small arrays the kernels change in place.
+
+Kernels read them by field name (``static.unit_faction``, ``dynamic.clock[CLOCK_ON_MOVE]``).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from atlatl_marl.engine.compile import kernel
-from atlatl_marl.engine.hexgrid import HexGrid
-
-if TYPE_CHECKING:  # pragma: no cover
-    from atlatl_marl.engine.scenario import Scenario
 
 # --- Names ---------------------------------------------------------------------------------
 
@@ -102,8 +101,7 @@ NUM_ACTIONS_RING1 = 7
 NUM_ACTIONS_RING2 = 19
 SKIP = 0
 
-# Indices into the state's small arrays (see the module docstring).
-PARAM_MAX_PHASES, PARAM_CITY_SCORE_EACH, PARAM_LOSS_PENALTY, PARAM_NUM_ACTIONS = 0, 1, 2, 3
+# Indices into ``dynamic.clock`` (see the module docstring).
 CLOCK_PHASES, CLOCK_FACTION, CLOCK_ON_MOVE = 0, 1, 2
 
 # What a decision did (``apply_decision``'s first result).
@@ -213,18 +211,17 @@ def has_target(u, unit_type, unit_faction, unit_hex, terrain, neighbours, action
 @kernel(allocates=False)
 def can_act(u, static, dynamic):
     """Effective, of the faction on move, not yet acted this phase, and with a move or fire target."""
-    terrain, neighbours, action_hexes, distance, unit_type, unit_faction, city_hexes, params = static
-    unit_strength, unit_hex, unit_alive, unit_done, unit_skipped, occupant, city_owner, clock, score = dynamic
-    if not unit_alive[u] or unit_done[u] or unit_faction[u] != clock[CLOCK_FACTION]:
+    if not dynamic.unit_alive[u] or dynamic.unit_done[u] or static.unit_faction[u] != dynamic.clock[CLOCK_FACTION]:
         return False
-    return has_target(u, unit_type, unit_faction, unit_hex, terrain, neighbours, action_hexes, occupant, distance)
+    return has_target(u, static.unit_type, static.unit_faction, dynamic.unit_hex, static.terrain, static.neighbours,
+                      static.action_hexes, dynamic.occupant, static.distance)
 
 
 @kernel(allocates=False)
 def faction_strength(faction, static, dynamic):
     """Total strength of the faction's effective units, summed in unit order."""
-    unit_faction = static[5]
-    unit_strength, unit_alive = dynamic[0], dynamic[2]
+    unit_faction = static.unit_faction
+    unit_strength, unit_alive = dynamic.unit_strength, dynamic.unit_alive
     total = 0.0
     for u in range(unit_faction.shape[0]):
         if unit_alive[u] and unit_faction[u] == faction:
@@ -235,9 +232,8 @@ def faction_strength(faction, static, dynamic):
 @kernel(allocates=False)
 def update_city_owners(static, dynamic):
     """Each city hex occupied by a unit becomes that unit's faction's."""
-    city_hexes, unit_faction = static[6], static[5]
-    occupant, city_owner = dynamic[5], dynamic[6]
-    for h in city_hexes:
+    unit_faction, occupant, city_owner = static.unit_faction, dynamic.occupant, dynamic.city_owner
+    for h in static.city_hexes:
         if occupant[h] >= 0:
             city_owner[h] = unit_faction[occupant[h]]
 
@@ -249,11 +245,10 @@ def city_points(static, dynamic):
     As Atlatl does it: summed city by city, then added to the score in one go (the order of the
     additions decides the last bit when a city is worth 24 / n).
     """
-    city_hexes, params = static[6], static[7]
-    city_owner = dynamic[6]
-    each = params[PARAM_CITY_SCORE_EACH]
+    city_owner = dynamic.city_owner
+    each = static.city_score_each
     delta = 0.0
-    for h in city_hexes:
+    for h in static.city_hexes:
         if city_owner[h] == BLUE:
             delta += each
         elif city_owner[h] == RED:
@@ -264,21 +259,23 @@ def city_points(static, dynamic):
 @kernel(allocates=False)
 def end_phase(static, dynamic):
     """Cities change hands, the city score is added, the other faction moves."""
-    unit_done, unit_skipped, clock, score = dynamic[3], dynamic[4], dynamic[7], dynamic[8]
+    clock = dynamic.clock
     update_city_owners(static, dynamic)
-    score[0] += city_points(static, dynamic)
+    dynamic.score[0] += city_points(static, dynamic)
     clock[CLOCK_PHASES] += 1
     clock[CLOCK_FACTION] = 1 - clock[CLOCK_FACTION]
-    unit_done[:] = False
-    unit_skipped[:] = False
+    dynamic.unit_done[:] = False
+    dynamic.unit_skipped[:] = False
 
 
 @kernel(allocates=False)
 def advance(static, dynamic):
     """Find the next unit on move, ending phases (and the game) as needed."""
-    terrain, neighbours, action_hexes, distance, unit_type, unit_faction, city_hexes, params = static
-    unit_strength, unit_hex, unit_alive, unit_done, unit_skipped, occupant, city_owner, clock, score = dynamic
-    while clock[CLOCK_PHASES] < params[PARAM_MAX_PHASES]:
+    unit_type, unit_faction, terrain = static.unit_type, static.unit_faction, static.terrain
+    neighbours, action_hexes, distance = static.neighbours, static.action_hexes, static.distance
+    unit_hex, unit_alive, occupant, clock = dynamic.unit_hex, dynamic.unit_alive, dynamic.occupant, dynamic.clock
+    unit_done, unit_skipped = dynamic.unit_done, dynamic.unit_skipped
+    while clock[CLOCK_PHASES] < static.max_phases:
         faction = clock[CLOCK_FACTION]
         for u in range(unit_faction.shape[0]):  # can_act(u), unrolled: cheap tests first
             if (unit_alive[u] and not unit_done[u] and not unit_skipped[u] and unit_faction[u] == faction
@@ -293,22 +290,21 @@ def advance(static, dynamic):
 @kernel(allocates=False)
 def legal_action_mask(static, dynamic, mask, scratch):
     """Fill the int8 ``mask`` for the unit on move (all zeros when the game is over)."""
-    action_hexes, unit_type, unit_faction, params = static[2], static[4], static[5], static[7]
-    distance, terrain, neighbours = static[3], static[0], static[1]
-    unit_hex, occupant, clock = dynamic[1], dynamic[5], dynamic[7]
+    action_hexes, unit_type, unit_faction = static.action_hexes, static.unit_type, static.unit_faction
+    unit_hex, occupant = dynamic.unit_hex, dynamic.occupant
     mask[:] = 0
-    u = clock[CLOCK_ON_MOVE]
+    u = dynamic.clock[CLOCK_ON_MOVE]
     if u < 0:
         return
     mask[SKIP] = 1
     here = unit_hex[u]
-    num_actions = int(params[PARAM_NUM_ACTIONS])
-    n = move_targets(here, unit_type[u], terrain, neighbours, occupant, scratch[0], scratch[1])
+    num_actions = static.num_actions
+    n = move_targets(here, unit_type[u], static.terrain, static.neighbours, occupant, scratch[0], scratch[1])
     for k in range(n):
         a = action_towards(here, scratch[0, k], action_hexes, num_actions)
         if a > 0:
             mask[a] = 1
-    n = fire_targets(u, unit_type, unit_faction, unit_hex, action_hexes, occupant, distance, scratch[0])
+    n = fire_targets(u, unit_type, unit_faction, unit_hex, action_hexes, occupant, static.distance, scratch[0])
     for k in range(n):
         a = action_towards(here, unit_hex[scratch[0, k]], action_hexes, num_actions)
         if a > 0:
@@ -322,17 +318,18 @@ def apply_decision(action, static, dynamic, scratch):
     Returns ``(did, target, damage_scored, killed, from_hex, to_hex)``; ``did`` is
     ``DID_ILLEGAL`` (and nothing changes) when the action is not legal.
     """
-    terrain, neighbours, action_hexes, distance, unit_type, unit_faction, city_hexes, params = static
-    unit_strength, unit_hex, unit_alive, unit_done, unit_skipped, occupant, city_owner, clock, score = dynamic
-    u = clock[CLOCK_ON_MOVE]
+    terrain, unit_type, unit_faction = static.terrain, static.unit_type, static.unit_faction
+    unit_strength, unit_hex, unit_alive = dynamic.unit_strength, dynamic.unit_hex, dynamic.unit_alive
+    action_hexes, occupant = static.action_hexes, dynamic.occupant
+    u = dynamic.clock[CLOCK_ON_MOVE]
     if u < 0:
         return DID_ILLEGAL, -1, 0.0, False, -1, -1
     here = unit_hex[u]
     if action == SKIP:
-        unit_skipped[u] = True
+        dynamic.unit_skipped[u] = True
         advance(static, dynamic)
         return DID_SKIP, -1, 0.0, False, -1, -1
-    if action < 0 or action >= params[PARAM_NUM_ACTIONS]:
+    if action < 0 or action >= static.num_actions:
         return DID_ILLEGAL, -1, 0.0, False, here, -1
     there = action_hexes[here, action - 1]
     if there < 0:
@@ -341,7 +338,7 @@ def apply_decision(action, static, dynamic, scratch):
     did = DID_ILLEGAL
     scored = 0.0
     killed = False
-    if target >= 0 and in_fire_range(u, target, unit_type, unit_faction, unit_hex, occupant, distance):
+    if target >= 0 and in_fire_range(u, target, unit_type, unit_faction, unit_hex, occupant, static.distance):
         damage = fire_damage(unit_strength[u], unit_type[u], unit_type[target], terrain[there])
         unit_strength[target] -= damage
         scored = damage
@@ -354,12 +351,12 @@ def apply_decision(action, static, dynamic, scratch):
             unit_hex[target] = -1
             occupant[there] = -1
         if unit_faction[target] == RED:
-            score[0] += scored
+            dynamic.score[0] += scored
         else:
-            score[0] += params[PARAM_LOSS_PENALTY] * scored
+            dynamic.score[0] += static.loss_penalty * scored
         did = DID_FIRE
     elif target < 0:
-        n = move_targets(here, unit_type[u], terrain, neighbours, occupant, scratch[0], scratch[1])
+        n = move_targets(here, unit_type[u], terrain, static.neighbours, occupant, scratch[0], scratch[1])
         for k in range(n):
             if scratch[0, k] == there:
                 occupant[here] = -1
@@ -369,7 +366,8 @@ def apply_decision(action, static, dynamic, scratch):
                 break
     if did == DID_ILLEGAL:
         return DID_ILLEGAL, -1, 0.0, False, here, -1
-    unit_done[u] = True
+    dynamic.unit_done[u] = True
+    unit_skipped = dynamic.unit_skipped
     for v in range(unit_faction.shape[0]):  # the faction acted: its skipped units are asked again
         if unit_faction[v] == unit_faction[u]:
             unit_skipped[v] = False
@@ -391,203 +389,3 @@ def new_scratch(num_hexes: int) -> np.ndarray:
     """Work space the kernels that search (``scratch`` arguments) write into: 2 rows of hexes."""
     return np.empty((2, num_hexes), dtype=np.int64)
 
-
-# --- Game and state -------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class Event:
-    """What one decision did, for logs and replays."""
-
-    kind: str  # "skip", "move" or "fire"
-    faction: int
-    unit: int
-    action: int
-    from_hex: int = -1
-    to_hex: int = -1
-    target: int = -1
-    damage: float = 0.0
-    killed: bool = False
-    score_delta: float = 0.0  # including any phase ends the decision triggered
-    phases_ended: int = 0
-
-
-_GRIDS: dict[tuple[int, int], HexGrid] = {}
-
-
-def grid_of(width: int, height: int) -> HexGrid:
-    """The (shared, read-only) geometry of a ``width`` x ``height`` map."""
-    grid = _GRIDS.get((width, height))
-    if grid is None:
-        grid = _GRIDS[(width, height)] = HexGrid(width, height)
-        for table in (grid.neighbours, grid.ring2, grid.action_hexes, grid.distance):
-            table.setflags(write=False)
-    return grid
-
-
-class Game:
-    """Static description of one scenario: map, unit roster and scoring."""
-
-    def __init__(self, scenario: "Scenario", num_actions: int | None = None):
-        self.scenario = scenario
-        self.grid = grid_of(scenario.width, scenario.height)
-        self.terrain = np.asarray(scenario.terrain, dtype=np.int8).reshape(-1)
-        if self.terrain.shape != (self.grid.size,):
-            raise ValueError("terrain must hold one entry per hex")
-        self.city_hexes = np.flatnonzero(self.terrain == URBAN).astype(np.int32)
-        self.num_units = len(scenario.units)
-        self.unit_type = np.array([u.type for u in scenario.units], dtype=np.int8)
-        self.unit_faction = np.array([u.faction for u in scenario.units], dtype=np.int8)
-        self.max_phases = int(scenario.max_phases)
-        self.city_score = float(scenario.city_score)
-        self.loss_penalty = float(scenario.loss_penalty)
-        self.city_score_each = (self.city_score / len(self.city_hexes)) if len(self.city_hexes) else 0.0
-        needs_ring2 = bool(np.any(self.unit_type != INFANTRY))
-        if num_actions is None:
-            num_actions = NUM_ACTIONS_RING2 if needs_ring2 else NUM_ACTIONS_RING1
-        if num_actions not in (NUM_ACTIONS_RING1, NUM_ACTIONS_RING2):
-            raise ValueError(f"num_actions must be 7 or 19, got {num_actions}")
-        if needs_ring2 and num_actions == NUM_ACTIONS_RING1:
-            raise ValueError("this scenario has units that act two hexes away: it needs 19 actions")
-        self.num_actions = num_actions
-        params = np.array([self.max_phases, self.city_score_each, self.loss_penalty, num_actions], dtype=np.float64)
-        self.static = (self.terrain, self.grid.neighbours, self.grid.action_hexes, self.grid.distance,
-                       self.unit_type, self.unit_faction, self.city_hexes, params)
-
-    @property
-    def width(self) -> int:
-        return self.grid.width
-
-    @property
-    def height(self) -> int:
-        return self.grid.height
-
-    def new_initial_state(self) -> "GameState":
-        return GameState(self)
-
-
-class GameState:
-    """A position of the game, with the faction and the unit on move."""
-
-    def __init__(self, game: Game, _copy_from: "GameState | None" = None):
-        self.game = game
-        if _copy_from is not None:
-            self._set_dynamic(tuple(a.copy() for a in _copy_from.dynamic))
-            return
-        sc = game.scenario
-        n = game.num_units
-        unit_hex = np.array([u.hex for u in sc.units], dtype=np.int32)
-        occupant = np.full(game.grid.size, -1, dtype=np.int32)
-        for u in range(n):
-            if unit_hex[u] >= 0:
-                occupant[unit_hex[u]] = u
-        city_owner = np.full(game.grid.size, NEUTRAL, dtype=np.int8)
-        city_owner[game.city_hexes] = sc.initial_city_owner
-        self._set_dynamic((
-            np.array([u.strength for u in sc.units], dtype=np.float64),  # unit_strength
-            unit_hex,
-            unit_hex >= 0,  # unit_alive
-            np.zeros(n, dtype=bool),  # unit_done
-            np.zeros(n, dtype=bool),  # unit_skipped
-            occupant,
-            city_owner,
-            np.array([0, BLUE, -1], dtype=np.int64),  # clock: phases complete, faction, unit on move
-            np.zeros(1, dtype=np.float64),  # score
-        ))
-        update_city_owners(game.static, self.dynamic)
-        advance(game.static, self.dynamic)
-
-    def _set_dynamic(self, dynamic: tuple) -> None:
-        self.dynamic = dynamic
-        (self.unit_strength, self.unit_hex, self.unit_alive, self.unit_done, self.unit_skipped,
-         self.occupant, self.city_owner, self._clock, self._score) = dynamic
-        self._scratch = new_scratch(self.game.grid.size)
-
-    # -- queries ------------------------------------------------------------------------------
-
-    @property
-    def score(self) -> float:
-        """Atlatl's score, always from blue's side."""
-        return float(self._score[0])
-
-    @property
-    def phases_complete(self) -> int:
-        return int(self._clock[CLOCK_PHASES])
-
-    @property
-    def faction_on_move(self) -> int:
-        return int(self._clock[CLOCK_FACTION])
-
-    @property
-    def unit_on_move(self) -> int:
-        """The unit the next decision is about, or -1 when the game is over."""
-        return int(self._clock[CLOCK_ON_MOVE])
-
-    def clone(self) -> "GameState":
-        return GameState(self.game, _copy_from=self)
-
-    def is_terminal(self) -> bool:
-        return self.phases_complete >= self.game.max_phases
-
-    def returns(self) -> tuple[float, float]:
-        """Zero-sum returns so far: (blue, red)."""
-        return self.score, -self.score
-
-    def move_targets(self, unit: int) -> list[int]:
-        g = self.game
-        n = move_targets(int(self.unit_hex[unit]), int(g.unit_type[unit]), g.terrain, g.grid.neighbours,
-                         self.occupant, self._scratch[0], self._scratch[1])
-        return [int(h) for h in self._scratch[0, :n]]
-
-    def fire_targets(self, unit: int) -> list[int]:
-        g = self.game
-        n = fire_targets(unit, g.unit_type, g.unit_faction, self.unit_hex, g.grid.action_hexes, self.occupant,
-                         g.grid.distance, self._scratch[0])
-        return [int(t) for t in self._scratch[0, :n]]
-
-    def can_act(self, unit: int) -> bool:
-        """Effective, of the faction on move, not yet acted this phase, and with a target."""
-        return bool(can_act(unit, self.game.static, self.dynamic))
-
-    def action_hex(self, unit: int, action: int) -> int:
-        """The hex that ``action`` (1..num_actions-1) of ``unit`` points at, or -1."""
-        return int(self.game.grid.action_hexes[self.unit_hex[unit], action - 1])
-
-    def action_towards(self, unit: int, hex_index: int) -> int:
-        """The action of ``unit`` that points at ``hex_index``, or -1 when it is out of reach."""
-        return int(action_towards(int(self.unit_hex[unit]), hex_index, self.game.grid.action_hexes,
-                                  self.game.num_actions))
-
-    def legal_action_mask(self) -> np.ndarray:
-        """int8 mask over the action space for the unit on move (all zeros when terminal)."""
-        mask = np.zeros(self.game.num_actions, dtype=np.int8)
-        legal_action_mask(self.game.static, self.dynamic, mask, self._scratch)
-        return mask
-
-    def legal_actions(self) -> list[int]:
-        return [int(a) for a in np.flatnonzero(self.legal_action_mask())]
-
-    def faction_strength(self, faction: int) -> float:
-        """Total strength of the faction's effective units, summed in unit order."""
-        return float(faction_strength(faction, self.game.static, self.dynamic))
-
-    def city_points(self) -> float:
-        """What a phase end would add to blue's score for the cities as they are owned now."""
-        return float(city_points(self.game.static, self.dynamic))
-
-    # -- transitions ---------------------------------------------------------------------------
-
-    def apply_action(self, action: int) -> Event:
-        """Apply the decision ``action`` about the unit on move; raise ValueError if illegal."""
-        u = self.unit_on_move
-        if u < 0:
-            raise ValueError("the game is over: no unit is on move")
-        faction = self.faction_on_move
-        score_before = self.score
-        phases_before = self.phases_complete
-        did, target, scored, killed, from_hex, to_hex = apply_decision(int(action), self.game.static, self.dynamic,
-                                                                       self._scratch)
-        if did == DID_ILLEGAL:
-            raise ValueError(f"action {action} is illegal for unit {u} at hex "
-                             f"{self.game.grid.coords(int(self.unit_hex[u]))}")
-        return Event(EVENT_KINDS[did], faction, u, int(action), int(from_hex), int(to_hex), int(target),
-                     float(scored), bool(killed), self.score - score_before, self.phases_complete - phases_before)

@@ -24,8 +24,11 @@ from atlatl_marl.engine.hexgrid import HexGrid, hex_name, parse_hex_name
 MAX_MAP_SIDE = 256
 MAX_FILE_BYTES = 16 * 1024 * 1024
 
+#: The scoring of the paper's generated boards (:func:`paper_scoring`): the city's worth, the
+#: loss penalty, and the phases an L x L board lasts, per unit of L.
 PAPER_CITY_SCORE = 24.0
 PAPER_LOSS_PENALTY = -1.0
+PAPER_PHASES_PER_SIDE = 4
 
 
 class ScenarioError(AtlatlError, ValueError):
@@ -62,6 +65,12 @@ NORTH, SOUTH, EAST, WEST, MIDDLE_NS, MIDDLE_EW = range(6)
 #: (blue's side, red's side), drawn uniformly.
 SIDES = ((NORTH, SOUTH), (SOUTH, NORTH), (EAST, WEST), (WEST, EAST))
 SIDE_TABLE = np.array(SIDES, dtype=np.int64)
+
+
+@kernel
+def paper_scoring(size):
+    """``(max_phases, city_score, loss_penalty)`` of a generated L x L board: ``(4 L, 24, -1)``."""
+    return PAPER_PHASES_PER_SIDE * size, PAPER_CITY_SCORE, PAPER_LOSS_PENALTY
 
 
 @kernel
@@ -155,8 +164,9 @@ def generate(size: int, rng: np.random.Generator | int | None = None) -> Scenari
     terrain = [rules.CLEAR] * (size * size)
     terrain[int(city)] = rules.URBAN
     blue_side, red_side = (ZONE_NAMES[z] for z in SIDES[int(pair)])
-    return Scenario(size, size, tuple(terrain), tuple(units), max_phases=4 * size,
-                    city_score=PAPER_CITY_SCORE, loss_penalty=PAPER_LOSS_PENALTY,
+    max_phases, city_score, loss_penalty = paper_scoring(size)
+    return Scenario(size, size, tuple(terrain), tuple(units), max_phases=int(max_phases),
+                    city_score=float(city_score), loss_penalty=float(loss_penalty),
                     name=f"generated-L{size}", meta={"blue_side": blue_side, "red_side": red_side})
 
 

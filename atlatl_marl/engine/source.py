@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from atlatl_marl.engine.rules import Game
+from atlatl_marl.engine.game import Game
 from atlatl_marl.engine.scenario import Scenario, generate, load_scenario
 
 

@@ -57,7 +57,8 @@ from pettingzoo import AECEnv
 from pettingzoo.utils import wrappers
 
 from atlatl_marl import observations as obs_module
-from atlatl_marl.engine.rules import FACTIONS, NUM_ACTIONS_RING1, NUM_ACTIONS_RING2, Game, GameState
+from atlatl_marl.engine.game import Game, GameState
+from atlatl_marl.engine.rules import FACTIONS, NUM_ACTIONS_RING1, NUM_ACTIONS_RING2
 from atlatl_marl.engine.scenario import Scenario, generate
 from atlatl_marl.engine.source import ScenarioSource
 

@@ -1,7 +1,7 @@
 """A single-agent Gymnasium view of Atlatl, for Stable-Baselines3 and other single-agent learners.
 
 The learner plays one faction (blue by default) against any registered policy. Like the AEC env
-(:mod:`atlatl_marl.envs.aec`) this is a thin adapter over the rules' :class:`~atlatl_marl.engine.rules.GameState`:
+(:mod:`atlatl_marl.envs.aec`) this is a thin adapter over the rules' :class:`~atlatl_marl.engine.game.GameState`:
 between two of the learner's decisions, ``step`` plays the opponent's decisions itself.
 
 Interface
@@ -47,7 +47,8 @@ import numpy as np
 from gymnasium import spaces
 
 from atlatl_marl import observations as obs_module
-from atlatl_marl.engine.rules import BLUE, FACTIONS, SKIP, Game, GameState
+from atlatl_marl.engine.game import Game, GameState
+from atlatl_marl.engine.rules import BLUE, FACTIONS, SKIP
 from atlatl_marl.engine.scenario import Scenario, generate
 from atlatl_marl.engine.source import ScenarioSource
 from atlatl_marl.envs.stacking import frame_stack

@@ -25,21 +25,21 @@ them step by step).
 from __future__ import annotations
 
 import os
-from typing import Any, Sequence
+from typing import Any, NamedTuple, Sequence
 
 import numpy as np
 
 from atlatl_marl import observations as obs_module
-from atlatl_marl.engine import rules
-from atlatl_marl.engine.compile import COMPILED, kernel
+from atlatl_marl.engine.compile import COMPILED, entry_point, kernel
+from atlatl_marl.engine.game import Game, grid_of
 from atlatl_marl.engine.random_stream import STREAM_SIZE, as_stream, entropy_words, set_game_index, stream_seed
-from atlatl_marl.engine.rules import (BLUE, CLEAR, CLOCK_FACTION, CLOCK_ON_MOVE, CLOCK_PHASES, INFANTRY, NEUTRAL,
-                                      SKIP, URBAN, advance, apply_decision, faction_strength, fire_targets,
-                                      legal_action_mask, move_targets, update_city_owners)
-from atlatl_marl.play.compiled import reset_dynamic
+from atlatl_marl.engine.rules import (BLUE, CLEAR, CLOCK_FACTION, CLOCK_ON_MOVE, FACTIONS, NEUTRAL, SKIP,
+                                      apply_decision, faction_strength, fire_targets, legal_action_mask,
+                                      move_targets)
+from atlatl_marl.engine.scenario import Scenario, draw_generated, paper_scoring
+from atlatl_marl.engine.state import GameDynamic, copy_dynamic, game_static, generated_board, start_dynamic
 from policies.builtin import policy_decision
 from policies.turns import NO_TURN, had_turn, mark_turn
-from atlatl_marl.engine.scenario import PAPER_CITY_SCORE, PAPER_LOSS_PENALTY, Scenario, draw_generated
 from atlatl_marl.envs.single_agent import INTERFACES, MAX_RESET_DRAWS, REWARDS, SEED_BOUND, TERMINAL_BONUS, SingleAgentEnv
 
 try:  # SB3 is an optional dependency (the ``learn`` extra)
@@ -51,27 +51,89 @@ except ImportError:  # pragma: no cover
 OBS_GLOBAL, OBS_LOCAL = 0, 1
 OBSERVATION_KINDS = {"global": OBS_GLOBAL, "local": OBS_LOCAL}
 REWARD_PAPER, REWARD_ATLATL, REWARD_RAW = (REWARDS.index(k) for k in ("paper", "atlatl", "raw"))
-#: Indices into the settings array the kernels read.
-(SET_SIZE, SET_LEARNER, SET_PAPER_INTERFACE, SET_OPPONENT, SET_REWARD, SET_NUM_ACTIONS, SET_OBSERVATION,
- SET_WIDTH, SET_HEIGHT, SET_MAX_UNITS) = range(10)
-NUM_SETTINGS = 10
 #: Per-env flags of a step's outcome.
 OUT_ILLEGAL, OUT_DONE = 0, 1
+
+
+# --- The batch of games --------------------------------------------------------------------
+
+class BatchStatic(NamedTuple):
+    """The games' :class:`~atlatl_marl.engine.state.GameStatic` arrays, one row a game (unit rows
+    padded to the most units, city rows to the most cities), with each game's counts; the
+    scalars are every game's (all games are boards of one size, or the one fixed scenario)."""
+
+    terrain: np.ndarray  # int8 (n, hexes)
+    unit_type: np.ndarray  # int8 (n, max_units)
+    unit_faction: np.ndarray  # int8 (n, max_units)
+    city_hexes: np.ndarray  # int32 (n, max_cities)
+    n_cities: np.ndarray  # int64 (n,)
+    n_units: np.ndarray  # int64 (n,)
+    max_phases: int
+    city_score: float  # shared out among a game's cities by state.game_static
+    loss_penalty: float
+    num_actions: int
+
+
+class BatchDynamic(NamedTuple):
+    """The games' :class:`~atlatl_marl.engine.state.GameDynamic` arrays, one row a game."""
+
+    unit_strength: np.ndarray  # float64 (n, max_units)
+    unit_hex: np.ndarray  # int32 (n, max_units)
+    unit_alive: np.ndarray  # bool (n, max_units)
+    unit_done: np.ndarray  # bool (n, max_units)
+    unit_skipped: np.ndarray  # bool (n, max_units)
+    occupant: np.ndarray  # int32 (n, hexes)
+    city_owner: np.ndarray  # int8 (n, hexes)
+    clock: np.ndarray  # int64 (n, 3)
+    score: np.ndarray  # float64 (n, 1)
+
+
+class Geometry(NamedTuple):
+    """The board's tables, shared by every game (those of :func:`atlatl_marl.engine.game.grid_of`)."""
+
+    neighbours: np.ndarray
+    action_hexes: np.ndarray
+    distance: np.ndarray
+
+
+class EnvState(NamedTuple):
+    """What the wrapper keeps beside its game, one row a game."""
+
+    env_stream: np.ndarray  # uint64 (n, STREAM_SIZE): the env's generator (boards, opponent seeds)
+    opp_stream: np.ndarray  # uint64 (n, STREAM_SIZE): the opponent's generator
+    opp_memory: np.ndarray  # int64 (n, 2): the opponent's turn memory (policies.turns)
+    learner_memory: np.ndarray  # int64 (n, 2): the learner's turn memory
+    start_strength: np.ndarray  # float64 (n,): the learner's strength at the game's start
+    seed_words: np.ndarray  # uint64: work space for seeding the opponent's generator
+
+
+class VecSettings(NamedTuple):
+    """The env's settings, as the kernels read them."""
+
+    size: int  # L of the generated boards, 0 for the fixed scenario
+    learner: int  # rules.BLUE or rules.RED
+    paper_interface: bool  # the learner decides each unit once a phase
+    opponent: int  # the opponent's fast_kind (policies.builtin)
+    reward: int  # REWARD_PAPER, REWARD_ATLATL or REWARD_RAW
+    observation: int  # OBS_GLOBAL or OBS_LOCAL
+    width: int
+    height: int
 
 
 # --- One game of the batch -----------------------------------------------------------------
 
 @kernel
 def game_views(k, batch_static, batch_dynamic, geometry):
-    """Game ``k``'s ``(static, dynamic)`` tuples (the rules' layout) as views of the batch rows."""
-    terrain, unit_type, unit_faction, city_hexes, n_cities, params, n_units = batch_static
-    strength, unit_hex, alive, done, skipped, occupant, city_owner, clock, score = batch_dynamic
-    neighbours, action_hexes, distance = geometry
-    n, c = n_units[k], n_cities[k]
-    static = (terrain[k], neighbours, action_hexes, distance, unit_type[k, :n], unit_faction[k, :n],
-              city_hexes[k, :c], params[k])
-    dynamic = (strength[k, :n], unit_hex[k, :n], alive[k, :n], done[k, :n], skipped[k, :n], occupant[k],
-               city_owner[k], clock[k], score[k])
+    """Game ``k``'s ``(GameStatic, GameDynamic)`` (the rules' layout) as views of the batch rows."""
+    n, c = batch_static.n_units[k], batch_static.n_cities[k]
+    static = game_static(batch_static.terrain[k], geometry.neighbours, geometry.action_hexes, geometry.distance,
+                         batch_static.unit_type[k, :n], batch_static.unit_faction[k, :n],
+                         batch_static.city_hexes[k, :c], batch_static.max_phases, batch_static.city_score,
+                         batch_static.loss_penalty, batch_static.num_actions)
+    rows = batch_dynamic
+    dynamic = GameDynamic(rows.unit_strength[k, :n], rows.unit_hex[k, :n], rows.unit_alive[k, :n],
+                          rows.unit_done[k, :n], rows.unit_skipped[k, :n], rows.occupant[k], rows.city_owner[k],
+                          rows.clock[k], rows.score[k])
     return static, dynamic
 
 
@@ -80,13 +142,13 @@ def play_until_learner(static, dynamic, settings, opp_rng, opp_memory, learner_m
     """The wrapper's ``_play_until_learner``: the opponent's decisions, and the learner's
     automatic skips of units it has decided this phase (paper interface), until the learner
     has a fresh decision or the game is over."""
-    clock = dynamic[7]
-    learner = settings[SET_LEARNER]
+    clock = dynamic.clock
+    learner = settings.learner
     while clock[CLOCK_ON_MOVE] >= 0:
         if clock[CLOCK_FACTION] != learner:
-            action = policy_decision(settings[SET_OPPONENT], static, dynamic, opp_rng, opp_memory, mask, scratch)
+            action = policy_decision(settings.opponent, static, dynamic, opp_rng, opp_memory, mask, scratch)
             apply_decision(action, static, dynamic, scratch)
-        elif settings[SET_PAPER_INTERFACE] and had_turn(dynamic, learner_memory):
+        elif settings.paper_interface and had_turn(dynamic, learner_memory):
             apply_decision(SKIP, static, dynamic, scratch)
         else:
             return
@@ -108,18 +170,18 @@ def transition_reward(delta, strength_now, strength_start, terminal, kind):
 def learner_step(action, static, dynamic, settings, opp_rng, opp_memory, learner_memory, start_strength, mask,
                  scratch):
     """The wrapper's ``step`` for one game: returns (reward, illegal, score delta)."""
-    clock, score = dynamic[7], dynamic[8]
-    learner = settings[SET_LEARNER]
+    clock, score = dynamic.clock, dynamic.score
+    learner = settings.learner
     sign = 1.0 if learner == BLUE else -1.0
     score_before = score[0]
     legal_action_mask(static, dynamic, mask, scratch)
-    illegal = not (0 <= action < settings[SET_NUM_ACTIONS] and mask[action] != 0)
+    illegal = not (0 <= action < static.num_actions and mask[action] != 0)
     mark_turn(dynamic, learner_memory)
     apply_decision(SKIP if illegal else action, static, dynamic, scratch)
     play_until_learner(static, dynamic, settings, opp_rng, opp_memory, learner_memory, mask, scratch)
     delta = sign * (score[0] - score_before)
     reward = transition_reward(delta, faction_strength(learner, static, dynamic), start_strength,
-                               clock[CLOCK_ON_MOVE] < 0, settings[SET_REWARD])
+                               clock[CLOCK_ON_MOVE] < 0, settings.reward)
     return reward, illegal, delta
 
 
@@ -127,21 +189,23 @@ def learner_step(action, static, dynamic, settings, opp_rng, opp_memory, learner
 def observe(static, dynamic, settings, planes, out, frame_target, frame_weight, scratch):
     """The learner's observation of one game: the 18 planes (``observations.hex_planes``) into
     ``planes``, folded into ``out`` (18 x 49) around the wrapper's centre for ``"local"``."""
-    unit_hex, unit_alive, clock = dynamic[1], dynamic[2], dynamic[7]
-    unit_faction, unit_type, terrain, neighbours, occupant = static[5], static[4], static[0], static[1], dynamic[5]
-    learner = settings[SET_LEARNER]
+    unit_hex, unit_alive, clock = dynamic.unit_hex, dynamic.unit_alive, dynamic.clock
+    unit_faction, unit_type, occupant = static.unit_faction, static.unit_type, dynamic.occupant
+    learner = settings.learner
     planes[:] = 0.0
     obs_module.fill_planes(planes, learner, static, dynamic)
     u = clock[CLOCK_ON_MOVE]
     on_move = u >= 0 and clock[CLOCK_FACTION] == learner
     if on_move:
-        n = move_targets(unit_hex[u], unit_type[u], terrain, neighbours, occupant, scratch[0], scratch[1])
+        n = move_targets(unit_hex[u], unit_type[u], static.terrain, static.neighbours, occupant, scratch[0],
+                         scratch[1])
         for i in range(n):
             planes[obs_module.CH_LEGAL, scratch[0, i]] = 1.0
-        n = fire_targets(u, unit_type, unit_faction, unit_hex, static[2], occupant, static[3], scratch[0])
+        n = fire_targets(u, unit_type, unit_faction, unit_hex, static.action_hexes, occupant, static.distance,
+                         scratch[0])
         for i in range(n):
             planes[obs_module.CH_LEGAL, unit_hex[scratch[0, i]]] = 1.0
-    if settings[SET_OBSERVATION] == OBS_LOCAL:
+    if settings.observation == OBS_LOCAL:
         centre = -1  # observations.default_centre_unit, then the board's middle hex
         if on_move:
             centre = unit_hex[u]
@@ -151,7 +215,7 @@ def observe(static, dynamic, settings, planes, out, frame_target, frame_weight, 
                     centre = unit_hex[v]
                     break
         if centre < 0:
-            centre = (settings[SET_HEIGHT] // 2) * settings[SET_WIDTH] + settings[SET_WIDTH] // 2
+            centre = (settings.height // 2) * settings.width + settings.width // 2
         out[:] = 0.0
         obs_module.fold_window(planes, frame_target[centre], frame_weight[centre], out, False)
 
@@ -163,54 +227,31 @@ def reset_game(k, batch_static, batch_dynamic, geometry, env_state, settings, fi
     fixed scenario), the opponent's seed drawn next, then the opponent's play up to the
     learner's first decision; boards on which the learner never decides are redrawn. Returns
     False when no board gave the learner a decision."""
-    terrain, unit_type, unit_faction, city_hexes, n_cities, params, n_units = batch_static
-    env_stream, opp_stream, opp_memory, learner_memory, start_strength, seed_words = env_state
-    size = settings[SET_SIZE]
-    env_rng = as_stream(env_stream[k])
-    opp_rng = as_stream(opp_stream[k])
+    size = settings.size
+    env_rng = as_stream(env_state.env_stream[k])
+    opp_rng = as_stream(env_state.opp_stream[k])
     for _ in range(MAX_RESET_DRAWS):
-        if size > 0:  # a fresh board, as scenario.generate and rules.GameState build it
-            unit_hex_drawn, unit_faction_drawn, zone = work[0], work[1], work[2]
-            n, city, _ = draw_generated(size, env_rng, unit_hex_drawn, unit_faction_drawn, zone)
-            n_units[k] = n
-            n_cities[k] = 1
-            terrain[k, :] = CLEAR
-            terrain[k, city] = URBAN
-            city_hexes[k, 0] = city
-            params[k, 0] = 4.0 * size
-            params[k, 1] = PAPER_CITY_SCORE
-            params[k, 2] = PAPER_LOSS_PENALTY
-            params[k, 3] = settings[SET_NUM_ACTIONS]
+        if size > 0:  # a fresh board, drawn as scenario.generate draws it, built by the state module
+            drawn_hex, drawn_faction = work[0], work[1]
+            n, city, _ = draw_generated(size, env_rng, drawn_hex, drawn_faction, work[2])
+            batch_static.n_units[k] = n
+            batch_static.n_cities[k] = 1
             static, dynamic = game_views(k, batch_static, batch_dynamic, geometry)
-            strength, unit_hex, alive, done, skipped, occupant, city_owner, clock, score = dynamic
-            occupant[:] = -1
-            city_owner[:] = NEUTRAL
-            for u in range(n):
-                unit_type[k, u] = INFANTRY
-                unit_faction[k, u] = unit_faction_drawn[u]
-                strength[u] = rules.FULL_STRENGTH
-                unit_hex[u] = unit_hex_drawn[u]
-                alive[u] = True
-                done[u] = False
-                skipped[u] = False
-                occupant[unit_hex_drawn[u]] = u
-            clock[CLOCK_PHASES] = 0
-            clock[CLOCK_FACTION] = BLUE
-            clock[CLOCK_ON_MOVE] = -1
-            score[0] = 0.0
-            update_city_owners(static, dynamic)
-            advance(static, dynamic)
+            generated_board(city, drawn_hex, drawn_faction, static, dynamic)
+            start_dynamic(static, dynamic, NEUTRAL)
         else:
             static, dynamic = game_views(k, batch_static, batch_dynamic, geometry)
-            reset_dynamic(dynamic, fixed_dynamic)
+            copy_dynamic(dynamic, fixed_dynamic)
         # the opponent's generator: default_rng(env_rng.integers(SEED_BOUND))
         opp_seed = env_rng.integers(0, SEED_BOUND)
-        stream_seed(opp_stream[k], seed_words, set_game_index(seed_words, 0, opp_seed))
-        opp_memory[k, :] = NO_TURN
-        learner_memory[k, :] = NO_TURN
-        start_strength[k] = faction_strength(settings[SET_LEARNER], static, dynamic)
-        play_until_learner(static, dynamic, settings, opp_rng, opp_memory[k], learner_memory[k], mask, scratch)
-        if dynamic[7][CLOCK_ON_MOVE] >= 0:
+        seed_words = env_state.seed_words
+        stream_seed(env_state.opp_stream[k], seed_words, set_game_index(seed_words, 0, opp_seed))
+        env_state.opp_memory[k, :] = NO_TURN
+        env_state.learner_memory[k, :] = NO_TURN
+        env_state.start_strength[k] = faction_strength(settings.learner, static, dynamic)
+        play_until_learner(static, dynamic, settings, opp_rng, env_state.opp_memory[k], env_state.learner_memory[k],
+                           mask, scratch)
+        if dynamic.clock[CLOCK_ON_MOVE] >= 0:
             return True
         if size == 0:
             return False
@@ -221,9 +262,9 @@ def reset_game(k, batch_static, batch_dynamic, geometry, env_state, settings, fi
 def vec_reset(indices, batch_static, batch_dynamic, geometry, env_state, settings, fixed_static, fixed_dynamic,
               planes, out, frame_target, frame_weight, ok):
     """Reset the games ``indices`` and observe them."""
-    mask = np.empty(settings[SET_NUM_ACTIONS], np.int8)
-    scratch = np.empty((2, batch_dynamic[5].shape[1]), np.int64)
-    work = np.empty((3, batch_dynamic[5].shape[1]), np.int64)
+    mask = np.empty(batch_static.num_actions, np.int8)
+    scratch = np.empty((2, batch_dynamic.occupant.shape[1]), np.int64)
+    work = np.empty((3, batch_dynamic.occupant.shape[1]), np.int64)
     for i in range(indices.shape[0]):
         k = indices[i]
         ok[k] = reset_game(k, batch_static, batch_dynamic, geometry, env_state, settings, fixed_static,
@@ -238,22 +279,22 @@ def vec_step(actions, batch_static, batch_dynamic, geometry, env_state, settings
              flags, ok):
     """One learner decision in every game; finished games are observed into the terminal
     buffers, reset and observed again (SB3's auto-reset)."""
-    env_stream, opp_stream, opp_memory, learner_memory, start_strength, seed_words = env_state
-    mask = np.empty(settings[SET_NUM_ACTIONS], np.int8)
-    scratch = np.empty((2, batch_dynamic[5].shape[1]), np.int64)
-    work = np.empty((3, batch_dynamic[5].shape[1]), np.int64)
-    sign = 1.0 if settings[SET_LEARNER] == BLUE else -1.0
+    mask = np.empty(batch_static.num_actions, np.int8)
+    scratch = np.empty((2, batch_dynamic.occupant.shape[1]), np.int64)
+    work = np.empty((3, batch_dynamic.occupant.shape[1]), np.int64)
+    sign = 1.0 if settings.learner == BLUE else -1.0
     for k in range(actions.shape[0]):
         static, dynamic = game_views(k, batch_static, batch_dynamic, geometry)
-        opp_rng = as_stream(opp_stream[k])
-        reward, illegal, delta = learner_step(actions[k], static, dynamic, settings, opp_rng, opp_memory[k],
-                                              learner_memory[k], start_strength[k], mask, scratch)
+        opp_rng = as_stream(env_state.opp_stream[k])
+        reward, illegal, delta = learner_step(actions[k], static, dynamic, settings, opp_rng,
+                                              env_state.opp_memory[k], env_state.learner_memory[k],
+                                              env_state.start_strength[k], mask, scratch)
         rewards[k] = reward
         deltas[k] = delta
         flags[k, OUT_ILLEGAL] = illegal
-        done = dynamic[7][CLOCK_ON_MOVE] < 0
+        done = dynamic.clock[CLOCK_ON_MOVE] < 0
         flags[k, OUT_DONE] = done
-        final_scores[k] = sign * dynamic[8][0]
+        final_scores[k] = sign * dynamic.score[0]
         if done:
             observe(static, dynamic, settings, terminal_planes[k], terminal_out[k], frame_target, frame_weight,
                     scratch)
@@ -264,9 +305,9 @@ def vec_step(actions, batch_static, batch_dynamic, geometry, env_state, settings
 
 
 @kernel
-def vec_masks(batch_static, batch_dynamic, geometry, num_actions, masks):
+def vec_masks(batch_static, batch_dynamic, geometry, masks):
     """Every game's legal-action mask (all zeros for a finished game)."""
-    scratch = np.empty((2, batch_dynamic[5].shape[1]), np.int64)
+    scratch = np.empty((2, batch_dynamic.occupant.shape[1]), np.int64)
     for k in range(masks.shape[0]):
         static, dynamic = game_views(k, batch_static, batch_dynamic, geometry)
         legal_action_mask(static, dynamic, masks[k], scratch)
@@ -328,37 +369,45 @@ class AtlatlVecEnv(_VecEnvBase):
             game = None
             width = height = template.size
             max_units, max_cities = 2 * template.size, 1
-        grid = rules.grid_of(width, height)
+        grid = grid_of(width, height)
         hexes = grid.size
         self.width, self.height = width, height
-        self._geometry = (grid.neighbours, grid.action_hexes, grid.distance)
-        self._settings = np.zeros(NUM_SETTINGS, np.int64)
-        self._settings[[SET_SIZE, SET_LEARNER, SET_PAPER_INTERFACE, SET_OPPONENT, SET_REWARD, SET_NUM_ACTIONS,
-                        SET_OBSERVATION, SET_WIDTH, SET_HEIGHT, SET_MAX_UNITS]] = [
-            0 if fixed is not None else template.size, self.learner, interface == INTERFACES[0], kind,
-            REWARDS.index(reward), self.num_actions, OBSERVATION_KINDS[observation], width, height, max_units]
+        self._geometry = Geometry(grid.neighbours, grid.action_hexes, grid.distance)
+        self._settings = VecSettings(size=0 if fixed is not None else int(template.size), learner=int(self.learner),
+                                     paper_interface=interface == INTERFACES[0], opponent=int(kind),
+                                     reward=REWARDS.index(reward), observation=OBSERVATION_KINDS[observation],
+                                     width=int(width), height=int(height))
+        if game is not None:
+            max_phases, city_score, loss_penalty = game.max_phases, game.city_score, game.loss_penalty
+        else:
+            max_phases, city_score, loss_penalty = paper_scoring(template.size)
         n = n_envs
-        self._static = (np.full((n, hexes), CLEAR, np.int8), np.zeros((n, max_units), np.int8),
-                        np.zeros((n, max_units), np.int8), np.zeros((n, max_cities), np.int32),
-                        np.zeros(n, np.int64), np.zeros((n, 4), np.float64), np.zeros(n, np.int64))
-        self._dynamic = (np.zeros((n, max_units)), np.full((n, max_units), -1, np.int32),
-                         np.zeros((n, max_units), bool), np.zeros((n, max_units), bool),
-                         np.zeros((n, max_units), bool), np.full((n, hexes), -1, np.int32),
-                         np.full((n, hexes), NEUTRAL, np.int8), np.zeros((n, 3), np.int64), np.zeros((n, 1)))
+        self._static = BatchStatic(np.full((n, hexes), CLEAR, np.int8), np.zeros((n, max_units), np.int8),
+                                   np.zeros((n, max_units), np.int8), np.zeros((n, max_cities), np.int32),
+                                   np.zeros(n, np.int64), np.zeros(n, np.int64), int(max_phases), float(city_score),
+                                   float(loss_penalty), int(self.num_actions))
+        self._dynamic = BatchDynamic(np.zeros((n, max_units)), np.full((n, max_units), -1, np.int32),
+                                     np.zeros((n, max_units), bool), np.zeros((n, max_units), bool),
+                                     np.zeros((n, max_units), bool), np.full((n, hexes), -1, np.int32),
+                                     np.full((n, hexes), NEUTRAL, np.int8), np.zeros((n, 3), np.int64),
+                                     np.zeros((n, 1)))
         if game is not None:
             state = game.new_initial_state()
             self._fixed_static, self._fixed_dynamic = game.static, state.dynamic
-            for row, value in zip(self._static, (game.terrain, game.unit_type, game.unit_faction,
-                                                 game.city_hexes if len(game.city_hexes) else [0],
-                                                 len(game.city_hexes), game.static[7], game.num_units)):
-                row[:] = value
+            rows = self._static
+            rows.terrain[:] = game.terrain
+            rows.unit_type[:] = game.unit_type
+            rows.unit_faction[:] = game.unit_faction
+            rows.city_hexes[:] = game.city_hexes if len(game.city_hexes) else [0]
+            rows.n_cities[:] = len(game.city_hexes)
+            rows.n_units[:] = game.num_units
         else:  # placeholders of the right types: generated boards never read them
-            probe = rules.Game(Scenario(width, height, (CLEAR,) * hexes, (), max_phases=0))
+            probe = Game(Scenario(width, height, (CLEAR,) * hexes, (), max_phases=0))
             self._fixed_static = probe.static
             self._fixed_dynamic = probe.new_initial_state().dynamic
-        self._env_state = (np.zeros((n, STREAM_SIZE), np.uint64), np.zeros((n, STREAM_SIZE), np.uint64),
-                           np.full((n, 2), NO_TURN, np.int64), np.full((n, 2), NO_TURN, np.int64), np.zeros(n),
-                           np.zeros(entropy_words(0)[0].shape, np.uint64))
+        self._env_state = EnvState(np.zeros((n, STREAM_SIZE), np.uint64), np.zeros((n, STREAM_SIZE), np.uint64),
+                                   np.full((n, 2), NO_TURN, np.int64), np.full((n, 2), NO_TURN, np.int64),
+                                   np.zeros(n), np.zeros(entropy_words(0)[0].shape, np.uint64))
         self._seeded = np.zeros(n, bool)
         if observation == "local":
             frames = [obs_module.local_frame(width, height, c) for c in range(hexes)]
@@ -379,14 +428,25 @@ class AtlatlVecEnv(_VecEnvBase):
         self._flags = np.zeros((n, 2), bool)
         self._ok = np.ones(n, bool)
         self._actions: np.ndarray | None = None
+        self._entry_points: dict = {}
         if seed is not None:
             self.seed(seed)
+
+    def _run(self, fn, *args):
+        """``fn(*args)`` through its compiled entry point for this env's buffers (found at the
+        first call, see :func:`atlatl_marl.engine.compile.entry_point`): the batch's named
+        tuples would cost microseconds of numba's type dispatch at every call. Every call of one
+        kernel passes the same buffers, or arrays of the same dtype and layout."""
+        call = self._entry_points.get(fn)
+        if call is None:
+            call = self._entry_points[fn] = entry_point(fn, *args)
+        return call(*args)
 
     # -- seeding and observations ----------------------------------------------------------------
 
     def _seed_streams(self) -> None:
         """Seed the envs that were given seeds (or that never had one) before a reset."""
-        env_stream = self._env_state[0]
+        env_stream = self._env_state.env_stream
         for k in range(self.num_envs):
             seed = self._seeds[k]
             if seed is None and self._seeded[k]:
@@ -408,7 +468,7 @@ class AtlatlVecEnv(_VecEnvBase):
     def _check_ok(self) -> None:
         if not self._ok.all():
             raise RuntimeError("the learner never gets a decision in this scenario "
-                               f"({rules.FACTIONS[self.learner]} against {self.opponent_name})")
+                               f"({FACTIONS[self.learner]} against {self.opponent_name})")
 
     # -- VecEnv API -------------------------------------------------------------------------------
 
@@ -416,25 +476,25 @@ class AtlatlVecEnv(_VecEnvBase):
         self._seed_streams()
         self._reset_options()
         indices = np.arange(self.num_envs)
-        vec_reset(indices, self._static, self._dynamic, self._geometry, self._env_state, self._settings,
-                  self._fixed_static, self._fixed_dynamic, self._planes, self._folded, self._frame_target,
-                  self._frame_weight, self._ok)
+        self._run(vec_reset, indices, self._static, self._dynamic, self._geometry, self._env_state,
+                  self._settings, self._fixed_static, self._fixed_dynamic, self._planes, self._folded,
+                  self._frame_target, self._frame_weight, self._ok)
         self._check_ok()
         self.reset_infos = [self._info(k) for k in range(self.num_envs)]
         return self._observations(self._planes, self._folded)
 
     def step_async(self, actions) -> None:
-        self._actions = np.asarray(actions, dtype=np.int64).reshape(self.num_envs)
+        self._actions = np.array(actions, dtype=np.int64, order="C").reshape(self.num_envs)  # always a fresh C array
 
     def step_wait(self):
         if self._actions is None:
             raise RuntimeError("step_wait() without step_async()")
         if not self._seeded.all():
             raise RuntimeError("step() before reset(): call reset() first")
-        vec_step(self._actions, self._static, self._dynamic, self._geometry, self._env_state, self._settings,
-                 self._fixed_static, self._fixed_dynamic, self._planes, self._folded, self._terminal_planes,
-                 self._terminal_folded, self._frame_target, self._frame_weight, self._rewards, self._deltas,
-                 self._final_scores, self._flags, self._ok)
+        self._run(vec_step, self._actions, self._static, self._dynamic, self._geometry, self._env_state,
+                  self._settings, self._fixed_static, self._fixed_dynamic, self._planes, self._folded,
+                  self._terminal_planes, self._terminal_folded, self._frame_target, self._frame_weight,
+                  self._rewards, self._deltas, self._final_scores, self._flags, self._ok)
         self._actions = None
         self._check_ok()
         dones = self._flags[:, OUT_DONE].copy()
@@ -447,7 +507,7 @@ class AtlatlVecEnv(_VecEnvBase):
                                                                   slice(k, k + 1))[0]
                 info["TimeLimit.truncated"] = False
             else:
-                info["score"] = self.sign * float(self._dynamic[8][k, 0])
+                info["score"] = self.sign * float(self._dynamic.score[k, 0])
             infos.append(info)
         obs = self._observations(self._planes, self._folded)
         return obs, self._rewards.astype(np.float32), dones, infos
@@ -455,7 +515,7 @@ class AtlatlVecEnv(_VecEnvBase):
     def masks(self) -> np.ndarray:
         """int8 ``(n_envs, num_actions)``: the legal actions of each game's learner unit on move."""
         masks = np.zeros((self.num_envs, self.num_actions), np.int8)
-        vec_masks(self._static, self._dynamic, self._geometry, self.num_actions, masks)
+        self._run(vec_masks, self._static, self._dynamic, self._geometry, masks)
         return masks
 
     def action_masks(self) -> np.ndarray:
@@ -466,7 +526,7 @@ class AtlatlVecEnv(_VecEnvBase):
         pass
 
     def _info(self, k: int) -> dict[str, Any]:
-        return {"score": self.sign * float(self._dynamic[8][k, 0])}
+        return {"score": self.sign * float(self._dynamic.score[k, 0])}
 
     def _attribute(self, name: str, k: int):
         if name == "action_masks":

@@ -17,7 +17,8 @@ import weakref
 
 import numpy as np
 
-from atlatl_marl.engine.rules import SKIP, GameState
+from atlatl_marl.engine.game import GameState
+from atlatl_marl.engine.rules import SKIP
 from atlatl_marl.learn.model_file import load_model
 from atlatl_marl.envs.stacking import FrameHistory
 from policies.turns import TurnMemory

@@ -7,13 +7,8 @@ scores); policies without ``act_batch`` are asked game by game in between.
 
 from __future__ import annotations
 
-import sys
-import time
-
-import numpy as np
-
 from atlatl_marl.play.games import start_game
-from atlatl_marl.play.pit import PitResult
+from atlatl_marl.play.pit import GameTally
 from policies import make_policy
 
 #: Default number of games evaluated in lockstep by :func:`pit_batched`.
@@ -33,8 +28,6 @@ def pit_batched(blue, red, source, games: int, seed: int = 0, batch: int = DEFAU
     ``batch`` games in lockstep: every policy that has ``act_batch`` answers all of them with one
     forward pass per round. ``blue``/``red`` are policy names or built policies; a built
     policy without ``act_batch`` is used for one game at a time only when ``batch == 1``."""
-    if games < 1:
-        raise ValueError("games must be at least 1")
     batch = max(1, min(int(batch), games))
 
     def build(spec):
@@ -62,49 +55,37 @@ def pit_batched(blue, red, source, games: int, seed: int = 0, batch: int = DEFAU
         game, rng = start_game(source, seed, i)  # as pit starts it: the same game
         return _Slot(i, game.new_initial_state(), players_for(rng, rng))
 
-    scores = np.empty(games)
-    decisions = 0
-    bar = None
-    if progress is None:
-        progress = sys.stderr.isatty()
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=games, unit="game", desc="batched pit", file=sys.stderr)
-    started = time.perf_counter()
     next_game = 0
     active: list[_Slot] = []
-    while active or next_game < games:
-        while len(active) < batch and next_game < games:
-            active.append(start(next_game))
-            next_game += 1
-        waiting: dict[int, list[_Slot]] = {}
-        still = []
-        for slot in active:
-            state = slot.state
-            while state.unit_on_move >= 0 and not batched[state.faction_on_move]:
-                state.apply_action(slot.players[state.faction_on_move].act(state))
-                decisions += 1
-            if state.unit_on_move < 0:
-                scores[slot.index] = state.score
-                for side in (0, 1):
-                    if not batched[side]:
-                        spare[side].append(slot.players[side])
-                if bar is not None:
-                    bar.update(1)
-                continue
-            waiting.setdefault(state.faction_on_move, []).append(slot)
-            still.append(slot)
-        active = still
-        for side, group in waiting.items():
-            states = [slot.state for slot in group]
-            for state, action in zip(states, shared[side].act_batch(states)):
-                state.apply_action(action)
-                decisions += 1
-    if bar is not None:
-        bar.close()
-    seconds = time.perf_counter() - started
-    return PitResult(_policy_label(blue), _policy_label(red), source.describe(), seed, scores, decisions, seconds, 1)
+    with GameTally(games, "batched pit", progress) as tally:
+        while active or next_game < games:
+            while len(active) < batch and next_game < games:
+                active.append(start(next_game))
+                next_game += 1
+            waiting: dict[int, list[_Slot]] = {}
+            still = []
+            decisions = 0
+            for slot in active:
+                state = slot.state
+                while state.unit_on_move >= 0 and not batched[state.faction_on_move]:
+                    state.apply_action(slot.players[state.faction_on_move].act(state))
+                    decisions += 1
+                if state.unit_on_move < 0:
+                    tally.add(slot.index, state.score, 0)
+                    for side in (0, 1):
+                        if not batched[side]:
+                            spare[side].append(slot.players[side])
+                    continue
+                waiting.setdefault(state.faction_on_move, []).append(slot)
+                still.append(slot)
+            active = still
+            for side, group in waiting.items():
+                states = [slot.state for slot in group]
+                for state, action in zip(states, shared[side].act_batch(states)):
+                    state.apply_action(action)
+                    decisions += 1
+            tally.decisions += decisions
+        return tally.result(_policy_label(blue), _policy_label(red), source, seed, 1)
 
 
 def _policy_label(spec) -> str:

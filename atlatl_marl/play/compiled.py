@@ -14,11 +14,10 @@ from __future__ import annotations
 import numpy as np
 
 from atlatl_marl.engine.compile import kernel
+from atlatl_marl.engine.game import grid_of
 from atlatl_marl.engine.random_stream import STREAM_SIZE, as_stream, entropy_words, set_game_index, stream_seed
-from atlatl_marl.engine.rules import (CLEAR, CLOCK_FACTION, CLOCK_ON_MOVE, DID_ILLEGAL, INFANTRY, NEUTRAL,
-                                      NUM_ACTIONS_RING1, PARAM_NUM_ACTIONS, URBAN, advance, apply_decision,
-                                      grid_of, update_city_owners)
-from atlatl_marl.engine.scenario import PAPER_CITY_SCORE, PAPER_LOSS_PENALTY, draw_generated
+from atlatl_marl.engine.rules import CLOCK_FACTION, CLOCK_ON_MOVE, DID_ILLEGAL, NUM_ACTIONS_RING1, apply_decision
+from atlatl_marl.engine.state import clone_dynamic, copy_dynamic, new_generated_game
 from policies.builtin import policy_decision
 
 @kernel(allocates=False)
@@ -28,7 +27,7 @@ def play_loop(static, dynamic, rng, blue_kind, red_kind, memory, mask, scratch):
     Returns -1 decisions when a policy chose an illegal action (a bug: raising here would
     need the reference counting this loop is compiled without).
     """
-    clock, score = dynamic[7], dynamic[8]
+    clock, score = dynamic.clock, dynamic.score
     decisions = 0
     while clock[CLOCK_ON_MOVE] >= 0:
         faction = clock[CLOCK_FACTION]
@@ -43,8 +42,8 @@ def play_loop(static, dynamic, rng, blue_kind, red_kind, memory, mask, scratch):
 @kernel
 def play_to_end(static, dynamic, rng, blue_kind, red_kind):
     """Play the state ``dynamic`` to the end; returns (blue's score, decisions taken)."""
-    scratch = np.empty((2, static[0].shape[0]), np.int64)
-    mask = np.empty(int(static[7][PARAM_NUM_ACTIONS]), np.int8)
+    scratch = np.empty((2, static.terrain.shape[0]), np.int64)
+    mask = np.empty(static.num_actions, np.int8)
     memory = np.full((2, 2), -1, np.int64)  # random-uniform's turn memory, one row a faction
     result = play_loop(static, dynamic, rng, blue_kind, red_kind, memory, mask, scratch)
     if result[1] < 0:
@@ -55,46 +54,8 @@ def play_to_end(static, dynamic, rng, blue_kind, red_kind):
 @kernel
 def play_generated_game(size, rng, blue_kind, red_kind, neighbours, action_hexes, distance):
     """Draw one of the paper's L x L scenarios from ``rng`` and play it to the end."""
-    n_hexes = size * size
-    unit_hex = np.empty(2 * size, np.int64)
-    unit_faction = np.empty(2 * size, np.int64)
-    zone = np.empty(n_hexes, np.int64)
-    n, city, _ = draw_generated(size, rng, unit_hex, unit_faction, zone)
-    terrain = np.full(n_hexes, CLEAR, np.int8)
-    terrain[city] = URBAN
-    city_hexes = np.full(1, city, np.int32)
-    params = np.array([4.0 * size, PAPER_CITY_SCORE, PAPER_LOSS_PENALTY, NUM_ACTIONS_RING1 * 1.0])
-    static = (terrain, neighbours, action_hexes, distance, np.full(n, INFANTRY, np.int8),
-              unit_faction[:n].astype(np.int8), city_hexes, params)
-    occupant = np.full(n_hexes, -1, np.int32)
-    for u in range(n):
-        occupant[unit_hex[u]] = u
-    city_owner = np.full(n_hexes, NEUTRAL, np.int8)
-    dynamic = (np.full(n, 100.0), unit_hex[:n].astype(np.int32), np.ones(n, np.bool_), np.zeros(n, np.bool_),
-               np.zeros(n, np.bool_), occupant, city_owner, np.array([0, 0, -1], np.int64), np.zeros(1))
-    update_city_owners(static, dynamic)
-    advance(static, dynamic)
+    static, dynamic = new_generated_game(size, rng, neighbours, action_hexes, distance, NUM_ACTIONS_RING1)
     return play_to_end(static, dynamic, rng, blue_kind, red_kind)
-
-
-@kernel(allocates=False)
-def _copy_into(target, source):
-    for i in range(source.shape[0]):
-        target[i] = source[i]
-
-
-@kernel(allocates=False)
-def reset_dynamic(dynamic, initial):
-    """Copy the state ``initial`` into ``dynamic`` (same shapes), array by array."""
-    _copy_into(dynamic[0], initial[0])
-    _copy_into(dynamic[1], initial[1])
-    _copy_into(dynamic[2], initial[2])
-    _copy_into(dynamic[3], initial[3])
-    _copy_into(dynamic[4], initial[4])
-    _copy_into(dynamic[5], initial[5])
-    _copy_into(dynamic[6], initial[6])
-    _copy_into(dynamic[7], initial[7])
-    _copy_into(dynamic[8], initial[8])
 
 
 @kernel
@@ -116,14 +77,13 @@ def play_fixed_games(static, initial, blue_kind, red_kind, entropy, n_seed_words
     """Like :func:`play_generated_games`, every game from the state ``initial`` of one scenario."""
     state = np.empty(STREAM_SIZE, np.uint64)
     rng = as_stream(state)
-    dynamic = (initial[0].copy(), initial[1].copy(), initial[2].copy(), initial[3].copy(), initial[4].copy(),
-               initial[5].copy(), initial[6].copy(), initial[7].copy(), initial[8].copy())
-    scratch = np.empty((2, static[0].shape[0]), np.int64)
-    mask = np.empty(int(static[7][PARAM_NUM_ACTIONS]), np.int8)
+    dynamic = clone_dynamic(initial)
+    scratch = np.empty((2, static.terrain.shape[0]), np.int64)
+    mask = np.empty(static.num_actions, np.int8)
     memory = np.empty((2, 2), np.int64)
     for k in range(scores.shape[0]):
         stream_seed(state, entropy, set_game_index(entropy, n_seed_words, start + k))
-        reset_dynamic(dynamic, initial)
+        copy_dynamic(dynamic, initial)
         memory[:] = -1
         scores[k], decisions[k] = play_loop(static, dynamic, rng, blue_kind, red_kind, memory, mask, scratch)
         if decisions[k] < 0:

@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from atlatl_marl.engine.rules import BLUE, Game, GameState
+from atlatl_marl.engine.game import Game, GameState
+from atlatl_marl.engine.rules import BLUE
 from atlatl_marl.engine.source import ScenarioSource
 
 

@@ -83,6 +83,46 @@ class PitResult:
         }
 
 
+class GameTally:
+    """What every runner of many games keeps: blue's scores in game order, the decision count,
+    the progress bar (shown when ``progress`` is true, or by default on a terminal) and the
+    clock; :meth:`result` makes the :class:`PitResult`. Use it as a context manager, so the
+    bar is closed however the run ends."""
+
+    def __init__(self, games: int, label: str, progress: bool | None = None):
+        if games < 1:
+            raise ValueError("games must be at least 1")
+        self.scores = np.empty(games)
+        self.decisions = 0
+        if progress is None:
+            progress = sys.stderr.isatty()
+        self._bar = None
+        if progress:
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=games, unit="game", desc=label, file=sys.stderr)
+        self._started = time.perf_counter()
+
+    def add(self, start: int, scores, decisions: int) -> None:
+        """Games ``start, start + 1, ...`` ended with blue's ``scores`` after ``decisions`` in all."""
+        scores = np.atleast_1d(scores)
+        self.scores[start:start + len(scores)] = scores
+        self.decisions += int(decisions)
+        if self._bar is not None:
+            self._bar.update(len(scores))
+
+    def result(self, blue: str, red: str, source: ScenarioSource, seed: int, workers: int) -> PitResult:
+        return PitResult(blue, red, source.describe(), seed, self.scores, self.decisions,
+                         time.perf_counter() - self._started, workers)
+
+    def __enter__(self) -> "GameTally":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._bar is not None:
+            self._bar.close()
+
+
 def pit(blue: str, red: str, source: ScenarioSource, games: int, seed: int = 0, workers: int = 1,
         progress: bool | None = None, chunk: int | None = None) -> PitResult:
     """Play ``games`` games of ``blue`` against ``red`` (policy names); blue's scores in game order."""
@@ -93,36 +133,16 @@ def pit(blue: str, red: str, source: ScenarioSource, games: int, seed: int = 0, 
     if chunk is None:
         chunk = max(1, min(500, math.ceil(games / (workers * 8))))
     tasks = [(source, blue, red, seed, s, min(s + chunk, games)) for s in range(0, games, chunk)]
-    scores = np.empty(games)
-    if progress is None:
-        progress = sys.stderr.isatty()
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=games, unit="game", desc=f"{blue} vs {red}", file=sys.stderr)
-    started = time.perf_counter()
-
-    def collect(results) -> int:
-        played = 0
-        for start, s, d in results:
-            scores[start:start + len(s)] = s
-            played += int(d.sum())
-            if bar is not None:
-                bar.update(len(s))
-        return played
-
-    try:
+    with GameTally(games, f"{blue} vs {red}", progress) as tally:
         if workers == 1:
-            decisions = collect(map(_play_range, tasks))
+            results = map(_play_range, tasks)
+            for start, scores, decisions in results:
+                tally.add(start, scores, decisions.sum())
         else:
             import multiprocessing as mp
 
             # the pool is terminated on the way out, also when interrupted
             with mp.get_context("fork" if os.name == "posix" else "spawn").Pool(workers) as pool:
-                decisions = collect(pool.imap_unordered(_play_range, tasks))
-    finally:
-        if bar is not None:
-            bar.close()
-    seconds = time.perf_counter() - started
-    return PitResult(blue, red, source.describe(), seed, scores, decisions, seconds, workers)
+                for start, scores, decisions in pool.imap_unordered(_play_range, tasks):
+                    tally.add(start, scores, decisions.sum())
+        return tally.result(blue, red, source, seed, workers)

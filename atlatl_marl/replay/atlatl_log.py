@@ -11,10 +11,11 @@ led to. An observation holds every unit (``currentStrength``, ``hex``, ``canMove
 
 :func:`import_game` plays the logged game through this engine and compares what Atlatl observed
 with what the rules give after every transition: positions, strengths, which units are out,
-city owners and the score (as IEEE doubles). It raises :class:`~atlatl_marl.replay.ReplayError`
-at the first difference, naming the observation. When the log holds no action messages, each
-transition is read from what changed between two observations: a unit on a new hex moved, a
-unit that lost strength was fired at, and a transition that changed nothing was a pass.
+city owners and the score (as IEEE doubles). It raises
+:class:`~atlatl_marl.replay.record.ReplayError` at the first difference, naming the observation.
+When the log holds no action messages, each transition is read from what changed between two
+observations: a unit on a new hex moved, a unit that lost strength was fired at, and a
+transition that changed nothing was a pass.
 
 Two things are read, not replayed:
 
@@ -32,11 +33,12 @@ import dataclasses
 import json
 import os
 
-from atlatl_marl.engine import rules
+from atlatl_marl.engine import Event, Game, GameState, rules
+from atlatl_marl.engine.hexgrid import parse_hex_name
+from atlatl_marl.engine.rules import FACTIONS, SKIP
+from atlatl_marl.engine.scenario import ScenarioError, scenario_from_dict
 from atlatl_marl.files import read_bytes
 from atlatl_marl.replay.record import ReplayError, record_from_events
-from atlatl_marl.engine.rules import FACTIONS, SKIP, Game, GameState
-from atlatl_marl.engine.scenario import ScenarioError, scenario_from_dict
 
 #: First text of an Atlatl log file.
 LOG_PREFIX = "replayData = ["
@@ -158,14 +160,13 @@ def _observation(message: dict, number: int, unit_index: dict[str, int], game: G
         raise ReplayError(f"{where}: the status lacks score, phaseCount or onMove") from None
 
 
-def _hex_index(hex_name, game: Game, where: str) -> int:
+def _hex_index(name, game: Game, where: str) -> int:
     try:
-        prefix, col, row = str(hex_name).split("-")
-        col, row = int(col), int(row)
-    except ValueError:
-        raise ReplayError(f"{where}: {hex_name!r} is not a hex name") from None
-    if prefix != "hex" or not (0 <= col < game.width and 0 <= row < game.height):
-        raise ReplayError(f"{where}: {hex_name!r} is not on the map")
+        col, row = parse_hex_name(name)
+    except ValueError as exc:
+        raise ReplayError(f"{where}: {exc}") from None
+    if not (0 <= col < game.width and 0 <= row < game.height):
+        raise ReplayError(f"{where}: {name!r} is not on the map")
     return game.grid.index(col, row)
 
 
@@ -182,7 +183,7 @@ def _owner(owner, where: str) -> int:
 def import_game(scenario_doc: dict, messages: list[dict], name: str = "log", game_number: int = 0):
     """Play a logged game through the rules, checking every observation; return ``(record, checked)``.
 
-    ``record`` is this project's game record (see :mod:`atlatl_marl.replay`), ready for the
+    ``record`` is this project's game record (see :mod:`atlatl_marl.replay.record`), ready for the
     viewer; ``checked`` counts the observations compared.
     """
     label = f"{name} game {game_number}"
@@ -214,7 +215,7 @@ def import_game(scenario_doc: dict, messages: list[dict], name: str = "log", gam
     units = tuple(dataclasses.replace(spec, hex=first.hexes[k]) for k, spec in enumerate(scenario.units))
     game = Game(dataclasses.replace(scenario, units=units))
     state = game.new_initial_state()
-    events: list[rules.Event] = []
+    events: list[Event] = []
     _compare(state, first, label, same_phase=True)
     for k in range(start + 1, len(steps)):
         action, seen = steps[k]
@@ -317,25 +318,22 @@ def _compare(state: GameState, seen: _Seen, label: str, same_phase: bool) -> Non
     for u in range(len(seen.hexes)):
         here = int(state.unit_hex[u]) if state.unit_alive[u] else -1
         if here != seen.hexes[u]:
-            raise ReplayError(f"{where}: unit {u} is at {_name(state.game, seen.hexes[u])} in Atlatl, "
-                              f"at {_name(state.game, here)} here")
+            raise ReplayError(f"{where}: unit {u} is at {_place(state.game, seen.hexes[u])} in Atlatl, "
+                              f"at {_place(state.game, here)} here")
         if here >= 0 and float(state.unit_strength[u]) != seen.strength[u]:
             raise ReplayError(f"{where}: unit {u} has strength {seen.strength[u]!r} in Atlatl, "
                               f"{float(state.unit_strength[u])!r} here")
     if same_phase:  # cities and score only once both engines stand at the same phase end
         for h, owner in seen.owners.items():
             if int(state.city_owner[h]) != owner:
-                raise ReplayError(f"{where}: the city at {_name(state.game, h)} is "
+                raise ReplayError(f"{where}: the city at {_place(state.game, h)} is "
                                   f"{_owner_name(owner)}'s in Atlatl, {_owner_name(int(state.city_owner[h]))}'s here")
         if state.score != seen.score:
             raise ReplayError(f"{where}: the score is {seen.score!r} in Atlatl, {state.score!r} here")
 
 
-def _name(game: Game, hex_index: int) -> str:
-    if hex_index < 0:
-        return "no hex (out)"
-    col, row = game.grid.coords(hex_index)
-    return f"hex-{col}-{row}"
+def _place(game: Game, hex_index: int) -> str:
+    return "no hex (out)" if hex_index < 0 else game.grid.name(hex_index)
 
 
 def _owner_name(owner: int) -> str:

@@ -1,0 +1,69 @@
+"""``atlatl pit``: play two policies head-to-head and report blue's mean score."""
+
+from __future__ import annotations
+
+import json
+
+from atlatl_marl.cli.options import add_scenario_group, positive_int, scenario_source
+from atlatl_marl.errors import UsageError
+from policies import is_model_name, policy_names
+
+HELP = "play two policies head-to-head and report blue's mean score"
+
+
+DESCRIPTION = ("Play N games of BLUE against RED and print blue's mean score, its standard "
+               "error and spread, wins/draws/losses and speed. Game i of seed S is the same "
+               "game whatever the worker count. Policies: " + ", ".join(policy_names()))
+
+
+def add_options(p) -> None:
+    p.add_argument("--blue", default="pass-agg", help="blue's policy")
+    p.add_argument("--red", default="pass-agg", help="red's policy")
+    add_scenario_group(p)
+    p.add_argument("--games", "-n", type=positive_int, default=1000, help="number of games")
+    p.add_argument("--seed", type=int, default=0, help="seed of the whole run")
+    p.add_argument("--workers", "-j", type=positive_int, default=1, help="processes to play in")
+    p.add_argument("--batch", type=positive_int, default=256,
+                   help="games played in lockstep when a policy answers in batches (dqn:PATH): one "
+                        "forward pass for all of them; such runs use one process")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar even on a terminal")
+    p.add_argument("--record", metavar="DIR",
+                   help="also save every game as DIR/game-NNNNNN.json (see `atlatl replay`)")
+
+
+def run(args) -> int:
+    from atlatl_marl.play import pit
+
+    source = scenario_source(args)
+    progress = False if args.no_progress or args.json else None
+    try:
+        if is_model_name(args.blue) or is_model_name(args.red):
+            from atlatl_marl.play.batched import pit_batched
+
+            result = pit_batched(args.blue, args.red, source, args.games, seed=args.seed, batch=args.batch,
+                                 progress=progress)
+        else:
+            result = pit(args.blue, args.red, source, args.games, seed=args.seed, workers=args.workers,
+                         progress=progress)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    if args.record:
+        from atlatl_marl.replay.recording import record_pit_games
+
+        try:
+            record_pit_games(args.record, args.blue, args.red, source, args.games, seed=args.seed)
+        except OSError as exc:
+            raise UsageError(f"cannot record games in {args.record}: {exc.strerror or exc}") from None
+    summary = result.summary()
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    print(f"{summary['blue']} (blue) vs {summary['red']} (red) on {summary['scenario']}, "
+          f"{summary['games']} games, seed {summary['seed']}")
+    print(f"  mean score (blue's side) {summary['mean']:+.3f}  sem {summary['sem']:.3f}  "
+          f"std {summary['std']:.3f}  min {summary['min']:+.3f}  max {summary['max']:+.3f}")
+    print(f"  blue wins {summary['blue_wins']}  draws {summary['draws']}  red wins {summary['red_wins']}")
+    print(f"  {summary['games_per_s']:.1f} games/s, {summary['decisions_per_s']:.0f} decisions/s "
+          f"on {summary['workers']} worker(s), {summary['seconds']:.2f} s")
+    return 0

@@ -1,0 +1,62 @@
+"""``atlatl train``: the paper's DQN against Pass-Agg, with checkpoints, resume and a metadata JSON.
+
+The options are :class:`atlatl_marl.learn.config.TrainConfig`'s fields (built by
+:func:`atlatl_marl.cli.options.add_config_options`), plus ``--resume``. The training itself is
+:mod:`atlatl_marl.learn.train`; torch is imported only when a run starts.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from dataclasses import replace
+
+from atlatl_marl.cli.options import add_config_options, config_kwargs
+from atlatl_marl.errors import UsageError
+from atlatl_marl.learn.checkpoints import Checkpointer, has_run, read_run_config
+from atlatl_marl.learn.config import TrainConfig
+
+
+def default_out(config: TrainConfig) -> str:
+    """``runs/ALGO-OBS-NET-L{size}-seedS`` (or the scenario file's name instead of ``L{size}``)."""
+    where = f"L{config.size}" if config.scenario is None else os.path.splitext(os.path.basename(config.scenario))[0]
+    return os.path.join("runs", f"{config.algo}-{config.obs}-{config.net}-{where}-seed{config.seed}")
+
+HELP = "train a DQN (the paper's) or MaskablePPO learner against a policy"
+DESCRIPTION = ("Train a learner on the single-agent wrapper against an opponent policy "
+               "(Pass-Agg by default) with the paper's DQN hyperparameters. Writes DIR/model.pt "
+               "(play it with --blue dqn:DIR/model.pt), DIR/model.json, TensorBoard logs and "
+               "checkpoints; --resume continues a killed run from its last checkpoint.")
+
+
+def add_options(p) -> None:
+    add_config_options(p, TrainConfig)
+    p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+
+
+def run(args) -> int:
+    from atlatl_marl.learn.train import train
+
+    if args.resume:
+        if not args.out:
+            raise UsageError("--resume needs --out DIR of the run to continue")
+        # the run's settings are those it was started with; only this invocation's own
+        # (threads, progress bar) come from the command line
+        config = replace(read_run_config(args.out), **config_kwargs(args, TrainConfig, invocation_only=True))
+        if not Checkpointer(config.out).latest():
+            print(f"atlatl train: no checkpoint in {args.out} yet; starting the run again", file=sys.stderr)
+    else:
+        config = TrainConfig(**config_kwargs(args, TrainConfig))
+        config.out = config.out or default_out(config)
+        if has_run(config.out):
+            raise UsageError(f"{config.out} already holds a run: use --resume, or another --out")
+    result = train(config, resume=args.resume)
+    meta = result.metadata
+    print(f"trained {meta['algo']} ({meta['net']} net, {meta['obs']} obs) for {meta['steps']} steps "
+          f"in {meta['wall_seconds']:.0f} s ({meta['steps_per_second']} steps/s)")
+    if meta["final_evaluation"]:
+        ev = meta["final_evaluation"]
+        print(f"  evaluation: mean score {ev['mean']:+.2f} +- {ev['sem']:.2f} over {ev['games']} games "
+              f"against {meta['opponent']}")
+    print(f"  model: {result.model_path}  (play it: atlatl pit --blue dqn:{result.model_path} ...)")
+    return 0

@@ -1,0 +1,163 @@
+"""A run folder: its layout, its run files, and atomic checkpoints of a learner.
+
+A run directory holds::
+
+    run.json            the run's configuration (``--resume`` reads it back)
+    model.pt            the trained policy: weights only (``dqn:DIR/model.pt`` plays it)
+    model.json          how it was trained: observation, board, network, steps, versions, evaluations
+    tb/                 TensorBoard logs (score, evaluation, loss, exploration)
+    checkpoints/        latest.json, the latest checkpoint and the replay buffer in chunks
+
+Every file is written with :func:`atlatl_marl.files.atomic_write` (a unique temporary name,
+fsync, rename), and ``latest.json`` is pointed at a checkpoint only once the checkpoint and its
+buffer chunks are in place, so a run killed at any moment, SIGKILL included, resumes from its
+last checkpoint. torch and numpy are imported inside the functions.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict
+
+from atlatl_marl.errors import UsageError
+from atlatl_marl.files import atomic_write, atomic_write_json
+from atlatl_marl.learn.config import TrainConfig
+
+RUN_FILE = "run.json"
+MODEL_FILE = "model.pt"
+METADATA_FILE = "model.json"
+CHECKPOINT_DIR = "checkpoints"
+LATEST_FILE = "latest.json"
+TENSORBOARD_DIR = "tb"
+CHECKPOINT_FORMAT = "atlatl-marl-checkpoint"
+REPLAY_ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts",
+                 "next_action_masks")
+
+
+# --- run files ------------------------------------------------------------------------------------
+
+def _write_json(path: str, data) -> None:
+    atomic_write_json(path, data, indent=2)
+
+
+def has_run(out: str) -> bool:
+    """Whether ``out`` holds a run (its ``run.json``)."""
+    return os.path.exists(os.path.join(out, RUN_FILE))
+
+
+def write_run_config(config: TrainConfig) -> None:
+    """``run.json``: the configuration of the run in ``config.out``."""
+    _write_json(os.path.join(config.out, RUN_FILE), asdict(config))
+
+
+def read_run_config(out: str) -> TrainConfig:
+    """The configuration saved in ``out``'s ``run.json``; UsageError when there is none."""
+    path = os.path.join(out, RUN_FILE)
+    if not os.path.exists(path):
+        raise UsageError(f"{out} holds no {RUN_FILE}: nothing to resume")
+    with open(path) as f:
+        return TrainConfig.from_dict(json.load(f))
+
+
+def write_metadata(out: str, metadata: dict) -> None:
+    """``model.json``: how the run's model was trained."""
+    _write_json(os.path.join(out, METADATA_FILE), metadata)
+
+
+# --- checkpoints ----------------------------------------------------------------------------------
+
+class Checkpointer:
+    """Atomic checkpoints of the learner, the optimiser, the counters and the replay buffer.
+
+    The buffer is saved in chunks: each checkpoint writes only the rows added since the last
+    one, and names the chunks it depends on, so a chunk written after it is ignored on resume.
+    Everything is read back with ``torch.load(weights_only=True)`` and ``np.load(allow_pickle=False)``.
+    """
+
+    def __init__(self, out: str):
+        self.dir = os.path.join(out, CHECKPOINT_DIR)
+        os.makedirs(self.dir, exist_ok=True)
+        self.chunks: list[dict] = []  # {"file", "start", "stop"} rows of the buffer
+        self.rows_saved = 0
+
+    def latest(self) -> dict | None:
+        path = os.path.join(self.dir, LATEST_FILE)
+        if not os.path.exists(path):
+            return None
+        with open(path) as f:
+            return json.load(f)
+
+    def save(self, model, extra: dict) -> str:
+        import numpy as np
+        import torch
+
+        buffer = getattr(model, "replay_buffer", None)
+        if buffer is not None:
+            rows = int(model.num_timesteps) // model.n_envs
+            start = max(self.rows_saved, rows - buffer.buffer_size)
+            if rows > start:
+                index = np.arange(start, rows) % buffer.buffer_size
+                name = f"replay-{start:010d}-{rows:010d}.npz"
+                arrays = {a: getattr(buffer, a)[index] for a in REPLAY_ARRAYS if hasattr(buffer, a)}
+                atomic_write(os.path.join(self.dir, name), lambda f: np.savez_compressed(f, **arrays))
+                self.chunks.append({"file": name, "start": start, "stop": rows})
+                self.rows_saved = rows
+            # chunks wholly overwritten since are no longer needed
+            self.chunks = [c for c in self.chunks if c["stop"] > rows - buffer.buffer_size]
+        step = int(model.num_timesteps)
+        name = f"step-{step:010d}.pt"
+        payload = {
+            "format": CHECKPOINT_FORMAT, "num_timesteps": step,
+            "n_calls": int(getattr(model, "_n_calls", 0)), "n_updates": int(getattr(model, "_n_updates", 0)),
+            "episode_num": int(getattr(model, "_episode_num", 0)),
+            "policy": model.policy.state_dict(), "optimizer": model.policy.optimizer.state_dict(),
+            "extra": json.dumps(extra),
+        }
+        atomic_write(os.path.join(self.dir, name), lambda f: torch.save(payload, f))
+        _write_json(os.path.join(self.dir, LATEST_FILE),
+                    {"checkpoint": name, "step": step, "chunks": self.chunks, "rows": self.rows_saved})
+        self._prune(keep={name, *(c["file"] for c in self.chunks)})
+        return name
+
+    def _prune(self, keep: set) -> None:
+        for entry in os.listdir(self.dir):
+            if entry != LATEST_FILE and entry not in keep:
+                try:
+                    os.remove(os.path.join(self.dir, entry))
+                except FileNotFoundError:  # pragma: no cover - raced with nothing we start
+                    pass
+
+    def restore(self, model) -> dict:
+        """Load the latest checkpoint into ``model``; returns the extra state saved with it."""
+        import numpy as np
+        import torch
+
+        latest = self.latest()
+        if latest is None:
+            raise FileNotFoundError(f"no checkpoint in {self.dir}")
+        payload = torch.load(os.path.join(self.dir, latest["checkpoint"]), map_location=model.device,
+                             weights_only=True)
+        if payload.get("format") != CHECKPOINT_FORMAT:
+            raise UsageError(f"{latest['checkpoint']} is not a checkpoint of this tool")
+        model.policy.load_state_dict(payload["policy"])
+        model.policy.optimizer.load_state_dict(payload["optimizer"])
+        model.num_timesteps = int(payload["num_timesteps"])
+        if hasattr(model, "_n_calls"):
+            model._n_calls = int(payload["n_calls"])
+        model._n_updates = int(payload["n_updates"])
+        model._episode_num = int(payload["episode_num"])
+        buffer = getattr(model, "replay_buffer", None)
+        if buffer is not None:
+            for chunk in latest["chunks"]:
+                with np.load(os.path.join(self.dir, chunk["file"]), allow_pickle=False) as data:
+                    index = np.arange(chunk["start"], chunk["stop"]) % buffer.buffer_size
+                    for a in REPLAY_ARRAYS:
+                        if a in data.files and hasattr(buffer, a):
+                            getattr(buffer, a)[index] = data[a]
+            rows = int(latest["rows"])
+            buffer.pos = rows % buffer.buffer_size
+            buffer.full = rows >= buffer.buffer_size
+            self.chunks = list(latest["chunks"])
+            self.rows_saved = rows
+        return json.loads(payload["extra"])

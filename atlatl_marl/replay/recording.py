@@ -1,0 +1,60 @@
+"""Recording games: play them with policies and keep each as a record (:mod:`.record`)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from atlatl_marl.engine import Game
+from atlatl_marl.engine.scenario import Scenario
+from atlatl_marl.play import play_game, start_game
+from atlatl_marl.replay.record import record_from_events, save_record
+from policies import make_policy
+
+#: File name of game ``index`` in a folder of recorded games.
+GAME_FILE = "game-{index:06d}.json"
+
+
+def record_game(scenario: Scenario | Game, blue, red, blue_seed=None, red_seed=None,
+                num_actions: int | None = None, info: dict | None = None) -> dict:
+    """Play one game and return its record.
+
+    ``blue`` and ``red`` are policies (objects with ``reset``/``act``) or policy names;
+    each is reset with its seed (a name is built with it).
+    """
+    game = scenario if isinstance(scenario, Game) else Game(scenario, num_actions=num_actions)
+    players, names = [], {}
+    for faction, policy, seed in (("blue", blue, blue_seed), ("red", red, red_seed)):
+        if isinstance(policy, str):
+            names[faction] = policy
+            policy = make_policy(policy, seed=seed)
+        else:
+            names[faction] = getattr(policy, "name", type(policy).__name__)
+        policy.reset(seed)
+        players.append(policy)
+    result = play_game(game.new_initial_state(), players[0], players[1], record=True)
+    return record_from_events(game, result.events, players=names, info=info)
+
+
+def record_pit_games(directory: str | os.PathLike, blue: str, red: str, source, games: int,
+                     seed: int = 0) -> list[Path]:
+    """Record games ``0..games-1`` of the pit run ``pit(blue, red, source, games, seed)``.
+
+    Game ``i`` uses the pit's seeds (:func:`atlatl_marl.play.start_game`), so its record
+    replays to the score that run reports for game ``i``. Files are ``game-000000.json``, ...
+    in ``directory`` (created if missing). Returns their paths in game order.
+    """
+    out = Path(directory)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for i in range(int(games)):
+        game, rng = start_game(source, seed, i)
+        record = record_game(game, blue, red, rng, rng,
+                             info={"seed": int(seed), "game": i, "source": source.describe()})
+        path = out / GAME_FILE.format(index=i)
+        save_record(record, path)
+        paths.append(path)
+    return paths
+
+
+__all__ = ["GAME_FILE", "record_game", "record_pit_games"]

@@ -1,0 +1,178 @@
+"""The browser viewer of a record, its text lines, and ``rgb_array`` frames of every step.
+
+The viewer (:func:`write_html`) is one HTML file with inline SVG and script and no network
+access (its content security policy forbids any). It draws what :func:`render.rgb_array
+<atlatl_marl.render.rgb_array>` draws, from the same layout and style. Every frame is computed
+here by the rules (:func:`viewer_data`); the page's script only draws. Keys: left/right arrows
+step (shift: ten steps), Home/End, space plays and pauses; ``game.html#step=N`` opens at step N.
+
+The page is the package file ``viewer.html`` with two placeholders: ``@TITLE@`` (HTML-escaped
+text) and ``@DATA@`` (script-safe JSON of :func:`viewer_data`).
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.resources
+import json
+import os
+import re
+from typing import Iterator
+
+import numpy as np
+
+from atlatl_marl import render
+from atlatl_marl.engine import Event, Game, GameState, rules
+from atlatl_marl.files import atomic_write_text
+from atlatl_marl.replay.record import replay_states
+
+#: Milliseconds between steps when the viewer plays, as offered in its speed menu.
+PLAY_INTERVALS_MS = (1000, 500, 200, 50)
+DEFAULT_PLAY_INTERVAL_MS = 500
+#: Steps taken by shift + arrow in the viewer.
+BIG_STEP = 10
+#: The page template, a file of this package.
+PAGE_FILE = "viewer.html"
+
+
+# --- Text -------------------------------------------------------------------------------------
+
+def phase_text(state: GameState) -> str:
+    """The phase as the viewer shows it: the phase in progress, of ``maxPhases``."""
+    game = state.game
+    if state.is_terminal():
+        return f"{game.max_phases}/{game.max_phases} (game over)"
+    return f"{state.phases_complete + 1}/{game.max_phases}"
+
+
+def score_text(score: float) -> str:
+    return f"{score:+.3f}"
+
+
+def on_move_text(state: GameState) -> str:
+    return "game over" if state.is_terminal() else f"{rules.FACTIONS[state.faction_on_move]} on move"
+
+
+def unit_label(game: Game, u: int) -> str:
+    """A unit as the viewer names it: faction, type and scenario name."""
+    name = game.scenario.units[u].name or f"unit {u}"
+    return f"{rules.FACTIONS[game.unit_faction[u]]} {rules.UNIT_TYPES[game.unit_type[u]]} '{name}'"
+
+
+def describe(game: Game, event: Event, step: int) -> str:
+    """One line about a decision, for the viewer's log."""
+    who = unit_label(game, event.unit)
+    if event.kind == "skip":
+        text = f"{who} is skipped"
+    elif event.kind == "move":
+        text = f"{who} moves {game.grid.name(event.from_hex)} -> {game.grid.name(event.to_hex)}"
+    else:
+        text = (f"{who} fires at {unit_label(game, event.target)} on {game.grid.name(event.to_hex)}: "
+                f"{event.damage:g} scored" + (", destroyed" if event.killed else ""))
+    if event.phases_ended:
+        phases = "phase ends" if event.phases_ended == 1 else f"{event.phases_ended} phases end"
+        text += f"; {phases}"
+    return f"{step}. {text}"
+
+
+# --- The page's data --------------------------------------------------------------------------
+
+def frame(state: GameState, event: Event | None, step: int) -> dict:
+    """What the page shows at one step (``event``: the decision that led to it, None at step 0).
+
+    ``unit_hex``: each unit's hex, -1 when out; ``unit_label``: each unit's strength as drawn;
+    ``city_owner``: each city's owner, in the order of the data's ``cities``; ``unit_on_move``:
+    the unit outlined (-1 when the game is over); ``status_text``, ``phase_text``,
+    ``score_text``, ``on_move_text``, ``event_text``: the lines shown; ``line``: the decision's
+    fire or move line, ``{"kind", "from_hex", "to_hex"}``, or None.
+    """
+    game = state.game
+    line = None
+    if event is not None and event.kind in ("move", "fire"):
+        line = {"kind": event.kind, "from_hex": int(event.from_hex), "to_hex": int(event.to_hex)}
+    return {
+        "unit_hex": [int(h) if alive else -1 for h, alive in zip(state.unit_hex, state.unit_alive)],
+        "unit_label": [render.strength_label(s) for s in state.unit_strength],
+        "city_owner": [int(state.city_owner[h]) for h in game.city_hexes],
+        "unit_on_move": int(state.unit_on_move),
+        "status_text": render.status_line(state),
+        "phase_text": phase_text(state),
+        "score_text": score_text(state.score),
+        "on_move_text": on_move_text(state),
+        "event_text": "start" if event is None else describe(game, event, step),
+        "line": line,
+    }
+
+
+def viewer_data(record: dict, name: str | None = None) -> dict:
+    """Everything the viewer page draws: static board, style, and one :func:`frame` per step."""
+    frames, game = [], None
+    for step, (state, event) in enumerate(replay_states(record, name)):
+        game = state.game
+        frames.append(frame(state, event, step))
+    centres, size = render.board_layout(game.width, game.height)
+    players = record.get("players") or {}
+    title = str(record.get("name") or "game")
+    versus = f"{players.get('blue', '?')} (blue) vs {players.get('red', '?')} (red)"
+    style = {k: (list(v) if isinstance(v, tuple) else v) for k, v in render.STYLE.items()}
+    return {
+        "title": title, "versus": versus, "size": list(size),
+        "centres": np.round(centres, 3).tolist(),
+        "hex_names": [game.grid.name(h) for h in range(game.grid.size)],
+        "terrain": [int(t) for t in game.terrain],
+        "terrain_names": list(rules.TERRAINS),
+        "cities": [int(h) for h in game.city_hexes],
+        "units": [{"faction": int(game.unit_faction[u]), "type": int(game.unit_type[u]),
+                   "name": unit_label(game, u)} for u in range(game.num_units)],
+        "types": {"infantry": rules.INFANTRY, "mechinf": rules.MECHINF, "armor": rules.ARMOR,
+                  "artillery": rules.ARTILLERY},
+        "neutral": rules.NEUTRAL,
+        "style": style,
+        "corners": [list(c) for c in render.hex_corners()],
+        "ring": [list(c) for c in render.hex_corners(render.STYLE["city_ring"])],
+        "intervals": list(PLAY_INTERVALS_MS), "interval": DEFAULT_PLAY_INTERVAL_MS,
+        "big_step": BIG_STEP,
+        "frames": frames,
+    }
+
+
+# --- The page ---------------------------------------------------------------------------------
+
+@functools.cache
+def page_template() -> str:
+    """The page with its ``@TITLE@`` and ``@DATA@`` placeholders (the package's ``viewer.html``)."""
+    return importlib.resources.files(__package__).joinpath(PAGE_FILE).read_text(encoding="utf-8")
+
+
+def _script_json(data) -> str:
+    """JSON safe inside a <script> element: no '<', '>' or '&' can close or confuse it."""
+    text = json.dumps(data, separators=(",", ":"), allow_nan=False)
+    return text.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
+
+
+def _html_text(text: str) -> str:
+    return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;").replace('"', "&quot;")
+
+
+def replay_html(record: dict, name: str | None = None) -> str:
+    """The self-contained viewer page of a record (checked against the rules first)."""
+    data = viewer_data(record, name)
+    fill = {"TITLE": _html_text(f"{data['title']}: {data['versus']}"), "DATA": _script_json(data)}
+    # One pass, so a name that reads "@DATA@" stays text.
+    return re.sub("@(TITLE|DATA)@", lambda m: fill[m.group(1)], page_template())
+
+
+def write_html(record: dict, path: str | os.PathLike, name: str | None = None) -> None:
+    """Write the viewer page of a record (atomically)."""
+    atomic_write_text(path, replay_html(record, name))
+
+
+def frames_rgb(record: dict, name: str | None = None) -> Iterator[np.ndarray]:
+    """``render.rgb_array`` pictures of every step of a record (the viewer's frames)."""
+    for state, event in replay_states(record, name):
+        yield render.rgb_array(state, event)
+
+
+__all__ = ["PLAY_INTERVALS_MS", "DEFAULT_PLAY_INTERVAL_MS", "BIG_STEP", "phase_text", "score_text",
+           "on_move_text", "unit_label", "describe", "frame", "viewer_data", "replay_html", "write_html",
+           "frames_rgb"]

@@ -1,0 +1,142 @@
+"""The sweep's configuration (:class:`SweepConfig`), declared once, and the cells it implies.
+
+Its fields are described as :class:`atlatl_marl.learn.config.TrainConfig`'s are (help, choices,
+flags, bounds in the field's metadata, see :func:`atlatl_marl.learn.config.setting`), and the
+settings it passes on to training (steps, network, algorithm, ...) are TrainConfig's own fields,
+derived from them (:func:`atlatl_marl.learn.config.derived`), so they are declared only there.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, fields
+
+from atlatl_marl.errors import UsageError
+from atlatl_marl.learn.config import TrainConfig, check_settings, derived, setting
+
+MODELS = ("local", "global", "rule-based", "random", "local-shared")
+DEFAULT_MODELS = ("local", "global", "rule-based", "random")
+#: The observation each trained model learns with.
+TRAINED = {"local": "local", "global": "global", "local-shared": "local"}
+PAPER_LEVELS = list(range(3, 13))
+EVAL_SEED_BASE = 500_000
+#: Each trained model of a level gets its own training seed.
+TRAIN_SEED_OFFSET = {"local": 0, "global": 7, "local-shared": 13}  # evaluation games never overlap the training runs' seeds
+
+
+def parse_levels(text: str) -> tuple:
+    """``"3-12"``, ``"3,5,8"``, ``"3..5 8"``: the sorted levels named."""
+    out = []
+    try:
+        for part in text.replace(",", " ").split():
+            if "-" in part or ".." in part:
+                a, b = part.replace("..", "-").split("-")
+                out.extend(range(int(a), int(b) + 1))
+            else:
+                out.append(int(part))
+    except ValueError:
+        out = []
+    if not out or min(out) < 3:
+        raise ValueError("levels are board sides L >= 3, e.g. 3-12 or 3,5,8")
+    return tuple(sorted(set(out)))
+
+
+def parse_models(text: str) -> tuple:
+    """``"local,rule-based"``: the models named, in that order."""
+    names = tuple(m.strip() for m in text.split(",") if m.strip())
+    bad = [m for m in names if m not in MODELS]
+    if bad or not names:
+        raise ValueError(f"unknown model(s) {bad}; choose from {', '.join(MODELS)}")
+    return names
+
+
+@dataclass(kw_only=True)
+class SweepConfig:
+    """Everything a sweep depends on (saved in ``sweep.json``). The fields are in the order the
+    command line lists them."""
+
+    out: str = setting("--out", cli_default="runs/sweep", help="output folder")
+    levels: tuple = setting("--levels", default=tuple(PAPER_LEVELS), parse=parse_levels,
+                            help="levels, e.g. 3-12 or 3,5,8")
+    models: tuple = setting("--models", default=DEFAULT_MODELS, parse=parse_models,
+                            help=f"comma list of {', '.join(MODELS)}")
+    train_steps: int = derived(TrainConfig, "steps", "--train-steps", default=20_000,
+                               help="DQN steps per trained model")
+    eval_games: int = setting("--eval-games", default=1000, minimum=2, help="games per evaluation cell")
+    trained_eval_games: int | None = setting("--trained-eval-games", default=None, minimum=2,
+                                             help="games per cell for the trained models (default: --eval-games)")
+    net: str = derived(TrainConfig, "net", default="small", help="network of trained models")
+    algo: str = derived(TrainConfig, "algo", choices=("dqn", "masked-dqn"), help="learning algorithm")
+    seed: int = setting("--seed", default=0, help="seed of the whole sweep")
+    workers: int = setting("--workers", default=1, minimum=1, help="cells run at once (local processes)")
+    random_policy: str = setting("--random-policy", default="random", choices=("random", "random-uniform"),
+                                 help="which random actor the random model is")
+    shared_size: int = setting("--shared-size", default=5, minimum=3, help="training level of local-shared")
+    backend: str = setting("--backend", default="local", choices=("local", "ray"),
+                           help="local processes, or Ray tasks (optional extra)")
+    ray_address: str | None = setting("--ray-address", default=None,
+                                      help="ray.init(address=...) for a cluster (default: local)")
+    resume_training: bool = setting("--resume-training", default=False,
+                                    help="continue cut-short training cells from their checkpoints (not bit-identical)")
+    # training and evaluation settings the command line leaves alone
+    eval_batch: int = derived(TrainConfig, "eval_batch")
+    #: None: the paper's 10k random steps scaled down with the budget (see learning_starts_for)
+    learning_starts: int | None = derived(TrainConfig, "learning_starts", flags=(), default=None)
+
+    def __post_init__(self):
+        self.levels, self.models = tuple(self.levels), tuple(self.models)
+        bad = [m for m in self.models if m not in MODELS]
+        if bad or not self.models:
+            raise UsageError(f"unknown model(s) {bad}; choose from {', '.join(MODELS)}")
+        if not self.levels or min(self.levels) < 3:
+            raise UsageError(f"levels start at 3, got {list(self.levels)}")
+        check_settings(self)
+
+    def games_for(self, model: str) -> int:
+        if model in TRAINED and self.trained_eval_games is not None:
+            return self.trained_eval_games
+        return self.eval_games
+
+    def learning_starts_for(self) -> int:
+        # the paper's 10k random steps, scaled down with the budget (never more than a tenth of it)
+        if self.learning_starts is not None:
+            return self.learning_starts
+        return min(10_000, max(100, self.train_steps // 10))
+
+    def train_settings(self) -> dict:
+        """The training settings this sweep sets, as TrainConfig keyword arguments (the fields
+        derived from TrainConfig's; those left at None are not set)."""
+        settings = {f.metadata["source_field"]: getattr(self, f.name) for f in fields(self)
+                    if "source_field" in f.metadata and getattr(self, f.name) is not None}
+        settings["learning_starts"] = self.learning_starts_for()
+        return settings
+
+
+# --- cells ----------------------------------------------------------------------------------------
+
+def model_dir(config: SweepConfig, model: str, level: int) -> str:
+    if model == "local-shared":
+        return os.path.join(config.out, "models", f"local-shared-L{config.shared_size}")
+    return os.path.join(config.out, "models", f"{model}-L{level}")
+
+
+def scores_path(config: SweepConfig, model: str, level: int) -> str:
+    return os.path.join(config.out, "scores", f"{model}-L{level}.npz")
+
+
+def eval_seed(config: SweepConfig, level: int) -> int:
+    return config.seed + EVAL_SEED_BASE + level
+
+
+def train_cells(config: SweepConfig) -> list[tuple[str, int]]:
+    cells = []
+    for model in config.models:
+        if model == "local-shared":
+            cells.append((model, config.shared_size))
+        elif model in TRAINED:
+            cells.extend((model, level) for level in config.levels)
+    return cells
+
+
+def eval_cells(config: SweepConfig) -> list[tuple[str, int]]:
+    return [(model, level) for level in config.levels for model in config.models]
