@@ -127,14 +127,14 @@ def test_training_settings_come_from_train_config():
 
     train_fields = {f.name: f for f in fields(TrainConfig)}
     derived = {f.name: f.metadata["source_field"] for f in fields(SweepConfig) if "source_field" in f.metadata}
-    assert derived == {"train_steps": "steps", "net": "net", "algo": "algo", "eval_batch": "eval_batch",
+    assert derived == {"preset": "preset", "train_steps": "steps", "net": "net", "algo": "algo", "eval_batch": "eval_batch",
                        "learning_starts": "learning_starts"}
     sweep_fields = {f.name: f for f in fields(SweepConfig)}
     assert sweep_fields["train_steps"].metadata["minimum"] == train_fields["steps"].metadata["minimum"]
     assert sweep_fields["net"].metadata["choices"] == train_fields["net"].metadata["choices"]
     config = SweepConfig(out="o", train_steps=5000, net="paper", algo="masked-dqn")
     settings = config.train_settings()
-    assert settings == {"steps": 5000, "net": "paper", "algo": "masked-dqn", "eval_batch": 256,
+    assert settings == {"preset": "lockstep", "steps": 5000, "net": "paper", "algo": "masked-dqn", "eval_batch": 256,
                         "learning_starts": 500}
     TrainConfig(out="o", size=3, **settings)  # they are TrainConfig's keyword arguments
     assert command_line(config).startswith("atlatl sweep --out o --levels 3,4,5,6,7,8,9,10,11,12 --models ")

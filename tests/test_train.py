@@ -23,7 +23,7 @@ from policies import make_policy
 from atlatl_marl.learn.model_file import ModelError, load_model, save_model
 from atlatl_marl.play.batched import pit_batched
 
-TINY = dict(size=3, net="small", steps=300, learning_starts=50, target_update_interval=50,
+TINY = dict(preset="paper", size=3, net="small", steps=300, learning_starts=50, target_update_interval=50,
             eval_every=150, eval_games=10, checkpoint_every=100, progress=False, tensorboard=False, threads=1)
 
 
@@ -172,7 +172,7 @@ def test_resume_after_sigkill(tmp_path):
     out = str(tmp_path / "killed")
     cli = "import sys; from atlatl_marl.cli import main; sys.exit(main())"  # the `atlatl` command
     base = [sys.executable, "-c", cli, "train", "--out", out, "--threads", "1", "--no-progress"]
-    args = base + ["--size", "3", "--obs", "global", "--net", "small", "--steps", "1200",
+    args = base + ["--size", "3", "--obs", "global", "--net", "small", "--steps", "1280",
                    "--learning-starts", "50", "--checkpoint-every", "200", "--eval-every", "0",
                    "--eval-games", "0", "--no-tensorboard"]
     proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
@@ -184,12 +184,12 @@ def test_resume_after_sigkill(tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     killed_at = json.load(open(latest))["step"]
-    assert 200 <= killed_at < 1200
+    assert 200 <= killed_at < 1280
     assert not os.path.exists(os.path.join(out, MODEL_FILE))
     done = subprocess.run(base + ["--resume"], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     meta = json.load(open(os.path.join(out, METADATA_FILE)))
-    assert meta["steps"] == 1200 and meta["resumes"] == 1
+    assert meta["steps"] == 1280 and meta["resumes"] == 1  # 20 steps of the 64 lockstep games
     assert json.load(open(latest))["step"] > killed_at
     # an existing run is not overwritten by a fresh start
     again = subprocess.run(args, capture_output=True, text=True, timeout=60)
@@ -252,3 +252,78 @@ def test_frame_stacked_run_plays_with_its_own_history(tmp_path):
     one = pit(name, "pass-agg", ScenarioSource(size=3), games=6, seed=1)
     many = pit_batched(name, "pass-agg", ScenarioSource(size=3), games=6, seed=1, batch=3)
     assert np.array_equal(one.scores, many.scores)
+
+
+# --- the lockstep preset ----------------------------------------------------------------------
+
+def test_presets_fill_only_what_is_left_out():
+    from atlatl_marl.learn.config import PRESETS
+
+    default = TrainConfig(out="x")
+    assert default.preset == "lockstep"
+    assert all(getattr(default, k) == v for k, v in PRESETS["lockstep"].items())
+    paper = TrainConfig(out="x", preset="paper", train_freq=1)
+    assert (paper.algo, paper.net, paper.n_envs, paper.train_freq, paper.gradient_steps) == ("dqn", "paper", 1, 1, 1)
+    assert paper.learning_starts == 10_000 and paper.exploration_fraction == 1.0 and paper.buffer_size == 1_000_000
+
+
+def test_the_paper_preset_is_the_papers_dqn():
+    """Learning rate 2e-4, buffer 1e6, learning starts 10k, batch 64, gamma 0.93, target update
+    1000, epsilon 1.0 -> 0.01 over the whole run, an update of 1 gradient step every 4 steps."""
+    c = TrainConfig(out="x", preset="paper")
+    assert (c.algo, c.net, c.n_envs, c.learning_rate, c.buffer_size, c.learning_starts, c.batch_size, c.gamma,
+            c.target_update_interval, c.exploration_initial_eps, c.exploration_final_eps, c.exploration_fraction,
+            c.train_freq, c.gradient_steps) == ("dqn", "paper", 1, 2e-4, 1_000_000, 10_000, 64, 0.93, 1000, 1.0,
+                                                0.01, 1.0, 4, 1)
+
+
+@pytest.mark.parametrize("settings,message", [
+    (dict(steps=3000), "no gradient update"),  # the paper's learning starts at 10k
+    (dict(steps=5000, learning_starts=5000), "no gradient update"),
+    (dict(algo="maskable-ppo", steps=1000), "never update"),
+])
+def test_a_run_too_short_to_learn_is_refused(tmp_path, settings, message):
+    from atlatl_marl.learn.train import check_run_length
+
+    preset = "lockstep" if "learning_starts" in settings or settings.get("algo") else "paper"
+    config = TrainConfig(out=str(tmp_path / "short"), preset=preset, **settings)
+    with pytest.raises(UsageError, match=message):
+        check_run_length(config)
+    with pytest.raises(UsageError, match=message):
+        train(config)
+    assert not os.path.exists(tmp_path / "short" / MODEL_FILE)
+
+
+def test_a_run_with_few_updates_is_warned_about():
+    from atlatl_marl.learn.train import check_run_length
+
+    assert "only 12 gradient updates" in check_run_length(TrainConfig(out="x", preset="paper", steps=10_048))
+    assert check_run_length(TrainConfig(out="x")) is None  # the default run
+
+
+def test_lockstep_training_run(tmp_path):
+    """The default preset trains masked DQN over the lockstep vector env and writes a model that
+    plays as model:PATH."""
+    from atlatl_marl.envs.vector import AtlatlVecEnv
+
+    config = TrainConfig(out=str(tmp_path / "lockstep"), obs="local", size=3, n_envs=8, steps=800,
+                         learning_starts=100, eval_every=400, eval_games=10, checkpoint_every=0, progress=False,
+                         tensorboard=False, threads=1)
+    env = make_training_env(config, seed=0)
+    assert isinstance(env.venv, AtlatlVecEnv) and env.num_envs == 8
+    env.close()
+    result = train(config)
+    meta = result.metadata
+    assert (meta["algo"], meta["preset"], meta["vec_env"]) == ("masked-dqn", "lockstep", "AtlatlVecEnv")
+    assert meta["steps"] == 800 and abs(meta["gradient_updates"] - config.updates_planned) <= config.gradient_steps
+    scores = pit("model:" + result.model_path, "pass-agg", ScenarioSource(size=3), games=20, seed=0,
+                 progress=False).scores
+    assert np.all(np.isfinite(scores))
+
+
+def test_lockstep_falls_back_where_it_cannot_play(tmp_path):
+    stacked = TrainConfig(out="x", obs="local", size=3, n_envs=2, frame_stack=2)
+    env = make_training_env(stacked, seed=0)
+    assert type(env).__name__ == "DummyVecEnv"
+    with pytest.raises(UsageError, match="lockstep"):
+        make_training_env(TrainConfig(out="x", size=3, vec_env="lockstep", opponent="dqn:model.pt"), seed=0)

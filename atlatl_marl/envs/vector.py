@@ -321,7 +321,8 @@ class AtlatlVecEnv(_VecEnvBase):
 
     ``seed`` seeds env ``k`` with ``seed + k`` at the first reset (like ``VecEnv.seed``);
     without it each env draws fresh entropy. ``step`` returns ``(obs, rewards, dones, infos)``;
-    infos carry ``score``, ``score_delta`` and ``illegal`` and, for finished games,
+    infos carry ``score``, ``score_delta``, ``illegal`` and ``action_mask`` (of the returned
+    observation, as the single-agent env's info does) and, for finished games,
     ``final_score``, ``terminal_observation`` and ``TimeLimit.truncated`` (always False). Wrap it
     in SB3's ``VecMonitor`` for episode statistics.
     """
@@ -498,9 +499,11 @@ class AtlatlVecEnv(_VecEnvBase):
         self._actions = None
         self._check_ok()
         dones = self._flags[:, OUT_DONE].copy()
+        masks = self.action_masks()
         infos = []
         for k in range(self.num_envs):
-            info = {"illegal": bool(self._flags[k, OUT_ILLEGAL]), "score_delta": float(self._deltas[k])}
+            info = {"illegal": bool(self._flags[k, OUT_ILLEGAL]), "score_delta": float(self._deltas[k]),
+                    "action_mask": masks[k]}
             if dones[k]:
                 info["score"] = info["final_score"] = float(self._final_scores[k])
                 info["terminal_observation"] = self._observations(self._terminal_planes, self._terminal_folded,

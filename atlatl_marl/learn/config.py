@@ -17,6 +17,24 @@ from atlatl_marl.engine.source import require_one_source
 from atlatl_marl.errors import UsageError
 
 ALGOS = ("dqn", "masked-dqn", "maskable-ppo")
+VEC_ENVS = ("auto", "lockstep", "dummy")
+#: Appended to the help of the settings a preset gives.
+BY_PRESET = " (default: the preset's)"
+
+#: Named sets of the settings that differ between ways of training; a field left at None takes
+#: its preset's value. ``paper`` is the paper's DQN exactly (one env, an update every 4 steps,
+#: epsilon over the whole run, its residual network). ``lockstep`` spends a CPU's time on
+#: learning: masked DQN over 64 games stepped in one compiled call and acted in one forward
+#: pass, one batch-64 update per 16 decisions, epsilon over the first fifth of the run, the small
+#: network (docs/learning.md has the comparison that chose it).
+PRESETS = {
+    "lockstep": dict(algo="masked-dqn", net="small", steps=200_000, n_envs=64, vec_env="auto",
+                     buffer_size=300_000, learning_starts=5_000, exploration_fraction=0.2, train_freq=1,
+                     gradient_steps=4, ppo_n_steps=128, checkpoint_every=100_000, eval_every=50_000),
+    "paper": dict(algo="dqn", net="paper", steps=100_000, n_envs=1, vec_env="dummy", buffer_size=1_000_000,
+                  learning_starts=10_000, exploration_fraction=1.0, train_freq=4, gradient_steps=1,
+                  ppo_n_steps=2048, checkpoint_every=10_000, eval_every=10_000),
+}
 #: Most torch threads chosen by default.
 MAX_DEFAULT_THREADS = 4
 
@@ -82,9 +100,12 @@ def derived(cls, name: str, *flags: str, **overrides):
 
 
 def check_settings(config) -> None:
-    """UsageError unless every field of ``config`` is within its declared choices and bounds."""
+    """UsageError unless every field of ``config`` is within its declared choices and bounds
+    (None is a setting left out, to be filled elsewhere)."""
     for f in fields(config):
         value = getattr(config, f.name)
+        if value is None:
+            continue
         choices, minimum = f.metadata.get("choices"), f.metadata.get("minimum")
         if choices is not None and value not in choices:
             raise UsageError(f"{f.name} must be one of {', '.join(map(str, choices))}, got {value!r}")
@@ -99,11 +120,16 @@ class TrainConfig:
 
     size: int | None = setting(default=3, group="scenario", minimum=3, help="the paper's generated L x L boards")
     scenario: str | None = setting(default=None, group="scenario", help="one Atlatl .scn scenario file")
+    preset: str = setting("--preset", default="lockstep", choices=tuple(PRESETS),
+                          help="where the settings left out come from: lockstep (masked DQN over 64 "
+                               "lockstep envs, one update per 16 steps) or paper (the paper's DQN, "
+                               "unchanged); see PRESETS")
     obs: str = setting("--obs", default="local", choices=("local", "global"), help="observation")
-    net: str = setting("--net", default="paper", choices=("paper", "small"), help="network")
-    algo: str = setting("--algo", default="dqn", choices=ALGOS,
-                        help="dqn is the paper's; masked-dqn masks greedy, exploration and target")
-    steps: int = setting("--steps", default=100_000, minimum=1, help="learner decisions to train for")
+    net: str | None = setting("--net", default=None, choices=("paper", "small"), help="network" + BY_PRESET)
+    algo: str | None = setting("--algo", default=None, choices=ALGOS,
+                               help="dqn is the paper's; masked-dqn masks greedy, exploration and target"
+                                    + BY_PRESET)
+    steps: int | None = setting("--steps", default=None, minimum=1, help="learner decisions to train for" + BY_PRESET)
     seed: int = setting("--seed", default=0, help="seed of the run")
     learner: str = setting("--learner", default="blue", choices=("blue", "red"), help="learner's faction")
     opponent: str = setting("--opponent", default="pass-agg", help="opponent policy name")
@@ -113,29 +139,38 @@ class TrainConfig:
                              help="paper: each unit once per phase in unit order; free: every rules decision")
     frame_stack: int = setting("--frame-stack", default=1, metavar="K", minimum=1,
                                help="stack the last K observations (SuperSuit) on the channel axis")
-    n_envs: int = setting("--envs", default=1, minimum=1, hyperparameter=True, help="envs stepped in lockstep")
-    # the paper's DQN hyperparameters
+    n_envs: int | None = setting("--envs", default=None, minimum=1, hyperparameter=True,
+                                 help="games stepped together" + BY_PRESET)
+    vec_env: str | None = setting("--vec-env", default=None, choices=VEC_ENVS,
+                                  help="lockstep: all games in one compiled call (a built-in opponent, no "
+                                       "frame stacking); dummy: SB3's DummyVecEnv of single-agent envs; "
+                                       "auto: lockstep where it can" + BY_PRESET)
     learning_rate: float = setting("--lr", default=2e-4, hyperparameter=True, help="learning rate")
-    buffer_size: int = setting("--buffer", default=1_000_000, hyperparameter=True,
-                               help="replay buffer size (capped at --steps, which it could never exceed)")
-    learning_starts: int = setting("--learning-starts", default=10_000, hyperparameter=True, help="random steps first")
-    batch_size: int = setting("--batch-size", default=64, hyperparameter=True, help="minibatch size")
+    buffer_size: int | None = setting("--buffer", default=None, minimum=1, hyperparameter=True,
+                                      help="replay buffer size (capped at --steps)" + BY_PRESET)
+    learning_starts: int | None = setting("--learning-starts", default=None, minimum=0, hyperparameter=True,
+                                          help="random steps before the first update" + BY_PRESET)
+    batch_size: int = setting("--batch-size", default=64, minimum=1, hyperparameter=True, help="minibatch size")
     gamma: float = setting("--gamma", default=0.93, hyperparameter=True, help="discount factor")
-    target_update_interval: int = setting("--target-update", default=1000, hyperparameter=True,
+    target_update_interval: int = setting("--target-update", default=1000, minimum=1, hyperparameter=True,
                                           help="steps between target network updates")
     exploration_initial_eps: float = setting(default=1.0, hyperparameter=True, help="initial epsilon")
-    exploration_fraction: float = setting("--exploration-fraction", default=1.0, hyperparameter=True,
-                                          help="share of the run over which epsilon decays")
+    exploration_fraction: float | None = setting("--exploration-fraction", default=None, hyperparameter=True,
+                                                 help="share of the run over which epsilon decays" + BY_PRESET)
     exploration_final_eps: float = setting("--final-eps", default=0.01, hyperparameter=True, help="final epsilon")
-    train_freq: int = setting("--train-freq", default=4, hyperparameter=True, help="steps between updates")
-    gradient_steps: int = setting(default=1, hyperparameter=True, help="gradient steps per update")
+    train_freq: int | None = setting("--train-freq", default=None, minimum=1, hyperparameter=True,
+                                     help="env steps (of all games together) between updates" + BY_PRESET)
+    gradient_steps: int | None = setting("--gradient-steps", default=None, minimum=1, hyperparameter=True,
+                                         help="gradient steps per update" + BY_PRESET)
     net_arch: list = setting(default_factory=lambda: [64, 64], hyperparameter=True,
                              help="hidden layers of the head")
-    # MaskablePPO's rollout length (its other settings are sb3-contrib's defaults)
-    ppo_n_steps: int = setting(default=2048, hyperparameter=True, help="MaskablePPO's rollout length")
+    # MaskablePPO's rollout length per env (its other settings are sb3-contrib's defaults)
+    ppo_n_steps: int | None = setting("--ppo-n-steps", default=None, minimum=1, hyperparameter=True,
+                                      help="MaskablePPO's rollout length per env" + BY_PRESET)
     # bookkeeping
-    checkpoint_every: int = setting("--checkpoint-every", default=10_000, minimum=0, help="steps (0: never)")
-    eval_every: int = setting("--eval-every", default=10_000, minimum=0, help="steps (0: never)")
+    checkpoint_every: int | None = setting("--checkpoint-every", default=None, minimum=0,
+                                           help="steps (0: never)" + BY_PRESET)
+    eval_every: int | None = setting("--eval-every", default=None, minimum=0, help="steps (0: never)" + BY_PRESET)
     eval_games: int = setting("--eval-games", default=200, minimum=0, help="games per evaluation")
     eval_batch: int = setting(default=256, minimum=1, help="evaluation games played in lockstep")
     device: str = setting("--device", default="auto", choices=("auto", "cpu", "cuda"), help="torch device")
@@ -147,8 +182,23 @@ class TrainConfig:
     progress: bool = setting("--no-progress", default=True, invocation=True, help="no progress bar")
 
     def __post_init__(self):
+        if self.preset not in PRESETS:
+            raise UsageError(f"preset must be one of {', '.join(PRESETS)}, got {self.preset!r}")
+        for name, value in PRESETS[self.preset].items():
+            if getattr(self, name) is None:
+                setattr(self, name, value)
         require_one_source(self.size, self.scenario)
         check_settings(self)
+
+    @property
+    def updates_planned(self) -> int:
+        """About the gradient updates a run of this config makes (DQN: none before
+        ``learning_starts``; SB3 may make one update more)."""
+        if self.algo == "maskable-ppo":
+            rollout = self.ppo_n_steps * self.n_envs
+            return self.steps // rollout
+        per_update = self.train_freq * self.n_envs
+        return max(0, self.steps - self.learning_starts) // per_update * self.gradient_steps
 
     @classmethod
     def from_dict(cls, data: dict) -> "TrainConfig":

@@ -56,10 +56,53 @@ def env_kwargs(config: TrainConfig) -> dict:
     return kw
 
 
+def lockstep_possible(config: TrainConfig) -> bool:
+    """Whether the run's games can be the lockstep vector env's: a built-in opponent, no frame
+    stacking, and compiled kernels."""
+    from atlatl_marl.engine.compile import COMPILED
+
+    return COMPILED and config.frame_stack == 1 and ":" not in config.opponent and config.opponent in (
+        "pass-agg", "random", "random-uniform")
+
+
 def make_training_env(config: TrainConfig, seed: int):
+    """The run's ``n_envs`` games as an SB3 VecEnv (game k seeded ``seed + k``; the same games
+    either way): the lockstep vector env where the config allows it, else SB3's DummyVecEnv of
+    single-agent envs (each with SB3's Monitor)."""
+    use_lockstep = config.vec_env == "lockstep" or (config.vec_env == "auto" and lockstep_possible(config))
+    if use_lockstep:
+        if not lockstep_possible(config):
+            raise UsageError("vec-env lockstep needs a built-in opponent (pass-agg, random, random-uniform), "
+                             "no frame stacking and numba")
+        from stable_baselines3.common.vec_env import VecMonitor
+
+        from atlatl_marl.envs.vector import AtlatlVecEnv
+
+        return VecMonitor(AtlatlVecEnv(config.n_envs, seed=seed, **env_kwargs(config)),
+                          info_keywords=("final_score",))
     from atlatl_marl.envs.single_agent import make_vec_env
 
     return make_vec_env(config.n_envs, seed=seed, stack=config.frame_stack, **env_kwargs(config))
+
+
+#: Fewer gradient updates than this, and a run is warned that it will barely learn.
+FEW_UPDATES = 1000
+
+
+def check_run_length(config: TrainConfig) -> str | None:
+    """UsageError for a run that would make no gradient update at all; a one-line warning for
+    one that makes very few (None when there is nothing to say)."""
+    updates = config.updates_planned
+    if updates == 0:
+        if config.algo == "maskable-ppo":
+            raise UsageError(f"--steps {config.steps} is less than one rollout ({config.ppo_n_steps} steps x "
+                             f"{config.n_envs} envs): MaskablePPO would never update")
+        raise UsageError(f"--steps {config.steps} leaves no gradient update: learning starts after "
+                         f"{config.learning_starts} steps and updates come every {config.train_freq * config.n_envs}")
+    if updates < FEW_UPDATES:
+        return (f"warning: this run makes only {updates} gradient updates; the model will barely learn "
+                f"(raise --steps)")
+    return None
 
 
 def build_model(config: TrainConfig, env, device: str):
@@ -276,6 +319,9 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
         make_policy(config.opponent)  # fail fast on a bad name
     except ValueError as exc:
         raise UsageError(str(exc)) from None
+    warning = check_run_length(config)
+    if warning is not None:
+        print(warning, file=sys.stderr)
     torch.set_num_threads(int(config.threads))
     device = resolve_device(config.device)
     os.makedirs(config.out, exist_ok=True)
@@ -315,12 +361,14 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
     model_path = os.path.join(config.out, MODEL_FILE)
     save_model(model_path, inference_state_dict(model), model_config(config, model))
     metadata = {
-        "model_file": MODEL_FILE, "algo": config.algo, "obs": config.obs, "size": config.size,
+        "model_file": MODEL_FILE, "preset": config.preset, "algo": config.algo, "obs": config.obs, "size": config.size,
         "scenario": config.scenario, "net": config.net, "steps": int(model.num_timesteps),
         "seed": config.seed, "learner": config.learner, "opponent": config.opponent,
         "reward": config.reward, "interface": config.interface, "frame_stack": config.frame_stack,
         "hyperparameters": config.hyperparameters(), "device": device, "threads": int(config.threads),
         "wall_seconds": round(wall, 2), "steps_per_second": round(config.steps / wall, 1) if wall > 0 else None,
+        "vec_env": type(getattr(env, "venv", env)).__name__,
+        "gradient_updates": int(getattr(model, "_n_updates", 0)),
         "resumes": state["resumes"], "evaluations": state["evaluations"], "final_evaluation": final_eval,
         "versions": versions(), "trained_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }

@@ -60,13 +60,14 @@ class SweepConfig:
                             help="levels, e.g. 3-12 or 3,5,8")
     models: tuple = setting("--models", default=DEFAULT_MODELS, parse=parse_models,
                             help=f"comma list of {', '.join(MODELS)}")
+    preset: str = derived(TrainConfig, "preset")
     train_steps: int = derived(TrainConfig, "steps", "--train-steps", default=20_000,
                                help="DQN steps per trained model")
     eval_games: int = setting("--eval-games", default=1000, minimum=2, help="games per evaluation cell")
     trained_eval_games: int | None = setting("--trained-eval-games", default=None, minimum=2,
                                              help="games per cell for the trained models (default: --eval-games)")
     net: str = derived(TrainConfig, "net", default="small", help="network of trained models")
-    algo: str = derived(TrainConfig, "algo", choices=("dqn", "masked-dqn"), help="learning algorithm")
+    algo: str | None = derived(TrainConfig, "algo", choices=("dqn", "masked-dqn"), help="learning algorithm (default: the preset's)")
     seed: int = setting("--seed", default=0, help="seed of the whole sweep")
     workers: int = setting("--workers", default=1, minimum=1, help="cells run at once (local processes)")
     random_policy: str = setting("--random-policy", default="random", choices=("random", "random-uniform"),

@@ -26,7 +26,7 @@ from atlatl_marl.sweep.report import write_outputs
 
 def run_train_cell(config: SweepConfig, model: str, level: int) -> dict:
     """Train (or resume, or skip when done) one model; returns its metadata."""
-    from atlatl_marl.learn.config import TrainConfig, field_default
+    from atlatl_marl.learn.config import TrainConfig
     from atlatl_marl.learn.train import train
 
     out = model_dir(config, model, level)
@@ -44,7 +44,6 @@ def run_train_cell(config: SweepConfig, model: str, level: int) -> dict:
     settings = config.train_settings()
     tc = TrainConfig(**settings, out=out, obs=TRAINED[model], size=level,
                      seed=config.seed + 1000 * level + TRAIN_SEED_OFFSET[model],
-                     buffer_size=min(field_default(TrainConfig, "buffer_size"), settings["steps"]),
                      checkpoint_every=max(1000, settings["steps"] // 5), eval_every=0, eval_games=0,
                      threads=1, progress=False, tensorboard=False)
     return train(tc, resume=resume).metadata
