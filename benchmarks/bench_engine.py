@@ -185,7 +185,7 @@ def main(argv=None) -> int:
     import warnings
 
     from atlatl_marl.envs.vector import AtlatlVecEnv
-    from atlatl_marl.envs.single_agent import make_vec_env
+    from atlatl_marl.envs.make import make_vec_env
 
     n = args.n_envs
     print(f"\nSingle-agent wrapper against Pass-Agg, local observations, {n} envs, in-process, one core\n")
@@ -195,7 +195,8 @@ def main(argv=None) -> int:
         warnings.simplefilter("ignore")
         for level in AEC_LEVELS:
             fast = vector_steps(lambda: AtlatlVecEnv(n, size=level, observation="local", seed=0), n, args.seconds)
-            dummy = vector_steps(lambda: make_vec_env(n, seed=0, size=level, observation="local"), n, args.seconds)
+            dummy = vector_steps(lambda: make_vec_env(n, seed=0, vec_env="dummy", size=level, observation="local"), n,
+                                 args.seconds)
             print(f"| {level} | {fast:,.0f} | {dummy:,.0f} | {fast / dummy:.1f}x |")
             sys.stdout.flush()
     return 0

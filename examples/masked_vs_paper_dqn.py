@@ -1,7 +1,7 @@
 """Masked DQN against the paper's DQN: train both for several seeds, then score them on the same games.
 
-Each (algorithm, seed) is one `atlatl train` run (local observation, small net, the paper's
-hyperparameters, blue against Pass-Agg). Finished runs are reused, and a killed run resumes from
+Each (algorithm, seed) is one `atlatl train --preset paper` run (local observation, small net,
+the paper's hyperparameters, blue against Pass-Agg). Finished runs are reused, and a killed run resumes from
 its checkpoint, so the script can be stopped and started again. Every model then plays the same
 `--games` games against Pass-Agg (seed 0), once as trained and, for the paper's DQN, once more
 with its greedy choice restricted to legal actions. That separates masked *training* from masked
@@ -43,8 +43,8 @@ def train_one(job):
     out = run_dir(args, algo, seed)
     if os.path.exists(os.path.join(out, MODEL_FILE)):
         return out  # finished earlier
-    config = TrainConfig(out=out, obs="local", size=args.size, steps=args.steps, seed=seed, net="small",
-                         algo=algo, threads=1, progress=False, tensorboard=False)
+    config = TrainConfig(out=out, preset="paper", obs="local", size=args.size, steps=args.steps, seed=seed,
+                         net="small", algo=algo, threads=1, progress=False, tensorboard=False)
     train(config, resume=os.path.exists(os.path.join(out, RUN_FILE)))
     return out
 

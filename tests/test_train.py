@@ -327,3 +327,12 @@ def test_lockstep_falls_back_where_it_cannot_play(tmp_path):
     assert type(env).__name__ == "DummyVecEnv"
     with pytest.raises(UsageError, match="lockstep"):
         make_training_env(TrainConfig(out="x", size=3, vec_env="lockstep", opponent="dqn:model.pt"), seed=0)
+
+
+def test_a_time_limit_stops_training_and_keeps_the_model(tmp_path):
+    config = TrainConfig(out=str(tmp_path / "timed"), obs="local", size=3, n_envs=4, steps=10**6, learning_starts=10,
+                         max_minutes=0.02, eval_every=0, eval_games=0, checkpoint_every=0, progress=False,
+                         tensorboard=False, threads=1)
+    meta = train(config).metadata
+    assert meta["stopped_at_time_limit"] and 0 < meta["steps"] < 10**6
+    assert load_model(os.path.join(config.out, MODEL_FILE))[1]["algo"] == "masked-dqn"

@@ -1,7 +1,7 @@
 """The lockstep vector env and the compiled loop's generator.
 
 The vector env must play exactly the wrapper's games: env k seeded S against an
-``SingleAgentEnv`` reset with seed S + k (``wrapper.make_vec_env``), compared step by step on
+``SingleAgentEnv`` reset with seed S + k (``make_vec_env(vec_env="dummy")``), compared step by step on
 observations, rewards, dones, infos and masks. The generator must draw exactly what numpy's
 ``default_rng([seed, i]).integers`` draws.
 """
@@ -104,7 +104,7 @@ if _jit.COMPILED and HAVE_SB3:
     from stable_baselines3.common.vec_env import VecEnv
 
     from atlatl_marl.envs.vector import AtlatlVecEnv
-    from atlatl_marl.envs.single_agent import make_vec_env
+    from atlatl_marl.envs.make import make_vec_env
 
 
 def samples_path(samples, name):
@@ -127,7 +127,7 @@ def assert_same_games(kwargs, n_envs=3, steps=150, seed=4):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         fast = AtlatlVecEnv(n_envs, seed=seed, **kwargs)
-        ref = make_vec_env(n_envs, seed=seed, **kwargs)
+        ref = make_vec_env(n_envs, seed=seed, vec_env="dummy", **kwargs)
     obs, ref_obs = fast.reset(), ref.reset()
     assert obs.dtype == np.float32 and obs.shape == (n_envs,) + fast.observation_space.shape
     assert np.array_equal(obs, ref_obs)

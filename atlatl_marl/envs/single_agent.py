@@ -40,7 +40,7 @@ the final step, ``final_score``.
 from __future__ import annotations
 
 import os
-from typing import Any, Callable
+from typing import Any
 
 import gymnasium
 import numpy as np
@@ -51,7 +51,6 @@ from atlatl_marl.engine.game import Game, GameState
 from atlatl_marl.engine.rules import BLUE, FACTIONS, SKIP
 from atlatl_marl.engine.scenario import Scenario, generate
 from atlatl_marl.engine.source import ScenarioSource
-from atlatl_marl.envs.stacking import frame_stack
 from policies.turns import TurnMemory
 
 #: The paper's terminal bonus, added on the game's final transition.
@@ -215,37 +214,3 @@ class SingleAgentEnv(gymnasium.Env):
                 state.apply_action(SKIP)
             else:
                 return
-
-
-# --- Vectorised training helpers --------------------------------------------------------------
-
-def make_env_fn(rank: int = 0, seed: int | None = None, stack: int = 1, monitor: bool = True,
-                **env_kwargs) -> Callable[[], gymnasium.Env]:
-    """A thunk building one (optionally frame-stacked, Monitor-wrapped) env for a VecEnv.
-
-    Each rank is seeded ``seed + rank`` on its first reset, the way SB3's ``make_vec_env`` does.
-    """
-
-    def build() -> gymnasium.Env:
-        env: gymnasium.Env = SingleAgentEnv(**env_kwargs)
-        if stack > 1:
-            env = frame_stack(env, stack)
-        if monitor:
-            from stable_baselines3.common.monitor import Monitor
-
-            env = Monitor(env, info_keywords=("final_score",))
-        if seed is not None:
-            env.reset(seed=seed + rank)
-        return env
-
-    return build
-
-
-def make_vec_env(n_envs: int = 1, seed: int | None = None, stack: int = 1, **env_kwargs):
-    """A ``DummyVecEnv`` of ``n_envs`` wrapped envs (SB3 steps them in lockstep)."""
-    from stable_baselines3.common.vec_env import DummyVecEnv
-
-    vec = DummyVecEnv([make_env_fn(rank, None, stack, **env_kwargs) for rank in range(n_envs)])
-    if seed is not None:
-        vec.seed(seed)
-    return vec

@@ -46,6 +46,13 @@ def default_threads() -> int:
     return max(1, min(MAX_DEFAULT_THREADS, (os.cpu_count() or 1) // 2))
 
 
+def positive_minutes(text: str) -> float:
+    value = float(text)
+    if not value > 0 or value == float("inf"):
+        raise ValueError(f"must be a positive number of minutes, got {text}")
+    return value
+
+
 def setting(*flags: str, default=MISSING, default_factory=MISSING, help: str | None = None,
             choices: tuple | None = None, metavar: str | None = None, parse=None, minimum: int | None = None,
             cli_default=MISSING, group: str | None = None, hyperparameter: bool = False,
@@ -173,6 +180,9 @@ class TrainConfig:
     eval_every: int | None = setting("--eval-every", default=None, minimum=0, help="steps (0: never)" + BY_PRESET)
     eval_games: int = setting("--eval-games", default=200, minimum=0, help="games per evaluation")
     eval_batch: int = setting(default=256, minimum=1, help="evaluation games played in lockstep")
+    max_minutes: float | None = setting("--max-minutes", default=None, parse=positive_minutes,
+                                        help="stop training after this much wall time (the model is saved "
+                                             "as it is then; --steps still sets the schedule)")
     device: str = setting("--device", default="auto", choices=("auto", "cpu", "cuda"), help="torch device")
     threads: int = setting("--threads", default_factory=default_threads, minimum=1, invocation=True,
                            help="torch threads")

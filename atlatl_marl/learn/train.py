@@ -56,33 +56,13 @@ def env_kwargs(config: TrainConfig) -> dict:
     return kw
 
 
-def lockstep_possible(config: TrainConfig) -> bool:
-    """Whether the run's games can be the lockstep vector env's: a built-in opponent, no frame
-    stacking, and compiled kernels."""
-    from atlatl_marl.engine.compile import COMPILED
-
-    return COMPILED and config.frame_stack == 1 and ":" not in config.opponent and config.opponent in (
-        "pass-agg", "random", "random-uniform")
-
-
 def make_training_env(config: TrainConfig, seed: int):
-    """The run's ``n_envs`` games as an SB3 VecEnv (game k seeded ``seed + k``; the same games
-    either way): the lockstep vector env where the config allows it, else SB3's DummyVecEnv of
-    single-agent envs (each with SB3's Monitor)."""
-    use_lockstep = config.vec_env == "lockstep" or (config.vec_env == "auto" and lockstep_possible(config))
-    if use_lockstep:
-        if not lockstep_possible(config):
-            raise UsageError("vec-env lockstep needs a built-in opponent (pass-agg, random, random-uniform), "
-                             "no frame stacking and numba")
-        from stable_baselines3.common.vec_env import VecMonitor
+    """The run's ``n_envs`` games as an SB3 VecEnv (game k seeded ``seed + k``): the lockstep
+    vector env where ``config.vec_env`` allows and the games permit, else SB3's DummyVecEnv."""
+    from atlatl_marl.envs.make import make_vec_env
 
-        from atlatl_marl.envs.vector import AtlatlVecEnv
-
-        return VecMonitor(AtlatlVecEnv(config.n_envs, seed=seed, **env_kwargs(config)),
-                          info_keywords=("final_score",))
-    from atlatl_marl.envs.single_agent import make_vec_env
-
-    return make_vec_env(config.n_envs, seed=seed, stack=config.frame_stack, **env_kwargs(config))
+    return make_vec_env(config.n_envs, seed=seed, stack=config.frame_stack, vec_env=config.vec_env,
+                        **env_kwargs(config))
 
 
 #: Fewer gradient updates than this, and a run is warned that it will barely learn.
@@ -275,6 +255,9 @@ def make_callback(config: TrainConfig, checkpointer: Checkpointer, state: dict):
                     if state["evaluations"]:
                         post["eval"] = f"{state['evaluations'][-1]['mean']:+.1f}"
                     self.bar.set_postfix(post, refresh=False)
+            if state["deadline"] is not None and time.perf_counter() >= state["deadline"]:
+                state["stopped_at_time_limit"] = True
+                return False
             return True
 
         def _on_rollout_end(self) -> None:
@@ -291,7 +274,8 @@ def make_callback(config: TrainConfig, checkpointer: Checkpointer, state: dict):
             if config.checkpoint_every and now >= state["next_checkpoint"]:
                 state["next_checkpoint"] = now + config.checkpoint_every
                 state["wall_seconds"] = state["wall_before"] + time.perf_counter() - state["started"]
-                checkpointer.save(self.model, {k: v for k, v in state.items() if k not in ("started",)})
+                checkpointer.save(self.model, {k: v for k, v in state.items()
+                                               if k not in ("started", "deadline", "stopped_at_time_limit")})
 
         def _on_training_end(self) -> None:
             if self.bar is not None:
@@ -341,6 +325,8 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
         state["wall_before"] = float(saved.get("wall_seconds", 0.0))
         state["resumes"] = int(saved.get("resumes", 0)) + 1
     state["started"] = time.perf_counter()
+    state["deadline"] = None if config.max_minutes is None else state["started"] + 60.0 * config.max_minutes
+    state["stopped_at_time_limit"] = False
     remaining = config.steps - int(model.num_timesteps)
     if remaining > 0:
         tb_name = config.algo.upper().replace("-", "_")
@@ -366,10 +352,12 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
         "seed": config.seed, "learner": config.learner, "opponent": config.opponent,
         "reward": config.reward, "interface": config.interface, "frame_stack": config.frame_stack,
         "hyperparameters": config.hyperparameters(), "device": device, "threads": int(config.threads),
-        "wall_seconds": round(wall, 2), "steps_per_second": round(config.steps / wall, 1) if wall > 0 else None,
+        "wall_seconds": round(wall, 2),
+        "steps_per_second": round(int(model.num_timesteps) / wall, 1) if wall > 0 else None,
         "vec_env": type(getattr(env, "venv", env)).__name__,
         "gradient_updates": int(getattr(model, "_n_updates", 0)),
-        "resumes": state["resumes"], "evaluations": state["evaluations"], "final_evaluation": final_eval,
+        "resumes": state["resumes"], "stopped_at_time_limit": state["stopped_at_time_limit"],
+        "evaluations": state["evaluations"], "final_evaluation": final_eval,
         "versions": versions(), "trained_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
     write_metadata(config.out, metadata)

@@ -14,7 +14,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from atlatl_marl.engine.game import Game, GameState
-from atlatl_marl.engine.rules import BLUE
 from atlatl_marl.engine.source import ScenarioSource
 
 
