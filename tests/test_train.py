@@ -336,3 +336,23 @@ def test_a_time_limit_stops_training_and_keeps_the_model(tmp_path):
     meta = train(config).metadata
     assert meta["stopped_at_time_limit"] and 0 < meta["steps"] < 10**6
     assert load_model(os.path.join(config.out, MODEL_FILE))[1]["algo"] == "masked-dqn"
+
+
+def test_resume_works_on_the_folder_given(tmp_path):
+    """A copied run resumes in the copy: the original's files are left as they were."""
+    import shutil
+
+    from atlatl_marl.cli import main
+
+    original, copy = str(tmp_path / "original"), str(tmp_path / "copy")
+    options = ["train", "--size", "3", "--obs", "local", "--envs", "4", "--steps", "400", "--learning-starts", "50",
+               "--checkpoint-every", "100", "--eval-every", "0", "--eval-games", "0", "--no-tensorboard",
+               "--no-progress", "--threads", "1"]
+    assert main(options + ["--out", original]) == 0
+    shutil.copytree(original, copy)
+    os.remove(os.path.join(copy, MODEL_FILE))
+    before = os.stat(os.path.join(original, MODEL_FILE)).st_mtime_ns
+    assert main(["train", "--resume", "--out", copy, "--threads", "1", "--no-progress"]) == 0
+    assert os.path.exists(os.path.join(copy, MODEL_FILE))
+    assert os.stat(os.path.join(original, MODEL_FILE)).st_mtime_ns == before
+    assert json.load(open(os.path.join(copy, METADATA_FILE)))["resumes"] == 1

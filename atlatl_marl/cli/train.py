@@ -22,10 +22,13 @@ def default_out(config: TrainConfig) -> str:
     where = f"L{config.size}" if config.scenario is None else os.path.splitext(os.path.basename(config.scenario))[0]
     return os.path.join("runs", f"{config.algo}-{config.obs}-{config.net}-{where}-seed{config.seed}")
 
-HELP = "train a DQN (the paper's) or MaskablePPO learner against a policy"
-DESCRIPTION = ("Train a learner on the single-agent wrapper against an opponent policy "
-               "(Pass-Agg by default) with the paper's DQN hyperparameters. Writes DIR/model.pt "
-               "(play it with --blue dqn:DIR/model.pt), DIR/model.json, TensorBoard logs and "
+
+HELP = "train a learner (masked DQN, the paper's DQN, MaskablePPO) against a policy"
+DESCRIPTION = ("Train a learner against an opponent policy (Pass-Agg by default). The preset gives "
+               "the settings left out: lockstep (default) trains masked DQN over 64 games stepped "
+               "in one compiled call, one update per 16 decisions, the small network; paper is the "
+               "paper's DQN exactly. Writes DIR/model.pt "
+               "(play it with --blue model:DIR/model.pt), DIR/model.json, TensorBoard logs and "
                "checkpoints; --resume continues a killed run from its last checkpoint.")
 
 
@@ -41,8 +44,10 @@ def run(args) -> int:
         if not args.out:
             raise UsageError("--resume needs --out DIR of the run to continue")
         # the run's settings are those it was started with; only this invocation's own
-        # (threads, progress bar) come from the command line
-        config = replace(read_run_config(args.out), **config_kwargs(args, TrainConfig, invocation_only=True))
+        # (threads, progress bar) come from the command line, and the run is the one in --out
+        # (a copied or moved run folder resumes where it is now, not where it was made)
+        config = replace(read_run_config(args.out), out=args.out,
+                         **config_kwargs(args, TrainConfig, invocation_only=True))
         if not Checkpointer(config.out).latest():
             print(f"atlatl train: no checkpoint in {args.out} yet; starting the run again", file=sys.stderr)
     else:
@@ -58,5 +63,7 @@ def run(args) -> int:
         ev = meta["final_evaluation"]
         print(f"  evaluation: mean score {ev['mean']:+.2f} +- {ev['sem']:.2f} over {ev['games']} games "
               f"against {meta['opponent']}")
-    print(f"  model: {result.model_path}  (play it: atlatl pit --blue dqn:{result.model_path} ...)")
+    if meta.get("stopped_at_time_limit"):
+        print(f"  stopped at the --max-minutes limit, {meta['steps']} of {config.steps} steps")
+    print(f"  model: {result.model_path}  (play it: atlatl pit --blue model:{result.model_path} ...)")
     return 0
