@@ -53,6 +53,7 @@ def atomic_write(path: str | os.PathLike, write: Callable[[IO[bytes]], None]) ->
     folder = os.path.dirname(os.path.abspath(path))
     fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".tmp", dir=folder)
     try:
+        os.fchmod(fd, _new_file_mode(path))  # mkstemp makes it private; give it a new file's mode
         with os.fdopen(fd, "wb") as f:
             write(f)
             f.flush()
@@ -64,6 +65,16 @@ def atomic_write(path: str | os.PathLike, write: Callable[[IO[bytes]], None]) ->
         except OSError:
             pass
         raise
+
+
+def _new_file_mode(path: str) -> int:
+    """The mode of the file being replaced, or what ``open`` would give a new one (the umask's)."""
+    try:
+        return os.stat(path).st_mode & 0o7777
+    except OSError:
+        umask = os.umask(0)
+        os.umask(umask)
+        return 0o666 & ~umask
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
