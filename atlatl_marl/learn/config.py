@@ -18,6 +18,8 @@ from atlatl_marl.errors import UsageError
 
 ALGOS = ("dqn", "masked-dqn", "maskable-ppo")
 VEC_ENVS = ("auto", "lockstep", "dummy")
+#: MaskablePPO's passes over each rollout (sb3-contrib's default, which training keeps).
+PPO_EPOCHS = 10
 #: Appended to the help of the settings a preset gives.
 BY_PRESET = " (default: the preset's)"
 
@@ -204,9 +206,9 @@ class TrainConfig:
     def updates_planned(self) -> int:
         """About the gradient updates a run of this config makes (DQN: none before
         ``learning_starts``; SB3 may make one update more)."""
-        if self.algo == "maskable-ppo":
+        if self.algo == "maskable-ppo":  # each rollout: PPO_EPOCHS passes over it in minibatches
             rollout = self.ppo_n_steps * self.n_envs
-            return self.steps // rollout
+            return self.steps // rollout * PPO_EPOCHS * -(-rollout // self.batch_size)
         per_update = self.train_freq * self.n_envs
         return max(0, self.steps - self.learning_starts) // per_update * self.gradient_steps
 

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from atlatl_marl.errors import UsageError
 from atlatl_marl.learn.checkpoints import (MODEL_FILE, TENSORBOARD_DIR, Checkpointer, write_metadata,
                                            write_run_config)
-from atlatl_marl.learn.config import TrainConfig
+from atlatl_marl.learn.config import PPO_EPOCHS, TrainConfig
 
 #: Evaluation games are drawn from this seed offset plus the run's seed (never trained on).
 EVAL_SEED_OFFSET = 10_000
@@ -96,8 +96,9 @@ def build_model(config: TrainConfig, env, device: str):
 
         policy_kwargs["net_arch"] = dict(pi=list(config.net_arch), vf=list(config.net_arch))
         return MaskablePPO("MlpPolicy", env, learning_rate=config.learning_rate, gamma=config.gamma,
-                           n_steps=config.ppo_n_steps, batch_size=config.batch_size, seed=config.seed,
-                           policy_kwargs=policy_kwargs, tensorboard_log=tb, device=device, verbose=0)
+                           n_steps=config.ppo_n_steps, n_epochs=PPO_EPOCHS, batch_size=config.batch_size,
+                           seed=config.seed, policy_kwargs=policy_kwargs, tensorboard_log=tb, device=device,
+                           verbose=0)
     from stable_baselines3 import DQN
 
     from atlatl_marl.learn.masked_dqn import MaskedDQN
