@@ -55,6 +55,12 @@ def policy_names() -> list[str]:
     return sorted(_REGISTRY) + [f"{p}:..." for p in sorted(_PREFIXED)]
 
 
+def compiled_policy_names() -> tuple[str, ...]:
+    """The registered names whose policy runs inside compiled loops (its class has a ``fast_kind``)."""
+    return tuple(name for name, factory in _REGISTRY.items()
+                 if not isinstance(factory, str) and getattr(factory, "fast_kind", None) is not None)
+
+
 def is_model_name(name: str) -> bool:
     """Whether ``name`` names a trained model (a policy that answers in batches)."""
     return name.partition(":")[0] in ("model", "dqn") and ":" in name
@@ -70,5 +76,5 @@ def make_policy(name: str, seed=None) -> Policy:
     raise ValueError(f"unknown policy {name!r}; choose one of: {', '.join(policy_names())}")
 
 
-__all__ = ["Policy", "SeededPolicy", "PassAgg", "RandomActor", "RandomUniform", "is_model_name", "make_policy",
+__all__ = ["Policy", "SeededPolicy", "PassAgg", "RandomActor", "RandomUniform", "compiled_policy_names", "is_model_name", "make_policy",
            "policy_names", "register"]

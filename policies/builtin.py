@@ -14,8 +14,6 @@ from .pass_agg import pass_agg_decision
 from .random_actor import random_actor_decision, random_uniform_decision
 
 PASS_AGG, RANDOM, RANDOM_UNIFORM = 0, 1, 2
-#: The policy names that have a compiled kind.
-BUILTIN_NAMES = ("pass-agg", "random", "random-uniform")
 
 
 @kernel(allocates=False)

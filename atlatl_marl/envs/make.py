@@ -38,9 +38,9 @@ def lockstep_supports(opponent, stack: int = 1) -> bool:
     """Whether the lockstep vector env can play these games: a built-in opponent given by name,
     no frame stacking, and compiled kernels."""
     from atlatl_marl.engine.compile import COMPILED
-    from policies.builtin import BUILTIN_NAMES
+    from policies import compiled_policy_names
 
-    return COMPILED and int(stack) == 1 and isinstance(opponent, str) and opponent in BUILTIN_NAMES
+    return COMPILED and int(stack) == 1 and isinstance(opponent, str) and opponent in compiled_policy_names()
 
 
 def make_vec_env(n_envs: int = 1, seed: int | None = None, stack: int = 1, vec_env: str = "auto", **env_kwargs):
