@@ -10,6 +10,7 @@ with the paper's figures beside ours), writes OUT/scores.json and the learning c
 evaluations during training) to OUT/curves.png.
 
     python examples/local_beats_pass_agg.py --levels 3 4 5 --seeds 0 1 2 --steps 500000 --workers 2
+    python examples/local_beats_pass_agg.py --levels 5 --steps 2400000 --max-minutes 40 --workers 2
 """
 
 import argparse
@@ -33,6 +34,9 @@ parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.R
 parser.add_argument("--levels", type=int, nargs="+", default=[3, 4, 5], help="board sizes L")
 parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="training seeds")
 parser.add_argument("--steps", type=int, default=500_000, help="training steps a run")
+parser.add_argument("--max-minutes", type=float, default=None,
+                    help="stop each run after this many minutes of training, whatever step it has reached")
+parser.add_argument("--checkpoint-every", type=int, default=250_000, help="steps between resumable checkpoints")
 parser.add_argument("--games", type=int, default=10_000, help="evaluation games a model")
 parser.add_argument("--eval-seed", type=int, default=0, help="seed of the evaluation games")
 parser.add_argument("--workers", type=int, default=1, help="runs trained at once (one core each)")
@@ -47,8 +51,8 @@ def train_command(args, level, seed):
     """The `atlatl train` command of one run."""
     return [sys.executable, "-m", "atlatl_marl", "train", "--size", str(level), "--obs", "local",
             "--steps", str(args.steps), "--seed", str(seed), "--out", run_dir(args, level, seed),
-            "--eval-every", "50000", "--eval-games", "300", "--checkpoint-every", "250000",
-            "--no-progress", "--threads", "1"]
+            "--eval-every", "50000", "--eval-games", "300", "--checkpoint-every", str(args.checkpoint_every),
+            "--no-progress", "--threads", "1"] + (["--max-minutes", str(args.max_minutes)] if args.max_minutes else [])
 
 
 def train_one(job):
@@ -58,9 +62,11 @@ def train_one(job):
     if os.path.exists(os.path.join(out, RUN_FILE)):
         with open(os.path.join(out, RUN_FILE)) as f:
             saved = json.load(f)
-        if (saved["size"], saved["seed"], saved["steps"], saved["preset"]) != (level, seed, args.steps, "lockstep"):
+        asked = (level, seed, args.steps, "lockstep", args.max_minutes)
+        if (saved["size"], saved["seed"], saved["steps"], saved["preset"], saved.get("max_minutes")) != asked:
             raise SystemExit(f"{out} holds another run (L={saved['size']}, seed {saved['seed']}, "
-                             f"{saved['steps']} steps); choose another --out")
+                             f"{saved['steps']} steps, at most {saved.get('max_minutes')} minutes); "
+                             "choose another --out")
         if os.path.exists(os.path.join(out, MODEL_FILE)):
             return out  # finished earlier
         command.append("--resume")
@@ -97,14 +103,17 @@ def main():
         results[level] = {"pass_agg": {"mean": bar.mean, "sem": bar.sem}, "models": models}
 
     lines = [f"{args.games:,} games a cell against Pass-Agg (seed {args.eval_seed}: the games Pass-Agg plays "
-             f"against itself); {args.steps:,} training steps a model", "",
+             f"against itself); {args.steps:,} training steps a model"
+             + (f", at most {args.max_minutes:g} minutes" if args.max_minutes else "")
+             + "; each cell: mean +- standard error (wall time of training, steps reached)", "",
              "| L | " + " | ".join(f"Local, seed {s}" for s in args.seeds)
              + " | Local, mean of seeds | Pass-Agg | Local - Pass-Agg | paper: Local | paper: Pass-Agg |",
              "|---|" + "---|" * (len(args.seeds) + 6)]
     for level, r in results.items():
         means = np.array([m["mean"] for m in r["models"]])
         spread = means.std(ddof=1) / np.sqrt(len(means)) if len(means) > 1 else 0.0
-        cells = " | ".join(f"{m['mean']:+.1f} +- {m['sem']:.1f} ({m['wall_seconds'] / 60:.0f} min)"
+        cells = " | ".join(f"{m['mean']:+.1f} +- {m['sem']:.1f} ({m['wall_seconds'] / 60:.0f} min, "
+                           f"{m['curve'][-1][0] / 1e6:.2f}M)"
                            for m in r["models"])
         bar = r["pass_agg"]
         lines.append(f"| {level} | {cells} | {means.mean():+.1f} +- {spread:.1f} | {bar['mean']:+.1f} +- "
