@@ -87,6 +87,7 @@ STYLE = {
     "radius": 28.0,            # hex circumradius, pixels
     "margin": 6.0,             # blank border around the board
     "header": 24.0,            # status line band above the board
+    "min_width": 340,          # the picture is at least this wide, so the status line always fits
     "status_font": 13,         # status line font size, pixels
     "label_font": 11,          # unit strength font size, pixels
     "font_family": "DejaVu Sans, Verdana, sans-serif",
@@ -123,7 +124,7 @@ def board_layout(width: int, height: int) -> tuple[np.ndarray, tuple[int, int]]:
     """Pixel centres ``(num_hexes, 2)`` of the hexes, in flat index order, and the picture size."""
     centre, size = hex_layout(width, height, STYLE["radius"], STYLE["margin"], STYLE["header"])
     centres = np.array([centre(h % width, h // width) for h in range(width * height)], dtype=np.float64)
-    return centres, size
+    return centres, (max(size[0], int(STYLE["min_width"])), size[1])
 
 
 def hex_corners(scale: float = 1.0) -> list[tuple[float, float]]:
@@ -220,11 +221,16 @@ def _draw_unit(draw, state: GameState, u: int, centre, font) -> None:
 
 
 def render_frame(render_mode: str | None, state: GameState, event: Event | None = None):
-    """What an env's ``render()`` returns for ``render_mode`` (shared by the AEC env and the wrapper)."""
+    """What an env's ``render()`` returns for ``render_mode`` (shared by the AEC env and the
+    wrapper); ``"human"`` prints the text board and returns None, as classic text games do."""
     if render_mode is None:
         import gymnasium
 
-        gymnasium.logger.warn("render() called without a render_mode; pass render_mode='ansi' or 'rgb_array'")
+        gymnasium.logger.warn("render() called without a render_mode; pass render_mode='human', 'ansi' "
+                              "or 'rgb_array'")
+        return None
+    if render_mode == "human":
+        print(ansi(state), flush=True)
         return None
     if render_mode == "ansi":
         return ansi(state)

@@ -21,7 +21,7 @@ print(env.render())
 
 # Blue plays Atlatl's random actor, red plays Pass-Agg; both read the rules' state.
 players = {"blue": make_policy("random", seed=args.seed), "red": make_policy("pass-agg", seed=args.seed + 1)}
-state = env.unwrapped.state
+state = env.unwrapped.game_state
 returns = {"blue": 0.0, "red": 0.0}
 for step, agent in enumerate(env.agent_iter()):
     observation, reward, termination, truncation, info = env.last()

@@ -1,7 +1,7 @@
 """The policy protocol: a policy is asked for the decision of the faction on move.
 
 A policy sees the rules' :class:`~atlatl_marl.engine.game.GameState` (from the env:
-``env.unwrapped.state``) and returns an action index for the state's unit on move. Policies
+``env.unwrapped.game_state``) and returns an action index for the state's unit on move. Policies
 that need an observation build it themselves from the state, so any two policies can meet.
 Each policy owns its random generator, reseeded by :meth:`Policy.reset`.
 """

@@ -1,4 +1,5 @@
-"""The PettingZoo AEC env: conformance, masks, rewards at the end of the game, seeding, rendering."""
+"""The PettingZoo AEC env: masks, rewards at the end of the game, seeding, rendering (PettingZoo's own
+checkers are in test_pettingzoo_clients.py)."""
 
 from __future__ import annotations
 
@@ -6,32 +7,12 @@ import os
 
 import numpy as np
 import pytest
-from pettingzoo.test import api_test, seed_test
 
 import atlatl_marl
 from atlatl_marl.engine import rules
 from atlatl_marl.envs.aec import raw_env
 
 from conftest import make_scenario
-
-
-@pytest.mark.parametrize("size", [3, 5, 12])
-def test_api_test_generated(size):
-    api_test(atlatl_marl.env(size=size), num_cycles=300)
-
-
-@pytest.mark.parametrize("name", ["3v3-3x3c", "harder", "mobile-defense"])
-def test_api_test_scenario_file(samples, name):
-    api_test(atlatl_marl.env(scenario=os.path.join(samples, name + ".scn")), num_cycles=300)
-
-
-@pytest.mark.parametrize("size", [3, 5, 12])
-def test_seed_test_generated(size):
-    seed_test(lambda: atlatl_marl.env(size=size), num_cycles=300)
-
-
-def test_seed_test_scenario_file(samples):
-    seed_test(lambda: atlatl_marl.env(scenario=os.path.join(samples, "harder.scn")), num_cycles=300)
 
 
 def test_action_space_size():
@@ -81,7 +62,7 @@ def test_rewards_are_zero_sum_score_deltas_and_loser_gets_final_reward():
                 e.step(None)
                 continue
             e.step(int(rng.choice(np.flatnonzero(obs["action_mask"]))))
-        score = e.unwrapped.state.score
+        score = e.unwrapped.game_state.score
         assert totals["blue"] == pytest.approx(score)
         assert totals["red"] == pytest.approx(-score)
         assert set(finals) == {"blue", "red"}
@@ -113,9 +94,12 @@ def test_illegal_action_terminates_with_penalty_when_wrapped_and_raises_raw():
     agent = e.agent_selection
     mask = e.observe(agent)["action_mask"]
     illegal = int(np.flatnonzero(mask == 0)[0])
+    expected = e.unwrapped.illegal_move_reward(agent)
     e.step(illegal)
     assert all(e.terminations.values())
-    assert e.rewards[agent] == -1
+    assert e.rewards[agent] == expected < -1
+    other = next(a for a in e.possible_agents if a != agent)
+    assert e.rewards[other] == 0
     r = raw_env(size=3)
     r.reset(seed=1)
     mask = r.observe(r.agent_selection)["action_mask"]
@@ -161,7 +145,7 @@ def test_bad_arguments():
     with pytest.raises(ValueError):
         raw_env(size=3, observation="nope")
     with pytest.raises(ValueError):
-        raw_env(size=3, render_mode="human")
+        raw_env(size=3, render_mode="video")
 
 
 def test_game_over_at_reset_is_handled():
@@ -171,4 +155,4 @@ def test_game_over_at_reset_is_handled():
     assert all(e.terminations.values())
     for agent in e.agent_iter():
         e.step(None)
-    assert e.unwrapped.state.phases_complete == 3 and rules.BLUE == 0
+    assert e.unwrapped.game_state.phases_complete == 3 and rules.BLUE == 0

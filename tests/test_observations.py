@@ -482,7 +482,7 @@ def test_env_with_local_options():
     e = atlatl_marl.env(size=6, observation=fn, observation_shape=shape)
     e.reset(seed=2)
     o = e.observe(e.agent_selection)["observation"]
-    state = e.unwrapped.state
+    state = e.unwrapped.game_state
     assert np.array_equal(o, obs.local_observation(state, state.faction_on_move, profile=obs.CONTINUOUS_DECAY,
                                                    constant_channels="constant", sectors="nearest"))
     assert np.all(o[obs.CH_PHASE] == 1.0)

@@ -152,9 +152,9 @@ def test_record_from_env_events():
             continue
         legal = np.flatnonzero(obs["action_mask"])
         env.step(int(rng.choice(legal)))
-        events.append(env.infos[agent]["event"])
+        events.append(env.unwrapped.last_event)
     record = replay.record_from_events(env.unwrapped.game, events, players={"blue": "env", "red": "env"})
-    assert replay.replay_record(record).score == env.unwrapped.state.score
+    assert replay.replay_record(record).score == env.unwrapped.game_state.score
 
 
 def test_a_game_with_no_decision():
@@ -390,7 +390,7 @@ def test_rgb_array_draws_board_units_and_shots():
 def test_env_rgb_array_is_the_same_picture():
     env = raw_env(size=4, render_mode="rgb_array")
     env.reset(seed=2)
-    assert np.array_equal(env.render(), render.rgb_array(env.unwrapped.state))
+    assert np.array_equal(env.render(), render.rgb_array(env.unwrapped.game_state))
 
 
 def test_gif_example(tmp_path):

@@ -66,7 +66,7 @@ def test_loaded_network_equals_the_trained_one(tiny_run):
     env = make_training_env(TrainConfig(out="unused", obs="global", **TINY), seed=0)
     obs = env.reset()
     policy = make_policy(f"dqn:{tiny_run.model_path}")
-    state = env.envs[0].unwrapped.state
+    state = env.envs[0].unwrapped.game_state
     with torch.no_grad():
         q = net(torch.as_tensor(obs)).numpy()[0]
     expected = int(np.argmax(q))

@@ -73,7 +73,7 @@ def test_final_transition_rewards(case, units, max_phases, learner, actions, exp
     assert reward == pytest.approx(expected[kind])
     assert info["final_score"] == pytest.approx(final)
     assert info["score"] == pytest.approx(final)
-    assert env.state.is_terminal()
+    assert env.game_state.is_terminal()
 
 
 def test_kill_mid_game_gets_no_bonus_until_the_end():
@@ -99,11 +99,11 @@ def test_illegal_action_does_nothing_and_uses_the_turn():
     scenario = board([(BLUE, 100, hexat(0, 0)), (BLUE, 100, hexat(2, 2)), (RED, 100, hexat(2, 0))], 6)
     env = SingleAgentEnv(scenario=scenario, opponent="pass-agg")
     env.reset(seed=0)
-    assert env.state.unit_on_move == 0 and not env.action_masks()[N_DIR + 1]
+    assert env.game_state.unit_on_move == 0 and not env.action_masks()[N_DIR + 1]
     _, _, _, _, info = env.step(N_DIR + 1)
     assert info["illegal"]
-    assert env.state.unit_hex[0] == hexat(0, 0)
-    assert env.state.unit_on_move == 1  # the next unit, not unit 0 again
+    assert env.game_state.unit_hex[0] == hexat(0, 0)
+    assert env.game_state.unit_on_move == 1  # the next unit, not unit 0 again
 
 
 def test_paper_interface_asks_each_unit_once_per_phase_in_order():
@@ -112,14 +112,14 @@ def test_paper_interface_asks_each_unit_once_per_phase_in_order():
     for interface, second_ask in (("paper", None), ("free", 0)):
         env = SingleAgentEnv(scenario=scenario, opponent="pass-agg", interface=interface)
         env.reset(seed=0)
-        assert env.state.unit_on_move == 0 and env.state.phases_complete == 0
+        assert env.game_state.unit_on_move == 0 and env.game_state.phases_complete == 0
         env.step(SKIP)
-        assert env.state.unit_on_move == 1
+        assert env.game_state.unit_on_move == 1
         env.step(N_DIR + 1)  # unit 1 moves north
         if second_ask is None:
-            assert env.state.phases_complete == 2  # straight to blue's next phase
+            assert env.game_state.phases_complete == 2  # straight to blue's next phase
         else:
-            assert env.state.phases_complete == 0 and env.state.unit_on_move == second_ask
+            assert env.game_state.phases_complete == 0 and env.game_state.unit_on_move == second_ask
 
 
 @settings(max_examples=15, deadline=None)
@@ -132,10 +132,10 @@ def test_raw_rewards_sum_to_the_learners_score(seed, size, learner):
     env = SingleAgentEnv(size=size, learner=learner, opponent="pass-agg", reward="raw")
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
-    score_at_start = env.state.score
+    score_at_start = env.game_state.score
     total, terminated, asked = 0.0, False, {}
     while not terminated:
-        state = env.state
+        state = env.game_state
         assert state.faction_on_move == env.learner and state.unit_on_move >= 0
         seen = asked.setdefault(state.phases_complete, [])
         assert not seen or state.unit_on_move > seen[-1]
@@ -143,8 +143,8 @@ def test_raw_rewards_sum_to_the_learners_score(seed, size, learner):
         _, r, terminated, _, info = env.step(int(rng.integers(env.action_space.n)))
         total += r
     sign = 1.0 if learner == "blue" else -1.0
-    assert total == pytest.approx(sign * (env.state.score - score_at_start))
-    assert info["final_score"] == pytest.approx(sign * env.state.score)
+    assert total == pytest.approx(sign * (env.game_state.score - score_at_start))
+    assert info["final_score"] == pytest.approx(sign * env.game_state.score)
 
 
 @settings(max_examples=10, deadline=None)
@@ -169,7 +169,7 @@ def test_same_seed_same_episode():
         while not terminated:
             obs, r, terminated, _, _ = env.step(1)
             trace.append(obs)
-        return np.stack(trace), env.state.score
+        return np.stack(trace), env.game_state.score
 
     (a, sa), (b, sb), (c, _) = episode(7), episode(7), episode(8)
     assert sa == sb and np.array_equal(a, b)
@@ -182,7 +182,7 @@ def test_info_mask_matches_action_masks_and_skip_is_always_legal():
     terminated = False
     while not terminated:
         assert np.array_equal(info["action_mask"], env.action_masks()) and info["action_mask"][SKIP]
-        assert np.array_equal(env.action_masks(), env.state.legal_action_mask().astype(bool))
+        assert np.array_equal(env.action_masks(), env.game_state.legal_action_mask().astype(bool))
         _, _, terminated, _, info = env.step(0)
     assert info["action_mask"][SKIP] and info["action_mask"].sum() == 1
 
@@ -203,7 +203,7 @@ def test_gymnasium_and_sb3_checkers(observation, kw):
 def test_observation_is_the_learners_view():
     env = SingleAgentEnv(size=3, learner="red", observation="global")
     obs, _ = env.reset(seed=2)
-    expected = OBSERVATIONS["global"][0](env.state, RED)
+    expected = OBSERVATIONS["global"][0](env.game_state, RED)
     assert np.array_equal(obs, expected) and env.observation_space.contains(obs)
 
 

@@ -26,6 +26,23 @@ SUBCOMMANDS = {
 }
 
 
+#: The optional dependencies by the top-level module a command may miss, and the extra that
+#: installs each (see pyproject.toml).
+EXTRAS = {"torch": "learn", "stable_baselines3": "learn", "sb3_contrib": "learn", "supersuit": "learn",
+          "tensorboard": "learn", "matplotlib": "plot", "scipy": "plot", "ray": "ray"}
+
+
+def missing_extra_message(exc: ModuleNotFoundError) -> str | None:
+    """The one line for a missing optional dependency, with its install command; None for any
+    other missing module (a broken install, which keeps its traceback)."""
+    top = (exc.name or "").split(".")[0]
+    if top not in EXTRAS:
+        return None
+    extra = EXTRAS[top]
+    hint = "install torch >= 2.8 (a CPU build is enough) first, then " if top == "torch" else ""
+    return f"this needs the '{extra}' extra ({top} is not installed): {hint}pip install 'atlatl-marl[{extra}]'"
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="atlatl",
@@ -44,6 +61,11 @@ def main(argv=None) -> int:
     if getattr(args, "func", None) is None:
         parser.print_help()
         return 2
+    from atlatl_marl.engine.compile import cache_is_cold
+
+    if cache_is_cold():
+        print(f"atlatl {args.command}: compiling the game's rules for this machine, once (10-20 s)...",
+              file=sys.stderr, flush=True)
     try:
         return int(args.func(args) or 0)
     except AtlatlError as exc:
@@ -55,3 +77,9 @@ def main(argv=None) -> int:
     except BrokenPipeError:  # the reader went away (``atlatl pit ... | head``): stop quietly
         sys.stdout = None
         return 141
+    except ModuleNotFoundError as exc:
+        message = missing_extra_message(exc)
+        if message is None:
+            raise
+        print(f"atlatl {args.command}: error: {message}", file=sys.stderr)
+        return 2

@@ -29,13 +29,23 @@ def add_options(p) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     p.add_argument("--no-progress", action="store_true", help="no progress bar even on a terminal")
     p.add_argument("--record", metavar="DIR",
-                   help="also save every game as DIR/game-NNNNNN.json (see `atlatl replay`)")
+                   help="also save every game as DIR/game-NNNNNN.json (see `atlatl replay`); a folder "
+                        "that already holds game records is refused")
+    p.add_argument("--overwrite", action="store_true",
+                   help="with --record: remove the game records already in DIR first")
 
 
 def run(args) -> int:
     from atlatl_marl.play import pit
 
     source = scenario_source(args)
+    if args.record and not args.overwrite:
+        from atlatl_marl.replay.recording import game_files
+
+        old = game_files(args.record)
+        if old:
+            raise UsageError(f"{args.record} already holds {len(old)} game record(s): choose another "
+                             "--record folder, or add --overwrite to replace them")
     progress = False if args.no_progress or args.json else None
     try:
         if is_model_name(args.blue) or is_model_name(args.red):
@@ -52,7 +62,8 @@ def run(args) -> int:
         from atlatl_marl.replay.recording import record_pit_games
 
         try:
-            record_pit_games(args.record, args.blue, args.red, source, args.games, seed=args.seed)
+            record_pit_games(args.record, args.blue, args.red, source, args.games, seed=args.seed,
+                             overwrite=args.overwrite)
         except OSError as exc:
             raise UsageError(f"cannot record games in {args.record}: {exc.strerror or exc}") from None
     summary = result.summary()
@@ -61,7 +72,7 @@ def run(args) -> int:
         return 0
     print(f"{summary['blue']} (blue) vs {summary['red']} (red) on {summary['scenario']}, "
           f"{summary['games']} games, seed {summary['seed']}")
-    print(f"  mean score (blue's side) {summary['mean']:+.3f}  sem {summary['sem']:.3f}  "
+    print(f"  mean score (blue's side) {summary['mean']:+.3f}  standard error {summary['sem']:.3f}  "
           f"std {summary['std']:.3f}  min {summary['min']:+.3f}  max {summary['max']:+.3f}")
     print(f"  blue wins {summary['blue_wins']}  draws {summary['draws']}  red wins {summary['red_wins']}")
     print(f"  {summary['games_per_s']:.1f} games/s, {summary['decisions_per_s']:.0f} decisions/s "

@@ -61,7 +61,7 @@ def run(args) -> int:
           f"in {meta['wall_seconds']:.0f} s ({meta['steps_per_second']} steps/s)")
     if meta["final_evaluation"]:
         ev = meta["final_evaluation"]
-        print(f"  evaluation: mean score {ev['mean']:+.2f} +- {ev['sem']:.2f} over {ev['games']} games "
+        print(f"  evaluation: mean score {ev['mean']:+.2f} (standard error {ev['sem']:.2f}) over {ev['games']} games "
               f"against {meta['opponent']}")
     if meta.get("stopped_at_time_limit"):
         print(f"  stopped at the --max-minutes limit, {meta['steps']} of {config.steps} steps")

@@ -86,6 +86,17 @@ if _numba is not None and not os.environ.get("NUMBA_CACHE_DIR"):  # pragma: no b
     _prune_stale_caches(_CACHE_PARENT, keep=_CACHE_NAME)
 
 
+def cache_is_cold() -> bool:
+    """Whether no kernel of these sources is compiled on disk yet, so that the first game of this
+    run compiles them (10-20 s, once per machine and source version); False when not compiled."""
+    if _numba is None:
+        return False
+    for _, _, names in os.walk(_numba.config.CACHE_DIR):
+        if any(name.endswith(".nbi") for name in names):
+            return False
+    return True
+
+
 def kernel(fn=None, *, allocates=True):
     """Compile ``fn`` in nopython mode with an on-disk cache, or return it unchanged.
 

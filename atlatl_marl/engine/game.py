@@ -15,8 +15,8 @@ import numpy as np
 
 from atlatl_marl.engine.compile import entry_point, type_key
 from atlatl_marl.engine.hexgrid import HexGrid
-from atlatl_marl.engine.rules import (CLOCK_FACTION, CLOCK_ON_MOVE, CLOCK_PHASES, DID_ILLEGAL, EVENT_KINDS,
-                                      INFANTRY, NUM_ACTIONS_RING1, NUM_ACTIONS_RING2, URBAN, action_towards,
+from atlatl_marl.engine.rules import (BLUE, CLOCK_FACTION, CLOCK_ON_MOVE, CLOCK_PHASES, DAMAGE_SCALE,
+                                      DID_ILLEGAL, EVENT_KINDS, FIREPOWER, INFANTRY, TERRAIN_DAMAGE, NUM_ACTIONS_RING1, NUM_ACTIONS_RING2, URBAN, action_towards,
                                       apply_decision, can_act, city_points, faction_strength, fire_targets,
                                       legal_action_mask, move_targets, new_scratch)
 from atlatl_marl.engine.state import GameDynamic, game_static, new_dynamic, start_dynamic
@@ -40,6 +40,40 @@ class Event:
     killed: bool = False
     score_delta: float = 0.0  # including any phase ends the decision triggered
     phases_ended: int = 0
+
+
+def largest_hit(shooter_strength: float) -> float:
+    """An upper bound on the damage one shot of a unit of ``shooter_strength`` can do, over every
+    unit type and terrain (the rules' firepower and terrain tables at their largest)."""
+    return float(shooter_strength) * float(FIREPOWER.max()) * float(TERRAIN_DAMAGE.max()) * DAMAGE_SCALE
+
+
+def score_change_range(blue_strength: float, red_strength: float, largest_shot: float, blue_units: int,
+                       red_units: int, loss_penalty: float, city_score: float, phase_ends: int) -> tuple[float, float]:
+    """Bounds ``(lowest, highest)`` on how much blue's score can still change.
+
+    From the scoring rules: damage scored on a unit is at most its strength plus one shot (a shot
+    larger than what is left of a unit is scored in full), damage on red adds to blue's score,
+    damage on blue adds ``loss_penalty`` times itself, and each phase end moves the score by at
+    most ``|city_score|`` (the city points summed over the cities). ``*_strength`` are a
+    faction's total strength, ``*_units`` its unit count.
+    """
+    blue_reach = blue_strength + blue_units * largest_shot
+    red_reach = red_strength + red_units * largest_shot
+    cities = abs(city_score) * phase_ends
+    lowest = min(0.0, loss_penalty) * blue_reach - cities
+    highest = red_reach + max(0.0, loss_penalty) * blue_reach + cities
+    return lowest, highest
+
+
+def score_limit(strengths, loss_penalty: float, city_score: float, max_phases: int) -> float:
+    """The largest ``|score|`` a game can reach that starts at score 0 with units of these
+    ``strengths`` (either faction's: each faction is bounded as if it had all of them)."""
+    strengths = [float(s) for s in strengths]
+    total, count = sum(strengths), len(strengths)
+    low, high = score_change_range(total, total, largest_hit(max(strengths, default=0.0)), count, count,
+                                   loss_penalty, city_score, max_phases)
+    return max(-low, high)
 
 
 _GRIDS: dict[tuple[int, int], HexGrid] = {}
@@ -99,6 +133,11 @@ class Game:
 
     def new_initial_state(self) -> "GameState":
         return GameState(self)
+
+    def score_limit(self) -> float:
+        """The largest ``|score|`` any game of this scenario can reach (see :func:`score_limit`)."""
+        return score_limit([u.strength for u in self.scenario.units], self.loss_penalty, self.city_score,
+                           self.max_phases)
 
 
 class GameState:
@@ -212,6 +251,22 @@ class GameState:
         """What a phase end would add to blue's score for the cities as they are owned now."""
         return float(self.run(city_points, self.game.static, self.dynamic))
 
+    def final_score_range(self, faction: int = BLUE) -> tuple[float, float]:
+        """Bounds ``(lowest, highest)`` on the final score from ``faction``'s side over every
+        legal continuation from here, both factions playing anything (see
+        :func:`score_change_range`). An env uses the lower bound to make an illegal move worth
+        less than any legal one."""
+        game = self.game
+        alive = self.unit_alive
+        strength = np.where(alive, self.unit_strength, 0.0)
+        blue = game.unit_faction == BLUE
+        shot = largest_hit(strength.max(initial=0.0))
+        low, high = score_change_range(float(strength[blue].sum()), float(strength[~blue].sum()), shot,
+                                       int(np.count_nonzero(alive & blue)), int(np.count_nonzero(alive & ~blue)),
+                                       game.loss_penalty, game.city_score, game.max_phases - self.phases_complete)
+        low, high = self.score + low, self.score + high
+        return (low, high) if faction == BLUE else (-high, -low)
+
     # -- transitions ---------------------------------------------------------------------------
 
     def apply_action(self, action: int) -> Event:
@@ -231,4 +286,4 @@ class GameState:
                      float(scored), bool(killed), self.score - score_before, self.phases_complete - phases_before)
 
 
-__all__ = ["Event", "Game", "GameState", "grid_of"]
+__all__ = ["Event", "Game", "GameState", "grid_of", "largest_hit", "score_change_range", "score_limit"]

@@ -10,8 +10,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from atlatl_marl.engine.game import Game
-from atlatl_marl.engine.scenario import Scenario, generate, load_scenario
+from atlatl_marl.engine.game import Game, score_limit
+from atlatl_marl.engine.rules import FULL_STRENGTH
+from atlatl_marl.engine.scenario import Scenario, generate, load_scenario, paper_scoring, unit_count_range
 
 
 def require_one_source(size, scenario) -> None:
@@ -45,6 +46,20 @@ class ScenarioSource:
         if self.scenario is not None:
             return _fixed_game(self.scenario)
         return Game(generate(self.size, rng))
+
+    def score_limit(self) -> float:
+        """The largest ``|score|`` any game from this source can reach (for bounded spaces)."""
+        if self.scenario is not None:
+            return _fixed_game(self.scenario).score_limit()
+        max_phases, city_score, loss_penalty = paper_scoring(self.size)
+        units = 2 * unit_count_range(self.size)[1]  # generated units are full-strength infantry
+        return score_limit([FULL_STRENGTH] * units, loss_penalty, city_score, max_phases)
+
+    def strength_limit(self) -> float:
+        """The largest strength of any unit in a game from this source."""
+        if self.scenario is not None:
+            return max((float(u.strength) for u in self.scenario.units), default=0.0)
+        return FULL_STRENGTH
 
     def describe(self) -> str:
         return f"L={self.size}" if self.size is not None else (self.scenario.name or "scenario")

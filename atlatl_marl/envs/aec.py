@@ -19,7 +19,15 @@ Observations
     the agent on move (skip is always legal) and all zeros for the other agent. Channels are
     from the observing faction's side (see :mod:`atlatl_marl.observations`); pick the function
     with ``observation="global"`` (18 x H x W) or any name in ``OBSERVATIONS``, or pass a
-    callable ``f(state, faction)`` together with ``observation_shape``.
+    callable ``f(state, faction)`` together with ``observation_shape``. The named observations
+    have finite bounds (every plane in [0, 1] but the score's, bounded by the scenario's largest
+    reachable score); a custom one is unbounded.
+
+State
+    ``state()`` is PettingZoo's global view: blue's global observation followed by red's
+    (``36 x H x W``, both factions' channels 0-2 are filled while that faction is on move), in
+    ``state_space``. The game position itself is ``env.unwrapped.game_state``, a
+    :class:`~atlatl_marl.engine.game.GameState` (what policies read).
 
 Rewards
     Zero-sum score deltas: blue gets each change of Atlatl's score (which is from blue's side),
@@ -29,10 +37,17 @@ Rewards
 Termination
     When ``maxPhases`` phases are complete; there is no truncation.
 
+Infos
+    ``{}`` for every agent on every step (so clients that stack infos see one shape); what the
+    last decision did is ``env.unwrapped.last_event``, an :class:`~atlatl_marl.engine.game.Event`.
+
 Illegal actions
-    As in PettingZoo's classic games: ``env()`` wraps the game in ``TerminateIllegalWrapper``,
-    so an illegal action ends the game with reward -1 for the offender (0 for the other) and a
-    logged warning; ``raw_env`` raises ``ValueError``.
+    As in PettingZoo's classic games, ``env()`` ends the game on an illegal action, with a
+    logged warning and reward 0 for the other agent; ``raw_env`` raises ``ValueError``. The
+    offender's reward is chosen so that an illegal move never pays: it is the lowest final score
+    any legal continuation could still reach from the offender's side (both factions playing
+    anything), minus its score now, minus 1 (see :meth:`raw_env.illegal_move_reward`). A fixed
+    -1 would let a faction that is ahead lock in its lead.
 
 Seeding
     ``reset(seed=S)`` seeds the scenario generator; the game itself draws no random numbers
@@ -40,7 +55,8 @@ Seeding
     from the env's generator.
 
 Rendering
-    ``render_mode="ansi"`` returns a text board; ``"rgb_array"`` a picture (H x W x 3 uint8).
+    ``render_mode="human"`` prints the text board; ``"ansi"`` returns it; ``"rgb_array"``
+    returns a picture (H x W x 3 uint8). ``metadata["render_fps"]`` paces video recorders.
 
 Version history
     v0: first release.
@@ -57,8 +73,8 @@ from pettingzoo import AECEnv
 from pettingzoo.utils import wrappers
 
 from atlatl_marl import observations as obs_module
-from atlatl_marl.engine.game import Game, GameState
-from atlatl_marl.engine.rules import FACTIONS, NUM_ACTIONS_RING1, NUM_ACTIONS_RING2
+from atlatl_marl.engine.game import Event, Game, GameState
+from atlatl_marl.engine.rules import BLUE, FACTIONS, NUM_ACTIONS_RING1, NUM_ACTIONS_RING2, RED
 from atlatl_marl.engine.scenario import Scenario, generate
 from atlatl_marl.engine.source import ScenarioSource
 
@@ -66,14 +82,32 @@ from atlatl_marl.engine.source import ScenarioSource
 def env(**kwargs) -> AECEnv:
     """The Atlatl AEC env wrapped the PettingZoo way (illegal-move handling, order enforcing)."""
     e = raw_env(**kwargs)
-    e = wrappers.TerminateIllegalWrapper(e, illegal_reward=-1)
+    e = IllegalMoveEndsGame(e)
     e = wrappers.AssertOutOfBoundsWrapper(e)
     e = wrappers.OrderEnforcingWrapper(e)
     return e
 
 
+class IllegalMoveEndsGame(wrappers.TerminateIllegalWrapper):
+    """PettingZoo's ``TerminateIllegalWrapper`` with the offender's reward taken from the
+    position, :meth:`raw_env.illegal_move_reward`, instead of a constant."""
+
+    def __init__(self, env: "raw_env"):
+        super().__init__(env, illegal_reward=-1.0)
+
+    @property
+    def _illegal_value(self) -> float:
+        # read by the parent's step, only on an illegal move, before the game state changes
+        return self.env.unwrapped.illegal_move_reward(self.env.unwrapped.agent_selection)
+
+    @_illegal_value.setter
+    def _illegal_value(self, value) -> None:
+        pass
+
+
 class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
-    metadata = {"render_modes": ["ansi", "rgb_array"], "name": "atlatl_v0", "is_parallelizable": False}
+    metadata = {"render_modes": ["human", "ansi", "rgb_array"], "name": "atlatl_v0", "is_parallelizable": False,
+                "render_fps": 4}
 
     def __init__(self, size: int | None = None, scenario: str | os.PathLike | Scenario | None = None,
                  observation="global", observation_shape=None, num_actions: int | None = None,
@@ -107,16 +141,22 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
         self.num_actions = probe.num_actions
         self._num_actions_request = num_actions
         shape = tuple(self._shape_fn(probe))
+        limit, strongest = source.score_limit(), source.strength_limit()
+        bounds = obs_module.OBSERVATION_BOUNDS.get(None if callable(observation) else observation)
+        low, high = bounds(probe, limit, strongest) if bounds else (-np.inf, np.inf)
         self.observation_spaces = {
             a: spaces.Dict({
-                "observation": spaces.Box(-np.inf, np.inf, shape=shape, dtype=np.float32),
+                "observation": spaces.Box(low, high, shape=shape, dtype=np.float32),
                 "action_mask": spaces.Box(0, 1, shape=(self.num_actions,), dtype=np.int8),
             })
             for a in self.possible_agents
         }
         self.action_spaces = {a: spaces.Discrete(self.num_actions) for a in self.possible_agents}
-        self.state: GameState | None = None
+        low, high = obs_module.global_bounds(probe, limit, strongest)
+        self.state_space = spaces.Box(np.concatenate([low, low]), np.concatenate([high, high]), dtype=np.float32)
+        self.game_state: GameState | None = None
         self.game: Game | None = None
+        self.last_event: Event | None = None
 
     def _requested_actions(self, num_actions):
         if num_actions not in (None, NUM_ACTIONS_RING1, NUM_ACTIONS_RING2):
@@ -141,8 +181,8 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
         else:
             scenario = generate(self.size, self._np_random)
             self.game = Game(scenario, num_actions=self.num_actions)
-        self.state = self.game.new_initial_state()
-        self._last_event = None
+        self.game_state = self.game.new_initial_state()
+        self.last_event = None
         self.agents = list(self.possible_agents)
         self.rewards = {a: 0.0 for a in self.agents}
         self._cumulative_rewards = {a: 0.0 for a in self.agents}
@@ -153,12 +193,28 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
 
     def observe(self, agent):
         faction = FACTIONS.index(agent)
-        observation = self._observe_fn(self.state, faction)
-        if self.state.faction_on_move == faction and self.state.unit_on_move >= 0:
-            mask = self.state.legal_action_mask()
+        state = self.game_state
+        observation = self._observe_fn(state, faction)
+        if state.faction_on_move == faction and state.unit_on_move >= 0:
+            mask = state.legal_action_mask()
         else:
             mask = np.zeros(self.num_actions, dtype=np.int8)
         return {"observation": observation, "action_mask": mask}
+
+    def state(self) -> np.ndarray:
+        """PettingZoo's global state: blue's global observation, then red's (``36 x H x W``)."""
+        return np.concatenate([obs_module.global_observation(self.game_state, BLUE),
+                               obs_module.global_observation(self.game_state, RED)])
+
+    def illegal_move_reward(self, agent: str) -> float:
+        """The reward for an illegal move by ``agent`` that ends the game: 1 below the lowest
+        change of its score that any legal continuation could still bring (so its return is
+        lower than any legal continuation's)."""
+        faction = FACTIONS.index(agent)
+        state = self.game_state
+        lowest, _ = state.final_score_range(faction)
+        now = state.score if faction == BLUE else -state.score
+        return float(lowest - now - 1.0)
 
     def step(self, action):
         agent = self.agent_selection
@@ -166,27 +222,25 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
             self._was_dead_step(action)
             return
         self._cumulative_rewards[agent] = 0.0
-        event = self.state.apply_action(int(action))
-        self.infos = {a: {} for a in self.agents}
-        self.infos[agent] = {"event": event}
-        self._last_event = event
+        event = self.game_state.apply_action(int(action))
+        self.last_event = event
         self._sync_after_transition(event.score_delta)
         self._accumulate_rewards()
 
     def _sync_after_transition(self, blue_delta: float) -> None:
         self.rewards = {"blue": float(blue_delta), "red": float(-blue_delta)}
-        if self.state.is_terminal():
+        if self.game_state.is_terminal():
             self.terminations = {a: True for a in self.agents}
             # dead steps follow from whoever is selected (blue if the game ended at reset)
             if getattr(self, "agent_selection", None) not in self.agents:
                 self.agent_selection = self.agents[0]
         else:
-            self.agent_selection = FACTIONS[self.state.faction_on_move]
+            self.agent_selection = FACTIONS[self.game_state.faction_on_move]
 
     def render(self):
         from atlatl_marl.render import render_frame
 
-        return render_frame(self.render_mode, self.state, event=self._last_event)
+        return render_frame(self.render_mode, self.game_state, event=self.last_event)
 
     def close(self):
         pass

@@ -93,7 +93,7 @@ def _faction_index(faction) -> int:
 class SingleAgentEnv(gymnasium.Env):
     """The learner's faction against an opponent policy, one learner decision per ``step``."""
 
-    metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 4}
+    metadata = {"render_modes": ["human", "ansi", "rgb_array"], "render_fps": 4}
 
     def __init__(self, size: int | None = None, scenario: str | os.PathLike | Scenario | None = None,
                  learner="blue", opponent="pass-agg", observation: str = "global",
@@ -134,10 +134,11 @@ class SingleAgentEnv(gymnasium.Env):
         probe = Game(self.fixed_scenario if self.fixed_scenario is not None else generate(self.size, 0),
                      num_actions=num_actions)
         self.num_actions = probe.num_actions
-        self.observation_space = spaces.Box(-np.inf, np.inf, shape=tuple(shape_fn(probe)), dtype=np.float32)
+        low, high = obs_module.OBSERVATION_BOUNDS[observation](probe, source.score_limit(), source.strength_limit())
+        self.observation_space = spaces.Box(low, high, shape=tuple(shape_fn(probe)), dtype=np.float32)
         self.action_space = spaces.Discrete(self.num_actions)
         self.game: Game | None = probe if scenario is not None else None
-        self.state: GameState | None = None
+        self.game_state: GameState | None = None
         self._start_strength = 0.0
         self._turns = TurnMemory()
 
@@ -148,12 +149,12 @@ class SingleAgentEnv(gymnasium.Env):
         for _ in range(MAX_RESET_DRAWS):
             if self.fixed_scenario is None:
                 self.game = Game(generate(self.size, self.np_random), num_actions=self.num_actions)
-            self.state = self.game.new_initial_state()
+            self.game_state = self.game.new_initial_state()
             self.opponent.reset(int(self.np_random.integers(SEED_BOUND)))
             self._turns = TurnMemory()
-            self._start_strength = self.state.faction_strength(self.learner)
+            self._start_strength = self.game_state.faction_strength(self.learner)
             self._play_until_learner()
-            if not self.state.is_terminal():
+            if not self.game_state.is_terminal():
                 return self._observation(), self._info()
             if self.fixed_scenario is not None:
                 break
@@ -161,7 +162,7 @@ class SingleAgentEnv(gymnasium.Env):
                            f"({FACTIONS[self.learner]} against {self.opponent_name})")
 
     def step(self, action):
-        state = self.state
+        state = self.game_state
         if state is None or state.is_terminal():
             raise RuntimeError("step() called on a finished episode: call reset() first")
         action = int(action)
@@ -184,29 +185,29 @@ class SingleAgentEnv(gymnasium.Env):
 
     def action_masks(self) -> np.ndarray:
         """Legal actions of the learner's unit on move (bool; only skip once the game is over)."""
-        if self.state is None or self.state.unit_on_move < 0:
+        if self.game_state is None or self.game_state.unit_on_move < 0:
             mask = np.zeros(self.num_actions, dtype=bool)
             mask[SKIP] = True
             return mask
-        return self.state.legal_action_mask().astype(bool)
+        return self.game_state.legal_action_mask().astype(bool)
 
     def render(self):
         from atlatl_marl.render import render_frame
 
-        return render_frame(self.render_mode, self.state)
+        return render_frame(self.render_mode, self.game_state)
 
     # -- internals -------------------------------------------------------------------------------
 
     def _observation(self) -> np.ndarray:
-        return np.asarray(self._observe(self.state, self.learner), dtype=np.float32)
+        return np.asarray(self._observe(self.game_state, self.learner), dtype=np.float32)
 
     def _info(self) -> dict[str, Any]:
-        return {"action_mask": self.action_masks(), "score": self.sign * self.state.score}
+        return {"action_mask": self.action_masks(), "score": self.sign * self.game_state.score}
 
     def _play_until_learner(self) -> None:
         """Play the opponent's decisions (and the learner's automatic skips) until the learner
         has a fresh decision or the game is over."""
-        state = self.state
+        state = self.game_state
         while state.unit_on_move >= 0:
             if state.faction_on_move != self.learner:
                 state.apply_action(self.opponent.act(state))

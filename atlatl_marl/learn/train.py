@@ -24,7 +24,7 @@ import time
 from dataclasses import dataclass
 
 from atlatl_marl.errors import UsageError
-from atlatl_marl.learn.checkpoints import (MODEL_FILE, TENSORBOARD_DIR, Checkpointer, write_metadata,
+from atlatl_marl.learn.checkpoints import (MODEL_FILE, RUN_FILE, TENSORBOARD_DIR, Checkpointer, write_metadata,
                                            write_run_config)
 from atlatl_marl.learn.config import PPO_EPOCHS, TrainConfig
 
@@ -231,7 +231,7 @@ def make_callback(config: TrainConfig, checkpointer: Checkpointer, state: dict):
         def _on_training_start(self) -> None:
             self.scores = deque(maxlen=SCORE_WINDOW)
             self.bar = None
-            if config.progress:
+            if config.progress and sys.stderr.isatty():  # a bar in a log file is noise
                 from tqdm import tqdm
 
                 self.bar = tqdm(total=config.steps, initial=self.model.num_timesteps, unit="step",
@@ -314,6 +314,17 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
     latest = checkpointer.latest() if resume else None
     if not resume:
         write_run_config(config)
+    try:
+        return _train_run(config, checkpointer, latest, device)
+    except BaseException:
+        if not resume and checkpointer.latest() is None and not os.path.exists(os.path.join(config.out, MODEL_FILE)):
+            # nothing to resume: the same command, run again, must not be refused as a used folder
+            os.remove(os.path.join(config.out, RUN_FILE))
+        raise
+
+
+def _train_run(config: TrainConfig, checkpointer: Checkpointer, latest: dict | None, device: str) -> TrainResult:
+    """The body of :func:`train`, once the run folder is set up."""
     # the env's stream starts afresh on resume: seed it away from the games already played
     env_seed = config.seed + (latest["step"] if latest else 0)
     env = make_training_env(config, env_seed)

@@ -23,12 +23,15 @@ class _Slot:
 
 
 def pit_batched(blue, red, source, games: int, seed: int = 0, batch: int = DEFAULT_BATCH,
-                progress: bool | None = None):
+                progress: bool | None = None, warm_up: bool = True):
     """Like :func:`atlatl_marl.play.pit` (same games, same seeds, same scores), with up to
     ``batch`` games in lockstep: every policy that has ``act_batch`` answers all of them with one
     forward pass per round. ``blue``/``red`` are policy names or built policies; a built
     policy without ``act_batch`` is used for one game at a time only when ``batch == 1``."""
     batch = max(1, min(int(batch), games))
+    if isinstance(blue, str) and isinstance(red, str) and warm_up:
+        # game 0 once, off the clock: a first run's compiling is not counted in the speed
+        pit_batched(blue, red, source, 1, seed, batch=1, progress=False, warm_up=False)
 
     def build(spec):
         return make_policy(spec) if isinstance(spec, str) else spec

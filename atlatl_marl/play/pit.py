@@ -125,10 +125,14 @@ class GameTally:
 
 def pit(blue: str, red: str, source: ScenarioSource, games: int, seed: int = 0, workers: int = 1,
         progress: bool | None = None, chunk: int | None = None) -> PitResult:
-    """Play ``games`` games of ``blue`` against ``red`` (policy names); blue's scores in game order."""
+    """Play ``games`` games of ``blue`` against ``red`` (policy names); blue's scores in game order.
+
+    Game 0 is played once before the clock starts, so that compiling the rules (on a machine's
+    first run) is not counted in the speed, and forked workers start with the compiled code."""
     if games < 1:
         raise ValueError("games must be at least 1")
     make_policy(blue), make_policy(red)  # fail fast on a bad name, before any worker starts
+    _play_range((source, blue, red, seed, 0, 1))
     workers = max(1, min(int(workers), games))
     if chunk is None:
         chunk = max(1, min(500, math.ceil(games / (workers * 8))))

@@ -96,7 +96,7 @@ def record_from_events(game: Game, events: Iterable[Event], players: dict | None
     """A record of the game whose decisions produced ``events`` from ``game``'s initial state.
 
     The events may come from :func:`atlatl_marl.play.play_game` (``record=True``) or from an
-    env's ``infos[agent]["event"]``. Their actions are replayed here so that each score is the
+    env's ``env.unwrapped.last_event`` after each step. Their actions are replayed here so that each score is the
     rules' own; a mismatch with an event raises :class:`ReplayError`.
     """
     state = game.new_initial_state()

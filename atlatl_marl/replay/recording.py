@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 
 from atlatl_marl.engine import Game
@@ -13,6 +14,7 @@ from policies import make_policy
 
 #: File name of game ``index`` in a folder of recorded games.
 GAME_FILE = "game-{index:06d}.json"
+_GAME_NAME = re.compile(r"game-[0-9]{6,}\.json")
 
 
 def record_game(scenario: Scenario | Game, blue, red, blue_seed=None, red_seed=None,
@@ -36,15 +38,30 @@ def record_game(scenario: Scenario | Game, blue, red, blue_seed=None, red_seed=N
     return record_from_events(game, result.events, players=names, info=info)
 
 
+def game_files(directory: str | os.PathLike) -> list[Path]:
+    """The game records (``game-NNNNNN.json``) already in ``directory``, in name order."""
+    folder = Path(directory)
+    if not folder.is_dir():
+        return []
+    return sorted(p for p in folder.iterdir() if _GAME_NAME.fullmatch(p.name))
+
+
 def record_pit_games(directory: str | os.PathLike, blue: str, red: str, source, games: int,
-                     seed: int = 0) -> list[Path]:
+                     seed: int = 0, overwrite: bool = False) -> list[Path]:
     """Record games ``0..games-1`` of the pit run ``pit(blue, red, source, games, seed)``.
 
     Game ``i`` uses the pit's seeds (:func:`atlatl_marl.play.start_game`), so its record
     replays to the score that run reports for game ``i``. Files are ``game-000000.json``, ...
-    in ``directory`` (created if missing). Returns their paths in game order.
+    in ``directory`` (created if missing). A folder that already holds game records is refused
+    (FileExistsError) unless ``overwrite``, which first removes them, so that no game of an
+    earlier run is left beside the new ones. Returns the paths in game order.
     """
     out = Path(directory)
+    old = game_files(out)
+    if old and not overwrite:
+        raise FileExistsError(f"{out} already holds {len(old)} game record(s)")
+    for path in old:
+        path.unlink()
     out.mkdir(parents=True, exist_ok=True)
     paths = []
     for i in range(int(games)):
@@ -57,4 +74,4 @@ def record_pit_games(directory: str | os.PathLike, blue: str, red: str, source, 
     return paths
 
 
-__all__ = ["GAME_FILE", "record_game", "record_pit_games"]
+__all__ = ["GAME_FILE", "game_files", "record_game", "record_pit_games"]

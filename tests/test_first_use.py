@@ -1,0 +1,96 @@
+"""What a new user meets first: the compile notice, missing extras, a failed run and its retry,
+records not overwritten silently, progress bars only on terminals, labelled standard errors."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+
+import pytest
+
+from atlatl_marl.cli import main, missing_extra_message
+from atlatl_marl.engine import compile as compile_module
+from atlatl_marl.learn.checkpoints import RUN_FILE
+
+TRAIN = ["train", "--size", "3", "--obs", "local", "--envs", "4", "--steps", "300", "--learning-starts", "50",
+         "--checkpoint-every", "0", "--eval-every", "0", "--eval-games", "0", "--no-tensorboard", "--threads", "1"]
+
+
+def test_a_missing_extra_is_one_line_with_its_install_command(monkeypatch, tmp_path, capsys):
+    monkeypatch.setitem(sys.modules, "torch", None)  # `import torch` now fails as if not installed
+    out = str(tmp_path / "run")
+    assert main(TRAIN + ["--out", out]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("atlatl train: error: this needs the 'learn' extra") and "\n" not in err
+    assert "pip install 'atlatl-marl[learn]'" in err
+    assert not os.path.exists(os.path.join(out, RUN_FILE))
+
+
+@pytest.mark.parametrize("module,extra", [("torch", "learn"), ("sb3_contrib.ppo_mask", "learn"),
+                                          ("matplotlib.pyplot", "plot"), ("ray", "ray")])
+def test_each_optional_module_names_its_extra(module, extra):
+    assert f"atlatl-marl[{extra}]" in missing_extra_message(ModuleNotFoundError(name=module))
+
+
+def test_a_missing_module_of_no_extra_keeps_its_traceback():
+    assert missing_extra_message(ModuleNotFoundError(name="atlatl_marl.nothing")) is None
+
+
+def test_a_run_that_fails_before_its_first_checkpoint_does_not_block_its_retry(monkeypatch, tmp_path):
+    import atlatl_marl.learn.train as train_module
+
+    real = train_module.build_model
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("out of memory")
+
+    out = str(tmp_path / "run")
+    monkeypatch.setattr(train_module, "build_model", broken)
+    with pytest.raises(RuntimeError):
+        main(TRAIN + ["--out", out, "--no-progress"])
+    assert not os.path.exists(os.path.join(out, RUN_FILE))
+    monkeypatch.setattr(train_module, "build_model", real)
+    assert main(TRAIN + ["--out", out, "--no-progress"]) == 0
+    assert json.load(open(os.path.join(out, RUN_FILE)))["steps"] == 300
+
+
+def test_training_draws_no_progress_bar_into_a_log(tmp_path, capsys):
+    assert main(TRAIN + ["--out", str(tmp_path / "run")]) == 0  # progress on by default
+    captured = capsys.readouterr()
+    assert "step/s" not in captured.err and "\r" not in captured.err  # stderr is not a terminal here
+
+
+def test_recording_into_a_folder_of_records_is_refused_unless_asked(tmp_path, capsys):
+    folder = tmp_path / "games"
+    options = ["pit", "--size", "3", "--games", "3", "--record", str(folder)]
+    assert main(options) == 0
+    assert sorted(p.name for p in folder.iterdir()) == [f"game-00000{i}.json" for i in range(3)]
+    capsys.readouterr()
+    before = (folder / "game-000000.json").read_bytes()
+    assert main(["pit", "--size", "3", "--games", "2", "--seed", "5", "--record", str(folder)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "already holds 3 game record(s)" in err and "--overwrite" in err and "\n" not in err
+    assert (folder / "game-000000.json").read_bytes() == before and len(list(folder.iterdir())) == 3
+    (folder / "notes.txt").write_text("mine")
+    assert main(["pit", "--size", "3", "--games", "2", "--seed", "5", "--record", str(folder), "--overwrite"]) == 0
+    assert sorted(p.name for p in folder.iterdir()) == ["game-000000.json", "game-000001.json", "notes.txt"]
+
+
+def test_the_standard_error_is_labelled(capsys):
+    assert main(["pit", "--size", "3", "--games", "20", "--no-progress"]) == 0
+    assert "standard error" in capsys.readouterr().out
+
+
+def test_a_cold_compile_cache_is_announced_in_one_line(monkeypatch, tmp_path, capsys):
+    if not compile_module.COMPILED:
+        pytest.skip("kernels are not compiled here")
+    monkeypatch.setattr(compile_module._numba.config, "CACHE_DIR", str(tmp_path))
+    assert compile_module.cache_is_cold()
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "rules.apply_decision-1.py311.nbi").write_bytes(b"")
+    assert not compile_module.cache_is_cold()
+    monkeypatch.setattr(compile_module, "cache_is_cold", lambda: True)
+    assert main(["pit", "--size", "3", "--games", "5", "--no-progress"]) == 0
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "compiling the game's rules for this machine, once" in err
