@@ -745,3 +745,13 @@ def test_docs_page_is_the_current_viewer():
         page = f.read()
     assert page == viewer.replay_html(record, "replay-mobile-defense.json"), (
         "regenerate it: atlatl replay docs/replay-mobile-defense.json -o docs/replay-mobile-defense.html")
+
+
+@pytest.mark.parametrize("width,height", [(1, 1), (1, 2), (3, 3), (2, 5)])
+def test_the_status_line_fits_the_picture_on_small_boards(width, height):
+    """The picture (and the viewer's board, which has its size) is wide enough for the longest
+    status line a game can show: the header is never clipped."""
+    _, size = render.board_layout(width, height)
+    font = render._font(render.STYLE["status_font"])
+    longest = "phase 999/999  score -99999.500  blue on move"
+    assert render.STYLE["margin"] + font.getlength(longest) <= size[0]
