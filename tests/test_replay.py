@@ -332,7 +332,7 @@ def test_page_escapes_hostile_names():
     record = recording.record_game(scenario, "pass-agg", "pass-agg", 0, 0)
     page = viewer.replay_html(record)
     assert "<script>window.pwned" not in page and "<b>" not in page
-    assert page.count("</script>") == 2  # the data block and the viewer's script
+    assert page.count("</script>") == 3  # the data block, the board script and the viewer's script
     data = _page_data(page)
     assert hostile in data["units"][0]["name"] and data["title"] == hostile
 

@@ -33,6 +33,8 @@ DEFAULT_PLAY_INTERVAL_MS = 500
 BIG_STEP = 10
 #: The page template, a file of this package.
 PAGE_FILE = "viewer.html"
+#: The drawing script shared by the pages that show a board (inlined: the pages load nothing).
+BOARD_SCRIPT = "board.js"
 
 
 # --- Text -------------------------------------------------------------------------------------
@@ -104,16 +106,10 @@ def frame(state: GameState, event: Event | None, step: int) -> dict:
     }
 
 
-def viewer_data(record: dict, name: str | None = None) -> dict:
-    """Everything the viewer page draws: static board, style, and one :func:`frame` per step."""
-    frames, game = [], None
-    for step, (state, event) in enumerate(replay_states(record, name)):
-        game = state.game
-        frames.append(frame(state, event, step))
+def board_data(game: Game, title: str, versus: str) -> dict:
+    """The static part of a page's data (``board.js`` draws from it): the layout, the style, the
+    terrain, the cities and the units of ``game``."""
     centres, size = render.board_layout(game.width, game.height)
-    players = record.get("players") or {}
-    title = str(record.get("name") or "game")
-    versus = f"{players.get('blue', '?')} (blue) vs {players.get('red', '?')} (red)"
     style = {k: (list(v) if isinstance(v, tuple) else v) for k, v in render.STYLE.items()}
     return {
         "title": title, "versus": versus, "size": list(size),
@@ -131,33 +127,57 @@ def viewer_data(record: dict, name: str | None = None) -> dict:
         "corners": [list(c) for c in render.hex_corners()],
         "ring": [list(c) for c in render.hex_corners(render.STYLE["city_ring"])],
         "intervals": list(PLAY_INTERVALS_MS), "interval": DEFAULT_PLAY_INTERVAL_MS,
-        "big_step": BIG_STEP,
-        "frames": frames,
     }
+
+
+def versus_text(players: dict) -> str:
+    return f"{players.get('blue', '?')} (blue) vs {players.get('red', '?')} (red)"
+
+
+def viewer_data(record: dict, name: str | None = None) -> dict:
+    """Everything the viewer page draws: :func:`board_data` and one :func:`frame` per step."""
+    frames, game = [], None
+    for step, (state, event) in enumerate(replay_states(record, name)):
+        game = state.game
+        frames.append(frame(state, event, step))
+    players = record.get("players") or {}
+    data = board_data(game, str(record.get("name") or "game"), versus_text(players))
+    data.update({"big_step": BIG_STEP, "frames": frames})
+    return data
 
 
 # --- The page ---------------------------------------------------------------------------------
 
 @functools.cache
+def package_text(name: str) -> str:
+    """A text file of this package (``viewer.html``, ``board.js``)."""
+    return importlib.resources.files(__package__).joinpath(name).read_text(encoding="utf-8")
+
+
+def with_board_script(page: str) -> str:
+    """``page`` with its ``@BOARD_JS@`` placeholder replaced by the board script."""
+    return page.replace("@BOARD_JS@", package_text(BOARD_SCRIPT))
+
+
 def page_template() -> str:
-    """The page with its ``@TITLE@`` and ``@DATA@`` placeholders (the package's ``viewer.html``)."""
-    return importlib.resources.files(__package__).joinpath(PAGE_FILE).read_text(encoding="utf-8")
+    """The viewer with its ``@TITLE@`` and ``@DATA@`` placeholders."""
+    return with_board_script(package_text(PAGE_FILE))
 
 
-def _script_json(data) -> str:
+def script_json(data) -> str:
     """JSON safe inside a <script> element: no '<', '>' or '&' can close or confuse it."""
     text = json.dumps(data, separators=(",", ":"), allow_nan=False)
     return text.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
 
 
-def _html_text(text: str) -> str:
+def html_text(text: str) -> str:
     return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;").replace('"', "&quot;")
 
 
 def replay_html(record: dict, name: str | None = None) -> str:
     """The self-contained viewer page of a record (checked against the rules first)."""
     data = viewer_data(record, name)
-    fill = {"TITLE": _html_text(f"{data['title']}: {data['versus']}"), "DATA": _script_json(data)}
+    fill = {"TITLE": html_text(f"{data['title']}: {data['versus']}"), "DATA": script_json(data)}
     # One pass, so a name that reads "@DATA@" stays text.
     return re.sub("@(TITLE|DATA)@", lambda m: fill[m.group(1)], page_template())
 
@@ -174,5 +194,5 @@ def frames_rgb(record: dict, name: str | None = None) -> Iterator[np.ndarray]:
 
 
 __all__ = ["PLAY_INTERVALS_MS", "DEFAULT_PLAY_INTERVAL_MS", "BIG_STEP", "phase_text", "score_text",
-           "on_move_text", "unit_label", "describe", "frame", "viewer_data", "replay_html", "write_html",
-           "frames_rgb"]
+           "on_move_text", "unit_label", "describe", "frame", "board_data", "versus_text", "viewer_data",
+           "page_template", "with_board_script", "script_json", "html_text", "replay_html", "write_html", "frames_rgb"]
