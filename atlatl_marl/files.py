@@ -1,7 +1,11 @@
 """Files: reading untrusted ones with one-line errors, and writing any file atomically.
 
-Reading: scenarios, game records, Atlatl logs and model files are untrusted input, refused
-before they are read when too large, and every problem becomes the caller's one-line error.
+Reading: scenarios, game records, Atlatl logs and model files are untrusted input. Only regular
+files are read (a FIFO, a device such as ``/dev/zero`` or a folder is refused without blocking),
+and the size cap is enforced while reading, not only from the size the file claims. JSON is read
+strictly: ``NaN``/``Infinity``, numbers that overflow a double (``1e999``), integers longer than
+:data:`MAX_JSON_INT_DIGITS` and strings holding a lone surrogate are refused. Every problem becomes
+the caller's one-line error naming the file; values quoted in messages are cut by :func:`shown`.
 
 Writing: every file this project writes goes through :func:`atomic_write`, one convention for
 all of them: write to a unique temporary name in the same folder, flush and ``fsync`` it, then
@@ -12,38 +16,203 @@ never a torn one, and two writers never share a temporary file.
 from __future__ import annotations
 
 import json
+import math
 import os
+import re
+import reprlib
+import stat
 import tempfile
 from typing import Callable, IO
 
+#: Longest integer (in digits) a JSON input may hold: a 256-bit seed has 78 digits and nothing
+#: in these files needs more; Python itself refuses to parse over 4,300 digits with a traceback.
+MAX_JSON_INT_DIGITS = 100
+#: Longest quotation of a value in an error message (longer ones are cut with "...").
+MAX_SHOWN_CHARS = 60
+#: Bytes read at a time (the cap is checked after each read).
+_CHUNK = 1 << 20
 
-def read_bytes(path: str | os.PathLike, max_bytes: int, error: type[Exception]) -> bytes:
-    """The bytes of the file at ``path``, refused before reading when larger than ``max_bytes``;
-    any problem raises ``error`` with one line naming the file."""
-    name = os.path.basename(os.fspath(path))
+_REPR = reprlib.Repr()
+_REPR.maxstring = _REPR.maxother = _REPR.maxlong = MAX_SHOWN_CHARS
+_REPR.maxlist = _REPR.maxtuple = _REPR.maxdict = _REPR.maxset = 4
+_REPR.maxlevel = 2
+
+
+def shown(value) -> str:
+    """``value`` as a short, one-line quotation for an error message (strings keep their quotes,
+    control characters are escaped, anything long is cut)."""
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 4 * MAX_SHOWN_CHARS:
+        return f"an integer of {value.bit_length()} bits"
     try:
-        size = os.path.getsize(path)
-        if size > max_bytes:
-            raise error(f"{name}: file is {size} bytes, more than the {max_bytes} allowed")
-        with open(path, "rb") as f:
-            return f.read()
+        text = _REPR.repr(value)
+    except Exception:  # a repr that fails (an integer too long to print inside a list, ...)
+        text = f"a {type(value).__name__}"
+    if len(text) > MAX_SHOWN_CHARS + 10:
+        text = text[:MAX_SHOWN_CHARS] + "..."
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
+def display_name(path: str | os.PathLike) -> str:
+    """The file name of ``path`` as messages show it: undecodable bytes replaced, control
+    characters escaped, cut when long."""
+    base = os.path.basename(os.fspath(path))
+    if isinstance(base, str):  # undecodable bytes of a file name arrive as surrogate escapes
+        try:
+            base = base.encode("utf-8", "surrogateescape")
+        except UnicodeEncodeError:
+            base = base.encode("utf-8", "replace")
+    base = base.decode("utf-8", "replace")
+    base = "".join(c if c.isprintable() else repr(c)[1:-1] for c in base)
+    return base if len(base) <= 4 * MAX_SHOWN_CHARS else base[:4 * MAX_SHOWN_CHARS] + "..."
+
+
+def _open_regular(path, error: type[Exception], name: str) -> int:
+    """A read-only descriptor of the regular file at ``path``; anything else raises ``error``.
+
+    ``O_NONBLOCK`` keeps the open of a FIFO from waiting for a writer (it has no effect on the
+    reads of a regular file)."""
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
+    try:
+        fd = os.open(path, flags)
     except OSError as exc:
         raise error(f"{name}: cannot read file ({exc.strerror or exc})") from None
+    except (ValueError, TypeError) as exc:  # a path with a NUL byte, or not a path at all
+        raise error(f"{name}: cannot read file ({exc})") from None
+    mode = os.fstat(fd).st_mode
+    if not stat.S_ISREG(mode):
+        os.close(fd)
+        what = ("a folder" if stat.S_ISDIR(mode) else "a FIFO" if stat.S_ISFIFO(mode)
+                else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode) else "a socket or other special file")
+        raise error(f"{name}: not a regular file ({what})")
+    return fd
 
 
-def read_json_file(path: str | os.PathLike, max_bytes: int, kind: str, error: type[Exception]):
-    """Parse the JSON file at ``path``; any problem raises ``error`` with one line naming the file.
-
-    ``kind`` says what the file should be ("scenario file", "game record"); files larger than
-    ``max_bytes`` are refused before they are read.
-    """
-    name = os.path.basename(os.fspath(path))
-    raw = read_bytes(path, max_bytes, error)
+def read_bytes(path: str | os.PathLike, max_bytes: int, error: type[Exception]) -> bytes:
+    """The bytes of the regular file at ``path``, refused when larger than ``max_bytes`` (before
+    reading when its size says so, and while reading when it grows); any problem raises
+    ``error`` with one line naming the file."""
+    name = display_name(path)
+    fd = _open_regular(path, error, name)
     try:
-        return json.loads(raw.decode("utf-8"))
+        size = os.fstat(fd).st_size
+        if size > max_bytes:
+            raise error(f"{name}: file is {size} bytes, more than the {max_bytes} allowed")
+        chunks, total = [], 0
+        while True:
+            chunk = os.read(fd, min(_CHUNK, max_bytes + 1 - total))
+            if not chunk:
+                return b"".join(chunks)
+            chunks.append(chunk)
+            total += len(chunk)
+            if total > max_bytes:
+                raise error(f"{name}: file holds more than the {max_bytes} bytes allowed")
+    except OSError as exc:
+        raise error(f"{name}: cannot read file ({exc.strerror or exc})") from None
+    finally:
+        os.close(fd)
+
+
+def read_head(path: str | os.PathLike, count: int) -> bytes:
+    """The first ``count`` bytes of the regular file at ``path``; ``b""`` for anything else (a
+    missing file, a FIFO, a device), without blocking."""
+    class _No(Exception):
+        pass
+
+    try:
+        fd = _open_regular(path, _No, "")
+    except _No:
+        return b""
+    try:
+        return os.read(fd, count)
+    except OSError:
+        return b""
+    finally:
+        os.close(fd)
+
+
+class StrictJSONError(ValueError):
+    """JSON that strict reading refuses; the message says why, in a few words."""
+
+
+def _refuse_constant(text: str):
+    raise StrictJSONError(f"{text} is not a JSON number")
+
+
+def _finite_float(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value):
+        raise StrictJSONError(f"the number {shown(text)[1:-1]} is too large for a double")
+    return value
+
+
+def _bounded_int(text: str) -> int:
+    digits = len(text.lstrip("-"))
+    if digits > MAX_JSON_INT_DIGITS:
+        raise StrictJSONError(f"an integer of {digits} digits, more than the {MAX_JSON_INT_DIGITS} read")
+    return int(text)
+
+
+#: A JSON escape of a UTF-16 surrogate (only such escapes can put a lone surrogate in a string).
+_SURROGATE_ESCAPE = re.compile(r"\\u[dD][89a-fA-F]")
+
+
+def _lone_surrogate(data) -> str | None:
+    """Where the first string (or key) holding a lone surrogate is in ``data``, or None."""
+    stack = [(data, "")]
+    while stack:
+        value, where = stack.pop()
+        if isinstance(value, str):
+            if any("\ud800" <= c <= "\udfff" for c in value):
+                return where or "the top level"
+        elif isinstance(value, dict):
+            for k, v in value.items():
+                if any("\ud800" <= c <= "\udfff" for c in k):
+                    return f"{where}.{shown(k)}" if where else shown(k)
+                stack.append((v, f"{where}.{k}" if where else k))
+        elif isinstance(value, list):
+            stack.extend((v, f"{where}[{i}]") for i, v in enumerate(value))
+    return None
+
+
+def strict_loads(text: str):
+    """``json.loads`` of ``text``, refusing ``NaN``/``Infinity``, numbers a double cannot hold,
+    integers of more than MAX_JSON_INT_DIGITS digits and strings with a lone surrogate: raises
+    :class:`StrictJSONError` (or ``json.JSONDecodeError``, ``RecursionError``)."""
+    try:
+        data = json.loads(text, parse_constant=_refuse_constant, parse_float=_finite_float,
+                          parse_int=_bounded_int)
+    except ValueError as exc:
+        if isinstance(exc, (StrictJSONError, json.JSONDecodeError)):
+            raise
+        raise StrictJSONError(str(exc).split(";")[0][:MAX_SHOWN_CHARS]) from None
+    if _SURROGATE_ESCAPE.search(text):
+        where = _lone_surrogate(data)
+        if where is not None:
+            raise StrictJSONError(f"{where}: a string holds a lone surrogate, which is not text")
+    return data
+
+
+def parse_json(raw: bytes, name: str, kind: str, error: type[Exception]):
+    """Strict JSON (:func:`strict_loads`) of the UTF-8 bytes ``raw``; any problem raises
+    ``error`` with one line naming ``name``."""
+    try:
+        return strict_loads(raw.decode("utf-8"))
+    except StrictJSONError as exc:
+        raise error(f"{name}: not a JSON {kind} ({exc})") from None
     except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
         where = f" (line {exc.lineno}, column {exc.colno})" if isinstance(exc, json.JSONDecodeError) else ""
         raise error(f"{name}: not a JSON {kind}{where}") from None
+
+
+def read_json_file(path: str | os.PathLike, max_bytes: int, kind: str, error: type[Exception]):
+    """Parse the JSON file at ``path`` strictly; any problem raises ``error`` with one line
+    naming the file.
+
+    ``kind`` says what the file should be ("scenario file", "game record"); only a regular file
+    of at most ``max_bytes`` is read.
+    """
+    name = display_name(path)
+    return parse_json(read_bytes(path, max_bytes, error), name, kind, error)
 
 
 def atomic_write(path: str | os.PathLike, write: Callable[[IO[bytes]], None]) -> None:

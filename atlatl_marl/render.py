@@ -116,6 +116,8 @@ STYLE = {
     "fire_ring": 0.22,         # ring around the target hex centre / r
     "move": (40, 40, 40),      # line from origin to destination of the last move
     "move_width": 2,
+    "target_move": (40, 170, 60),   # the live page's marks on a unit's legal moves
+    "target_fire": (230, 60, 40),   # ... and on the enemies it can fire at
     "move_dot": 0.08,          # dot on the origin / r
 }
 

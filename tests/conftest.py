@@ -52,3 +52,16 @@ def samples() -> str:
     if d is None:
         pytest.skip("no sample .scn folder")
     return d
+
+
+@pytest.fixture(scope="module")
+def browser():
+    """A headless Chromium (tests/browser.py), skipped where none is installed."""
+    from browser import Browser, chromium_binary
+
+    binary = chromium_binary()
+    if binary is None:
+        pytest.skip("chromium is not installed (Debian: apt-get install -y chromium; or set ATLATL_CHROMIUM)")
+    b = Browser(binary)
+    yield b
+    b.close()

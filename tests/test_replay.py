@@ -2,19 +2,14 @@
 
 from __future__ import annotations
 
-import base64
 import copy
 import dataclasses
 import importlib.util
-import io
 import json
 import os
 import re
-import select
-import shutil
 import subprocess
 import sys
-import tempfile
 import time
 
 import numpy as np
@@ -30,6 +25,7 @@ from atlatl_marl.errors import AtlatlError
 from atlatl_marl.play import ScenarioSource, pit, play_game
 from atlatl_marl.replay import record as replay
 from atlatl_marl.replay import recording, viewer
+from browser import BROWSER_TIMEOUT_S, Browser
 from conftest import REPO, make_scenario, sample_dir
 from policies import make_policy
 
@@ -441,172 +437,14 @@ def test_cli_pit_records_its_games(tmp_path, capsys):
 
 # --- Headless Chromium -----------------------------------------------------------------------
 
-CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                  "--disable-component-update", "--disable-sync", "--no-first-run", "--hide-scrollbars")
-#: Seconds to wait for one answer from the browser before the test fails.
-BROWSER_TIMEOUT_S = 30.0
 #: Largest colour difference (0..255) of any 8 x 8 block between the page's board and
 #: rgb_array at the same step: anti-aliasing and fonts stay well under it, a unit in the wrong
 #: place or a missing line goes well over it (checked below against the next step's picture).
 BLOCK = 8
 SAME_PICTURE_MAX = 64.0
-VIEWPORT = (900, 500)
 #: How far (a fraction of the game) a click on the slider may land from where it points: the
 #: thumb's width makes the track a little shorter than the element.
 SLIDER_SLACK = 0.1
-
-
-def chromium_binary() -> str | None:
-    return os.environ.get("ATLATL_CHROMIUM") or shutil.which("chromium") or shutil.which("chromium-browser")
-
-
-class Browser:
-    """Headless Chromium driven over the DevTools protocol on a pipe (stdlib only).
-
-    ``--remote-debugging-pipe`` makes Chromium read commands on fd 3 and write replies on fd 4,
-    NUL-terminated JSON. Key presses and clicks go through ``Input.dispatch*Event``: the page
-    receives them as trusted input, the way a user's keyboard and mouse reach it.
-    """
-
-    KEY_CODES = {"ArrowRight": 39, "ArrowLeft": 37, "Home": 36, "End": 35, " ": 32}
-    SHIFT = 8  # the protocol's modifier bit for shift
-
-    def __init__(self, binary: str):
-        self.profile = tempfile.mkdtemp(prefix="atlatl-chromium-")
-        child_in, self._out = os.pipe()
-        self._in, child_out = os.pipe()
-
-        def wire():  # runs in the child before exec
-            os.dup2(child_in, 3)
-            os.dup2(child_out, 4)
-
-        self.proc = subprocess.Popen(
-            [binary, *CHROMIUM_FLAGS, "--remote-debugging-pipe", f"--user-data-dir={self.profile}",
-             "about:blank"],
-            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-            pass_fds=(3, 4), preexec_fn=wire)
-        os.close(child_in)
-        os.close(child_out)
-        self._buffer = b""
-        self._id = 0
-        self._pending: list[dict] = []
-        self.session = None
-
-    def _message(self, deadline: float) -> dict:
-        while b"\0" not in self._buffer:
-            left = deadline - time.monotonic()
-            if left <= 0:
-                raise TimeoutError("chromium did not answer")
-            if select.select([self._in], [], [], left)[0]:
-                chunk = os.read(self._in, 1 << 16)
-                if not chunk:
-                    raise EOFError("chromium closed the pipe")
-                self._buffer += chunk
-        raw, self._buffer = self._buffer.split(b"\0", 1)
-        return json.loads(raw)
-
-    def send(self, method: str, params: dict | None = None, browser_level: bool = False) -> dict:
-        self._id += 1
-        message = {"id": self._id, "method": method, "params": params or {}}
-        if self.session and not browser_level:
-            message["sessionId"] = self.session
-        os.write(self._out, json.dumps(message).encode() + b"\0")
-        deadline = time.monotonic() + BROWSER_TIMEOUT_S
-        while True:
-            reply = self._message(deadline)
-            if reply.get("id") == self._id:
-                if "error" in reply:
-                    raise RuntimeError(f"{method}: {reply['error']}")
-                return reply.get("result", {})
-            self._pending.append(reply)
-
-    def wait_for(self, event: str) -> dict:
-        for k, message in enumerate(self._pending):
-            if message.get("method") == event:
-                return self._pending.pop(k)
-        deadline = time.monotonic() + BROWSER_TIMEOUT_S
-        while True:
-            message = self._message(deadline)
-            if message.get("method") == event:
-                return message
-            self._pending.append(message)
-
-    def open(self, url: str) -> None:
-        target = self.send("Target.createTarget", {"url": "about:blank"}, browser_level=True)["targetId"]
-        self.session = self.send("Target.attachToTarget", {"targetId": target, "flatten": True},
-                                 browser_level=True)["sessionId"]
-        self.send("Page.enable")
-        self.send("Emulation.setDeviceMetricsOverride", {"width": VIEWPORT[0], "height": VIEWPORT[1],
-                                                         "deviceScaleFactor": 1, "mobile": False})
-        self.send("Page.navigate", {"url": url})
-        self.wait_for("Page.loadEventFired")
-
-    def js(self, expression: str):
-        result = self.send("Runtime.evaluate", {"expression": expression, "returnByValue": True})
-        if "exceptionDetails" in result:
-            raise RuntimeError(f"{expression}: {result['exceptionDetails']}")
-        return result["result"].get("value")
-
-    def text(self, element_id: str) -> str:
-        return self.js(f"document.getElementById({json.dumps(element_id)}).textContent")
-
-    def step(self) -> int:
-        return int(self.js("document.body.dataset.step"))
-
-    def press(self, key: str, shift: bool = False) -> None:
-        code = self.KEY_CODES[key]
-        fields = {"key": key, "code": "Space" if key == " " else key, "windowsVirtualKeyCode": code,
-                  "nativeVirtualKeyCode": code, "modifiers": self.SHIFT if shift else 0}
-        self.send("Input.dispatchKeyEvent", {"type": "rawKeyDown", **fields})
-        if key == " ":
-            self.send("Input.dispatchKeyEvent", {"type": "char", "text": key, **fields})
-        self.send("Input.dispatchKeyEvent", {"type": "keyUp", **fields})
-
-    def rect(self, selector: str) -> dict:
-        x, y, w, h = self.js(f"(function () {{ const r = document.querySelector({json.dumps(selector)})"
-                             ".getBoundingClientRect(); return [r.left, r.top, r.width, r.height]; })()")
-        return {"x": x, "y": y, "width": w, "height": h}
-
-    def click(self, selector: str, across: float = 0.5) -> None:
-        """Click ``selector`` at the fraction ``across`` of its width, half way down."""
-        r = self.rect(selector)
-        x, y = r["x"] + r["width"] * across, r["y"] + r["height"] / 2
-        for kind in ("mouseMoved", "mousePressed", "mouseReleased"):
-            self.send("Input.dispatchMouseEvent", {"type": kind, "x": x, "y": y, "button": "left",
-                                                   "clickCount": 1})
-
-    def screenshot(self, clip: dict | None = None) -> np.ndarray:
-        from PIL import Image
-
-        params = {"format": "png"}
-        if clip is not None:
-            params["clip"] = {**clip, "scale": 1}
-        png = base64.b64decode(self.send("Page.captureScreenshot", params)["data"])
-        return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
-
-    def close(self) -> None:
-        try:
-            self.send("Browser.close", browser_level=True)
-        except (OSError, EOFError, TimeoutError, RuntimeError):
-            pass
-        try:
-            self.proc.wait(timeout=BROWSER_TIMEOUT_S)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait()
-        os.close(self._in)
-        os.close(self._out)
-        shutil.rmtree(self.profile, ignore_errors=True)
-
-
-@pytest.fixture(scope="module")
-def browser():
-    binary = chromium_binary()
-    if binary is None:
-        pytest.skip("chromium is not installed (Debian: apt-get install -y chromium; or set ATLATL_CHROMIUM)")
-    b = Browser(binary)
-    yield b
-    b.close()
 
 
 def _blocks(picture: np.ndarray) -> np.ndarray:

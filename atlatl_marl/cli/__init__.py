@@ -23,6 +23,7 @@ SUBCOMMANDS = {
     "replay": "atlatl_marl.cli.replay",
     "train": "atlatl_marl.cli.train",
     "sweep": "atlatl_marl.cli.sweep",
+    "play": "atlatl_marl.cli.play",
 }
 
 

@@ -38,6 +38,11 @@ RING2_OFFSETS: tuple[tuple[tuple[int, int], ...], tuple[tuple[int, int], ...]] =
 
 SQRT3 = math.sqrt(3.0)
 
+#: Largest map side: the paper plays L up to 12 and Atlatl's scenarios are smaller; at 32 the
+#: grid's all-pairs distance table (8 bytes per pair of hexes) stays at 8 MiB, where a side of
+#: 256 would ask for 32 GiB.
+MAX_MAP_SIDE = 32
+
 #: Atlatl's name of a hex, ``hex-COL-ROW`` (ASCII digits, at most four each).
 _HEX_NAME = re.compile(r"hex-([0-9]{1,4})-([0-9]{1,4})")
 
@@ -79,6 +84,8 @@ class HexGrid:
     def __init__(self, width: int, height: int):
         if width < 1 or height < 1:
             raise ValueError(f"a map needs at least one column and one row, got {width} x {height}")
+        if width > MAX_MAP_SIDE or height > MAX_MAP_SIDE:
+            raise ValueError(f"a map is at most {MAX_MAP_SIDE} x {MAX_MAP_SIDE} hexes, got {width} x {height}")
         self.width = int(width)
         self.height = int(height)
         self.size = self.width * self.height

@@ -16,13 +16,24 @@ import numpy as np
 
 from atlatl_marl.engine import rules
 from atlatl_marl.errors import AtlatlError
-from atlatl_marl.files import atomic_write_text, read_json_file
+from atlatl_marl.files import atomic_write_text, display_name, read_json_file, shown
 from atlatl_marl.engine.compile import kernel
-from atlatl_marl.engine.hexgrid import HexGrid, hex_name, parse_hex_name
+from atlatl_marl.engine.hexgrid import MAX_MAP_SIDE, HexGrid, hex_name, parse_hex_name
 
-#: Largest map a file may describe, and largest file read (guards against hostile input).
-MAX_MAP_SIDE = 256
+# Bounds of what a scenario may ask for (every one checked before anything is allocated; the
+# largest map side, MAX_MAP_SIDE, is the hex grid's, :mod:`atlatl_marl.engine.hexgrid`).
+#: Largest scenario file read: Atlatl's own files are a few kB, a full 32 x 32 map about 300 kB.
 MAX_FILE_BYTES = 16 * 1024 * 1024
+#: Most phases a game may last: Atlatl's default is 20, the generator's 4 L at most 128; a
+#: thousand keeps every game to seconds (2**64 would run for ever).
+MAX_PHASES = 1000
+#: Most units a scenario may list: one per hex of the largest map (units never share a hex).
+MAX_UNITS = MAX_MAP_SIDE * MAX_MAP_SIDE
+#: Largest |cityScore| and |lossPenalty|: Atlatl's are 24 and -2; up to a million every score a
+#: game can reach stays below 2**53 (exact in a double) and far from overflow.
+MAX_SCORE_PARAMETER = 1e6
+#: Longest scenario or unit name: a file name's limit (scenario names come from file names).
+MAX_NAME_CHARS = 255
 
 #: The scoring of the paper's generated boards (:func:`paper_scoring`): the city's worth, the
 #: loss penalty, and the phases an L x L board lasts, per unit of L.
@@ -148,8 +159,9 @@ def start_zone(side: str, size: int) -> list[tuple[int, int]]:
 
 def generate(size: int, rng: np.random.Generator | int | None = None) -> Scenario:
     """The paper's scenario at complexity level ``size`` (an L x L clear board, one city)."""
-    if int(size) != size or size < 3:
-        raise ValueError(f"the generator needs a board side L >= 3, got {size}")
+    if isinstance(size, bool) or not isinstance(size, (int, np.integer, float)) or int(size) != size \
+            or not 3 <= size <= MAX_MAP_SIDE:
+        raise ScenarioError(f"the generator needs a board side L in 3..{MAX_MAP_SIDE}, got {shown(size)}")
     size = int(size)
     rng = np.random.default_rng(rng)
     unit_hex = np.empty(2 * size, dtype=np.int64)
@@ -179,25 +191,62 @@ def _parse_hex_name(value, where: str) -> tuple[int, int]:
         raise ScenarioError(f"{where}: {exc}") from None
 
 
-def _number(value, where: str) -> float:
+def _number(value, where: str, low: float, high: float) -> float:
+    """A JSON number (not a boolean, not a string) in ``low..high``."""
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ScenarioError(f"{where}: expected a finite number, got {value!r}")
+        raise ScenarioError(f"{where}: expected a number, got {shown(value)}")
+    if not low <= value <= high:
+        raise ScenarioError(f"{where}: {value:g} is outside {low:g}..{high:g}")
     return float(value)
 
 
-def _int(value, where: str) -> int:
+def _int(value, where: str, low: int | None = None, high: int | None = None) -> int:
+    """A JSON integer (not a boolean, not a float) in ``low..high``."""
     if isinstance(value, bool) or not isinstance(value, int):
-        raise ScenarioError(f"{where}: expected an integer, got {value!r}")
+        raise ScenarioError(f"{where}: expected an integer, got {shown(value)}")
+    if (low is not None and value < low) or (high is not None and value > high):
+        raise ScenarioError(f"{where}: {shown(value)} is outside {low}..{high}")
+    return value
+
+
+def _flag(value, where: str, default: bool = False) -> bool:
+    """A JSON boolean (``"false"``, a string, is refused: it would read as true)."""
+    if value is None:
+        return default
+    if not isinstance(value, bool):
+        raise ScenarioError(f"{where}: expected true or false, got {shown(value)}")
+    return value
+
+
+def _text(value, where: str) -> str:
+    """A name: a string of printable characters, at most MAX_NAME_CHARS of them."""
+    if not isinstance(value, str):
+        raise ScenarioError(f"{where}: expected a string, got {shown(value)}")
+    if len(value) > MAX_NAME_CHARS:
+        raise ScenarioError(f"{where}: a name of {len(value)} characters (at most {MAX_NAME_CHARS})")
+    if not value.isprintable():
+        raise ScenarioError(f"{where}: {shown(value)} holds control or unpaired characters")
     return value
 
 
 def scenario_from_dict(data, name: str = "scenario") -> Scenario:
-    """Build a :class:`Scenario` from a parsed ``.scn`` document, validating everything."""
+    """Build a :class:`Scenario` from a parsed ``.scn`` document, validating everything.
+
+    Every field's type is checked strictly and every number against its bound, before anything
+    is built; what would change the game without a word (a string where a flag belongs, an
+    on-map unit too weak to be effective, a unit above full strength, a side with no unit on the
+    map, fog of war) is refused. Messages are one line naming ``name`` and the field.
+    """
     if not isinstance(data, dict):
         raise ScenarioError(f"{name}: top level must be a JSON object")
     mapdata = data.get("map")
     if not isinstance(mapdata, dict) or not isinstance(mapdata.get("hexes"), list) or not mapdata["hexes"]:
         raise ScenarioError(f"{name}: no map (expected a 'map' object with a non-empty 'hexes' list)")
+    if _flag(mapdata.get("fogOfWar"), f"{name}: map.fogOfWar"):
+        raise ScenarioError(f"{name}: map.fogOfWar is true; this engine plays with full information only")
+    if len(mapdata["hexes"]) > MAX_MAP_SIDE * MAX_MAP_SIDE:
+        raise ScenarioError(f"{name}: map.hexes lists {len(mapdata['hexes'])} hexes; a map of at most "
+                            f"{MAX_MAP_SIDE} x {MAX_MAP_SIDE} has {MAX_MAP_SIDE * MAX_MAP_SIDE}")
     cells: dict[tuple[int, int], int] = {}
     for k, h in enumerate(mapdata["hexes"]):
         where = f"{name}: map.hexes[{k}]"
@@ -206,10 +255,10 @@ def scenario_from_dict(data, name: str = "scenario") -> Scenario:
         col = _int(h.get("x_offset"), f"{where}.x_offset")
         row = _int(h.get("y_offset"), f"{where}.y_offset")
         if not (0 <= col < MAX_MAP_SIDE and 0 <= row < MAX_MAP_SIDE):
-            raise ScenarioError(f"{where}: hex ({col}, {row}) is outside 0..{MAX_MAP_SIDE - 1}")
+            raise ScenarioError(f"{where}: hex ({shown(col)}, {shown(row)}) is outside 0..{MAX_MAP_SIDE - 1}")
         terrain = h.get("terrain")
-        if terrain not in rules.TERRAINS:
-            raise ScenarioError(f"{where}: unknown terrain {terrain!r} (this model knows "
+        if not isinstance(terrain, str) or terrain not in rules.TERRAINS:
+            raise ScenarioError(f"{where}: unknown terrain {shown(terrain)} (this model knows "
                                 f"{', '.join(rules.TERRAINS)})")
         if (col, row) in cells:
             raise ScenarioError(f"{where}: hex {hex_name(col, row)} is listed twice")
@@ -223,53 +272,79 @@ def scenario_from_dict(data, name: str = "scenario") -> Scenario:
     units_data = data.get("units", [])
     if not isinstance(units_data, list):
         raise ScenarioError(f"{name}: 'units' must be a list")
+    if len(units_data) > MAX_UNITS:
+        raise ScenarioError(f"{name}: 'units' lists {len(units_data)} units, more than the {MAX_UNITS} allowed")
     units: list[UnitSpec] = []
     taken: dict[int, str] = {}
     for k, u in enumerate(units_data):
         where = f"{name}: units[{k}]"
         if not isinstance(u, dict):
             raise ScenarioError(f"{where}: expected an object")
+        for key in ("longName", "name"):
+            if u.get(key) is not None:
+                _text(u[key], f"{where}.{key}")
         label = u.get("longName") or u.get("name") or str(k)
-        where = f"{name}: unit {k} ({label})"
+        where = f"{name}: unit {k} ({shown(label)[1:-1] if isinstance(label, str) else label})"
         utype = u.get("type")
-        if utype not in rules.UNIT_TYPES:
-            raise ScenarioError(f"{where}: unknown unit type {utype!r} (this model knows "
+        if not isinstance(utype, str) or utype not in rules.UNIT_TYPES:
+            raise ScenarioError(f"{where}: unknown unit type {shown(utype)} (this model knows "
                                 f"{', '.join(rules.UNIT_TYPES)})")
         faction = u.get("faction")
-        if faction not in rules.FACTIONS:
-            raise ScenarioError(f"{where}: unknown faction {faction!r} (expected blue or red)")
-        strength = _number(u.get("currentStrength", rules.FULL_STRENGTH), f"{where}: currentStrength")
-        if strength < 0:
-            raise ScenarioError(f"{where}: negative strength {strength:g}")
+        if not isinstance(faction, str) or faction not in rules.FACTIONS:
+            raise ScenarioError(f"{where}: unknown faction {shown(faction)} (expected blue or red)")
+        raw_strength = u.get("currentStrength", rules.FULL_STRENGTH)
+        if isinstance(raw_strength, (int, float)) and not isinstance(raw_strength, bool) and raw_strength < 0:
+            raise ScenarioError(f"{where}: negative strength {raw_strength:g}")
+        strength = _number(raw_strength, f"{where}: currentStrength", 0.0, rules.FULL_STRENGTH)
+        if "fullStrength" in u and u["fullStrength"] is not None:
+            full = _number(u["fullStrength"], f"{where}: fullStrength", 0.0, 1e300)
+            if full != rules.FULL_STRENGTH:
+                raise ScenarioError(f"{where}: fullStrength {full:g}; this engine's units all have full "
+                                    f"strength {rules.FULL_STRENGTH:g}")
+        _flag(u.get("canMove"), f"{where}: canMove")
+        out = _flag(u.get("ineffective"), f"{where}: ineffective")
+        place = u.get("hex")
+        if place is not None and not isinstance(place, str):
+            raise ScenarioError(f"{where}: hex must be a hex name or null, got {shown(place)}")
         hex_index = -1
-        if u.get("hex") is not None and not u.get("ineffective", False):
-            col, row = _parse_hex_name(u["hex"], where)
+        if place is not None and not out:
+            col, row = _parse_hex_name(place, where)
             if (col, row) not in cells:
-                raise ScenarioError(f"{where}: stands on {u['hex']}, which is not on the map")
+                raise ScenarioError(f"{where}: stands on {place}, which is not on the map")
             hex_index = row * width + col
             if hex_index in taken:
-                raise ScenarioError(f"{where}: two units on {u['hex']} ({taken[hex_index]} is there)")
+                raise ScenarioError(f"{where}: two units on {place} ({taken[hex_index]} is there)")
             if rules.MOVE_COST[rules.UNIT_TYPES.index(utype), terrain[hex_index]] == rules.IMPASSABLE:
                 raise ScenarioError(f"{where}: stands on {rules.TERRAINS[terrain[hex_index]]} "
-                                    f"at {u['hex']}, where a {utype} cannot be")
-            taken[hex_index] = label
+                                    f"at {place}, where a {utype} cannot be")
+            if strength < rules.INEFFECTIVE_BELOW:
+                raise ScenarioError(f"{where}: strength {strength:g} on the map, below the "
+                                    f"{rules.INEFFECTIVE_BELOW:g} an effective unit needs (mark it ineffective)")
+            taken[hex_index] = shown(label)[1:-1] if isinstance(label, str) else str(label)
         units.append(UnitSpec(rules.UNIT_TYPES.index(utype), rules.FACTIONS.index(faction),
                               strength, hex_index, str(label)))
+    for faction, faction_name in enumerate(rules.FACTIONS):
+        if not any(u.faction == faction and u.hex >= 0 for u in units):
+            raise ScenarioError(f"{name}: units: {faction_name} has no unit on the map (a game needs both sides)")
 
     score = data.get("score")
     if score is None:
         max_phases, loss, city = rules.DEFAULT_MAX_PHASES, rules.DEFAULT_LOSS_PENALTY, rules.DEFAULT_CITY_SCORE
     elif isinstance(score, dict):
         max_phases = _int(score.get("maxPhases", rules.DEFAULT_MAX_PHASES), f"{name}: score.maxPhases")
-        loss = _number(score.get("lossPenalty", rules.DEFAULT_LOSS_PENALTY), f"{name}: score.lossPenalty")
-        city = _number(score.get("cityScore", rules.DEFAULT_CITY_SCORE), f"{name}: score.cityScore")
         if max_phases < 1:
             raise ScenarioError(f"{name}: score.maxPhases must be at least 1, got {max_phases}")
+        if max_phases > MAX_PHASES:
+            raise ScenarioError(f"{name}: score.maxPhases {shown(max_phases)} is more than the {MAX_PHASES} allowed")
+        loss = _number(score.get("lossPenalty", rules.DEFAULT_LOSS_PENALTY), f"{name}: score.lossPenalty",
+                       -MAX_SCORE_PARAMETER, MAX_SCORE_PARAMETER)
+        city = _number(score.get("cityScore", rules.DEFAULT_CITY_SCORE), f"{name}: score.cityScore",
+                       -MAX_SCORE_PARAMETER, MAX_SCORE_PARAMETER)
     else:
         raise ScenarioError(f"{name}: 'score' must be an object")
     owner = mapdata.get("initialCityOwnership", "neutral")
-    if owner not in ("neutral", "blue", "red"):
-        raise ScenarioError(f"{name}: map.initialCityOwnership must be neutral, blue or red, got {owner!r}")
+    if not isinstance(owner, str) or owner not in ("neutral", "blue", "red"):
+        raise ScenarioError(f"{name}: map.initialCityOwnership must be neutral, blue or red, got {shown(owner)}")
     return Scenario(width, height, tuple(terrain), tuple(units), max_phases, city, loss,
                     rules.NEUTRAL if owner == "neutral" else rules.FACTIONS.index(owner),
                     name=name)
@@ -277,7 +352,7 @@ def scenario_from_dict(data, name: str = "scenario") -> Scenario:
 
 def load_scenario(path: str | os.PathLike) -> Scenario:
     """Read an Atlatl ``.scn`` file; raise :class:`ScenarioError` with one clear line on any problem."""
-    name = os.path.basename(os.fspath(path))
+    name = display_name(path)
     data = read_json_file(path, MAX_FILE_BYTES, "scenario file", ScenarioError)
     scenario = scenario_from_dict(data, name=os.path.splitext(name)[0])
     return scenario

@@ -221,8 +221,22 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
         if self.terminations[agent] or self.truncations[agent]:
             self._was_dead_step(action)
             return
+        # An action is an integer (Python's, numpy's, or a one-element integer array) of the
+        # action space; a string, float or boolean is a TypeError, one out of range a ValueError.
+        if isinstance(action, np.ndarray) and action.size == 1 and np.issubdtype(action.dtype, np.integer):
+            action = action.reshape(()).item()
+        if isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer)):
+            from atlatl_marl.files import shown
+
+            raise TypeError(f"an action is an integer in 0..{self.num_actions - 1}, got {type(action).__name__} "
+                            f"{shown(action)}")
+        if not 0 <= action < self.num_actions:
+            from atlatl_marl.files import shown
+
+            raise ValueError(f"action {shown(int(action))} is outside the action space 0..{self.num_actions - 1}")
+        action = int(action)
         self._cumulative_rewards[agent] = 0.0
-        event = self.game_state.apply_action(int(action))
+        event = self.game_state.apply_action(action)
         self.last_event = event
         self._sync_after_transition(event.score_delta)
         self._accumulate_rewards()

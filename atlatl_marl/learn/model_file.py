@@ -5,26 +5,47 @@ A model file is ``torch.save`` of a plain dict: ``{"format", "format_version", "
 tensors. :func:`load_model` reads it with ``torch.load(weights_only=True)``, which refuses any
 pickled object other than tensors and plain containers, so loading a model file does not run
 code from it. What loading trusts: that the file's numbers are the network you want to play;
-the config is validated (known network and observation names, bounded shapes) before anything
-is built. A JSON of how the model was trained sits beside it for people; loading does not read
+the config is validated (known network and observation names, every size bounded) before
+anything is built, and the network it describes is first built on torch's ``meta`` device (no
+memory) and compared, tensor by tensor, with the file's weights: a config that asks for more than
+the file holds is refused before a byte is allocated for it. Weights must be finite. A JSON of how the model was trained sits beside it for people; loading does not read
 it. (Training checkpoints, by contrast, are for resuming your own runs.)
 """
 
 from __future__ import annotations
 
+import io
 import os
 
 import numpy as np
 
+from atlatl_marl.engine.hexgrid import MAX_MAP_SIDE
+from atlatl_marl.engine.rules import NUM_ACTIONS_RING1, NUM_ACTIONS_RING2
 from atlatl_marl.errors import AtlatlError
-from atlatl_marl.files import atomic_write
+from atlatl_marl.files import atomic_write, display_name, read_bytes, shown
 
 MODEL_FORMAT = "atlatl-marl-model"
 MODEL_FORMAT_VERSION = 1
-#: Largest board side and channel count a model file may ask for (guards hostile files).
-MAX_MODEL_SIDE = 256
-MAX_MODEL_CHANNELS = 4096
-MAX_ACTIONS = 19
+# Bounds of what a model file may ask for (hostile files), each checked before anything is built.
+#: Largest model file read: the paper's network on the largest board (32 x 32) is about 140 MB.
+MAX_MODEL_BYTES = 512 * 1024 * 1024
+#: Largest board side of an observation: the engine's largest map.
+MAX_MODEL_SIDE = MAX_MAP_SIDE
+#: Most observation channels: the global view's 18 planes stacked MAX_FRAME_STACK times is 576.
+MAX_MODEL_CHANNELS = 1024
+#: Most frames stacked: the paper stacks none; 32 is far past any use.
+MAX_FRAME_STACK = 32
+#: Widest layer (features_dim, net_arch entries): the paper's is 512 features.
+MAX_LAYER_WIDTH = 4096
+#: Most hex-conv channels: the paper's 64.
+MAX_CONV_CHANNELS = 1024
+#: Most residual hex-conv layers: the paper's 7.
+MAX_RESIDUAL_LAYERS = 64
+#: Most hidden layers of the head (net_arch): SB3's default has 2.
+MAX_HEAD_LAYERS = 16
+#: The action counts a game has (ring 1, or rings 1 and 2).
+ACTION_COUNTS = (NUM_ACTIONS_RING1, NUM_ACTIONS_RING2)
+MAX_ACTIONS = NUM_ACTIONS_RING2
 CONFIG_KEYS = ("algo", "observation", "obs_shape", "frame_stack", "n_actions", "net", "net_arch",
                "activation", "extractor_kwargs", "masked", "interface")
 
@@ -46,36 +67,80 @@ def save_model(path: str | os.PathLike, state_dict: dict, config: dict) -> None:
     atomic_write(path, lambda f: torch.save(payload, f))
 
 
+def _bounded_int(value, low: int, high: int) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and low <= value <= high
+
+
 def _check_config(config, where: str) -> dict:
+    """The config, once every field has its type and every size its bound; else one line."""
     from atlatl_marl import observations as obs_module
     from atlatl_marl.learn.nets import NETS
 
     if not isinstance(config, dict) or any(k not in config for k in CONFIG_KEYS):
         raise ModelError(f"{where}: the model config lacks some of {list(CONFIG_KEYS)}")
     shape = config["obs_shape"]
-    if (not isinstance(shape, list) or len(shape) != 3 or not all(isinstance(s, int) for s in shape)
-            or not 0 < shape[0] <= MAX_MODEL_CHANNELS or not all(0 < s <= MAX_MODEL_SIDE for s in shape[1:])):
-        raise ModelError(f"{where}: bad obs_shape {shape!r}")
+    if (not isinstance(shape, list) or len(shape) != 3 or not _bounded_int(shape[0], 1, MAX_MODEL_CHANNELS)
+            or not all(_bounded_int(s, 1, MAX_MODEL_SIDE) for s in shape[1:])):
+        raise ModelError(f"{where}: bad obs_shape {shown(shape)} (channels 1..{MAX_MODEL_CHANNELS}, "
+                         f"sides 1..{MAX_MODEL_SIDE})")
+    for key in ("algo", "net", "observation", "activation", "interface"):
+        if not isinstance(config[key], str):
+            raise ModelError(f"{where}: {key} must be a string, got {shown(config[key])}")
     if config["net"] not in NETS:
-        raise ModelError(f"{where}: unknown net {config['net']!r}")
+        raise ModelError(f"{where}: unknown net {shown(config['net'])}")
     if config["observation"] not in obs_module.OBSERVATIONS:
-        raise ModelError(f"{where}: this install has no observation {config['observation']!r} "
+        raise ModelError(f"{where}: this install has no observation {shown(config['observation'])} "
                          f"(it has {sorted(obs_module.OBSERVATIONS)})")
-    if not (isinstance(config["n_actions"], int) and 1 < config["n_actions"] <= MAX_ACTIONS):
-        raise ModelError(f"{where}: bad n_actions {config['n_actions']!r}")
-    if not (isinstance(config["frame_stack"], int) and config["frame_stack"] >= 1
-            and shape[0] % config["frame_stack"] == 0):
-        raise ModelError(f"{where}: bad frame_stack {config['frame_stack']!r}")
+    if not (_bounded_int(config["n_actions"], 0, MAX_ACTIONS) and config["n_actions"] in ACTION_COUNTS):
+        raise ModelError(f"{where}: bad n_actions {shown(config['n_actions'])} (a game has 7 or 19 actions)")
+    if not (_bounded_int(config["frame_stack"], 1, MAX_FRAME_STACK) and shape[0] % config["frame_stack"] == 0):
+        raise ModelError(f"{where}: bad frame_stack {shown(config['frame_stack'])} (1..{MAX_FRAME_STACK}, "
+                         f"dividing the {shape[0]} channels)")
     arch = config["net_arch"]
-    if not isinstance(arch, list) or not all(isinstance(a, int) and 0 < a <= MAX_MODEL_CHANNELS for a in arch):
-        raise ModelError(f"{where}: bad net_arch {arch!r}")
+    if (not isinstance(arch, list) or len(arch) > MAX_HEAD_LAYERS
+            or not all(_bounded_int(a, 1, MAX_LAYER_WIDTH) for a in arch)):
+        raise ModelError(f"{where}: bad net_arch {shown(arch)} (at most {MAX_HEAD_LAYERS} layers "
+                         f"of 1..{MAX_LAYER_WIDTH})")
     if config["activation"] not in ("relu", "tanh") or config["interface"] not in ("paper", "free"):
         raise ModelError(f"{where}: bad activation or interface")
+    if not isinstance(config["masked"], bool):
+        raise ModelError(f"{where}: masked must be true or false, got {shown(config['masked'])}")
     kwargs = config["extractor_kwargs"]
-    if not isinstance(kwargs, dict) or not all(isinstance(v, int) for v in kwargs.values()) or \
-            not set(kwargs) <= {"features_dim", "channels", "layers", "column_parity"}:
-        raise ModelError(f"{where}: bad extractor_kwargs {kwargs!r}")
+    bounds = {"features_dim": (1, MAX_LAYER_WIDTH), "channels": (1, MAX_CONV_CHANNELS),
+              "layers": (0, MAX_RESIDUAL_LAYERS), "column_parity": (0, 1)}
+    if not isinstance(kwargs, dict) or not set(kwargs) <= set(bounds):
+        raise ModelError(f"{where}: bad extractor_kwargs {shown(kwargs)} (known: {', '.join(bounds)})")
+    for key, value in kwargs.items():
+        if not _bounded_int(value, *bounds[key]):
+            raise ModelError(f"{where}: bad extractor_kwargs.{key} {shown(value)} (an integer in "
+                             f"{bounds[key][0]}..{bounds[key][1]})")
     return config
+
+
+def _check_weights(state_dict, config: dict, where: str) -> None:
+    """Refuse weights that are not a dict of finite tensors shaped as the config's network.
+
+    The network is built on the ``meta`` device, which allocates nothing, so a config asking
+    for terabytes costs nothing here; once every shape matches, the real network is no larger
+    than the file."""
+    import torch
+
+    if not isinstance(state_dict, dict) or not all(isinstance(k, str) and isinstance(v, torch.Tensor)
+                                                   for k, v in state_dict.items()):
+        raise ModelError(f"{where}: the weights are not a dict of named tensors")
+    with torch.device("meta"):
+        expected = {k: tuple(v.shape) for k, v in build_network(config).state_dict().items()}
+    got = {k: tuple(v.shape) for k, v in state_dict.items()}
+    if got != expected:
+        missing = sorted(set(expected) - set(got))
+        extra = sorted(set(got) - set(expected))
+        wrong = sorted(k for k in set(got) & set(expected) if got[k] != expected[k])
+        detail = (f"missing {shown(missing[0])}" if missing else f"unexpected {shown(extra[0])}" if extra
+                  else f"{shown(wrong[0])} is {got[wrong[0]]}, the config's network has {expected[wrong[0]]}")
+        raise ModelError(f"{where}: weights do not fit the network its config describes ({detail})")
+    for key, tensor in state_dict.items():
+        if tensor.is_floating_point() and not bool(torch.isfinite(tensor).all()):
+            raise ModelError(f"{where}: weight {shown(key)} holds NaN or infinity")
 
 
 def build_network(config: dict):
@@ -93,18 +158,20 @@ def load_model(path: str | os.PathLike, device: str = "cpu"):
     """``(network, config)`` from a model file, loading weights only (see the module docstring)."""
     import torch
 
-    where = os.fspath(path)
+    where = display_name(path)
+    if not os.path.exists(path):
+        raise ModelError(f"{where}: no such model file")
+    raw = read_bytes(path, MAX_MODEL_BYTES, ModelError)  # a regular file, size capped while read
     try:
-        payload = torch.load(where, map_location=device, weights_only=True)
-    except FileNotFoundError:
-        raise ModelError(f"{where}: no such model file") from None
+        payload = torch.load(io.BytesIO(raw), map_location="cpu", weights_only=True)
     except Exception as exc:  # an unpickling refusal or a corrupt file
         raise ModelError(f"{where}: not a loadable weights-only model file ({type(exc).__name__})") from None
     if not isinstance(payload, dict) or payload.get("format") != MODEL_FORMAT:
         raise ModelError(f"{where}: not an {MODEL_FORMAT} file")
     if payload.get("format_version") != MODEL_FORMAT_VERSION:
-        raise ModelError(f"{where}: format version {payload.get('format_version')!r} is not {MODEL_FORMAT_VERSION}")
+        raise ModelError(f"{where}: format version {shown(payload.get('format_version'))} is not {MODEL_FORMAT_VERSION}")
     config = _check_config(payload.get("config"), where)
+    _check_weights(payload.get("state_dict"), config, where)
     net = build_network(config)
     try:
         net.load_state_dict(payload["state_dict"])

@@ -18,8 +18,9 @@ import weakref
 import numpy as np
 
 from atlatl_marl.engine.game import GameState
-from atlatl_marl.engine.rules import SKIP
-from atlatl_marl.learn.model_file import load_model
+from atlatl_marl.engine.rules import NUM_ACTIONS_RING2, SKIP
+from atlatl_marl.files import display_name
+from atlatl_marl.learn.model_file import ModelError, load_model
 from atlatl_marl.envs.stacking import FrameHistory
 from policies.turns import TurnMemory
 
@@ -62,6 +63,23 @@ class ModelPolicy:
         self.stack = int(config["frame_stack"])
         self._observe = obs_module.OBSERVATIONS[config["observation"]][0]
         self._turns: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+        shape = [int(s) for s in config["obs_shape"]]
+        self.frame_shape = (shape[0] // self.stack, shape[1], shape[2])
+        self.n_actions = int(config["n_actions"])
+        self._label = "model" if path is None else display_name(path)
+
+    def _check_fits(self, state: GameState, frame: np.ndarray | None = None) -> None:
+        """ModelError (one line) unless this model can play ``state``'s game: the same number of
+        actions, and observations of the shape it was trained on (so the same board size)."""
+        game = state.game
+        if game.num_actions != self.n_actions:
+            why = " (it has units that act two hexes away)" if game.num_actions == NUM_ACTIONS_RING2 else ""
+            raise ModelError(f"{self._label}: the model has {self.n_actions} actions, this game "
+                             f"{game.num_actions}{why}; it cannot play it")
+        if frame is not None and tuple(frame.shape) != self.frame_shape:
+            raise ModelError(f"{self._label}: the model takes {self.config['observation']} observations of "
+                             f"{' x '.join(map(str, self.frame_shape))}, this {game.width} x {game.height} board gives "
+                             f"{' x '.join(map(str, frame.shape))}; a model plays boards of the size it was trained on")
 
     def __repr__(self) -> str:
         return f"ModelPolicy({self.path!r})"
@@ -91,11 +109,14 @@ class ModelPolicy:
         for i, state in enumerate(states):
             if state.unit_on_move < 0:
                 raise ValueError("the game is over: no unit is on move")
+            self._check_fits(state)
             turns = self._turns_for(state)
             if self.paper_interface:
                 if not turns.turns.take_turn(state):
                     continue  # this unit had its turn this phase
             frame = np.asarray(self._observe(state, state.faction_on_move), dtype=np.float32)
+            if frame.shape != self.frame_shape:
+                self._check_fits(state, frame)
             frames.append(turns.history.push(frame))
             pending.append(i)
         if not pending:

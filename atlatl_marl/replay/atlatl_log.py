@@ -31,34 +31,32 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 
 from atlatl_marl.engine import Event, Game, GameState, rules
 from atlatl_marl.engine.hexgrid import parse_hex_name
 from atlatl_marl.engine.rules import FACTIONS, SKIP
-from atlatl_marl.engine.scenario import ScenarioError, scenario_from_dict
-from atlatl_marl.files import read_bytes
+from atlatl_marl.engine.scenario import MAX_PHASES, ScenarioError, scenario_from_dict
+from atlatl_marl.files import StrictJSONError, display_name, read_bytes, read_head, shown, strict_loads
 from atlatl_marl.replay.record import ReplayError, record_from_events
 
 #: First text of an Atlatl log file.
 LOG_PREFIX = "replayData = ["
-#: Largest log file read (logs are untrusted input).
+#: Largest log file read (logs are untrusted input): Atlatl logs every observation in full, a
+#: few kB each, so a long game of a big map is tens of MB.
 MAX_LOG_BYTES = 256 * 1024 * 1024
 
 
 def is_atlatl_log(path: str | os.PathLike) -> bool:
     """Whether the file starts like an Atlatl game log (and not like a JSON record)."""
-    try:
-        with open(path, "rb") as f:
-            head = f.read(len(LOG_PREFIX) + 64)
-    except OSError:
-        return False
+    head = read_head(path, len(LOG_PREFIX) + 64)  # b"" for a FIFO or a device: it never blocks
     return head.lstrip().startswith(LOG_PREFIX.encode())
 
 
 def read_log(path: str | os.PathLike) -> list[dict]:
     """The messages of an Atlatl log file, in order; one-line :class:`ReplayError` on any problem."""
-    name = os.path.basename(os.fspath(path))
+    name = display_name(path)
     try:
         text = read_bytes(path, MAX_LOG_BYTES, ReplayError).decode("utf-8")
     except UnicodeDecodeError:
@@ -77,7 +75,9 @@ def read_log(path: str | os.PathLike) -> list[dict]:
         if not (line.startswith("'") and line.endswith("',")):
             raise ReplayError(f"{name}: line {number} is not a quoted message followed by a comma")
         try:
-            message = json.loads(line[1:-2])
+            message = strict_loads(line[1:-2])
+        except StrictJSONError as exc:
+            raise ReplayError(f"{name}: line {number} is not a JSON message ({exc})") from None
         except (json.JSONDecodeError, RecursionError):
             raise ReplayError(f"{name}: line {number} is not a JSON message") from None
         if not isinstance(message, dict) or not isinstance(message.get("type"), str):
@@ -124,6 +124,20 @@ class _Seen:
     owners: dict[int, int]
 
 
+def _flag(value, where: str) -> bool:
+    """A JSON boolean or null (false); a string such as ``"false"`` is refused."""
+    if value is None or isinstance(value, bool):
+        return bool(value)
+    raise ReplayError(f"{where}: expected true or false, got {shown(value)}")
+
+
+def _real(value, where: str, high: float) -> float:
+    """A finite JSON number of at most ``high`` (Atlatl logs a destroyed unit's strength below 0)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value > high:
+        raise ReplayError(f"{where}: expected a finite number of at most {high:g}, got {shown(value)}")
+    return float(value)
+
+
 def _observation(message: dict, number: int, unit_index: dict[str, int], game: Game, name: str) -> _Seen:
     where = f"{name}: observation {number}"
     obs = message.get("observation")
@@ -132,32 +146,48 @@ def _observation(message: dict, number: int, unit_index: dict[str, int], game: G
     n = len(unit_index)
     hexes, strength, can_move = [-1] * n, [0.0] * n, [False] * n
     seen = set()
-    for u in obs["units"]:
-        try:
-            key = f"{u['faction']} {u['longName']}"
-            k = unit_index[key]
-            value = float(u["currentStrength"])
-            out = bool(u.get("ineffective", False))
-            where_hex = u.get("hex")
-        except (KeyError, TypeError, ValueError):
-            raise ReplayError(f"{where}: a unit that is not in the scenario or lacks a field") from None
+    for j, u in enumerate(obs["units"]):
+        field = f"{where}: units[{j}]"
+        if not isinstance(u, dict) or not isinstance(u.get("faction"), str) or not isinstance(u.get("longName"), str):
+            raise ReplayError(f"{field}: a unit without a faction and longName")
+        k = unit_index.get(f"{u['faction']} {u['longName']}")
+        if k is None:
+            raise ReplayError(f"{field}: {shown(u['faction'] + ' ' + u['longName'])} is not a unit of the scenario")
+        if "currentStrength" not in u:
+            raise ReplayError(f"{field}: the unit lacks currentStrength")
+        value = _real(u["currentStrength"], f"{field}.currentStrength", rules.FULL_STRENGTH)
+        out = _flag(u.get("ineffective"), f"{field}.ineffective")
+        where_hex = u.get("hex")
         if where_hex == "fog":
             raise ReplayError(f"{where}: fog of war hides unit {k}; only logs without fog can be checked")
+        if where_hex is not None and not isinstance(where_hex, str):
+            raise ReplayError(f"{field}.hex: expected a hex name or null, got {shown(where_hex)}")
         seen.add(k)
         strength[k] = value
-        can_move[k] = bool(u.get("canMove", False))
+        can_move[k] = _flag(u.get("canMove"), f"{field}.canMove")
         if not out and where_hex is not None:
             hexes[k] = _hex_index(where_hex, game, where)
     if len(seen) != n:
         raise ReplayError(f"{where}: {n - len(seen)} unit(s) of the scenario are missing")
     status = obs["status"]
-    try:
-        owners = {_hex_index(h, game, where): _owner(o, where) for h, o in dict(status.get("cityOwner") or {}).items()}
-        return _Seen(number, hexes, strength, can_move, float(status["score"]), int(status["phaseCount"]),
-                     FACTIONS.index(status["onMove"]), bool(status.get("setupMode", False)),
-                     bool(status.get("isTerminal", False)), owners)
-    except (KeyError, TypeError, ValueError):
-        raise ReplayError(f"{where}: the status lacks score, phaseCount or onMove") from None
+    for key in ("score", "phaseCount", "onMove"):
+        if key not in status:
+            raise ReplayError(f"{where}: the status lacks score, phaseCount or onMove")
+    score = status["score"]
+    if isinstance(score, bool) or not isinstance(score, (int, float)) or not math.isfinite(score):
+        raise ReplayError(f"{where}: status.score: expected a number, got {shown(score)}")
+    phases = status["phaseCount"]
+    if isinstance(phases, bool) or not isinstance(phases, int) or not 0 <= phases <= MAX_PHASES:
+        raise ReplayError(f"{where}: status.phaseCount: expected an integer in 0..{MAX_PHASES}, got {shown(phases)}")
+    if status["onMove"] not in FACTIONS:
+        raise ReplayError(f"{where}: status.onMove: expected blue or red, got {shown(status['onMove'])}")
+    owners_doc = status.get("cityOwner") or {}
+    if not isinstance(owners_doc, dict):
+        raise ReplayError(f"{where}: status.cityOwner: expected an object, got {shown(owners_doc)}")
+    owners = {_hex_index(h, game, where): _owner(o, where) for h, o in owners_doc.items()}
+    return _Seen(number, hexes, strength, can_move, float(score), phases, FACTIONS.index(status["onMove"]),
+                 _flag(status.get("setupMode"), f"{where}: status.setupMode"),
+                 _flag(status.get("isTerminal"), f"{where}: status.isTerminal"), owners)
 
 
 def _hex_index(name, game: Game, where: str) -> int:
@@ -166,7 +196,7 @@ def _hex_index(name, game: Game, where: str) -> int:
     except ValueError as exc:
         raise ReplayError(f"{where}: {exc}") from None
     if not (0 <= col < game.width and 0 <= row < game.height):
-        raise ReplayError(f"{where}: {name!r} is not on the map")
+        raise ReplayError(f"{where}: {shown(name)} is not on the map")
     return game.grid.index(col, row)
 
 
@@ -175,7 +205,7 @@ def _owner(owner, where: str) -> int:
         return rules.NEUTRAL
     if owner in FACTIONS:
         return FACTIONS.index(owner)
-    raise ReplayError(f"{where}: city owner {owner!r} is not blue, red or neutral")
+    raise ReplayError(f"{where}: city owner {shown(owner)} is not blue, red or neutral")
 
 
 # --- Replaying ----------------------------------------------------------------------------------
@@ -211,9 +241,16 @@ def import_game(scenario_doc: dict, messages: list[dict], name: str = "log", gam
     first = steps[start][1]
     if first.phases != 0 or first.score != 0.0:
         raise ReplayError(f"{label}: the log starts in the middle of a game (observation {first.number})")
-    # Set-up may have moved units: the game starts where the first observation after it has them.
-    units = tuple(dataclasses.replace(spec, hex=first.hexes[k]) for k, spec in enumerate(scenario.units))
-    game = Game(dataclasses.replace(scenario, units=units))
+    # Set-up may have moved units: the game starts where the first observation after it has them,
+    # checked as a scenario is (one unit a hex, on terrain it may stand on, effective strength).
+    placed = dict(scenario_doc, units=[
+        dict(u, hex=probe.grid.name(first.hexes[k]) if first.hexes[k] >= 0 else None, ineffective=first.hexes[k] < 0)
+        for k, u in enumerate(scenario_doc["units"])])
+    try:
+        start_scenario = scenario_from_dict(placed, name=f"{label}: the start of observation {first.number}")
+    except ScenarioError as exc:
+        raise ReplayError(str(exc)) from None
+    game = Game(dataclasses.replace(start_scenario, name=scenario.name))
     state = game.new_initial_state()
     events: list[Event] = []
     _compare(state, first, label, same_phase=True)
@@ -342,7 +379,7 @@ def _owner_name(owner: int) -> str:
 
 def import_log(path: str | os.PathLike, game_number: int = 0):
     """Read an Atlatl log file and check game ``game_number`` of it; return ``(record, checked)``."""
-    name = os.path.basename(os.fspath(path))
+    name = display_name(path)
     games = split_games(read_log(path), name)
     if not 0 <= game_number < len(games):
         raise ReplayError(f"{name}: there is no game {game_number} (the log holds {len(games)})")

@@ -99,7 +99,7 @@ function AtlatlBoard(board, D) {
     },
     // A clickable hex over the board (a legal target), coloured by kind ("move" or "fire").
     mark: function (hex, kind, attrs) {
-      const colour = kind === "fire" ? S.fire : S.move;
+      const colour = kind === "fire" ? S.target_fire : S.target_move;
       return el("polygon", Object.assign({points: points(D.centres[hex], D.ring), fill: rgb(colour),
                                           "fill-opacity": 0.35, stroke: rgb(colour), "stroke-width": 2},
                                          attrs || {}), marks);

@@ -37,14 +37,18 @@ import os
 from typing import Iterable, Iterator
 
 from atlatl_marl.engine import Event, Game, GameState, rules
-from atlatl_marl.engine.scenario import ScenarioError, scenario_from_dict, scenario_to_dict
+from atlatl_marl.engine.hexgrid import MAX_MAP_SIDE
+from atlatl_marl.engine.scenario import MAX_NAME_CHARS, ScenarioError, scenario_from_dict, scenario_to_dict
 from atlatl_marl.errors import AtlatlError
-from atlatl_marl.files import atomic_write_text, read_json_file
+from atlatl_marl.files import atomic_write_text, display_name, read_json_file, shown
 
 FORMAT = "atlatl-replay"
 VERSION = 1
-#: Largest record file read (records are untrusted input).
+#: Largest record file read (records are untrusted input): a 1000-phase game of a full map
+#: is a few MB, Atlatl-sized games a few kB.
 MAX_RECORD_BYTES = 64 * 1024 * 1024
+#: Longest player name: ``model:PATH`` with a path up to Linux's PATH_MAX (4096).
+MAX_PLAYER_CHARS = 4096 + 64
 
 #: A city owner as records write it.
 OWNER_NAMES = {rules.NEUTRAL: "neutral", rules.BLUE: "blue", rules.RED: "red"}
@@ -143,37 +147,79 @@ def save_record(record: dict, path: str | os.PathLike) -> None:
 def load_record(path: str | os.PathLike) -> dict:
     """Read a record file; raise :class:`ReplayError` with one line on any problem.
 
-    Only the file's shape is checked here; :func:`replay_states` checks it against the rules.
+    Only the file's shape is checked here (every field's type, and the numbers against their
+    bounds); :func:`replay_states` checks it against the rules.
     """
-    name = os.path.basename(os.fspath(path))
+    name = display_name(path)
     record = read_json_file(path, MAX_RECORD_BYTES, "game record", ReplayError)
     _check_shape(record, name)
     return record
 
 
+def _label(record, name: str | None) -> str:
+    """What messages call a record: the file name given, else its (shortened) name field."""
+    if name:
+        return name
+    value = record.get("name") if isinstance(record, dict) else None
+    return shown(value)[1:-1] if isinstance(value, str) and value else "record"
+
+
+def _text(value, where: str, limit: int) -> None:
+    if not isinstance(value, str):
+        raise ReplayError(f"{where}: expected a string, got {shown(value)}")
+    if len(value) > limit:
+        raise ReplayError(f"{where}: a string of {len(value)} characters (at most {limit})")
+    if not value.isprintable():
+        raise ReplayError(f"{where}: {shown(value)} holds control or unpaired characters")
+
+
 def _check_shape(record, name: str = "record") -> None:
+    """Refuse, with one line naming the field, a record whose fields have the wrong type or are
+    out of bounds: every decision's action must be an integer below ``num_actions``, and a
+    record must end with its ``final`` summary (one cut short lacks it)."""
     if not isinstance(record, dict) or record.get("format") != FORMAT:
         raise ReplayError(f"{name}: not a game record (expected \"format\": \"{FORMAT}\")")
-    if record.get("version") != VERSION:
-        raise ReplayError(f"{name}: record version {record.get('version')!r}; this build reads version {VERSION}")
+    if record.get("version") != VERSION or isinstance(record.get("version"), bool):
+        raise ReplayError(f"{name}: record version {shown(record.get('version'))}; this build reads version {VERSION}")
     for key, kind in (("scenario", dict), ("decisions", list), ("width", int), ("height", int),
-                      ("num_actions", int)):
+                      ("num_actions", int), ("start", dict), ("final", dict)):
         value = record.get(key)
         if not isinstance(value, kind) or isinstance(value, bool):
-            raise ReplayError(f"{name}: '{key}' is missing or not a {kind.__name__}")
+            cut = " (a record cut short?)" if key == "final" else ""
+            raise ReplayError(f"{name}: '{key}' is missing or not a {'object' if kind is dict else kind.__name__}{cut}")
+    for key in ("width", "height"):
+        if not 1 <= record[key] <= MAX_MAP_SIDE:
+            raise ReplayError(f"{name}: '{key}' {shown(record[key])} is outside 1..{MAX_MAP_SIDE}")
+    if record["num_actions"] not in (rules.NUM_ACTIONS_RING1, rules.NUM_ACTIONS_RING2):
+        raise ReplayError(f"{name}: 'num_actions' must be {rules.NUM_ACTIONS_RING1} or {rules.NUM_ACTIONS_RING2}, "
+                          f"got {shown(record['num_actions'])}")
+    if "name" in record:
+        _text(record["name"], f"{name}: 'name'", MAX_NAME_CHARS)
+    players = record.get("players", {})
+    if not isinstance(players, dict):
+        raise ReplayError(f"{name}: 'players' must be an object (faction: player), got {shown(players)}")
+    for faction, player in players.items():
+        if faction not in rules.FACTIONS:
+            raise ReplayError(f"{name}: 'players' has {shown(faction)}; its keys are blue and red")
+        _text(player, f"{name}: players.{faction}", MAX_PLAYER_CHARS)
+    if not isinstance(record.get("info", {}), dict):
+        raise ReplayError(f"{name}: 'info' must be an object, got {shown(record.get('info'))}")
+    top = record["num_actions"] - 1
     for i, d in enumerate(record["decisions"], start=1):
         if not isinstance(d, dict):
             raise ReplayError(f"{name}: decision {i} is not an object")
         action = d.get("action")
         if not isinstance(action, int) or isinstance(action, bool):
-            raise ReplayError(f"{name}: decision {i} has no integer 'action'")
+            raise ReplayError(f"{name}: decision {i} has no integer 'action' (got {shown(action)})")
+        if not 0 <= action <= top:
+            raise ReplayError(f"{name}: decision {i}: action {shown(action)} is outside 0..{top}")
 
 
 # --- Replaying --------------------------------------------------------------------------------
 
 def game_of(record: dict, name: str | None = None) -> Game:
     """The :class:`Game` a record was played on."""
-    label = name or str(record.get("name") or "record")
+    label = _label(record, name)
     _check_shape(record, label)
     try:
         scenario = scenario_from_dict(record["scenario"], name=str(record.get("name") or "scenario"))
@@ -189,11 +235,12 @@ def game_of(record: dict, name: str | None = None) -> Game:
 def _mismatch(recorded: dict, ours: dict) -> str | None:
     for key in list(ours) + [k for k in recorded if k not in ours]:
         if key not in recorded:
-            return f"the rules give {key}={ours[key]!r}, the record has none"
+            return f"the rules give {key}={shown(ours[key])}, the record has none"
         if key not in ours:
-            return f"the record has {key}={recorded[key]!r}, the rules give none"
+            return f"the record has {shown(key)[1:-1] if isinstance(key, str) else key}={shown(recorded[key])}, " \
+                   f"the rules give none"
         if recorded[key] != ours[key] or isinstance(recorded[key], bool) != isinstance(ours[key], bool):
-            return f"recorded {key}={recorded[key]!r}, the rules give {ours[key]!r}"
+            return f"recorded {key}={shown(recorded[key])}, the rules give {shown(ours[key])}"
     return None
 
 
@@ -205,14 +252,12 @@ def replay_states(record: dict, name: str | None = None) -> Iterator[tuple[GameS
     first decision the rules do not reproduce exactly, numbering decisions from 1 as the
     viewer's steps do.
     """
-    label = name or str(record.get("name") or "record")
+    label = _label(record, name)
     game = game_of(record, label)
     state = game.new_initial_state()
-    start = record.get("start")
-    if isinstance(start, dict):
-        problem = _mismatch(start, _start(state))
-        if problem:
-            raise ReplayError(f"{label}: start: {problem}")
+    problem = _mismatch(record["start"], _start(state))  # _check_shape: it is there
+    if problem:
+        raise ReplayError(f"{label}: start: {problem}")
     yield state, None
     for i, recorded in enumerate(record["decisions"], start=1):  # decision i leads to step i
         if state.unit_on_move < 0:
@@ -220,7 +265,7 @@ def replay_states(record: dict, name: str | None = None) -> Iterator[tuple[GameS
         on_move = {"faction": rules.FACTIONS[state.faction_on_move], "unit": int(state.unit_on_move)}
         for key, value in on_move.items():
             if recorded.get(key) != value:
-                raise ReplayError(f"{label}: decision {i}: recorded {key}={recorded.get(key)!r}, "
+                raise ReplayError(f"{label}: decision {i}: recorded {key}={shown(recorded.get(key))}, "
                                   f"but {key} {value!r} is on move")
         try:
             event = state.apply_action(recorded["action"])
@@ -230,11 +275,9 @@ def replay_states(record: dict, name: str | None = None) -> Iterator[tuple[GameS
         if problem:
             raise ReplayError(f"{label}: decision {i}: {problem}")
         yield state, event
-    final = record.get("final")
-    if isinstance(final, dict):
-        problem = _mismatch(final, _summary(state))
-        if problem:
-            raise ReplayError(f"{label}: final: {problem}")
+    problem = _mismatch(record["final"], _summary(state))  # _check_shape: it is there
+    if problem:
+        raise ReplayError(f"{label}: final: {problem}")
 
 
 def replay_record(record: dict, name: str | None = None) -> GameState:

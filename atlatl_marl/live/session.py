@@ -1,0 +1,170 @@
+"""One live game between people and policies: the rules decide, the page only asks.
+
+A :class:`LiveGame` holds the position and the decisions made so far. A person's decision comes
+in through :meth:`LiveGame.decide` and is checked against the rules' legal actions for the unit
+on move (the AEC env's interface: one decision for that unit, exactly the actions of its mask);
+a policy's decision is made by :meth:`LiveGame.advance`, one at a time, so that the page can show
+each as it happens. A refused request raises :class:`LiveError` and changes nothing. When the
+game ends it is saved as an ordinary game record (``atlatl replay`` opens and checks it).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+from atlatl_marl.engine import rules
+from atlatl_marl.engine.game import Event
+from atlatl_marl.engine.source import ScenarioSource
+from atlatl_marl.errors import AtlatlError
+from atlatl_marl.play.games import start_game
+from atlatl_marl.replay.record import record_from_events, save_record
+from atlatl_marl.replay.viewer import describe, frame, on_move_text, phase_text, score_text
+from policies import make_policy
+
+#: The player name of a person at the page.
+HUMAN = "human"
+#: Decisions listed in a view's log, newest last.
+LOG_LINES = 12
+#: The largest seed a request may ask for (seeds are numpy SeedSequence entropy: any size works,
+#: this keeps requests and file names short).
+MAX_SEED = 2**63 - 1
+
+
+class LiveError(AtlatlError):
+    """A request the game refuses (not this side's turn, an illegal action, a bad value)."""
+
+
+class LiveGame:
+    """Game ``0`` of seed ``seed`` from ``source`` (the game ``atlatl pit --seed S`` plays first),
+    with ``blue`` and ``red`` each a policy name or ``"human"``; finished games are saved in
+    ``records_dir``."""
+
+    def __init__(self, source: ScenarioSource, blue: str, red: str, seed: int = 0,
+                 records_dir: str | os.PathLike = os.path.join("runs", "play")):
+        self.source = source
+        self.players = {"blue": str(blue), "red": str(red)}
+        for name in self.players.values():
+            if name != HUMAN:
+                make_policy(name)  # a bad name fails here, before any page is served
+        self.records_dir = os.fspath(records_dir)
+        self.new_game(seed)
+
+    # -- requests ----------------------------------------------------------------------------
+
+    def new_game(self, seed: int) -> None:
+        """Start game 0 of ``seed`` afresh (the last game stays saved if it was finished)."""
+        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
+            raise LiveError(f"seed must be an integer in 0..{MAX_SEED}")
+        game, rng = start_game(self.source, seed, 0)
+        self.seed = seed
+        self.game = game
+        self.state = game.new_initial_state()
+        self.events: list[Event] = []
+        self.record_path: str | None = None
+        self.policies = {}
+        for faction, name in self.players.items():
+            if name != HUMAN:
+                policy = make_policy(name)
+                policy.reset(rng)
+                self.policies[faction] = policy
+        self._finish_if_over()
+
+    def decide(self, action) -> Event:
+        """A person's decision about the unit on move; refused unless a person is on move and
+        ``action`` is one of the unit's legal actions."""
+        if self.player_on_move() != HUMAN:
+            raise LiveError("it is not a person's turn" if not self.state.is_terminal() else "the game is over")
+        if isinstance(action, bool) or not isinstance(action, int):
+            raise LiveError(f"action must be an integer, got {type(action).__name__}")
+        if not 0 <= action < self.game.num_actions or not self.state.legal_action_mask()[action]:
+            raise LiveError(f"action {action} is not legal for the unit on move")
+        return self._apply(action)
+
+    def advance(self) -> Event:
+        """One decision of the policy on move; refused when a person (or nobody) is on move."""
+        if self.player_on_move() in (None, HUMAN):
+            raise LiveError("no policy is on move")
+        faction = rules.FACTIONS[self.state.faction_on_move]
+        return self._apply(int(self.policies[faction].act(self.state)))
+
+    # -- what the page shows -----------------------------------------------------------------
+
+    def player_on_move(self) -> str | None:
+        """The player name of the side on move, or None once the game is over."""
+        if self.state.is_terminal():
+            return None
+        return self.players[rules.FACTIONS[self.state.faction_on_move]]
+
+    def targets(self) -> list[dict]:
+        """The legal actions of the unit on move other than skipping: ``{action, hex, kind}``,
+        ``kind`` being ``"fire"`` (an enemy stands there) or ``"move"``."""
+        state = self.state
+        unit = state.unit_on_move
+        if unit < 0:
+            return []
+        out = []
+        for action in state.legal_actions():
+            if action == 0:
+                continue
+            hex_index = state.action_hex(unit, action)
+            kind = "fire" if state.occupant[hex_index] >= 0 else "move"
+            out.append({"action": int(action), "hex": int(hex_index), "kind": kind,
+                        "name": self.game.grid.name(hex_index)})
+        return out
+
+    def result(self) -> dict | None:
+        """Who won and by how much, once the game is over (blue's score decides)."""
+        if not self.state.is_terminal():
+            return None
+        score = self.state.score
+        winner = "blue" if score > 0 else "red" if score < 0 else None
+        text = f"{winner} wins by {abs(score):g}" if winner else "a draw"
+        return {"winner": winner, "margin": abs(score), "text": text, "score": score}
+
+    def view(self) -> dict:
+        """Everything the page shows now, as JSON-ready values."""
+        state, step = self.state, len(self.events)
+        last = self.events[-1] if self.events else None
+        on_move = self.player_on_move()
+        human = on_move == HUMAN
+        return {
+            "frame": frame(state, last, step),
+            "step": step, "seed": self.seed,
+            "phase": phase_text(state), "score": score_text(state.score), "on_move": on_move_text(state),
+            "player_on_move": None if on_move is None else ("human" if human else "ai"),
+            "targets": self.targets() if human else [],
+            "can_skip": human,
+            "log": [describe(self.game, e, k + 1) for k, e in enumerate(self.events)][-LOG_LINES:],
+            "result": self.result(),
+            "record": None if self.record_path is None else os.path.basename(self.record_path),
+        }
+
+    # -- internals -------------------------------------------------------------------------------
+
+    def _apply(self, action: int) -> Event:
+        event = self.state.apply_action(action)
+        self.events.append(event)
+        self._finish_if_over()
+        return event
+
+    def _finish_if_over(self) -> None:
+        if self.state.is_terminal() and self.record_path is None:
+            record = record_from_events(self.game, self.events, players=dict(self.players),
+                                        info={"seed": self.seed, "game": 0, "source": self.source.describe(),
+                                              "played": "live"})
+            self.record_path = self._new_record_path()
+            save_record(record, self.record_path)
+
+    def _new_record_path(self) -> str:
+        """A file name no earlier game has taken: ``live-DATE-TIME-seedS[-k].json``."""
+        os.makedirs(self.records_dir, exist_ok=True)
+        stem = f"live-{time.strftime('%Y%m%d-%H%M%S')}-seed{self.seed}"
+        path, k = os.path.join(self.records_dir, stem + ".json"), 1
+        while os.path.exists(path):
+            k += 1
+            path = os.path.join(self.records_dir, f"{stem}-{k}.json")
+        return path
+
+
+__all__ = ["HUMAN", "LiveError", "LiveGame"]
