@@ -305,9 +305,46 @@ def test_a_person_plays_a_whole_game_in_chromium(browser, samples, tmp_path, boa
         check_page_against_the_rules(browser, live)
         assert browser.js("document.body.dataset.over") == "1"
         assert live.result()["text"] in browser.text("result")
+        score_at_end = live.state.score
+        assert browser.js("document.getElementById('record').getAttribute('href')").startswith("/api/record?token=")
+        browser.press("n")  # the next seed's game, on a reloaded page
+        deadline = time.monotonic() + SETTLE_S
+        while live.seed != 2 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        browser.wait_for("Page.loadEventFired")
+        settle(browser, live)
+        assert browser.text("seed") == "2" and live.seed == 2
+        check_page_against_the_rules(browser, live)
     assert clicks and skips and keys
     if scenario is not None:
         assert ring2_shown, "no ring-2 target was ever offered"
-    record = load_record(live.record_path)
-    assert replay_record(record).score == live.state.score
-    assert record["players"][person] == "human"
+    finished = sorted(p for p in os.listdir(tmp_path) if p.endswith(".json"))
+    assert len(finished) == 1 and finished[0].endswith("-seed1.json")
+    record = load_record(os.path.join(tmp_path, finished[0]))
+    assert record["players"][person] == "human" and record["info"]["seed"] == 1
+    assert replay_record(record).score == score_at_end
+
+
+def test_atlatl_play_serves_until_interrupted(tmp_path):
+    """The command prints the address, serves the game there, and stops on Ctrl-C."""
+    import signal
+    import subprocess
+    import sys
+    import urllib.request
+
+    proc = subprocess.Popen([sys.executable, "-m", "atlatl_marl", "play", "--size", "3", "--no-browser",
+                             "--records", str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        lines = [proc.stdout.readline() for _ in range(3)]
+        url = next(line.split()[1] for line in lines if line.startswith("open "))
+        assert url.startswith("http://127.0.0.1:") and "?token=" in url
+        base, token = url.split("?token=")
+        request = urllib.request.Request(base + "api/state", headers={"X-Atlatl-Token": token})
+        view = json.load(urllib.request.urlopen(request, timeout=10))
+        assert view["player_on_move"] == "human" and view["step"] == 0
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=10) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
