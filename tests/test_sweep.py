@@ -139,3 +139,99 @@ def test_training_settings_come_from_train_config():
     TrainConfig(out="o", size=3, **settings)  # they are TrainConfig's keyword arguments
     assert command_line(config).startswith("atlatl sweep --out o --levels 3,4,5,6,7,8,9,10,11,12 --models ")
     assert "--train-steps 5000" in command_line(config) and "--resume-training" not in command_line(config)
+
+
+# --- cells made with other settings, one sweep a folder, workers that die with the sweep ---------
+
+EVAL_ONLY = ["--levels", "3", "--models", "rule-based,random", "--no-progress"]
+
+
+def _main(out, *argv) -> int:
+    from atlatl_marl.cli import main
+
+    return main(["sweep", "--out", str(out), *EVAL_ONLY, *argv])
+
+
+def test_cells_made_with_other_settings_are_refused_or_recomputed(tmp_path, capsys):
+    out = tmp_path / "sweep"
+    assert _main(out, "--eval-games", "20", "--seed", "0") == 0
+    made = _scores(out)
+    capsys.readouterr()
+    assert _main(out, "--eval-games", "500", "--seed", "7") == 2
+    err = capsys.readouterr().err.strip()
+    assert "was made with other settings: games=20 (this sweep: 500)" in err and "--force" in err and "\n" not in err
+    assert _scores(out).keys() == made.keys() and all(np.array_equal(made[k], _scores(out)[k]) for k in made)
+    assert _main(out, "--eval-games", "20", "--seed", "0") == 0  # the same settings reuse the cells
+    assert all(np.array_equal(made[k], _scores(out)[k]) for k in made)
+    assert _main(out, "--eval-games", "500", "--seed", "7", "--force") == 0
+    assert all(len(v) == 500 for v in _scores(out).values())
+
+
+def test_a_training_cell_of_other_settings_is_refused(straight, tmp_path, capsys):
+    import shutil
+
+    from atlatl_marl.cli import main
+
+    out = tmp_path / "copy"
+    shutil.copytree(straight[0], out)
+    argv = ["sweep", "--out", str(out), *TINY]
+    steps = argv.index("--train-steps") + 1
+    argv[steps] = "300"
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "was trained with other settings: steps=200 (this sweep: 300)" in err
+
+
+def test_an_existing_file_as_out_is_one_line(tmp_path, capsys):
+    target = tmp_path / "file"
+    target.write_text("x")
+    assert _main(target) == 2
+    assert "is a file, not a folder" in capsys.readouterr().err
+
+
+def _children(pid: int) -> list[int]:
+    """Processes whose parent is ``pid`` (from /proc)."""
+    out = []
+    for name in os.listdir("/proc"):
+        if name.isdigit():
+            try:
+                with open(f"/proc/{name}/stat") as f:
+                    fields = f.read().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid and fields[0] != "Z":
+                out.append(int(name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="reads processes from /proc")
+def test_a_killed_sweep_takes_its_workers_with_it_and_holds_its_folder(tmp_path):
+    out = tmp_path / "sweep"
+    proc = _sweep(out, "--workers", "2", "--train-steps", "100000", wait=False)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and len(glob.glob(os.path.join(out, "models", "*", "run.json"))) < 2:
+            time.sleep(0.2)
+        workers = _children(proc.pid)
+        assert len(workers) >= 2, "the sweep's workers did not start"
+        from atlatl_marl.cli import main
+
+        assert main(["sweep", "--out", str(out), *TINY]) == 2  # a second sweep on the folder is refused
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        deadline = time.monotonic() + 15
+        while time.monotonic() < deadline and any(_alive(w) for w in workers):
+            time.sleep(0.2)
+        assert not any(_alive(w) for w in workers), "workers outlived the killed sweep"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()

@@ -2,17 +2,25 @@
 
 Every finished cell is one file written atomically (:func:`atlatl_marl.files.atomic_write`), so
 a sweep killed at any point and run again picks up where it stopped, never repeating or losing
-a cell (see :mod:`atlatl_marl.sweep`).
+a cell (see :mod:`atlatl_marl.sweep`). A cell found in the folder is reused only when it was
+made with this sweep's settings (a training cell's ``run.json``; an evaluation cell's games,
+seed, player and, for a trained model, the digest of the model file it played); any other is
+refused, or recomputed with ``force``. One sweep at a time works in a folder (a lock on
+``OUT/.sweep.lock``), and local worker processes end when the sweep's process dies.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
+import shutil
 import sys
+import threading
 import time
-from dataclasses import asdict
+from contextlib import contextmanager
+from dataclasses import asdict, fields
 
 import numpy as np
 
@@ -24,9 +32,25 @@ from atlatl_marl.sweep.config import (TRAIN_SEED_OFFSET, TRAINED, SweepConfig, e
 from atlatl_marl.sweep.report import write_outputs
 
 
+#: The lock file that keeps a second sweep out of a folder while one runs there.
+LOCK_FILE = ".sweep.lock"
+#: Seconds between a local worker's checks that the sweep's process is still alive.
+PARENT_CHECK_S = 1.0
+
+
+def train_config(config: SweepConfig, model: str, level: int):
+    """The :class:`~atlatl_marl.learn.config.TrainConfig` of one training cell."""
+    from atlatl_marl.learn.config import TrainConfig
+
+    settings = config.train_settings()
+    return TrainConfig(**settings, out=model_dir(config, model, level), obs=TRAINED[model], size=level,
+                       seed=config.seed + 1000 * level + TRAIN_SEED_OFFSET[model],
+                       checkpoint_every=max(1000, settings["steps"] // 5), eval_every=0, eval_games=0,
+                       threads=1, progress=False, tensorboard=False)
+
+
 def run_train_cell(config: SweepConfig, model: str, level: int) -> dict:
     """Train (or resume, or skip when done) one model; returns its metadata."""
-    from atlatl_marl.learn.config import TrainConfig
     from atlatl_marl.learn.train import train
 
     out = model_dir(config, model, level)
@@ -38,15 +62,8 @@ def run_train_cell(config: SweepConfig, model: str, level: int) -> dict:
     if not resume and os.path.exists(out):
         # an unfinished run of a killed sweep starts again from scratch, so that the model (and
         # every file after it) is the one an unbroken sweep would have trained
-        import shutil
-
         shutil.rmtree(out)
-    settings = config.train_settings()
-    tc = TrainConfig(**settings, out=out, obs=TRAINED[model], size=level,
-                     seed=config.seed + 1000 * level + TRAIN_SEED_OFFSET[model],
-                     checkpoint_every=max(1000, settings["steps"] // 5), eval_every=0, eval_games=0,
-                     threads=1, progress=False, tensorboard=False)
-    return train(tc, resume=resume).metadata
+    return train(train_config(config, model, level), resume=resume).metadata
 
 
 def run_eval_cell(config: SweepConfig, model: str, level: int) -> dict:
@@ -73,8 +90,8 @@ def run_eval_cell(config: SweepConfig, model: str, level: int) -> dict:
         result = pit(blue, "pass-agg", source, config.games_for(model), seed=seed, workers=1, progress=False)
     seconds = time.perf_counter() - started
     os.makedirs(os.path.dirname(path), exist_ok=True)
-    meta = {"model": model, "level": level, "blue": blue if model not in TRAINED else model, "red": "pass-agg",
-            "games": int(config.games_for(model)), "seed": seed, "seconds": seconds}
+    meta = {"model": model, "level": level, "red": "pass-agg", **expected_eval_meta(config, model, level),
+            "seconds": seconds}
     scores = result.scores.astype(np.float64)
     atomic_write(path, lambda f: np.savez_compressed(f, scores=scores, meta=np.array(json.dumps(meta))))
     return _cell_summary(path)
@@ -88,6 +105,121 @@ def _cell_summary(path: str) -> dict:
     meta.update(mean=float(scores.mean()), std=float(scores.std(ddof=1)) if n > 1 else 0.0, n=n)
     meta["sem"] = meta["std"] / math.sqrt(n) if n > 1 else 0.0
     return meta
+
+
+# --- which cells may be reused ---------------------------------------------------------------------
+
+def file_digest(path: str) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def expected_eval_meta(config: SweepConfig, model: str, level: int) -> dict:
+    """What an evaluation cell of this sweep records about how it was made."""
+    meta = {"games": int(config.games_for(model)), "seed": eval_seed(config, level)}
+    if model in TRAINED:
+        meta["blue"] = model
+        model_file = os.path.join(model_dir(config, model, level), MODEL_FILE)
+        meta["model_sha256"] = file_digest(model_file) if os.path.exists(model_file) else None
+    else:
+        meta["blue"] = "pass-agg" if model == "rule-based" else config.random_policy
+    return meta
+
+
+def _differences(saved: dict, expected: dict) -> list[str]:
+    def short(value):
+        text = repr(value)
+        return text if len(text) <= 40 else text[:37] + "..."
+
+    return [f"{key}={short(saved.get(key))} (this sweep: {short(value)})" for key, value in expected.items()
+            if saved.get(key) != value]
+
+
+def stale_train_cell(config: SweepConfig, model: str, level: int) -> list[str]:
+    """How the training cell in the folder differs from this sweep's (empty: none there, or the same)."""
+    path = os.path.join(model_dir(config, model, level), RUN_FILE)
+    if not os.path.exists(path):
+        return []
+    try:
+        with open(path) as f:
+            saved = json.load(f)
+    except (OSError, ValueError):
+        return [f"{RUN_FILE} unreadable"]
+    wanted = train_config(config, model, level)
+    expected = {f.name: getattr(wanted, f.name) for f in fields(wanted)
+                if f.name != "out" and not f.metadata.get("invocation")}
+    expected = json.loads(json.dumps(expected))  # tuples as the saved lists
+    return _differences(saved if isinstance(saved, dict) else {}, expected)
+
+
+def stale_eval_cell(config: SweepConfig, model: str, level: int) -> list[str]:
+    """How the evaluation cell in the folder differs from this sweep's (empty: none, or the same)."""
+    path = scores_path(config, model, level)
+    if not os.path.exists(path):
+        return []
+    try:
+        with np.load(path) as data:
+            saved = json.loads(str(data["meta"]))
+    except (OSError, ValueError, KeyError):
+        return ["its file is unreadable"]
+    return _differences(saved if isinstance(saved, dict) else {}, expected_eval_meta(config, model, level))
+
+
+def check_cells(config: SweepConfig, force: bool = False) -> int:
+    """Refuse (UsageError) a folder holding cells made with other settings, or, with ``force``,
+    remove them so that they are computed again; returns how many were removed."""
+    removed = 0
+    for model, level in train_cells(config):
+        diff = stale_train_cell(config, model, level)
+        if diff and not force:
+            raise UsageError(f"{model_dir(config, model, level)} was trained with other settings: {'; '.join(diff[:3])}; "
+                             "use another --out, or --force to train it again")
+        if diff:
+            shutil.rmtree(model_dir(config, model, level))
+            removed += 1
+    for model, level in eval_cells(config):
+        diff = stale_eval_cell(config, model, level)
+        if diff and not force:
+            raise UsageError(f"{scores_path(config, model, level)} was made with other settings: {'; '.join(diff[:3])}; "
+                             "use another --out, or --force to compute it again")
+        if diff:
+            os.remove(scores_path(config, model, level))
+            removed += 1
+    return removed
+
+
+@contextmanager
+def folder_lock(folder: str):
+    """Hold the sweep lock of ``folder``; UsageError at once when another sweep holds it."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX: no lock
+        yield
+        return
+    with open(os.path.join(folder, LOCK_FILE), "a") as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise UsageError(f"another sweep is running in {folder}: wait for it, or use another --out") from None
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def _end_with_parent(parent_pid: int) -> None:
+    """A local worker's initializer: end this process when the sweep's process is gone (killed,
+    even with SIGKILL), instead of training on as an orphan."""
+    def watch():
+        while True:
+            if os.getppid() != parent_pid:
+                os._exit(1)
+            time.sleep(PARENT_CHECK_S)
+
+    threading.Thread(target=watch, name="end-with-parent", daemon=True).start()
 
 
 def _run_cell(args):
@@ -122,13 +254,23 @@ def _execute(tasks, config: SweepConfig):
     else:
         import multiprocessing as mp
 
-        with mp.get_context("spawn").Pool(config.workers, maxtasksperchild=1) as pool:
+        with mp.get_context("spawn").Pool(config.workers, maxtasksperchild=1, initializer=_end_with_parent,
+                                          initargs=(os.getpid(),)) as pool:
             yield from pool.imap_unordered(_run_cell, tasks)
 
 
-def run_sweep(config: SweepConfig, progress: bool | None = None) -> dict:
-    """Run every missing cell, then rebuild the outputs; returns the summary of every cell."""
+def run_sweep(config: SweepConfig, progress: bool | None = None, force: bool = False) -> dict:
+    """Run every missing cell, then rebuild the outputs; returns the summary of every cell.
+    Cells made with other settings are refused, or computed again with ``force``."""
+    if os.path.exists(config.out) and not os.path.isdir(config.out):
+        raise UsageError(f"--out {config.out} is a file, not a folder")
     os.makedirs(os.path.join(config.out, "scores"), exist_ok=True)
+    with folder_lock(config.out):
+        check_cells(config, force)
+        return _run_cells(config, progress)
+
+
+def _run_cells(config: SweepConfig, progress: bool | None) -> dict:
     started = time.perf_counter()
     config_dict = asdict(config)
     if progress is None:
