@@ -31,7 +31,9 @@ State
 
 Rewards
     Zero-sum score deltas: blue gets each change of Atlatl's score (which is from blue's side),
-    red its negative, including the city score at the end of each phase. When one faction's
+    red its negative, including the city score at the end of each phase and whatever is scored
+    while ``reset()`` sets up the start (``last()`` gives it on each agent's first turn), so the
+    rewards always sum to the engine's final score. When one faction's
     move ends the game, the other receives its last reward through ``last()`` on its dead step.
 
 Termination
@@ -189,7 +191,11 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
         self.terminations = {a: False for a in self.agents}
         self.truncations = {a: False for a in self.agents}
         self.infos = {a: {} for a in self.agents}
-        self._sync_after_transition(0.0)
+        # points scored while the start position is set up (a faction that cannot act ends its
+        # phase at once, and the cities score) are the first rewards, so that the rewards sum
+        # to the engine's score
+        self._sync_after_transition(self.game_state.score)
+        self._cumulative_rewards = dict(self.rewards)
 
     def observe(self, agent):
         faction = FACTIONS.index(agent)
