@@ -94,3 +94,22 @@ def test_a_cold_compile_cache_is_announced_in_one_line(monkeypatch, tmp_path, ca
     assert main(["pit", "--size", "3", "--games", "5", "--no-progress"]) == 0
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "compiling the game's rules for this machine, once" in err
+
+
+def test_pit_json_is_strict_json(capsys):
+    assert main(["pit", "--size", "3", "--games", "5", "--json"]) == 0
+    out = capsys.readouterr().out
+    json.loads(out, parse_constant=lambda name: pytest.fail(f"{name} in the JSON"))
+
+
+def test_a_non_finite_result_is_one_line_not_invalid_json(monkeypatch, capsys):
+    import numpy as np
+
+    import importlib
+
+    pit_module = importlib.import_module("atlatl_marl.play.pit")  # the module, not the function
+    real = pit_module.PitResult.summary
+    monkeypatch.setattr(pit_module.PitResult, "summary", lambda self: {**real(self), "mean": float(np.inf)})
+    assert main(["pit", "--size", "3", "--games", "5", "--json"]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and "not finite" in captured.err

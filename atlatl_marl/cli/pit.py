@@ -68,7 +68,10 @@ def run(args) -> int:
             raise UsageError(f"cannot record games in {args.record}: {exc.strerror or exc}") from None
     summary = result.summary()
     if args.json:
-        print(json.dumps(summary))
+        try:
+            print(json.dumps(summary, allow_nan=False))  # strict JSON: no Infinity or NaN
+        except ValueError:
+            raise UsageError("the result is not finite (a score overflowed): nothing to print as JSON") from None
         return 0
     print(f"{summary['blue']} (blue) vs {summary['red']} (red) on {summary['scenario']}, "
           f"{summary['games']} games, seed {summary['seed']}")

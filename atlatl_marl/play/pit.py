@@ -77,8 +77,8 @@ class PitResult:
             "blue_wins": int((self.scores > 0).sum()), "draws": int((self.scores == 0).sum()),
             "red_wins": int((self.scores < 0).sum()),
             "decisions": self.decisions, "seconds": self.seconds,
-            "games_per_s": self.games / self.seconds if self.seconds > 0 else math.inf,
-            "decisions_per_s": self.decisions / self.seconds if self.seconds > 0 else math.inf,
+            "games_per_s": self.games / max(self.seconds, 1e-9),  # finite: the summary is strict JSON
+            "decisions_per_s": self.decisions / max(self.seconds, 1e-9),
             "workers": self.workers,
         }
 
