@@ -356,3 +356,86 @@ def test_resume_works_on_the_folder_given(tmp_path):
     assert os.path.exists(os.path.join(copy, MODEL_FILE))
     assert os.stat(os.path.join(original, MODEL_FILE)).st_mtime_ns == before
     assert json.load(open(os.path.join(copy, METADATA_FILE)))["resumes"] == 1
+
+
+# --- damaged runs, conflicting options, folders that are files: one line each --------------------
+
+RESUMABLE = ["train", "--size", "3", "--obs", "local", "--envs", "4", "--steps", "400", "--learning-starts", "50",
+             "--checkpoint-every", "200", "--eval-every", "0", "--eval-games", "0", "--no-tensorboard",
+             "--no-progress", "--threads", "1"]
+
+
+@pytest.fixture(scope="module")
+def checkpointed_run(tmp_path_factory):
+    """A run killed after its first checkpoint: the files as such a run leaves them."""
+    from atlatl_marl.cli import main
+
+    out = str(tmp_path_factory.mktemp("resumable") / "run")
+    assert main(RESUMABLE + ["--out", out]) == 0
+    os.remove(os.path.join(out, MODEL_FILE))
+    return out
+
+
+def _cut(path: str) -> None:
+    with open(path, "rb") as f:
+        data = f.read()
+    with open(path, "wb") as f:
+        f.write(data[: len(data) // 2])
+
+
+DAMAGE = [
+    ("run.json cut short", lambda d: _cut(os.path.join(d, RUN_FILE))),
+    ("run.json a list", lambda d: open(os.path.join(d, RUN_FILE), "w").write("[1, 2]")),
+    ("latest.json cut short", lambda d: _cut(os.path.join(d, CHECKPOINT_DIR, LATEST_FILE))),
+    ("the checkpoint cut short", lambda d: _cut(os.path.join(
+        d, CHECKPOINT_DIR, json.load(open(os.path.join(d, CHECKPOINT_DIR, LATEST_FILE)))["checkpoint"]))),
+    ("a replay chunk cut short", lambda d: _cut(os.path.join(
+        d, CHECKPOINT_DIR, json.load(open(os.path.join(d, CHECKPOINT_DIR, LATEST_FILE)))["chunks"][0]["file"]))),
+    ("the checkpoint replaced by text", lambda d: open(os.path.join(
+        d, CHECKPOINT_DIR, json.load(open(os.path.join(d, CHECKPOINT_DIR, LATEST_FILE)))["checkpoint"]), "w").write("x")),
+]
+
+
+@pytest.mark.parametrize("case,damage", DAMAGE, ids=[c for c, _ in DAMAGE])
+def test_resuming_a_damaged_run_is_one_line(checkpointed_run, tmp_path, capsys, case, damage):
+    import shutil
+
+    from atlatl_marl.cli import main
+
+    run = str(tmp_path / "copy")
+    shutil.copytree(checkpointed_run, run)
+    damage(run)
+    capsys.readouterr()
+    assert main(["train", "--resume", "--out", run, "--threads", "1", "--no-progress"]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()  # (the tiny run's few-updates warning may come first)
+    errors = [line for line in lines if line.startswith("atlatl train: error: ")]
+    assert len(errors) == 1 and errors[0] == lines[-1] and "damaged" in errors[0] and run in errors[0]
+
+
+def test_resume_refuses_options_that_change_the_run(checkpointed_run, capsys):
+    from atlatl_marl.cli import main
+
+    assert main(["train", "--resume", "--out", checkpointed_run, "--steps", "900", "--threads", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--steps 900 was given (the run's: 400)" in err and "\n" not in err
+
+
+def test_out_naming_a_file_is_one_line(tmp_path, capsys):
+    from atlatl_marl.cli import main
+
+    target = tmp_path / "file"
+    target.write_text("x")
+    assert main(RESUMABLE + ["--out", str(target)]) == 2
+    assert "is a file, not a folder" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("flag,value,message", [
+    ("--gamma", "2", "must be at most 1.0"), ("--lr", "nan", "must be a finite number"),
+    ("--envs", "5000", "must be at most 1024"), ("--final-eps", "-0.5", "must be at least 0.0"),
+])
+def test_numbers_out_of_their_bounds_are_refused(flag, value, message, capsys):
+    from atlatl_marl.cli import main
+
+    with pytest.raises(SystemExit):
+        main(["train", flag, value])
+    assert message in capsys.readouterr().err

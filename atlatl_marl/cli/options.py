@@ -25,16 +25,25 @@ def add_command(subparsers, name: str, func, help: str, description: str) -> arg
     return parser
 
 
-def at_least(minimum: int):
-    """An argparse type: an integer, at least ``minimum``."""
-    def parse(text: str) -> int:
-        value = int(text)
-        if value < minimum:
+def within(kind, minimum=None, maximum=None):
+    """An argparse type: a number of ``kind`` (int or float), finite, within the bounds given."""
+    def parse(text: str):
+        value = kind(text)
+        if value != value or value in (float("inf"), float("-inf")):
+            raise argparse.ArgumentTypeError(f"must be a finite number, got {text}")
+        if minimum is not None and value < minimum:
             raise argparse.ArgumentTypeError(f"must be at least {minimum}, got {value}")
+        if maximum is not None and value > maximum:
+            raise argparse.ArgumentTypeError(f"must be at most {maximum}, got {value}")
         return value
 
-    parse.__name__ = "int"  # argparse's "invalid int value: ..." for what is not a number
+    parse.__name__ = kind.__name__  # argparse's "invalid int value: ..." for what is not a number
     return parse
+
+
+def at_least(minimum: int):
+    """An argparse type: an integer, at least ``minimum``."""
+    return within(int, minimum)
 
 
 positive_int = at_least(1)
@@ -146,8 +155,8 @@ def add_config_options(parser: argparse.ArgumentParser, cls) -> None:
             kw["metavar"] = meta.get("metavar") or long_flag.lstrip("-").upper().replace("-", "_")
         if meta.get("parse") is not None:
             kw["type"] = _checked(meta["parse"])
-        elif base is int and meta.get("minimum") is not None:
-            kw["type"] = at_least(meta["minimum"])
+        elif base in (int, float) and (meta.get("minimum") is not None or meta.get("maximum") is not None):
+            kw["type"] = within(base, meta.get("minimum"), meta.get("maximum"))
         elif base in (int, float):
             kw["type"] = base
         target.add_argument(*flags, **kw)

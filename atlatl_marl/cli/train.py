@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import os
 import sys
-from dataclasses import replace
+from dataclasses import fields, replace
 
 from atlatl_marl.cli.options import add_config_options, config_kwargs
 from atlatl_marl.errors import UsageError
 from atlatl_marl.learn.checkpoints import Checkpointer, has_run, read_run_config
-from atlatl_marl.learn.config import TrainConfig
+from atlatl_marl.learn.config import TrainConfig, field_default
 
 
 def default_out(config: TrainConfig) -> str:
@@ -37,6 +37,23 @@ def add_options(p) -> None:
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
 
 
+def resume_conflicts(args, saved: TrainConfig) -> list[str]:
+    """The run-defining options given with ``--resume`` that differ from the run's own settings
+    (an option left at its default cannot be told from one not given, and is not counted)."""
+    given = config_kwargs(args, TrainConfig)
+    out = []
+    for f in fields(TrainConfig):
+        if f.name == "out" or f.metadata.get("invocation") or f.name not in given:
+            continue
+        value = given[f.name]
+        default = f.metadata.get("cli_default", field_default(TrainConfig, f.name))
+        if value is None or value == default or value == getattr(saved, f.name):
+            continue
+        flag = next((x for x in f.metadata.get("flags", ()) if x.startswith("--")), f"--{f.name}")
+        out.append(f"{flag} {value} was given (the run's: {getattr(saved, f.name)})")
+    return out
+
+
 def run(args) -> int:
     from atlatl_marl.learn.train import train
 
@@ -46,13 +63,19 @@ def run(args) -> int:
         # the run's settings are those it was started with; only this invocation's own
         # (threads, progress bar) come from the command line, and the run is the one in --out
         # (a copied or moved run folder resumes where it is now, not where it was made)
-        config = replace(read_run_config(args.out), out=args.out,
-                         **config_kwargs(args, TrainConfig, invocation_only=True))
+        saved = read_run_config(args.out)
+        conflicts = resume_conflicts(args, saved)
+        if conflicts:
+            raise UsageError(f"--resume continues the run with its own settings, but {'; '.join(conflicts[:3])}: "
+                             "drop those options, or start a new run in another --out")
+        config = replace(saved, out=args.out, **config_kwargs(args, TrainConfig, invocation_only=True))
         if not Checkpointer(config.out).latest():
             print(f"atlatl train: no checkpoint in {args.out} yet; starting the run again", file=sys.stderr)
     else:
         config = TrainConfig(**config_kwargs(args, TrainConfig))
         config.out = config.out or default_out(config)
+        if os.path.exists(config.out) and not os.path.isdir(config.out):
+            raise UsageError(f"--out {config.out} is a file, not a folder")
         if has_run(config.out):
             raise UsageError(f"{config.out} already holds a run: use --resume, or another --out")
     result = train(config, resume=args.resume)

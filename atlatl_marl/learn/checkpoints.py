@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import os
+from contextlib import contextmanager
 from dataclasses import asdict
 
 from atlatl_marl.errors import UsageError
@@ -51,13 +52,32 @@ def write_run_config(config: TrainConfig) -> None:
     _write_json(os.path.join(config.out, RUN_FILE), asdict(config))
 
 
+@contextmanager
+def reading_run_file(path: str):
+    """Turn any failure to read one of a run's files (cut short, edited, not ours) into one
+    UsageError line that names the file."""
+    try:
+        yield
+    except UsageError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - json, numpy, torch and zipfile each raise their own
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        if len(reason) > 120:
+            reason = reason[:117] + "..."
+        raise UsageError(f"{path} is damaged ({type(exc).__name__}: {reason}): the run cannot be resumed "
+                         "from it; start it again in another --out") from None
+
+
 def read_run_config(out: str) -> TrainConfig:
     """The configuration saved in ``out``'s ``run.json``; UsageError when there is none."""
     path = os.path.join(out, RUN_FILE)
     if not os.path.exists(path):
         raise UsageError(f"{out} holds no {RUN_FILE}: nothing to resume")
-    with open(path) as f:
-        return TrainConfig.from_dict(json.load(f))
+    with reading_run_file(path), open(path) as f:
+        data = json.load(f)
+        if not isinstance(data, dict):
+            raise ValueError("not a JSON object")
+        return TrainConfig.from_dict(data)
 
 
 def write_metadata(out: str, metadata: dict) -> None:
@@ -85,8 +105,14 @@ class Checkpointer:
         path = os.path.join(self.dir, LATEST_FILE)
         if not os.path.exists(path):
             return None
-        with open(path) as f:
-            return json.load(f)
+        with reading_run_file(path), open(path) as f:
+            latest = json.load(f)
+            if not isinstance(latest, dict) or not isinstance(latest.get("checkpoint"), str) \
+                    or not isinstance(latest.get("chunks"), list):
+                raise ValueError("not a checkpoint index")
+            if os.path.basename(latest["checkpoint"]) != latest["checkpoint"]:
+                raise ValueError("a checkpoint name with a folder in it")
+            return latest
 
     def save(self, model, extra: dict) -> str:
         import numpy as np
@@ -130,16 +156,22 @@ class Checkpointer:
 
     def restore(self, model) -> dict:
         """Load the latest checkpoint into ``model``; returns the extra state saved with it."""
-        import numpy as np
         import torch
 
         latest = self.latest()
         if latest is None:
             raise FileNotFoundError(f"no checkpoint in {self.dir}")
-        payload = torch.load(os.path.join(self.dir, latest["checkpoint"]), map_location=model.device,
-                             weights_only=True)
-        if payload.get("format") != CHECKPOINT_FORMAT:
-            raise UsageError(f"{latest['checkpoint']} is not a checkpoint of this tool")
+        checkpoint = os.path.join(self.dir, latest["checkpoint"])
+        with reading_run_file(checkpoint):
+            payload = torch.load(checkpoint, map_location=model.device, weights_only=True)
+            if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
+                raise UsageError(f"{checkpoint} is not a checkpoint of this tool")
+            extra = self._load_checkpoint(model, payload)
+        with reading_run_file(os.path.join(self.dir, LATEST_FILE)):
+            self._load_buffer(model, latest)
+        return extra
+
+    def _load_checkpoint(self, model, payload: dict) -> dict:
         model.policy.load_state_dict(payload["policy"])
         model.policy.optimizer.load_state_dict(payload["optimizer"])
         model.num_timesteps = int(payload["num_timesteps"])
@@ -147,17 +179,25 @@ class Checkpointer:
             model._n_calls = int(payload["n_calls"])
         model._n_updates = int(payload["n_updates"])
         model._episode_num = int(payload["episode_num"])
-        buffer = getattr(model, "replay_buffer", None)
-        if buffer is not None:
-            for chunk in latest["chunks"]:
-                with np.load(os.path.join(self.dir, chunk["file"]), allow_pickle=False) as data:
-                    index = np.arange(chunk["start"], chunk["stop"]) % buffer.buffer_size
-                    for a in REPLAY_ARRAYS:
-                        if a in data.files and hasattr(buffer, a):
-                            getattr(buffer, a)[index] = data[a]
-            rows = int(latest["rows"])
-            buffer.pos = rows % buffer.buffer_size
-            buffer.full = rows >= buffer.buffer_size
-            self.chunks = list(latest["chunks"])
-            self.rows_saved = rows
         return json.loads(payload["extra"])
+
+    def _load_buffer(self, model, latest: dict) -> None:
+        import numpy as np
+
+        buffer = getattr(model, "replay_buffer", None)
+        if buffer is None:
+            return
+        for chunk in latest["chunks"]:
+            if os.path.basename(chunk["file"]) != chunk["file"]:
+                raise ValueError("a replay chunk name with a folder in it")
+            path = os.path.join(self.dir, chunk["file"])
+            with reading_run_file(path), np.load(path, allow_pickle=False) as data:
+                index = np.arange(int(chunk["start"]), int(chunk["stop"])) % buffer.buffer_size
+                for a in REPLAY_ARRAYS:
+                    if a in data.files and hasattr(buffer, a):
+                        getattr(buffer, a)[index] = data[a]
+        rows = int(latest["rows"])
+        buffer.pos = rows % buffer.buffer_size
+        buffer.full = rows >= buffer.buffer_size
+        self.chunks = list(latest["chunks"])
+        self.rows_saved = rows

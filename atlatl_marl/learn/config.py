@@ -55,16 +55,28 @@ def positive_minutes(text: str) -> float:
     return value
 
 
+#: Bounds on the numbers of a run that reach memory or time, far above what any run here needs:
+#: 10^10 steps is months of training; 1024 lockstep games and a 10M-transition buffer are already
+#: tens of GB for the global observation at L = 12; 65,536 is SB3's largest sensible batch.
+MAX_STEPS = 10**10
+MAX_ENVS = 1024
+MAX_BUFFER = 10_000_000
+MAX_BATCH = 65_536
+MAX_FRAME_STACK = 64
+MAX_EVAL_GAMES = 10**7
+
+
 def setting(*flags: str, default=MISSING, default_factory=MISSING, help: str | None = None,
             choices: tuple | None = None, metavar: str | None = None, parse=None, minimum: int | None = None,
-            cli_default=MISSING, group: str | None = None, hyperparameter: bool = False,
+            maximum: float | None = None, cli_default=MISSING, group: str | None = None, hyperparameter: bool = False,
             invocation: bool = False, **extra):
     """A config field and its description, all of it in the field's ``metadata``.
 
     ``flags``: its command-line option strings (none: not on the command line). ``help``,
     ``choices``, ``metavar``: as for an option of Python's parser. ``parse``: turns the option's text into the value
-    (raising ValueError with a one-line message); by default the field's type. ``minimum``: the
-    smallest value allowed (checked by :func:`check_settings` and on the command line).
+    (raising ValueError with a one-line message); by default the field's type. ``minimum``,
+    ``maximum``: the smallest and largest values allowed (checked by :func:`check_settings` and
+    on the command line); a maximum keeps a number that reaches memory or time bounded.
     ``cli_default``: the option's default where it is not the field's. ``group``: fields of one
     group are mutually exclusive options, and take their defaults when none is given; the group
     ``"scenario"`` (fields ``size`` and ``scenario``) is the shared ``--size L | --scenario FILE``.
@@ -73,7 +85,7 @@ def setting(*flags: str, default=MISSING, default_factory=MISSING, help: str | N
     the run (``--resume`` takes it from the command line, not from the saved run).
     """
     meta = {"flags": tuple(flags), "help": help, "choices": choices, "metavar": metavar, "parse": parse,
-            "minimum": minimum, "group": group, "hyperparameter": hyperparameter, "invocation": invocation,
+            "minimum": minimum, "maximum": maximum, "group": group, "hyperparameter": hyperparameter, "invocation": invocation,
             **extra}
     if cli_default is not MISSING:
         meta["cli_default"] = cli_default
@@ -115,11 +127,13 @@ def check_settings(config) -> None:
         value = getattr(config, f.name)
         if value is None:
             continue
-        choices, minimum = f.metadata.get("choices"), f.metadata.get("minimum")
+        choices, minimum, maximum = (f.metadata.get(k) for k in ("choices", "minimum", "maximum"))
         if choices is not None and value not in choices:
             raise UsageError(f"{f.name} must be one of {', '.join(map(str, choices))}, got {value!r}")
-        if minimum is not None and value is not None and value < minimum:
+        if minimum is not None and value < minimum:
             raise UsageError(f"{f.name} must be at least {minimum}, got {value}")
+        if maximum is not None and value > maximum:
+            raise UsageError(f"{f.name} must be at most {maximum}, got {value}")
 
 
 @dataclass(kw_only=True)
@@ -138,7 +152,7 @@ class TrainConfig:
     algo: str | None = setting("--algo", default=None, choices=ALGOS,
                                help="dqn is the paper's; masked-dqn masks greedy, exploration and target"
                                     + BY_PRESET)
-    steps: int | None = setting("--steps", default=None, minimum=1, help="learner decisions to train for" + BY_PRESET)
+    steps: int | None = setting("--steps", default=None, minimum=1, maximum=MAX_STEPS, help="learner decisions to train for" + BY_PRESET)
     seed: int = setting("--seed", default=0, help="seed of the run")
     learner: str = setting("--learner", default="blue", choices=("blue", "red"), help="learner's faction")
     opponent: str = setting("--opponent", default="pass-agg", help="opponent policy name")
@@ -146,42 +160,42 @@ class TrainConfig:
                           help="paper's engineered reward, Atlatl's variant, or the raw score delta")
     interface: str = setting("--interface", default="paper", choices=("paper", "free"),
                              help="paper: each unit once per phase in unit order; free: every rules decision")
-    frame_stack: int = setting("--frame-stack", default=1, metavar="K", minimum=1,
+    frame_stack: int = setting("--frame-stack", default=1, metavar="K", minimum=1, maximum=MAX_FRAME_STACK,
                                help="stack the last K observations (SuperSuit) on the channel axis")
-    n_envs: int | None = setting("--envs", default=None, minimum=1, hyperparameter=True,
+    n_envs: int | None = setting("--envs", default=None, minimum=1, maximum=MAX_ENVS, hyperparameter=True,
                                  help="games stepped together" + BY_PRESET)
     vec_env: str | None = setting("--vec-env", default=None, choices=VEC_ENVS,
                                   help="lockstep: all games in one compiled call (a built-in opponent, no "
                                        "frame stacking); dummy: SB3's DummyVecEnv of single-agent envs; "
                                        "auto: lockstep where it can" + BY_PRESET)
-    learning_rate: float = setting("--lr", default=2e-4, hyperparameter=True, help="learning rate")
-    buffer_size: int | None = setting("--buffer", default=None, minimum=1, hyperparameter=True,
+    learning_rate: float = setting("--lr", default=2e-4, minimum=1e-12, maximum=1.0, hyperparameter=True, help="learning rate")
+    buffer_size: int | None = setting("--buffer", default=None, minimum=1, maximum=MAX_BUFFER, hyperparameter=True,
                                       help="replay buffer size (capped at --steps)" + BY_PRESET)
     learning_starts: int | None = setting("--learning-starts", default=None, minimum=0, hyperparameter=True,
                                           help="random steps before the first update" + BY_PRESET)
-    batch_size: int = setting("--batch-size", default=64, minimum=1, hyperparameter=True, help="minibatch size")
-    gamma: float = setting("--gamma", default=0.93, hyperparameter=True, help="discount factor")
+    batch_size: int = setting("--batch-size", default=64, minimum=1, maximum=MAX_BATCH, hyperparameter=True, help="minibatch size")
+    gamma: float = setting("--gamma", default=0.93, minimum=0.0, maximum=1.0, hyperparameter=True, help="discount factor")
     target_update_interval: int = setting("--target-update", default=1000, minimum=1, hyperparameter=True,
                                           help="steps between target network updates")
-    exploration_initial_eps: float = setting(default=1.0, hyperparameter=True, help="initial epsilon")
-    exploration_fraction: float | None = setting("--exploration-fraction", default=None, hyperparameter=True,
+    exploration_initial_eps: float = setting(default=1.0, minimum=0.0, maximum=1.0, hyperparameter=True, help="initial epsilon")
+    exploration_fraction: float | None = setting("--exploration-fraction", default=None, minimum=0.0, maximum=1.0, hyperparameter=True,
                                                  help="share of the run over which epsilon decays" + BY_PRESET)
-    exploration_final_eps: float = setting("--final-eps", default=0.01, hyperparameter=True, help="final epsilon")
+    exploration_final_eps: float = setting("--final-eps", default=0.01, minimum=0.0, maximum=1.0, hyperparameter=True, help="final epsilon")
     train_freq: int | None = setting("--train-freq", default=None, minimum=1, hyperparameter=True,
                                      help="env steps (of all games together) between updates" + BY_PRESET)
-    gradient_steps: int | None = setting("--gradient-steps", default=None, minimum=1, hyperparameter=True,
+    gradient_steps: int | None = setting("--gradient-steps", default=None, minimum=1, maximum=MAX_BATCH, hyperparameter=True,
                                          help="gradient steps per update" + BY_PRESET)
     net_arch: list = setting(default_factory=lambda: [64, 64], hyperparameter=True,
                              help="hidden layers of the head")
     # MaskablePPO's rollout length per env (its other settings are sb3-contrib's defaults)
-    ppo_n_steps: int | None = setting("--ppo-n-steps", default=None, minimum=1, hyperparameter=True,
+    ppo_n_steps: int | None = setting("--ppo-n-steps", default=None, minimum=1, maximum=MAX_STEPS, hyperparameter=True,
                                       help="MaskablePPO's rollout length per env" + BY_PRESET)
     # bookkeeping
     checkpoint_every: int | None = setting("--checkpoint-every", default=None, minimum=0,
                                            help="steps (0: never)" + BY_PRESET)
     eval_every: int | None = setting("--eval-every", default=None, minimum=0, help="steps (0: never)" + BY_PRESET)
-    eval_games: int = setting("--eval-games", default=200, minimum=0, help="games per evaluation")
-    eval_batch: int = setting(default=256, minimum=1, help="evaluation games played in lockstep")
+    eval_games: int = setting("--eval-games", default=200, minimum=0, maximum=MAX_EVAL_GAMES, help="games per evaluation")
+    eval_batch: int = setting(default=256, minimum=1, maximum=MAX_BATCH, help="evaluation games played in lockstep")
     max_minutes: float | None = setting("--max-minutes", default=None, parse=positive_minutes,
                                         help="stop training after this much wall time (the model is saved "
                                              "as it is then; --steps still sets the schedule)")
