@@ -41,7 +41,9 @@ LOG = os.path.join(HERE, "data", "atlatl-logs", "solver4x4-pass-agg.js")
 #: Longest message any refusal may print (a 10 MB value must not be repeated).
 MAX_MESSAGE = 400
 
-FUZZ = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
+#: Examples per fuzzer (HOSTILE_EXAMPLES raises it for a longer hunt off CI).
+EXAMPLES = int(os.environ.get("HOSTILE_EXAMPLES", "40"))
+FUZZ = settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
                                                                         HealthCheck.too_slow])
 
 
@@ -564,7 +566,15 @@ HOSTILE = [None, True, False, "false", "", "hex-\u00b2-0", "hex-99-99", "hex-0-0
            49.9, 50, 100.0001, 2 ** 64, 10 ** 12, 1e308, -1e308, 4.5, [], {}, [1, 2], {"a": 1}]
 
 
-def _slots(doc, where=()):
+#: Fields whose checks the fuzzers aim at (half the mutations pick one of them when there is one).
+AIMED = {"currentStrength", "fullStrength", "ineffective", "canMove", "hex", "type", "faction", "longName",
+         "maxPhases", "cityScore", "lossPenalty", "fogOfWar", "initialCityOwnership", "x_offset", "y_offset",
+         "terrain", "action", "unit", "players", "final", "start", "name", "width", "height", "num_actions",
+         "phaseCount", "score", "onMove", "setupMode", "isTerminal", "cityOwner", "obs_shape", "frame_stack",
+         "n_actions", "net_arch", "features_dim", "channels", "layers", "column_parity", "masked", "net"}
+
+
+def _slots(doc):
     """Every (container, key) of a JSON document, in a fixed order."""
     out = []
     if isinstance(doc, dict):
@@ -582,13 +592,16 @@ def mutate(doc, data, rounds=3):
     """Replace or delete up to ``rounds`` values anywhere in ``doc``, drawn by hypothesis."""
     for _ in range(data.draw(st.integers(1, rounds))):
         slots = _slots(doc)
+        aimed = [slot for slot in slots if slot[1] in AIMED]
+        if aimed and data.draw(st.booleans()):
+            slots = aimed
         if not slots:
             return
         container, key = slots[data.draw(st.integers(0, len(slots) - 1))]
-        if data.draw(st.booleans()) and isinstance(container, dict):
+        if data.draw(st.integers(0, 4)) == 0 and isinstance(container, dict):
             del container[key]
         else:
-            container[key] = data.draw(st.sampled_from(HOSTILE))
+            container[key] = copy.deepcopy(data.draw(st.sampled_from(HOSTILE)))  # HOSTILE stays as it is
 
 
 def play_out(game: Game, seed: int) -> float:
@@ -649,7 +662,7 @@ def test_fuzzed_records_replay_or_get_one_line(tmp_path, saved_record, data):
     assert state.is_terminal() and math.isfinite(state.score)
 
 
-@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=min(EXAMPLES, 30), deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.data())
 def test_fuzzed_logs_import_or_get_one_line(tmp_path, data):
     messages = atlatl_log.read_log(LOG)
@@ -673,7 +686,7 @@ def test_fuzzed_model_configs_load_or_get_one_line(tmp_path, tiny_weights, data)
     config = copy.deepcopy(TINY_CONFIG)
     mutate(config, data, rounds=2)
     for key in TINY_CONFIG:  # save_model needs every key; a deleted one comes back hostile
-        config.setdefault(key, data.draw(st.sampled_from(HOSTILE)))
+        config.setdefault(key, copy.deepcopy(data.draw(st.sampled_from(HOSTILE))))
     path = save_tiny(tmp_path / "fuzzed.pt", tiny_weights, config)
     try:
         net, loaded = load_model(path)
