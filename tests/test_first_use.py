@@ -113,3 +113,33 @@ def test_a_non_finite_result_is_one_line_not_invalid_json(monkeypatch, capsys):
     assert main(["pit", "--size", "3", "--games", "5", "--json"]) == 2
     captured = capsys.readouterr()
     assert captured.out == "" and "not finite" in captured.err
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["train", "--seed", "-5"], "must be at least 0"),
+    (["train", "--seed", str(2**40)], "must be at most"),
+    (["sweep", "--seed", "-1"], "must be at least 0"),
+])
+def test_seeds_out_of_range_are_refused_by_the_parser(argv, message, capsys):
+    with pytest.raises(SystemExit):
+        main(argv)
+    assert message in capsys.readouterr().err
+
+
+def test_replay_never_writes_its_page_over_the_game(tmp_path, capsys):
+    assert main(["pit", "--size", "3", "--games", "1", "--record", str(tmp_path / "g")]) == 0
+    game = tmp_path / "g" / "game-000000.json"
+    before = game.read_bytes()
+    assert main(["replay", str(game), "-o", str(game)]) == 2
+    assert "would overwrite the game file" in capsys.readouterr().err
+    assert game.read_bytes() == before
+
+
+def test_a_sweep_without_its_plot_extra_stops_before_any_training(monkeypatch, tmp_path, capsys):
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "matplotlib" else real(name, *a))
+    assert main(["sweep", "--out", str(tmp_path / "s"), "--levels", "3", "--models", "local", "--no-progress"]) == 2
+    assert "atlatl-marl[plot]" in capsys.readouterr().err
+    assert not os.path.exists(tmp_path / "s" / "models")

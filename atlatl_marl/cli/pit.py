@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import json
 
-from atlatl_marl.cli.options import add_scenario_group, positive_int, scenario_source
+from atlatl_marl.cli.options import add_scenario_group, positive_int, scenario_source, within
 from atlatl_marl.errors import UsageError
+from atlatl_marl.play.pit import MAX_GAMES
 from policies import is_model_name, policy_names
 
 HELP = "play two policies head-to-head and report blue's mean score"
@@ -20,7 +21,8 @@ def add_options(p) -> None:
     p.add_argument("--blue", default="pass-agg", help="blue's policy")
     p.add_argument("--red", default="pass-agg", help="red's policy")
     add_scenario_group(p)
-    p.add_argument("--games", "-n", type=positive_int, default=1000, help="number of games")
+    p.add_argument("--games", "-n", type=within(int, 1, MAX_GAMES), default=1000,
+                   help=f"number of games (at most {MAX_GAMES:,}: their scores are kept in memory)")
     p.add_argument("--seed", type=int, default=0, help="seed of the whole run")
     p.add_argument("--workers", "-j", type=positive_int, default=1, help="processes to play in")
     p.add_argument("--batch", type=positive_int, default=256,

@@ -64,6 +64,9 @@ MAX_BUFFER = 10_000_000
 MAX_BATCH = 65_536
 MAX_FRAME_STACK = 64
 MAX_EVAL_GAMES = 10**7
+#: A run's seed, with room for the offsets added to it (evaluation games, resumed envs) below
+#: the 2^32 that SB3's and numpy's legacy seeding accept.
+MAX_SEED = 2**31 - 1
 
 
 def setting(*flags: str, default=MISSING, default_factory=MISSING, help: str | None = None,
@@ -153,7 +156,7 @@ class TrainConfig:
                                help="dqn is the paper's; masked-dqn masks greedy, exploration and target"
                                     + BY_PRESET)
     steps: int | None = setting("--steps", default=None, minimum=1, maximum=MAX_STEPS, help="learner decisions to train for" + BY_PRESET)
-    seed: int = setting("--seed", default=0, help="seed of the run")
+    seed: int = setting("--seed", default=0, minimum=0, maximum=MAX_SEED, help="seed of the run")
     learner: str = setting("--learner", default="blue", choices=("blue", "red"), help="learner's faction")
     opponent: str = setting("--opponent", default="pass-agg", help="opponent policy name")
     reward: str = setting("--reward", default="paper", choices=("paper", "atlatl", "raw"),

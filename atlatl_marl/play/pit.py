@@ -22,6 +22,10 @@ from policies import make_policy
 from policies.builtin import compiled_kinds
 
 
+#: The most games one run plays: their scores are kept in memory (8 bytes a game).
+MAX_GAMES = 10**8
+
+
 def _play_range(args) -> tuple[int, np.ndarray, np.ndarray]:
     """Worker body: play games ``start..stop-1``; returns their scores and decision counts."""
     source, blue_name, red_name, seed, start, stop = args
@@ -90,8 +94,8 @@ class GameTally:
     bar is closed however the run ends."""
 
     def __init__(self, games: int, label: str, progress: bool | None = None):
-        if games < 1:
-            raise ValueError("games must be at least 1")
+        if not 1 <= games <= MAX_GAMES:
+            raise ValueError(f"games must be in 1..{MAX_GAMES:,}, got {games}")
         self.scores = np.empty(games)
         self.decisions = 0
         if progress is None:
@@ -129,8 +133,8 @@ def pit(blue: str, red: str, source: ScenarioSource, games: int, seed: int = 0, 
 
     Game 0 is played once before the clock starts, so that compiling the rules (on a machine's
     first run) is not counted in the speed, and forked workers start with the compiled code."""
-    if games < 1:
-        raise ValueError("games must be at least 1")
+    if not 1 <= games <= MAX_GAMES:
+        raise ValueError(f"games must be in 1..{MAX_GAMES:,}, got {games}")
     make_policy(blue), make_policy(red)  # fail fast on a bad name, before any worker starts
     _play_range((source, blue, red, seed, 0, 1))
     workers = max(1, min(int(workers), games))

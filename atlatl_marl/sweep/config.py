@@ -68,7 +68,7 @@ class SweepConfig:
                                              help="games per cell for the trained models (default: --eval-games)")
     net: str = derived(TrainConfig, "net", default="small", help="network of trained models")
     algo: str | None = derived(TrainConfig, "algo", choices=("dqn", "masked-dqn"), help="learning algorithm (default: the preset's)")
-    seed: int = setting("--seed", default=0, help="seed of the whole sweep")
+    seed: int = setting("--seed", default=0, minimum=0, maximum=2**30, help="seed of the whole sweep")
     workers: int = setting("--workers", default=1, minimum=1, help="cells run at once (local processes)")
     random_policy: str = setting("--random-policy", default="random", choices=("random", "random-uniform"),
                                  help="which random actor the random model is")

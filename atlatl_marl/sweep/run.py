@@ -264,6 +264,11 @@ def run_sweep(config: SweepConfig, progress: bool | None = None, force: bool = F
     Cells made with other settings are refused, or computed again with ``force``."""
     if os.path.exists(config.out) and not os.path.isdir(config.out):
         raise UsageError(f"--out {config.out} is a file, not a folder")
+    import importlib.util
+
+    for module in ("matplotlib", "scipy"):  # the outputs need them: say so before any training
+        if importlib.util.find_spec(module) is None:
+            raise ModuleNotFoundError(f"No module named {module!r}", name=module)
     os.makedirs(os.path.join(config.out, "scores"), exist_ok=True)
     with folder_lock(config.out):
         check_cells(config, force)
