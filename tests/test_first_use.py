@@ -143,3 +143,15 @@ def test_a_sweep_without_its_plot_extra_stops_before_any_training(monkeypatch, t
     assert main(["sweep", "--out", str(tmp_path / "s"), "--levels", "3", "--models", "local", "--no-progress"]) == 2
     assert "atlatl-marl[plot]" in capsys.readouterr().err
     assert not os.path.exists(tmp_path / "s" / "models")
+
+
+@pytest.mark.parametrize("argv", [
+    ["train", "--size", "3", "--steps", "400", "--learning-starts", "50", "--envs", "4", "--out", "/proc/atlatl-x"],
+    ["sweep", "--levels", "3", "--models", "rule-based", "--out", "/proc/atlatl-y"],
+])
+def test_a_folder_that_cannot_be_made_is_one_line(argv, capsys):
+    if not os.path.isdir("/proc"):
+        pytest.skip("needs /proc, where no folder can be made")
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "cannot make the" in err and "/proc/atlatl-" in err

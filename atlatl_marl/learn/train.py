@@ -309,8 +309,11 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
         print(warning, file=sys.stderr)
     torch.set_num_threads(int(config.threads))
     device = resolve_device(config.device)
-    os.makedirs(config.out, exist_ok=True)
-    checkpointer = Checkpointer(config.out)
+    try:
+        os.makedirs(config.out, exist_ok=True)
+        checkpointer = Checkpointer(config.out)
+    except OSError as exc:
+        raise UsageError(f"cannot make the run folder {config.out}: {exc.strerror or exc}") from None
     latest = checkpointer.latest() if resume else None
     if not resume:
         write_run_config(config)

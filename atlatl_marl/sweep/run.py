@@ -269,7 +269,10 @@ def run_sweep(config: SweepConfig, progress: bool | None = None, force: bool = F
     for module in ("matplotlib", "scipy"):  # the outputs need them: say so before any training
         if importlib.util.find_spec(module) is None:
             raise ModuleNotFoundError(f"No module named {module!r}", name=module)
-    os.makedirs(os.path.join(config.out, "scores"), exist_ok=True)
+    try:
+        os.makedirs(os.path.join(config.out, "scores"), exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"cannot make the sweep folder {config.out}: {exc.strerror or exc}") from None
     with folder_lock(config.out):
         check_cells(config, force)
         return _run_cells(config, progress)
