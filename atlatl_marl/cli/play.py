@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from atlatl_marl.cli.options import add_scenario_group, scenario_source
+from atlatl_marl.cli.options import add_scenario_group, scenario_source, within
 from atlatl_marl.errors import UsageError
 from policies import policy_names
 
@@ -19,28 +19,8 @@ DESCRIPTION = ("Start a local web server for one game and print the address to o
                "in the printed address. Policies: human, " + ", ".join(policy_names()))
 
 
-def port_number(text: str) -> int:
-    import argparse
-
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from None
-    if not 0 <= value <= 65535:
-        raise argparse.ArgumentTypeError(f"a port is 0..65535 (0: any free one), got {value}")
-    return value
-
-
-def delay_ms(text: str) -> int:
-    import argparse
-
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number of milliseconds: {text!r}") from None
-    if not 0 <= value <= 60_000:
-        raise argparse.ArgumentTypeError(f"the delay is 0..60000 ms, got {value}")
-    return value
+#: Milliseconds the page may wait between two decisions of a policy.
+MAX_DELAY_MS = 60_000
 
 
 def add_options(p) -> None:
@@ -48,12 +28,12 @@ def add_options(p) -> None:
     p.add_argument("--red", default="pass-agg", help="red's player: 'human' or a policy name")
     add_scenario_group(p, size_help="play a board of the paper's generator at size L",
                        scenario_help="play an Atlatl .scn scenario file")
-    p.add_argument("--seed", type=int, default=0, help="the game: game 0 of `atlatl pit --seed S`")
+    p.add_argument("--seed", type=within(int, 0), default=0, help="the game: game 0 of `atlatl pit --seed S`")
     p.add_argument("--records", default="runs/play", metavar="DIR",
                    help="where finished games are saved as records")
     p.add_argument("--host", default="127.0.0.1", help="address to listen on (127.0.0.1: this machine only)")
-    p.add_argument("--port", type=port_number, default=0, help="port to listen on (0: any free port)")
-    p.add_argument("--delay-ms", type=delay_ms, default=500,
+    p.add_argument("--port", type=within(int, 0, 65535), default=0, help="port to listen on (0: any free port)")
+    p.add_argument("--delay-ms", type=within(int, 0, MAX_DELAY_MS), default=500,
                    help="milliseconds between two decisions of a policy, as the page starts")
     p.add_argument("--no-browser", action="store_true", help="print the address only; open no browser")
 
@@ -62,8 +42,6 @@ def run(args) -> int:
     from atlatl_marl.live.server import LiveServer
     from atlatl_marl.live.session import LiveGame
 
-    if args.seed < 0:
-        raise UsageError(f"--seed must be >= 0, got {args.seed}")
     try:
         live = LiveGame(scenario_source(args), args.blue, args.red, seed=args.seed, records_dir=args.records)
     except ValueError as exc:

@@ -172,22 +172,17 @@ def check_cells(config: SweepConfig, force: bool = False) -> int:
     """Refuse (UsageError) a folder holding cells made with other settings, or, with ``force``,
     remove them so that they are computed again; returns how many were removed."""
     removed = 0
-    for model, level in train_cells(config):
-        diff = stale_train_cell(config, model, level)
-        if diff and not force:
-            raise UsageError(f"{model_dir(config, model, level)} was trained with other settings: {'; '.join(diff[:3])}; "
-                             "use another --out, or --force to train it again")
-        if diff:
-            shutil.rmtree(model_dir(config, model, level))
-            removed += 1
-    for model, level in eval_cells(config):
-        diff = stale_eval_cell(config, model, level)
-        if diff and not force:
-            raise UsageError(f"{scores_path(config, model, level)} was made with other settings: {'; '.join(diff[:3])}; "
-                             "use another --out, or --force to compute it again")
-        if diff:
-            os.remove(scores_path(config, model, level))
-            removed += 1
+    kinds = [(train_cells, stale_train_cell, model_dir, "was trained", "train it again", shutil.rmtree),
+             (eval_cells, stale_eval_cell, scores_path, "was made", "compute it again", os.remove)]
+    for cells, stale, where, made, again, remove in kinds:
+        for model, level in cells(config):
+            diff = stale(config, model, level)
+            if diff and not force:
+                raise UsageError(f"{where(config, model, level)} {made} with other settings: {'; '.join(diff[:3])}; "
+                                 f"use another --out, or --force to {again}")
+            if diff:
+                remove(where(config, model, level))
+                removed += 1
     return removed
 
 
