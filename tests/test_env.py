@@ -3,7 +3,6 @@ checkers are in test_pettingzoo_clients.py)."""
 
 from __future__ import annotations
 
-import os
 
 import numpy as np
 import pytest
@@ -156,24 +155,3 @@ def test_game_over_at_reset_is_handled():
     for agent in e.agent_iter():
         e.step(None)
     assert e.unwrapped.game_state.phases_complete == 3 and rules.BLUE == 0
-
-
-@pytest.mark.parametrize("units,owner", [
-    ([("inf", "red", 0, 0)], rules.NEUTRAL),           # blue has no unit: its phases end at once
-    ([("inf", "red", 0, 0), ("inf", "blue", 2, 0)], rules.RED),  # ... and a city red owns from the start
-    ([("inf", "blue", 0, 0)], rules.NEUTRAL),
-])
-def test_rewards_sum_to_the_engine_score_whatever_reset_plays(units, owner):
-    """Points scored while reset() sets up the start reach the rewards too."""
-    sc = make_scenario(["#.#"], units, max_phases=6, initial_city_owner=owner)
-    e = atlatl_marl.env(scenario=sc)
-    e.reset()
-    totals = {a: 0.0 for a in e.possible_agents}
-    rng = np.random.default_rng(0)
-    for agent in e.agent_iter():
-        obs, reward, term, trunc, _ = e.last()
-        totals[agent] += reward
-        e.step(None if term or trunc else int(rng.choice(np.flatnonzero(obs["action_mask"]))))
-    score = e.unwrapped.game_state.score
-    assert score != 0
-    assert totals["blue"] == pytest.approx(score) and totals["red"] == pytest.approx(-score)

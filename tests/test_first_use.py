@@ -61,22 +61,6 @@ def test_training_draws_no_progress_bar_into_a_log(tmp_path, capsys):
     assert "step/s" not in captured.err and "\r" not in captured.err  # stderr is not a terminal here
 
 
-def test_recording_into_a_folder_of_records_is_refused_unless_asked(tmp_path, capsys):
-    folder = tmp_path / "games"
-    options = ["pit", "--size", "3", "--games", "3", "--record", str(folder)]
-    assert main(options) == 0
-    assert sorted(p.name for p in folder.iterdir()) == [f"game-00000{i}.json" for i in range(3)]
-    capsys.readouterr()
-    before = (folder / "game-000000.json").read_bytes()
-    assert main(["pit", "--size", "3", "--games", "2", "--seed", "5", "--record", str(folder)]) == 2
-    err = capsys.readouterr().err.strip()
-    assert "already holds 3 game record(s)" in err and "--overwrite" in err and "\n" not in err
-    assert (folder / "game-000000.json").read_bytes() == before and len(list(folder.iterdir())) == 3
-    (folder / "notes.txt").write_text("mine")
-    assert main(["pit", "--size", "3", "--games", "2", "--seed", "5", "--record", str(folder), "--overwrite"]) == 0
-    assert sorted(p.name for p in folder.iterdir()) == ["game-000000.json", "game-000001.json", "notes.txt"]
-
-
 def test_the_standard_error_is_labelled(capsys):
     assert main(["pit", "--size", "3", "--games", "20", "--no-progress"]) == 0
     assert "standard error" in capsys.readouterr().out
@@ -94,64 +78,3 @@ def test_a_cold_compile_cache_is_announced_in_one_line(monkeypatch, tmp_path, ca
     assert main(["pit", "--size", "3", "--games", "5", "--no-progress"]) == 0
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "compiling the game's rules for this machine, once" in err
-
-
-def test_pit_json_is_strict_json(capsys):
-    assert main(["pit", "--size", "3", "--games", "5", "--json"]) == 0
-    out = capsys.readouterr().out
-    json.loads(out, parse_constant=lambda name: pytest.fail(f"{name} in the JSON"))
-
-
-def test_a_non_finite_result_is_one_line_not_invalid_json(monkeypatch, capsys):
-    import numpy as np
-
-    import importlib
-
-    pit_module = importlib.import_module("atlatl_marl.play.pit")  # the module, not the function
-    real = pit_module.PitResult.summary
-    monkeypatch.setattr(pit_module.PitResult, "summary", lambda self: {**real(self), "mean": float(np.inf)})
-    assert main(["pit", "--size", "3", "--games", "5", "--json"]) == 2
-    captured = capsys.readouterr()
-    assert captured.out == "" and "not finite" in captured.err
-
-
-@pytest.mark.parametrize("argv,message", [
-    (["train", "--seed", "-5"], "must be at least 0"),
-    (["train", "--seed", str(2**40)], "must be at most"),
-    (["sweep", "--seed", "-1"], "must be at least 0"),
-])
-def test_seeds_out_of_range_are_refused_by_the_parser(argv, message, capsys):
-    with pytest.raises(SystemExit):
-        main(argv)
-    assert message in capsys.readouterr().err
-
-
-def test_replay_never_writes_its_page_over_the_game(tmp_path, capsys):
-    assert main(["pit", "--size", "3", "--games", "1", "--record", str(tmp_path / "g")]) == 0
-    game = tmp_path / "g" / "game-000000.json"
-    before = game.read_bytes()
-    assert main(["replay", str(game), "-o", str(game)]) == 2
-    assert "would overwrite the game file" in capsys.readouterr().err
-    assert game.read_bytes() == before
-
-
-def test_a_sweep_without_its_plot_extra_stops_before_any_training(monkeypatch, tmp_path, capsys):
-    import importlib.util
-
-    real = importlib.util.find_spec
-    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "matplotlib" else real(name, *a))
-    assert main(["sweep", "--out", str(tmp_path / "s"), "--levels", "3", "--models", "local", "--no-progress"]) == 2
-    assert "atlatl-marl[plot]" in capsys.readouterr().err
-    assert not os.path.exists(tmp_path / "s" / "models")
-
-
-@pytest.mark.parametrize("argv", [
-    ["train", "--size", "3", "--steps", "400", "--learning-starts", "50", "--envs", "4", "--out", "/proc/atlatl-x"],
-    ["sweep", "--levels", "3", "--models", "rule-based", "--out", "/proc/atlatl-y"],
-])
-def test_a_folder_that_cannot_be_made_is_one_line(argv, capsys):
-    if not os.path.isdir("/proc"):
-        pytest.skip("needs /proc, where no folder can be made")
-    assert main(argv) == 2
-    err = capsys.readouterr().err.strip().splitlines()[-1]
-    assert "cannot make the" in err and "/proc/atlatl-" in err

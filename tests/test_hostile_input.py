@@ -10,9 +10,11 @@ Atlatl log and a model config.
 from __future__ import annotations
 
 import copy
+import glob
 import json
 import math
 import os
+import signal
 import subprocess
 import sys
 import threading
@@ -23,6 +25,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+import atlatl_marl
+from atlatl_marl.cli import main
 from atlatl_marl.engine import rules
 from atlatl_marl.engine.game import Game
 from atlatl_marl.engine.hexgrid import MAX_MAP_SIDE, HexGrid
@@ -33,6 +37,8 @@ from atlatl_marl.files import MAX_SHOWN_CHARS, atomic_write_text, read_bytes, sh
 from atlatl_marl.replay import atlatl_log
 from atlatl_marl.replay.record import ReplayError, dumps_record, load_record, replay_record, save_record
 from atlatl_marl.replay.recording import record_game
+from atlatl_marl.learn.checkpoints import CHECKPOINT_DIR, LATEST_FILE, METADATA_FILE, MODEL_FILE, RUN_FILE
+from conftest import make_scenario
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 SCENARIOS = os.path.join(HERE, "data", "scenarios")
@@ -696,3 +702,357 @@ def test_fuzzed_model_configs_load_or_get_one_line(tmp_path, tiny_weights, data)
     with torch.no_grad():
         out = net(torch.zeros(1, *loaded["obs_shape"]))
     assert out.shape == (1, loaded["n_actions"]) and bool(torch.isfinite(out).all())
+
+
+# === Runs, sweeps, long commands and output (docs/reliability.md, second part) =====================
+#
+# The cases of issue 14 that are not about a loader: runs addressed by their folder, damaged runs,
+# sweep cells of other settings, one sweep a folder, killed sweeps, Ctrl-C, strict JSON out,
+# nothing overwritten without asking, rewards that sum to the engine's score.
+
+# --- damaged runs, conflicting options, folders that are files: one line each --------------------
+
+RESUMABLE = ["train", "--size", "3", "--obs", "local", "--envs", "4", "--steps", "400", "--learning-starts", "50",
+             "--checkpoint-every", "200", "--eval-every", "0", "--eval-games", "0", "--no-tensorboard",
+             "--no-progress", "--threads", "1"]
+
+
+@pytest.fixture(scope="module")
+def checkpointed_run(tmp_path_factory):
+    """A run killed after its first checkpoint: the files as such a run leaves them."""
+    from atlatl_marl.cli import main
+
+    out = str(tmp_path_factory.mktemp("resumable") / "run")
+    assert main(RESUMABLE + ["--out", out]) == 0
+    os.remove(os.path.join(out, MODEL_FILE))
+    return out
+
+
+def _cut(path: str) -> None:
+    with open(path, "rb") as f:
+        data = f.read()
+    with open(path, "wb") as f:
+        f.write(data[: len(data) // 2])
+
+
+DAMAGE = [
+    ("run.json cut short", lambda d: _cut(os.path.join(d, RUN_FILE))),
+    ("run.json a list", lambda d: open(os.path.join(d, RUN_FILE), "w").write("[1, 2]")),
+    ("latest.json cut short", lambda d: _cut(os.path.join(d, CHECKPOINT_DIR, LATEST_FILE))),
+    ("the checkpoint cut short", lambda d: _cut(os.path.join(
+        d, CHECKPOINT_DIR, json.load(open(os.path.join(d, CHECKPOINT_DIR, LATEST_FILE)))["checkpoint"]))),
+    ("a replay chunk cut short", lambda d: _cut(os.path.join(
+        d, CHECKPOINT_DIR, json.load(open(os.path.join(d, CHECKPOINT_DIR, LATEST_FILE)))["chunks"][0]["file"]))),
+    ("the checkpoint replaced by text", lambda d: open(os.path.join(
+        d, CHECKPOINT_DIR, json.load(open(os.path.join(d, CHECKPOINT_DIR, LATEST_FILE)))["checkpoint"]), "w").write("x")),
+]
+
+
+@pytest.mark.parametrize("case,damage", DAMAGE, ids=[c for c, _ in DAMAGE])
+def test_resuming_a_damaged_run_is_one_line(checkpointed_run, tmp_path, capsys, case, damage):
+    import shutil
+
+    from atlatl_marl.cli import main
+
+    run = str(tmp_path / "copy")
+    shutil.copytree(checkpointed_run, run)
+    damage(run)
+    capsys.readouterr()
+    assert main(["train", "--resume", "--out", run, "--threads", "1", "--no-progress"]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()  # (the tiny run's few-updates warning may come first)
+    errors = [line for line in lines if line.startswith("atlatl train: error: ")]
+    assert len(errors) == 1 and errors[0] == lines[-1] and "damaged" in errors[0] and run in errors[0]
+
+
+def test_resume_refuses_options_that_change_the_run(checkpointed_run, capsys):
+    from atlatl_marl.cli import main
+
+    assert main(["train", "--resume", "--out", checkpointed_run, "--steps", "900", "--threads", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--steps 900 was given (the run's: 400)" in err and "\n" not in err
+
+
+def test_out_naming_a_file_is_one_line(tmp_path, capsys):
+    from atlatl_marl.cli import main
+
+    target = tmp_path / "file"
+    target.write_text("x")
+    assert main(RESUMABLE + ["--out", str(target)]) == 2
+    assert "is a file, not a folder" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("flag,value,message", [
+    ("--gamma", "2", "must be at most 1.0"), ("--lr", "nan", "must be a finite number"),
+    ("--envs", "5000", "must be at most 1024"), ("--final-eps", "-0.5", "must be at least 0.0"),
+])
+def test_numbers_out_of_their_bounds_are_refused(flag, value, message, capsys):
+    from atlatl_marl.cli import main
+
+    with pytest.raises(SystemExit):
+        main(["train", flag, value])
+    assert message in capsys.readouterr().err
+
+
+def test_resume_works_on_the_folder_given(tmp_path):
+    """A copied run resumes in the copy: the original's files are left as they were."""
+    import shutil
+
+    from atlatl_marl.cli import main
+
+    original, copy = str(tmp_path / "original"), str(tmp_path / "copy")
+    options = ["train", "--size", "3", "--obs", "local", "--envs", "4", "--steps", "400", "--learning-starts", "50",
+               "--checkpoint-every", "100", "--eval-every", "0", "--eval-games", "0", "--no-tensorboard",
+               "--no-progress", "--threads", "1"]
+    assert main(options + ["--out", original]) == 0
+    shutil.copytree(original, copy)
+    os.remove(os.path.join(copy, MODEL_FILE))
+    before = os.stat(os.path.join(original, MODEL_FILE)).st_mtime_ns
+    assert main(["train", "--resume", "--out", copy, "--threads", "1", "--no-progress"]) == 0
+    assert os.path.exists(os.path.join(copy, MODEL_FILE))
+    assert os.stat(os.path.join(original, MODEL_FILE)).st_mtime_ns == before
+    assert json.load(open(os.path.join(copy, METADATA_FILE)))["resumes"] == 1
+
+
+# --- cells made with other settings, one sweep a folder, workers that die with the sweep ---------
+
+EVAL_ONLY = ["--levels", "3", "--models", "rule-based,random", "--no-progress"]
+#: A sweep that trains two small models: long enough to kill it while its workers train.
+TRAINING_SWEEP = ["--levels", "3,4", "--models", "local", "--train-steps", "100000", "--eval-games", "20",
+                  "--net", "small", "--seed", "3", "--no-progress"]
+
+
+def _scores(out) -> dict:
+    result = {}
+    for path in sorted(glob.glob(os.path.join(out, "scores", "*.npz"))):
+        with np.load(path) as data:
+            result[os.path.basename(path)] = data["scores"].copy()
+    return result
+
+
+def _main(out, *argv) -> int:
+    from atlatl_marl.cli import main
+
+    return main(["sweep", "--out", str(out), *EVAL_ONLY, *argv])
+
+
+def test_cells_made_with_other_settings_are_refused_or_recomputed(tmp_path, capsys):
+    out = tmp_path / "sweep"
+    assert _main(out, "--eval-games", "20", "--seed", "0") == 0
+    made = _scores(out)
+    capsys.readouterr()
+    assert _main(out, "--eval-games", "500", "--seed", "7") == 2
+    err = capsys.readouterr().err.strip()
+    assert "was made with other settings: games=20 (this sweep: 500)" in err and "--force" in err and "\n" not in err
+    assert _scores(out).keys() == made.keys() and all(np.array_equal(made[k], _scores(out)[k]) for k in made)
+    assert _main(out, "--eval-games", "20", "--seed", "0") == 0  # the same settings reuse the cells
+    assert all(np.array_equal(made[k], _scores(out)[k]) for k in made)
+    assert _main(out, "--eval-games", "500", "--seed", "7", "--force") == 0
+    assert all(len(v) == 500 for v in _scores(out).values())
+
+
+def test_a_training_cell_of_other_settings_is_refused(tmp_path, capsys):
+    from atlatl_marl.cli import main
+
+    argv = ["sweep", "--out", str(tmp_path / "sweep"), "--levels", "3", "--models", "local", "--train-steps", "200",
+            "--eval-games", "20", "--net", "small", "--seed", "3", "--no-progress"]
+    assert main(argv) == 0
+    capsys.readouterr()
+    argv[argv.index("--train-steps") + 1] = "300"
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "was trained with other settings: steps=200 (this sweep: 300)" in err
+
+
+def test_an_existing_file_as_out_is_one_line(tmp_path, capsys):
+    target = tmp_path / "file"
+    target.write_text("x")
+    assert _main(target) == 2
+    assert "is a file, not a folder" in capsys.readouterr().err
+
+
+def _children(pid: int) -> list[int]:
+    """Processes whose parent is ``pid`` (from /proc)."""
+    out = []
+    for name in os.listdir("/proc"):
+        if name.isdigit():
+            try:
+                with open(f"/proc/{name}/stat") as f:
+                    fields = f.read().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid and fields[0] != "Z":
+                out.append(int(name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="reads processes from /proc")
+def test_a_killed_sweep_takes_its_workers_with_it_and_holds_its_folder(tmp_path):
+    out = tmp_path / "sweep"
+    proc = subprocess.Popen([sys.executable, "-m", "atlatl_marl", "sweep", "--out", str(out), *TRAINING_SWEEP,
+                             "--workers", "2"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            env=dict(os.environ, PYTHONPATH=os.path.dirname(HERE)))
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and len(glob.glob(os.path.join(out, "models", "*", "run.json"))) < 2:
+            time.sleep(0.2)
+        workers = _children(proc.pid)
+        assert len(workers) >= 2, "the sweep's workers did not start"
+        from atlatl_marl.cli import main
+
+        assert main(["sweep", "--out", str(out), *TRAINING_SWEEP]) == 2  # a second sweep on the folder is refused
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        deadline = time.monotonic() + 15
+        while time.monotonic() < deadline and any(_alive(w) for w in workers):
+            time.sleep(0.2)
+        assert not any(_alive(w) for w in workers), "workers outlived the killed sweep"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+# --- Ctrl-C ends every long command within a second or two ---------------------------------------
+
+LONG_COMMANDS = {
+    "pit": ["pit", "--size", "12", "--games", "10000000", "--no-progress"],
+    "pit, 2 workers": ["pit", "--size", "12", "--games", "10000000", "--workers", "2", "--no-progress"],
+    "train": ["train", "--size", "5", "--obs", "local", "--steps", "10000000", "--envs", "8", "--no-progress",
+              "--no-tensorboard", "--threads", "1", "--eval-every", "0", "--eval-games", "0"],
+}
+
+
+@pytest.mark.parametrize("name", list(LONG_COMMANDS))
+def test_ctrl_c_stops_a_long_command_at_once(name, tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    argv = list(LONG_COMMANDS[name])
+    if argv[0] == "train":
+        argv += ["--out", str(tmp_path / "run")]
+    proc = subprocess.Popen([sys.executable, "-m", "atlatl_marl", *argv], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True, cwd=tmp_path,
+                            env=dict(os.environ, PYTHONPATH=os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
+    try:
+        time.sleep(6.0)  # well into the work (imports and the first games or updates)
+        assert proc.poll() is None, proc.stderr.read()
+        sent = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        code = proc.wait(timeout=10)
+        waited = time.monotonic() - sent
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    err = proc.stderr.read()
+    assert code == 130 and "interrupted" in err and "Traceback" not in err, err
+    assert waited < 3.0, f"{name} took {waited:.1f} s to stop"
+
+
+@pytest.mark.parametrize("units,owner", [
+    ([("inf", "red", 0, 0)], rules.NEUTRAL),           # blue has no unit: its phases end at once
+    ([("inf", "red", 0, 0), ("inf", "blue", 2, 0)], rules.RED),  # ... and a city red owns from the start
+    ([("inf", "blue", 0, 0)], rules.NEUTRAL),
+])
+def test_rewards_sum_to_the_engine_score_whatever_reset_plays(units, owner):
+    """Points scored while reset() sets up the start reach the rewards too."""
+    sc = make_scenario(["#.#"], units, max_phases=6, initial_city_owner=owner)
+    e = atlatl_marl.env(scenario=sc)
+    e.reset()
+    totals = {a: 0.0 for a in e.possible_agents}
+    rng = np.random.default_rng(0)
+    for agent in e.agent_iter():
+        obs, reward, term, trunc, _ = e.last()
+        totals[agent] += reward
+        e.step(None if term or trunc else int(rng.choice(np.flatnonzero(obs["action_mask"]))))
+    score = e.unwrapped.game_state.score
+    assert score != 0
+    assert totals["blue"] == pytest.approx(score) and totals["red"] == pytest.approx(-score)
+
+
+def test_recording_into_a_folder_of_records_is_refused_unless_asked(tmp_path, capsys):
+    folder = tmp_path / "games"
+    options = ["pit", "--size", "3", "--games", "3", "--record", str(folder)]
+    assert main(options) == 0
+    assert sorted(p.name for p in folder.iterdir()) == [f"game-00000{i}.json" for i in range(3)]
+    capsys.readouterr()
+    before = (folder / "game-000000.json").read_bytes()
+    assert main(["pit", "--size", "3", "--games", "2", "--seed", "5", "--record", str(folder)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "already holds 3 game record(s)" in err and "--overwrite" in err and "\n" not in err
+    assert (folder / "game-000000.json").read_bytes() == before and len(list(folder.iterdir())) == 3
+    (folder / "notes.txt").write_text("mine")
+    assert main(["pit", "--size", "3", "--games", "2", "--seed", "5", "--record", str(folder), "--overwrite"]) == 0
+    assert sorted(p.name for p in folder.iterdir()) == ["game-000000.json", "game-000001.json", "notes.txt"]
+
+
+def test_pit_json_is_strict_json(capsys):
+    assert main(["pit", "--size", "3", "--games", "5", "--json"]) == 0
+    out = capsys.readouterr().out
+    json.loads(out, parse_constant=lambda name: pytest.fail(f"{name} in the JSON"))
+
+
+def test_a_non_finite_result_is_one_line_not_invalid_json(monkeypatch, capsys):
+    import numpy as np
+
+    import importlib
+
+    pit_module = importlib.import_module("atlatl_marl.play.pit")  # the module, not the function
+    real = pit_module.PitResult.summary
+    monkeypatch.setattr(pit_module.PitResult, "summary", lambda self: {**real(self), "mean": float(np.inf)})
+    assert main(["pit", "--size", "3", "--games", "5", "--json"]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and "not finite" in captured.err
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["train", "--seed", "-5"], "must be at least 0"),
+    (["train", "--seed", str(2**40)], "must be at most"),
+    (["sweep", "--seed", "-1"], "must be at least 0"),
+])
+def test_seeds_out_of_range_are_refused_by_the_parser(argv, message, capsys):
+    with pytest.raises(SystemExit):
+        main(argv)
+    assert message in capsys.readouterr().err
+
+
+def test_replay_never_writes_its_page_over_the_game(tmp_path, capsys):
+    assert main(["pit", "--size", "3", "--games", "1", "--record", str(tmp_path / "g")]) == 0
+    game = tmp_path / "g" / "game-000000.json"
+    before = game.read_bytes()
+    assert main(["replay", str(game), "-o", str(game)]) == 2
+    assert "would overwrite the game file" in capsys.readouterr().err
+    assert game.read_bytes() == before
+
+
+def test_a_sweep_without_its_plot_extra_stops_before_any_training(monkeypatch, tmp_path, capsys):
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "matplotlib" else real(name, *a))
+    assert main(["sweep", "--out", str(tmp_path / "s"), "--levels", "3", "--models", "local", "--no-progress"]) == 2
+    assert "atlatl-marl[plot]" in capsys.readouterr().err
+    assert not os.path.exists(tmp_path / "s" / "models")
+
+
+@pytest.mark.parametrize("argv", [
+    ["train", "--size", "3", "--steps", "400", "--learning-starts", "50", "--envs", "4", "--out", "/proc/atlatl-x"],
+    ["sweep", "--levels", "3", "--models", "rule-based", "--out", "/proc/atlatl-y"],
+])
+def test_a_folder_that_cannot_be_made_is_one_line(argv, capsys):
+    if not os.path.isdir("/proc"):
+        pytest.skip("needs /proc, where no folder can be made")
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "cannot make the" in err and "/proc/atlatl-" in err
