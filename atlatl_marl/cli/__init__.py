@@ -11,7 +11,10 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
+import threading
+from contextlib import contextmanager
 
 from atlatl_marl import __version__
 from atlatl_marl.cli.options import add_command
@@ -44,6 +47,35 @@ def missing_extra_message(exc: ModuleNotFoundError) -> str | None:
     return f"this needs the '{extra}' extra ({top} is not installed): {hint}pip install 'atlatl-marl[{extra}]'"
 
 
+@contextmanager
+def _watching_ctrl_c():
+    """Note every Ctrl-C (then raise KeyboardInterrupt as Python does), and keep the interrupts
+    that land inside C callbacks, which Python can only report, off the terminal; both are
+    undone on the way out."""
+    seen = {"pressed": False}
+    if threading.current_thread() is not threading.main_thread():
+        yield seen
+        return
+    previous_handler, previous_hook = signal.getsignal(signal.SIGINT), sys.unraisablehook
+
+    def on_ctrl_c(signum, frame):
+        seen["pressed"] = True
+        signal.default_int_handler(signum, frame)
+
+    def quiet_unraisable(info):
+        if info.exc_type is not None and issubclass(info.exc_type, KeyboardInterrupt):
+            return
+        previous_hook(info)
+
+    signal.signal(signal.SIGINT, on_ctrl_c)
+    sys.unraisablehook = quiet_unraisable
+    try:
+        yield seen
+    finally:
+        signal.signal(signal.SIGINT, previous_handler)
+        sys.unraisablehook = previous_hook
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="atlatl",
@@ -67,6 +99,11 @@ def main(argv=None) -> int:
     if cache_is_cold():
         print(f"atlatl {args.command}: compiling the game's rules for this machine, once (10-20 s)...",
               file=sys.stderr, flush=True)
+    with _watching_ctrl_c() as ctrl_c:
+        return _run(args, ctrl_c)
+
+
+def _run(args, ctrl_c: dict) -> int:
     try:
         return int(args.func(args) or 0)
     except AtlatlError as exc:
@@ -84,3 +121,9 @@ def main(argv=None) -> int:
             raise
         print(f"atlatl {args.command}: error: {message}", file=sys.stderr)
         return 2
+    except Exception:
+        if not ctrl_c["pressed"]:
+            raise
+        # a library turned the interrupt into an error of its own (numba does while compiling)
+        print(f"atlatl {args.command}: interrupted", file=sys.stderr)
+        return 130
