@@ -336,3 +336,18 @@ def test_a_time_limit_stops_training_and_keeps_the_model(tmp_path):
     meta = train(config).metadata
     assert meta["stopped_at_time_limit"] and 0 < meta["steps"] < 10**6
     assert load_model(os.path.join(config.out, MODEL_FILE))[1]["algo"] == "masked-dqn"
+
+
+def test_a_warm_start_imitates_pass_agg_before_training(tmp_path):
+    """The Q-network first learns to rank Pass-Agg's decisions first (a random one agrees on
+    about a third of them); the warm start's time counts in the run's wall time."""
+    config = TrainConfig(out=str(tmp_path / "warm"), obs="local", size=3, n_envs=4, steps=300, learning_starts=50,
+                         demonstrations=2000, imitation_updates=300, eval_every=0, eval_games=0, checkpoint_every=0,
+                         progress=False, tensorboard=False, threads=1)
+    meta = train(config).metadata
+    assert meta["warm_start"]["demonstrations"] == 2000 and meta["warm_start"]["agreement"] > 0.7
+    assert meta["wall_seconds"] >= meta["warm_start"]["seconds"]
+    with pytest.raises(UsageError, match="warm-starts DQN"):
+        train(TrainConfig(out=str(tmp_path / "ppo"), obs="local", size=3, algo="maskable-ppo", n_envs=4, steps=512,
+                          ppo_n_steps=64, demonstrations=100, eval_every=0, eval_games=0, checkpoint_every=0,
+                          progress=False, tensorboard=False, threads=1))

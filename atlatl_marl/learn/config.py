@@ -180,10 +180,16 @@ class TrainConfig:
     gamma: float = setting("--gamma", default=0.93, minimum=0.0, maximum=1.0, hyperparameter=True, help="discount factor")
     target_update_interval: int = setting("--target-update", default=1000, minimum=1, hyperparameter=True,
                                           help="steps between target network updates")
-    exploration_initial_eps: float = setting(default=1.0, minimum=0.0, maximum=1.0, hyperparameter=True, help="initial epsilon")
+    exploration_initial_eps: float = setting("--initial-eps", default=1.0, minimum=0.0, maximum=1.0, hyperparameter=True,
+                                             help="initial epsilon")
     exploration_fraction: float | None = setting("--exploration-fraction", default=None, minimum=0.0, maximum=1.0, hyperparameter=True,
                                                  help="share of the run over which epsilon decays" + BY_PRESET)
     exploration_final_eps: float = setting("--final-eps", default=0.01, minimum=0.0, maximum=1.0, hyperparameter=True, help="final epsilon")
+    demonstrations: int = setting("--demonstrations", default=0, minimum=0, maximum=MAX_BUFFER, hyperparameter=True,
+                                  help="Pass-Agg decisions the DQN's Q-network first learns to imitate (0: none; "
+                                       "see learn/warm_start.py)")
+    imitation_updates: int = setting("--imitation-updates", default=2000, minimum=1, maximum=MAX_STEPS,
+                                     hyperparameter=True, help="supervised minibatches of the warm start")
     train_freq: int | None = setting("--train-freq", default=None, minimum=1, hyperparameter=True,
                                      help="env steps (of all games together) between updates" + BY_PRESET)
     gradient_steps: int | None = setting("--gradient-steps", default=None, minimum=1, maximum=MAX_BATCH, hyperparameter=True,

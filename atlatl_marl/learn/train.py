@@ -30,6 +30,8 @@ from atlatl_marl.learn.config import PPO_EPOCHS, TrainConfig
 
 #: Evaluation games are drawn from this seed offset plus the run's seed (never trained on).
 EVAL_SEED_OFFSET = 10_000
+#: Demonstration games are drawn from this seed offset plus the run's seed.
+DEMONSTRATION_SEED_OFFSET = 20_000
 #: Episodes over which the logged training score is averaged.
 SCORE_WINDOW = 100
 
@@ -115,6 +117,19 @@ def build_model(config: TrainConfig, env, device: str):
                exploration_fraction=config.exploration_fraction, train_freq=config.train_freq,
                gradient_steps=config.gradient_steps, seed=config.seed, policy_kwargs=policy_kwargs,
                tensorboard_log=tb, device=device, verbose=0)
+
+
+def warm_start_model(config: TrainConfig, model) -> dict:
+    """Fit a DQN's Q-network to Pass-Agg's decisions (:mod:`atlatl_marl.learn.warm_start`)."""
+    from atlatl_marl.learn.warm_start import collect_demonstrations, imitate
+
+    if config.algo == "maskable-ppo":
+        raise UsageError("--demonstrations warm-starts DQN's Q-network: use --algo masked-dqn or dqn")
+    started = time.perf_counter()
+    demos = collect_demonstrations(config, config.demonstrations, config.seed + DEMONSTRATION_SEED_OFFSET)
+    agreement = imitate(model, *demos, updates=config.imitation_updates, seed=config.seed)
+    return {"demonstrations": config.demonstrations, "updates": config.imitation_updates,
+            "agreement": round(agreement, 4), "seconds": round(time.perf_counter() - started, 2)}
 
 
 def model_config(config: TrainConfig, model) -> dict:
@@ -332,6 +347,9 @@ def _train_run(config: TrainConfig, checkpointer: Checkpointer, latest: dict | N
     env_seed = config.seed + (latest["step"] if latest else 0)
     env = make_training_env(config, env_seed)
     model = build_model(config, env, device)
+    warm_start = None
+    if latest is None and config.demonstrations:
+        warm_start = warm_start_model(config, model)
     state = {"evaluations": [], "next_eval": config.eval_every, "next_checkpoint": config.checkpoint_every,
              "wall_before": 0.0, "resumes": 0}
     if latest is not None:
@@ -339,7 +357,8 @@ def _train_run(config: TrainConfig, checkpointer: Checkpointer, latest: dict | N
         state.update({k: v for k, v in saved.items() if k in state})
         state["wall_before"] = float(saved.get("wall_seconds", 0.0))
         state["resumes"] = int(saved.get("resumes", 0)) + 1
-    state["started"] = time.perf_counter()
+    state["started"] = time.perf_counter() - (warm_start["seconds"] if warm_start else 0.0)  # the warm start is
+    # part of the run's wall time and of its --max-minutes
     state["deadline"] = None if config.max_minutes is None else state["started"] + 60.0 * config.max_minutes
     state["stopped_at_time_limit"] = False
     remaining = config.steps - int(model.num_timesteps)
@@ -372,6 +391,7 @@ def _train_run(config: TrainConfig, checkpointer: Checkpointer, latest: dict | N
         "vec_env": type(getattr(env, "venv", env)).__name__,
         "gradient_updates": int(getattr(model, "_n_updates", 0)),
         "resumes": state["resumes"], "stopped_at_time_limit": state["stopped_at_time_limit"],
+        "warm_start": warm_start,
         "evaluations": state["evaluations"], "final_evaluation": final_eval,
         "versions": versions(), "trained_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
