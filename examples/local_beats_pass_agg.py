@@ -11,6 +11,8 @@ evaluations during training) to OUT/curves.png.
 
     python examples/local_beats_pass_agg.py --levels 3 4 5 --seeds 0 1 2 --steps 500000 --workers 2
     python examples/local_beats_pass_agg.py --levels 5 --steps 2400000 --max-minutes 40 --workers 2
+    python examples/local_beats_pass_agg.py --levels 5 --steps 2400000 --max-minutes 45 --workers 3 \
+        --demonstrations 20000 --initial-eps 0.1 --out runs/l5-warm
 """
 
 import argparse
@@ -37,6 +39,9 @@ parser.add_argument("--steps", type=int, default=500_000, help="training steps a
 parser.add_argument("--max-minutes", type=float, default=None,
                     help="stop each run after this many minutes of training, whatever step it has reached")
 parser.add_argument("--checkpoint-every", type=int, default=250_000, help="steps between resumable checkpoints")
+parser.add_argument("--demonstrations", type=int, default=0,
+                    help="warm-start each run from this many of Pass-Agg's decisions (train --demonstrations)")
+parser.add_argument("--initial-eps", type=float, default=None, help="the runs' first epsilon (train --initial-eps)")
 parser.add_argument("--games", type=int, default=10_000, help="evaluation games a model")
 parser.add_argument("--eval-seed", type=int, default=0, help="seed of the evaluation games")
 parser.add_argument("--workers", type=int, default=1, help="runs trained at once (one core each)")
@@ -52,7 +57,9 @@ def train_command(args, level, seed):
     return [sys.executable, "-m", "atlatl_marl", "train", "--size", str(level), "--obs", "local",
             "--steps", str(args.steps), "--seed", str(seed), "--out", run_dir(args, level, seed),
             "--eval-every", "50000", "--eval-games", "300", "--checkpoint-every", str(args.checkpoint_every),
-            "--no-progress", "--threads", "1"] + (["--max-minutes", str(args.max_minutes)] if args.max_minutes else [])
+            "--no-progress", "--threads", "1"] + (["--max-minutes", str(args.max_minutes)] if args.max_minutes else []) \
+        + (["--demonstrations", str(args.demonstrations)] if args.demonstrations else []) \
+        + (["--initial-eps", str(args.initial_eps)] if args.initial_eps is not None else [])
 
 
 def train_one(job):
@@ -62,8 +69,10 @@ def train_one(job):
     if os.path.exists(os.path.join(out, RUN_FILE)):
         with open(os.path.join(out, RUN_FILE)) as f:
             saved = json.load(f)
-        asked = (level, seed, args.steps, "lockstep", args.max_minutes)
-        if (saved["size"], saved["seed"], saved["steps"], saved["preset"], saved.get("max_minutes")) != asked:
+        asked = (level, seed, args.steps, "lockstep", args.max_minutes, args.demonstrations,
+                 1.0 if args.initial_eps is None else args.initial_eps)
+        if (saved["size"], saved["seed"], saved["steps"], saved["preset"], saved.get("max_minutes"),
+                saved.get("demonstrations", 0), saved.get("exploration_initial_eps", 1.0)) != asked:
             raise SystemExit(f"{out} holds another run (L={saved['size']}, seed {saved['seed']}, "
                              f"{saved['steps']} steps, at most {saved.get('max_minutes')} minutes); "
                              "choose another --out")
@@ -105,6 +114,8 @@ def main():
     lines = [f"{args.games:,} games a cell against Pass-Agg (seed {args.eval_seed}: the games Pass-Agg plays "
              f"against itself); {args.steps:,} training steps a model"
              + (f", at most {args.max_minutes:g} minutes" if args.max_minutes else "")
+             + (f", warm-started from {args.demonstrations:,} Pass-Agg decisions" if args.demonstrations else "")
+             + (f", first epsilon {args.initial_eps:g}" if args.initial_eps is not None else "")
              + "; each cell: mean +- standard error (wall time of training, steps reached)", "",
              "| L | " + " | ".join(f"Local, seed {s}" for s in args.seeds)
              + " | Local, mean of seeds | Pass-Agg | Local - Pass-Agg | paper: Local | paper: Pass-Agg |",
