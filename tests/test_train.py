@@ -42,7 +42,7 @@ def test_tiny_run_writes_model_and_metadata(tiny_run):
     assert set(meta["hyperparameters"]) == {
         "learning_rate", "buffer_size", "learning_starts", "batch_size", "gamma", "target_update_interval",
         "exploration_initial_eps", "exploration_final_eps", "exploration_fraction", "train_freq",
-        "gradient_steps", "net_arch", "n_envs", "ppo_n_steps"}
+        "gradient_steps", "net_arch", "n_envs", "ppo_n_steps", "demonstrations", "imitation_updates"}
     run = json.load(open(os.path.join(tiny_run.out, RUN_FILE)))
     assert TrainConfig.from_dict(run) == TrainConfig(out=tiny_run.out, obs="global", **TINY)
     assert {"torch", "stable_baselines3", "atlatl_marl"} <= set(meta["versions"])
