@@ -348,3 +348,16 @@ def test_atlatl_play_serves_until_interrupted(tmp_path):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def test_a_placeholder_in_a_scenario_name_stays_text(tmp_path):
+    import dataclasses
+    import re
+
+    from atlatl_marl.engine.scenario import generate
+    from atlatl_marl.live.server import page_html
+
+    scenario = dataclasses.replace(generate(3, 0), name="@DATA@ and @TITLE@")
+    page = page_html(LiveGame(ScenarioSource(scenario=scenario), "human", "pass-agg", records_dir=tmp_path), 10)
+    data = json.loads(re.search(r'<script id="board-data" type="application/json">(.*?)</script>', page, re.S).group(1))
+    assert data["title"] == "@DATA@ and @TITLE@" and "<title>@DATA@ and @TITLE@:" in page

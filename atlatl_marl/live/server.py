@@ -34,7 +34,7 @@ from urllib.parse import parse_qs, urlsplit
 
 from atlatl_marl.live.session import LiveError, LiveGame
 from atlatl_marl.replay.record import load_record
-from atlatl_marl.replay.viewer import board_data, html_text, script_json, versus_text, with_board_script
+from atlatl_marl.replay.viewer import board_data, fill_page, versus_text, with_board_script
 
 PAGE_FILE = "live.html"
 #: The largest request body accepted: a decision is a few bytes.
@@ -54,14 +54,9 @@ def page_template() -> str:
 def page_html(live: LiveGame, delay_ms: int) -> str:
     """The page for ``live``'s board (the same board whatever the seed for a fixed scenario; a
     generated board's layout is the same for every draw of its size)."""
-    title = live.source.describe()
-    data = board_data(live.game, title, versus_text(live.players))
+    data = board_data(live.game, live.source.describe(), versus_text(live.players))
     data["delay"] = int(delay_ms)
-    fill = {"TITLE": html_text(f"{title}: {data['versus']}"), "DATA": script_json(data)}
-    page = page_template()
-    for key, value in fill.items():
-        page = page.replace(f"@{key}@", value, 1)
-    return page
+    return fill_page(page_template(), data)
 
 
 class LiveServer:

@@ -174,12 +174,17 @@ def html_text(text: str) -> str:
     return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;").replace('"', "&quot;")
 
 
+def fill_page(template: str, data: dict) -> str:
+    """``template`` with ``@TITLE@`` (the data's title and players, HTML-escaped) and ``@DATA@``
+    (the data as script-safe JSON) filled in, in one pass, so that a name reading "@DATA@" stays
+    text."""
+    fill = {"TITLE": html_text(f"{data['title']}: {data['versus']}"), "DATA": script_json(data)}
+    return re.sub("@(TITLE|DATA)@", lambda m: fill[m.group(1)], template)
+
+
 def replay_html(record: dict, name: str | None = None) -> str:
     """The self-contained viewer page of a record (checked against the rules first)."""
-    data = viewer_data(record, name)
-    fill = {"TITLE": html_text(f"{data['title']}: {data['versus']}"), "DATA": script_json(data)}
-    # One pass, so a name that reads "@DATA@" stays text.
-    return re.sub("@(TITLE|DATA)@", lambda m: fill[m.group(1)], page_template())
+    return fill_page(page_template(), viewer_data(record, name))
 
 
 def write_html(record: dict, path: str | os.PathLike, name: str | None = None) -> None:
@@ -195,4 +200,4 @@ def frames_rgb(record: dict, name: str | None = None) -> Iterator[np.ndarray]:
 
 __all__ = ["PLAY_INTERVALS_MS", "DEFAULT_PLAY_INTERVAL_MS", "BIG_STEP", "phase_text", "score_text",
            "on_move_text", "unit_label", "describe", "frame", "board_data", "versus_text", "viewer_data",
-           "page_template", "with_board_script", "script_json", "html_text", "replay_html", "write_html", "frames_rgb"]
+           "page_template", "with_board_script", "script_json", "html_text", "fill_page", "replay_html", "write_html", "frames_rgb"]
