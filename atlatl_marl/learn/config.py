@@ -62,7 +62,8 @@ MAX_STEPS = 10**10
 MAX_ENVS = 1024
 MAX_BUFFER = 10_000_000
 MAX_BATCH = 65_536
-MAX_FRAME_STACK = 64
+#: Frames a run may stack: the paper stacks none; a model file may hold no more (learn/model_file.py).
+MAX_FRAME_STACK = 32
 MAX_EVAL_GAMES = 10**7
 #: A run's seed, with room for the offsets added to it (evaluation games, resumed envs) below
 #: the 2^32 that SB3's and numpy's legacy seeding accept.

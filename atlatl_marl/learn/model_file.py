@@ -23,6 +23,7 @@ from atlatl_marl.engine.hexgrid import MAX_MAP_SIDE
 from atlatl_marl.engine.rules import NUM_ACTIONS_RING1, NUM_ACTIONS_RING2
 from atlatl_marl.errors import AtlatlError
 from atlatl_marl.files import atomic_write, display_name, read_bytes, shown
+from atlatl_marl.learn.config import MAX_FRAME_STACK
 
 MODEL_FORMAT = "atlatl-marl-model"
 MODEL_FORMAT_VERSION = 1
@@ -33,8 +34,6 @@ MAX_MODEL_BYTES = 512 * 1024 * 1024
 MAX_MODEL_SIDE = MAX_MAP_SIDE
 #: Most observation channels: the global view's 18 planes stacked MAX_FRAME_STACK times is 576.
 MAX_MODEL_CHANNELS = 1024
-#: Most frames stacked: the paper stacks none; 32 is far past any use.
-MAX_FRAME_STACK = 32
 #: Widest layer (features_dim, net_arch entries): the paper's is 512 features.
 MAX_LAYER_WIDTH = 4096
 #: Most hex-conv channels: the paper's 64.
