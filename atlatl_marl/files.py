@@ -52,6 +52,28 @@ def shown(value) -> str:
     return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
+def text_field(value, where: str, limit: int, error: type[Exception]) -> str:
+    """A name read from a file: a string of at most ``limit`` printable characters; else ``error``
+    with one line naming ``where``."""
+    if not isinstance(value, str):
+        raise error(f"{where}: expected a string, got {shown(value)}")
+    if len(value) > limit:
+        raise error(f"{where}: a name of {len(value)} characters (at most {limit})")
+    if not value.isprintable():
+        raise error(f"{where}: {shown(value)} holds control or unpaired characters")
+    return value
+
+
+def flag_field(value, where: str, error: type[Exception], default: bool = False) -> bool:
+    """A JSON boolean read from a file (null or absent: ``default``); a string such as
+    ``"false"``, which would read as true, raises ``error`` with one line naming ``where``."""
+    if value is None:
+        return default
+    if not isinstance(value, bool):
+        raise error(f"{where}: expected true or false, got {shown(value)}")
+    return value
+
+
 def display_name(path: str | os.PathLike) -> str:
     """The file name of ``path`` as messages show it: undecodable bytes replaced, control
     characters escaped, cut when long."""

@@ -16,7 +16,7 @@ import numpy as np
 
 from atlatl_marl.engine import rules
 from atlatl_marl.errors import AtlatlError
-from atlatl_marl.files import atomic_write_text, display_name, read_json_file, shown
+from atlatl_marl.files import atomic_write_text, display_name, flag_field, read_json_file, shown, text_field
 from atlatl_marl.engine.compile import kernel
 from atlatl_marl.engine.hexgrid import MAX_MAP_SIDE, HexGrid, hex_name, parse_hex_name
 
@@ -209,24 +209,13 @@ def _int(value, where: str, low: int | None = None, high: int | None = None) -> 
     return value
 
 
-def _flag(value, where: str, default: bool = False) -> bool:
-    """A JSON boolean (``"false"``, a string, is refused: it would read as true)."""
-    if value is None:
-        return default
-    if not isinstance(value, bool):
-        raise ScenarioError(f"{where}: expected true or false, got {shown(value)}")
-    return value
+def _flag(value, where: str) -> bool:
+    return flag_field(value, where, ScenarioError)
 
 
 def _text(value, where: str) -> str:
     """A name: a string of printable characters, at most MAX_NAME_CHARS of them."""
-    if not isinstance(value, str):
-        raise ScenarioError(f"{where}: expected a string, got {shown(value)}")
-    if len(value) > MAX_NAME_CHARS:
-        raise ScenarioError(f"{where}: a name of {len(value)} characters (at most {MAX_NAME_CHARS})")
-    if not value.isprintable():
-        raise ScenarioError(f"{where}: {shown(value)} holds control or unpaired characters")
-    return value
+    return text_field(value, where, MAX_NAME_CHARS, ScenarioError)
 
 
 def scenario_from_dict(data, name: str = "scenario") -> Scenario:

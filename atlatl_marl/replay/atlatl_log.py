@@ -38,7 +38,7 @@ from atlatl_marl.engine import Event, Game, GameState, rules
 from atlatl_marl.engine.hexgrid import parse_hex_name
 from atlatl_marl.engine.rules import FACTIONS, SKIP
 from atlatl_marl.engine.scenario import MAX_PHASES, ScenarioError, scenario_from_dict
-from atlatl_marl.files import StrictJSONError, display_name, read_bytes, read_head, shown, strict_loads
+from atlatl_marl.files import StrictJSONError, display_name, flag_field, read_bytes, read_head, shown, strict_loads
 from atlatl_marl.replay.record import ReplayError, record_from_events
 
 #: First text of an Atlatl log file.
@@ -126,9 +126,7 @@ class _Seen:
 
 def _flag(value, where: str) -> bool:
     """A JSON boolean or null (false); a string such as ``"false"`` is refused."""
-    if value is None or isinstance(value, bool):
-        return bool(value)
-    raise ReplayError(f"{where}: expected true or false, got {shown(value)}")
+    return flag_field(value, where, ReplayError)
 
 
 def _real(value, where: str, high: float) -> float:

@@ -40,7 +40,7 @@ from atlatl_marl.engine import Event, Game, GameState, rules
 from atlatl_marl.engine.hexgrid import MAX_MAP_SIDE
 from atlatl_marl.engine.scenario import MAX_NAME_CHARS, ScenarioError, scenario_from_dict, scenario_to_dict
 from atlatl_marl.errors import AtlatlError
-from atlatl_marl.files import atomic_write_text, display_name, read_json_file, shown
+from atlatl_marl.files import atomic_write_text, display_name, read_json_file, shown, text_field
 
 FORMAT = "atlatl-replay"
 VERSION = 1
@@ -165,12 +165,7 @@ def _label(record, name: str | None) -> str:
 
 
 def _text(value, where: str, limit: int) -> None:
-    if not isinstance(value, str):
-        raise ReplayError(f"{where}: expected a string, got {shown(value)}")
-    if len(value) > limit:
-        raise ReplayError(f"{where}: a string of {len(value)} characters (at most {limit})")
-    if not value.isprintable():
-        raise ReplayError(f"{where}: {shown(value)} holds control or unpaired characters")
+    text_field(value, where, limit, ReplayError)
 
 
 def _check_shape(record, name: str = "record") -> None:
