@@ -58,8 +58,7 @@ def run(args) -> int:
                   f"final score {score_text(state.score)}")
             return 0
     output = args.output or (os.path.splitext(args.record)[0] + ".html")
-    if os.path.abspath(output) == os.path.abspath(args.record) or (
-            os.path.exists(output) and os.path.samefile(output, args.record)):
+    if os.path.exists(output) and os.path.samefile(output, args.record):
         raise UsageError(f"the page would overwrite the game file {args.record} itself: give -o another name")
     _write(lambda: write_html(record, output, name), output, f" ({len(record['decisions'])} decisions)")
     return 0

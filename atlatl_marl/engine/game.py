@@ -16,9 +16,10 @@ import numpy as np
 from atlatl_marl.engine.compile import entry_point, type_key
 from atlatl_marl.engine.hexgrid import HexGrid
 from atlatl_marl.engine.rules import (BLUE, CLOCK_FACTION, CLOCK_ON_MOVE, CLOCK_PHASES, DAMAGE_SCALE,
-                                      DID_ILLEGAL, EVENT_KINDS, FIREPOWER, INFANTRY, TERRAIN_DAMAGE, NUM_ACTIONS_RING1, NUM_ACTIONS_RING2, URBAN, action_towards,
-                                      apply_decision, can_act, city_points, faction_strength, fire_targets,
-                                      legal_action_mask, move_targets, new_scratch)
+                                      DID_ILLEGAL, EVENT_KINDS, FIREPOWER, INFANTRY, NUM_ACTIONS_RING1,
+                                      NUM_ACTIONS_RING2, TERRAIN_DAMAGE, URBAN, action_towards, apply_decision,
+                                      can_act, city_points, faction_strength, fire_targets, legal_action_mask,
+                                      move_targets, new_scratch)
 from atlatl_marl.engine.state import GameDynamic, game_static, new_dynamic, start_dynamic
 
 if TYPE_CHECKING:  # pragma: no cover

@@ -79,6 +79,7 @@ from atlatl_marl.engine.game import Event, Game, GameState
 from atlatl_marl.engine.rules import BLUE, FACTIONS, NUM_ACTIONS_RING1, NUM_ACTIONS_RING2, RED
 from atlatl_marl.engine.scenario import Scenario, generate
 from atlatl_marl.engine.source import ScenarioSource
+from atlatl_marl.files import shown
 
 
 def env(**kwargs) -> AECEnv:
@@ -232,13 +233,9 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
         if isinstance(action, np.ndarray) and action.size == 1 and np.issubdtype(action.dtype, np.integer):
             action = action.reshape(()).item()
         if isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer)):
-            from atlatl_marl.files import shown
-
             raise TypeError(f"an action is an integer in 0..{self.num_actions - 1}, got {type(action).__name__} "
                             f"{shown(action)}")
         if not 0 <= action < self.num_actions:
-            from atlatl_marl.files import shown
-
             raise ValueError(f"action {shown(int(action))} is outside the action space 0..{self.num_actions - 1}")
         action = int(action)
         self._cumulative_rewards[agent] = 0.0

@@ -347,9 +347,8 @@ def _train_run(config: TrainConfig, checkpointer: Checkpointer, latest: dict | N
     env_seed = config.seed + (latest["step"] if latest else 0)
     env = make_training_env(config, env_seed)
     model = build_model(config, env, device)
-    warm_start = None
-    if latest is None and config.demonstrations:
-        warm_start = warm_start_model(config, model)
+    started = time.perf_counter()  # the warm start is part of the run's wall time and --max-minutes
+    warm_start = warm_start_model(config, model) if latest is None and config.demonstrations else None
     state = {"evaluations": [], "next_eval": config.eval_every, "next_checkpoint": config.checkpoint_every,
              "wall_before": 0.0, "resumes": 0}
     if latest is not None:
@@ -357,8 +356,7 @@ def _train_run(config: TrainConfig, checkpointer: Checkpointer, latest: dict | N
         state.update({k: v for k, v in saved.items() if k in state})
         state["wall_before"] = float(saved.get("wall_seconds", 0.0))
         state["resumes"] = int(saved.get("resumes", 0)) + 1
-    state["started"] = time.perf_counter() - (warm_start["seconds"] if warm_start else 0.0)  # the warm start is
-    # part of the run's wall time and of its --max-minutes
+    state["started"] = started if warm_start else time.perf_counter()
     state["deadline"] = None if config.max_minutes is None else state["started"] + 60.0 * config.max_minutes
     state["stopped_at_time_limit"] = False
     remaining = config.steps - int(model.num_timesteps)

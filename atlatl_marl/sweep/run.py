@@ -25,7 +25,7 @@ from dataclasses import asdict, fields
 import numpy as np
 
 from atlatl_marl.errors import UsageError
-from atlatl_marl.files import atomic_write
+from atlatl_marl.files import atomic_write, shown
 from atlatl_marl.learn.checkpoints import METADATA_FILE, MODEL_FILE, RUN_FILE
 from atlatl_marl.sweep.config import (TRAIN_SEED_OFFSET, TRAINED, SweepConfig, eval_cells, eval_seed, model_dir,
                                       scores_path, train_cells)
@@ -130,11 +130,7 @@ def expected_eval_meta(config: SweepConfig, model: str, level: int) -> dict:
 
 
 def _differences(saved: dict, expected: dict) -> list[str]:
-    def short(value):
-        text = repr(value)
-        return text if len(text) <= 40 else text[:37] + "..."
-
-    return [f"{key}={short(saved.get(key))} (this sweep: {short(value)})" for key, value in expected.items()
+    return [f"{key}={shown(saved.get(key))} (this sweep: {shown(value)})" for key, value in expected.items()
             if saved.get(key) != value]
 
 
@@ -168,10 +164,9 @@ def stale_eval_cell(config: SweepConfig, model: str, level: int) -> list[str]:
     return _differences(saved if isinstance(saved, dict) else {}, expected_eval_meta(config, model, level))
 
 
-def check_cells(config: SweepConfig, force: bool = False) -> int:
+def check_cells(config: SweepConfig, force: bool = False) -> None:
     """Refuse (UsageError) a folder holding cells made with other settings, or, with ``force``,
-    remove them so that they are computed again; returns how many were removed."""
-    removed = 0
+    remove them so that they are computed again."""
     kinds = [(train_cells, stale_train_cell, model_dir, "was trained", "train it again", shutil.rmtree),
              (eval_cells, stale_eval_cell, scores_path, "was made", "compute it again", os.remove)]
     for cells, stale, where, made, again, remove in kinds:
@@ -182,8 +177,6 @@ def check_cells(config: SweepConfig, force: bool = False) -> int:
                                  f"use another --out, or --force to {again}")
             if diff:
                 remove(where(config, model, level))
-                removed += 1
-    return removed
 
 
 @contextmanager
