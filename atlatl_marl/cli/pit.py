@@ -41,13 +41,13 @@ def run(args) -> int:
     from atlatl_marl.play import pit
 
     source = scenario_source(args)
-    if args.record and not args.overwrite:
-        from atlatl_marl.replay.recording import game_files
+    if args.record and not args.overwrite:  # before the games are played, not after
+        from atlatl_marl.replay.recording import refuse_used_folder
 
-        old = game_files(args.record)
-        if old:
-            raise UsageError(f"{args.record} already holds {len(old)} game record(s): choose another "
-                             "--record folder, or add --overwrite to replace them")
+        try:
+            refuse_used_folder(args.record)
+        except FileExistsError as exc:
+            raise UsageError(f"{exc}: choose another --record folder, or add --overwrite to replace them") from None
     progress = False if args.no_progress or args.json else None
     try:
         if is_model_name(args.blue) or is_model_name(args.red):

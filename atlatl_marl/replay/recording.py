@@ -46,6 +46,13 @@ def game_files(directory: str | os.PathLike) -> list[Path]:
     return sorted(p for p in folder.iterdir() if _GAME_NAME.fullmatch(p.name))
 
 
+def refuse_used_folder(directory: str | os.PathLike) -> None:
+    """FileExistsError when ``directory`` already holds game records (see :func:`record_pit_games`)."""
+    old = game_files(directory)
+    if old:
+        raise FileExistsError(f"{directory} already holds {len(old)} game record(s)")
+
+
 def record_pit_games(directory: str | os.PathLike, blue: str, red: str, source, games: int,
                      seed: int = 0, overwrite: bool = False) -> list[Path]:
     """Record games ``0..games-1`` of the pit run ``pit(blue, red, source, games, seed)``.
@@ -57,10 +64,9 @@ def record_pit_games(directory: str | os.PathLike, blue: str, red: str, source, 
     earlier run is left beside the new ones. Returns the paths in game order.
     """
     out = Path(directory)
-    old = game_files(out)
-    if old and not overwrite:
-        raise FileExistsError(f"{out} already holds {len(old)} game record(s)")
-    for path in old:
+    if not overwrite:
+        refuse_used_folder(out)
+    for path in game_files(out):
         path.unlink()
     out.mkdir(parents=True, exist_ok=True)
     paths = []
@@ -74,4 +80,4 @@ def record_pit_games(directory: str | os.PathLike, blue: str, red: str, source, 
     return paths
 
 
-__all__ = ["GAME_FILE", "game_files", "record_game", "record_pit_games"]
+__all__ = ["GAME_FILE", "game_files", "record_game", "record_pit_games", "refuse_used_folder"]
