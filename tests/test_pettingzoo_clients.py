@@ -41,9 +41,9 @@ def warnings_fail():
         warnings.simplefilter("error")
         # the agents are "blue" and "red", the factions' names, not "player_0" and "player_1"
         warnings.filterwarnings("ignore", message="We recommend agents to be named")
-        # a heuristic for images, which takes an 18 x H x 3 board (width 3) for an H x 3 picture;
-        # the score channel is negative when the observer is behind
-        warnings.filterwarnings("ignore", message="The observation contains negative numbers and is in the shape")
+        # a heuristic for images, which takes an 18 x H x 3 board (width 3; the state is 36 x H x 3)
+        # for an H x 3 picture; the score channel is negative when the observer is behind
+        warnings.filterwarnings("ignore", message="The (observation|state) contains negative numbers and is in the shape")
         yield
 
 
