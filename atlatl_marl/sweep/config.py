@@ -68,6 +68,11 @@ class SweepConfig:
                                              help="games per cell for the trained models (default: --eval-games)")
     net: str = derived(TrainConfig, "net", default="small", help="network of trained models")
     algo: str | None = derived(TrainConfig, "algo", choices=("dqn", "masked-dqn"), help="learning algorithm (default: the preset's)")
+    max_minutes: float | None = derived(TrainConfig, "max_minutes", "--train-minutes",
+                                        help="stop each model's training after this much wall time (the model "
+                                             "is kept as it is then; --train-steps still sets the schedule)")
+    demonstrations: int = derived(TrainConfig, "demonstrations")
+    exploration_initial_eps: float = derived(TrainConfig, "exploration_initial_eps")
     seed: int = setting("--seed", default=0, minimum=0, maximum=2**30, help="seed of the whole sweep")
     workers: int = setting("--workers", default=1, minimum=1, help="cells run at once (local processes)")
     random_policy: str = setting("--random-policy", default="random", choices=("random", "random-uniform"),
