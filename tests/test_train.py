@@ -42,7 +42,7 @@ def test_tiny_run_writes_model_and_metadata(tiny_run):
     assert set(meta["hyperparameters"]) == {
         "learning_rate", "buffer_size", "learning_starts", "batch_size", "gamma", "target_update_interval",
         "exploration_initial_eps", "exploration_final_eps", "exploration_fraction", "train_freq",
-        "gradient_steps", "net_arch", "n_envs", "ppo_n_steps", "demonstrations", "imitation_updates"}
+        "gradient_steps", "net_arch", "n_envs", "ppo_n_steps", "demonstrations", "imitation_updates", "imitation"}
     run = json.load(open(os.path.join(tiny_run.out, RUN_FILE)))
     assert TrainConfig.from_dict(run) == TrainConfig(out=tiny_run.out, obs="global", **TINY)
     assert {"torch", "stable_baselines3", "atlatl_marl"} <= set(meta["versions"])
@@ -347,7 +347,48 @@ def test_a_warm_start_imitates_pass_agg_before_training(tmp_path):
     meta = train(config).metadata
     assert meta["warm_start"]["demonstrations"] == 2000 and meta["warm_start"]["agreement"] > 0.7
     assert meta["wall_seconds"] >= meta["warm_start"]["seconds"]
+    assert meta["warm_start"]["target"] == "ranking"
     with pytest.raises(UsageError, match="warm-starts DQN"):
         train(TrainConfig(out=str(tmp_path / "ppo"), obs="local", size=3, algo="maskable-ppo", n_envs=4, steps=512,
                           ppo_n_steps=64, demonstrations=100, eval_every=0, eval_games=0, checkpoint_every=0,
                           progress=False, tensorboard=False, threads=1))
+
+
+@pytest.mark.parametrize("rewards, game_ends, gamma, expected", [
+    ([1.0], [1], 0.5, [1.0]),
+    ([1.0, 2.0, 4.0], [3], 0.5, [1 + 0.5 * 2 + 0.25 * 4, 2 + 0.5 * 4, 4.0]),
+    ([1.0, 2.0, 4.0], [1, 3], 0.5, [1.0, 4.0, 4.0]),          # a return stops at its game's end
+    ([0.0, 0.0, 25.0], [3], 1.0, [25.0, 25.0, 25.0]),
+    ([3.0, -1.0], [1, 2], 0.9, [3.0, -1.0]),
+])
+def test_discounted_returns_stop_at_each_game_end(rewards, game_ends, gamma, expected):
+    from atlatl_marl.learn.warm_start import discounted_returns
+
+    assert discounted_returns(rewards, game_ends, gamma) == pytest.approx(expected)
+
+
+def test_the_returns_warm_start_ranks_pass_agg_first_on_the_returns_scale():
+    """``--imitation returns``: Pass-Agg's action comes first (a random net agrees on about a third)
+    and its Q-values are on the scale of the returns that followed it, where the ``ranking``
+    fit's logits are not."""
+    import torch
+
+    from atlatl_marl.learn.train import build_model, make_training_env
+    from atlatl_marl.learn.warm_start import collect_demonstrations, imitate
+
+    config = TrainConfig(out="unused", obs="local", size=3, n_envs=2, steps=1000, threads=1)
+    observations, actions, masks, returns = collect_demonstrations(config, 1500, seed=5)
+    assert returns.shape == (1500,) and returns.min() > 0  # the paper's reward is never negative
+    fitted = {}
+    for target in ("ranking", "returns"):
+        torch.manual_seed(0)
+        model = build_model(config, make_training_env(config, 0), "cpu")
+        agreement = imitate(model, observations, actions, masks, returns, updates=400, seed=0, target=target)
+        with torch.no_grad():
+            q = model.policy.q_net(torch.as_tensor(observations))
+        chosen = q.gather(1, torch.as_tensor(actions).reshape(-1, 1)).squeeze(1).numpy()
+        fitted[target] = (agreement, abs(chosen.mean() - returns.mean()))
+    assert fitted["returns"][0] > 0.7
+    assert fitted["returns"][1] < 0.25 * returns.mean() < fitted["ranking"][1]
+    with pytest.raises(UsageError, match="imitation target"):
+        imitate(model, observations, actions, masks, returns, updates=1, seed=0, target="other")

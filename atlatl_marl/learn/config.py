@@ -68,6 +68,8 @@ MAX_EVAL_GAMES = 10**7
 #: A run's seed, with room for the offsets added to it (evaluation games, resumed envs) below
 #: the 2^32 that SB3's and numpy's legacy seeding accept.
 MAX_SEED = 2**31 - 1
+#: How a warm start fits the Q-network to the demonstrations (see learn/warm_start.py).
+IMITATION_TARGETS = ("ranking", "returns")
 
 
 def setting(*flags: str, default=MISSING, default_factory=MISSING, help: str | None = None,
@@ -191,6 +193,9 @@ class TrainConfig:
                                        "see learn/warm_start.py)")
     imitation_updates: int = setting("--imitation-updates", default=2000, minimum=1, maximum=MAX_STEPS,
                                      hyperparameter=True, help="supervised minibatches of the warm start")
+    imitation: str = setting("--imitation", default="ranking", choices=IMITATION_TARGETS, hyperparameter=True,
+                             help="how the warm start fits the Q-network: rank Pass-Agg's action first, or fit "
+                                  "its Q-value to the return that followed, with a margin over the others")
     train_freq: int | None = setting("--train-freq", default=None, minimum=1, hyperparameter=True,
                                      help="env steps (of all games together) between updates" + BY_PRESET)
     gradient_steps: int | None = setting("--gradient-steps", default=None, minimum=1, maximum=MAX_BATCH, hyperparameter=True,

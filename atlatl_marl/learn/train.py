@@ -127,8 +127,8 @@ def warm_start_model(config: TrainConfig, model) -> dict:
         raise UsageError("--demonstrations warm-starts DQN's Q-network: use --algo masked-dqn or dqn")
     started = time.perf_counter()
     demos = collect_demonstrations(config, config.demonstrations, config.seed + DEMONSTRATION_SEED_OFFSET)
-    agreement = imitate(model, *demos, updates=config.imitation_updates, seed=config.seed)
-    return {"demonstrations": config.demonstrations, "updates": config.imitation_updates,
+    agreement = imitate(model, *demos, updates=config.imitation_updates, seed=config.seed, target=config.imitation)
+    return {"demonstrations": config.demonstrations, "updates": config.imitation_updates, "target": config.imitation,
             "agreement": round(agreement, 4), "seconds": round(time.perf_counter() - started, 2)}
 
 

@@ -2,9 +2,18 @@
 
 The simulator is exact and fast, so demonstrations cost next to nothing: the learner's env is
 played with Pass-Agg deciding for the learner's units (:func:`collect_demonstrations`), and the
-Q-network is trained to rank each demonstrated action first among the legal ones (cross-entropy
-over the masked Q-values, :func:`imitate`). The target network starts as a copy. DQN then trains
-as usual from there; whether this start is worth its minute is measured in docs/learning.md.
+Q-network is fitted to them (:func:`imitate`) in one of two ways:
+
+* ``ranking``: rank each demonstrated action first among the legal ones (cross-entropy over the
+  masked Q-values). The Q-values come out as logits, on no particular scale, so the first TD
+  updates must rescale them, and the ranking can be lost on the way.
+* ``returns``: fit the demonstrated action's Q-value to the discounted return that followed it
+  in the teacher's game (the teacher's own action values, on the training reward's scale), and
+  keep every other legal action at least a margin below it (DQfD's large-margin loss, Hester et
+  al. 2018). The TD targets then start consistent with the values they bootstrap from.
+
+The target network starts as a copy. DQN then trains as usual from there; whether each start is
+worth its minute is measured in docs/learning.md.
 """
 
 from __future__ import annotations
@@ -12,18 +21,27 @@ from __future__ import annotations
 import numpy as np
 
 from atlatl_marl.errors import UsageError
-from atlatl_marl.learn.config import TrainConfig
+from atlatl_marl.learn.config import IMITATION_TARGETS, TrainConfig
 
 #: The teacher whose decisions are imitated.
 TEACHER = "pass-agg"
 #: Demonstrations in one supervised minibatch.
 IMITATION_BATCH = 256
 IMITATION_LEARNING_RATE = 1e-3
+#: The ``returns`` fit's margin, as a share of the spread (standard deviation) of the
+#: demonstrations' returns, so that it follows the reward's scale.
+MARGIN_SHARE = 0.1
+#: The margin loss's weight beside the regression: the returns are noisy (their spread is as large
+#: as their mean), so at weight 1 the regression drowns the ranking (56% agreement after 500
+#: minibatches at L = 5 against 93% for ``ranking``); at 30 it is 97% after 2,000.
+MARGIN_WEIGHT = 30.0
 
 
 def collect_demonstrations(config: TrainConfig, count: int, seed: int):
     """``count`` of the teacher's decisions for the learner's units, in the learner's env:
-    ``(observations, actions, masks)``."""
+    ``(observations, actions, masks, returns)``, where ``returns[k]`` is the discounted
+    (``config.gamma``) sum of the learner's rewards from decision ``k`` to its game's end (the
+    last game is played out for it)."""
     from atlatl_marl.envs.single_agent import SingleAgentEnv
     from policies import make_policy
 
@@ -36,24 +54,44 @@ def collect_demonstrations(config: TrainConfig, count: int, seed: int):
     observations = np.empty((count,) + env.observation_space.shape, dtype=np.float32)
     actions = np.empty(count, dtype=np.int64)
     masks = np.empty((count, env.action_space.n), dtype=bool)
+    rewards, game_ends = [], []
     obs, info = env.reset(seed=seed)
     teacher.reset(seed)
     games = 0
-    for k in range(count):
-        observations[k], masks[k] = obs, info["action_mask"]
-        actions[k] = teacher.act(env.game_state)
-        obs, _, terminated, truncated, info = env.step(int(actions[k]))
+    while len(rewards) < count or not game_ends or game_ends[-1] != len(rewards):
+        k = len(rewards)
+        action = teacher.act(env.game_state)
+        if k < count:
+            observations[k], masks[k], actions[k] = obs, info["action_mask"], action
+        obs, reward, terminated, truncated, info = env.step(int(action))
+        rewards.append(float(reward))
         if terminated or truncated:
+            game_ends.append(len(rewards))
             games += 1
             obs, info = env.reset(seed=seed + games)
             teacher.reset(seed + games)
-    return observations, actions, masks
+    return observations, actions, masks, discounted_returns(rewards, game_ends, config.gamma)[:count]
 
 
-def imitate(model, observations, actions, masks, updates: int, seed: int) -> float:
+def discounted_returns(rewards, game_ends, gamma: float) -> np.ndarray:
+    """Each step's discounted return to the end of its game (``game_ends``: one past each
+    game's last step, increasing, the last one ``len(rewards)``)."""
+    out = np.empty(len(rewards), dtype=np.float32)
+    start = 0
+    for end in game_ends:
+        following = 0.0
+        for k in range(end - 1, start - 1, -1):
+            following = rewards[k] + gamma * following
+            out[k] = following
+        start = end
+    return out
+
+
+def imitate(model, observations, actions, masks, returns, updates: int, seed: int,
+            target: str = "ranking") -> float:
     """Train ``model``'s Q-network for ``updates`` minibatches to put the demonstrated action
-    first; copy it into the target network. Returns the share of demonstrations whose action is
-    then the greedy one."""
+    first (``target``: how, see the module's docstring); copy it into the target network.
+    Returns the share of demonstrations whose action is then the greedy one."""
     import torch
 
     q_net = model.policy.q_net
@@ -63,11 +101,18 @@ def imitate(model, observations, actions, masks, updates: int, seed: int) -> flo
     obs_all = torch.as_tensor(observations, device=device)
     act_all = torch.as_tensor(actions, device=device)
     mask_all = torch.as_tensor(masks, device=device)
+    if target not in IMITATION_TARGETS:
+        raise UsageError(f"imitation target must be one of {', '.join(IMITATION_TARGETS)}, got {target!r}")
+    return_all = torch.as_tensor(returns, dtype=torch.float32, device=device)
+    spread = max(float(np.std(returns)), 1e-6)
     q_net.train()
     for _ in range(int(updates)):
         index = torch.as_tensor(rng.integers(0, len(actions), size=IMITATION_BATCH), device=device)
-        q = q_net(obs_all[index]).masked_fill(~mask_all[index], -1e9)
-        loss = torch.nn.functional.cross_entropy(q, act_all[index])
+        if target == "ranking":
+            q = q_net(obs_all[index]).masked_fill(~mask_all[index], -1e9)
+            loss = torch.nn.functional.cross_entropy(q, act_all[index])
+        else:
+            loss = _returns_loss(q_net(obs_all[index]), act_all[index], mask_all[index], return_all[index], spread)
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
@@ -80,4 +125,17 @@ def imitate(model, observations, actions, masks, updates: int, seed: int) -> flo
     return agree / len(actions)
 
 
-__all__ = ["TEACHER", "collect_demonstrations", "imitate"]
+def _returns_loss(q, actions, masks, returns, spread: float):
+    """The demonstrated action's Q-value regressed on its return, plus DQfD's large-margin
+    loss over the legal actions; both in units of the returns' spread."""
+    import torch
+
+    chosen = q.gather(1, actions.reshape(-1, 1)).squeeze(1)
+    regression = torch.nn.functional.mse_loss(chosen / spread, returns / spread)
+    margins = torch.full_like(q, MARGIN_SHARE * spread)
+    margins.scatter_(1, actions.reshape(-1, 1), 0.0)
+    best = (q + margins).masked_fill(~masks, -torch.inf).max(dim=1).values
+    return regression + MARGIN_WEIGHT * ((best - chosen) / spread).mean()
+
+
+__all__ = ["IMITATION_TARGETS", "TEACHER", "collect_demonstrations", "discounted_returns", "imitate"]
