@@ -861,6 +861,17 @@ def test_a_training_cell_of_other_settings_is_refused(tmp_path, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert "was trained with other settings: steps=200 (this sweep: 300)" in err
+    # a cell trained before a setting existed was trained at that setting's default, and is reused
+    run_path = tmp_path / "sweep" / "models" / "local-L3" / RUN_FILE
+    argv[argv.index("--train-steps") + 1] = "200"
+    saved = json.loads(run_path.read_text())
+    del saved["imitation"]
+    run_path.write_text(json.dumps(saved))
+    assert main(argv) == 0
+    saved["exploration_final_eps"] = 0.5
+    run_path.write_text(json.dumps(saved))
+    assert main(argv) == 2
+    assert "exploration_final_eps=0.5 (this sweep: 0.01)" in capsys.readouterr().err
 
 
 def test_an_existing_file_as_out_is_one_line(tmp_path, capsys):

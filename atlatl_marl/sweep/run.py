@@ -27,6 +27,7 @@ import numpy as np
 from atlatl_marl.errors import UsageError
 from atlatl_marl.files import atomic_write, shown
 from atlatl_marl.learn.checkpoints import METADATA_FILE, MODEL_FILE, RUN_FILE
+from atlatl_marl.learn.config import field_default
 from atlatl_marl.sweep.config import (TRAIN_SEED_OFFSET, TRAINED, SweepConfig, eval_cells, eval_seed, model_dir,
                                       scores_path, train_cells)
 from atlatl_marl.sweep.report import write_outputs
@@ -148,7 +149,11 @@ def stale_train_cell(config: SweepConfig, model: str, level: int) -> list[str]:
     expected = {f.name: getattr(wanted, f.name) for f in fields(wanted)
                 if f.name != "out" and not f.metadata.get("invocation")}
     expected = json.loads(json.dumps(expected))  # tuples as the saved lists
-    return _differences(saved if isinstance(saved, dict) else {}, expected)
+    if not isinstance(saved, dict):
+        saved = {}
+    # a setting added after the cell was trained was then at its default
+    saved = {**{f.name: field_default(type(wanted), f.name) for f in fields(wanted) if f.name not in saved}, **saved}
+    return _differences(saved, expected)
 
 
 def stale_eval_cell(config: SweepConfig, model: str, level: int) -> list[str]:
