@@ -392,3 +392,35 @@ def test_the_returns_warm_start_ranks_pass_agg_first_on_the_returns_scale():
     assert fitted["returns"][1] < 0.25 * returns.mean() < fitted["ranking"][1]
     with pytest.raises(UsageError, match="imitation target"):
         imitate(model, observations, actions, masks, returns, updates=1, seed=0, target="other")
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(sizes=(3,), obs="local"), "two or more"),
+    (dict(sizes=(3, 4), obs="global"), "local observation"),
+    (dict(sizes=(3, 4), obs="local", vec_env="dummy"), "lockstep"),
+    (dict(sizes=(3, 4, 5), obs="local", n_envs=2), "at least 3 games"),
+    (dict(sizes=(2, 4), obs="local"), "from 3 to 32"),
+    (dict(sizes=("x", 4), obs="local"), "from 3 to 32"),
+])
+def test_mixed_sizes_are_checked_before_a_run(kwargs, message):
+    with pytest.raises(UsageError, match=message):
+        TrainConfig(out="unused", **kwargs)
+
+
+def test_one_local_model_trains_across_sizes(tmp_path):
+    """``--mixed-sizes 3,5``: the games and the warm start's demonstrations cover both sizes, and
+    the model is saved as any other (it plays any size)."""
+    from atlatl_marl.learn.warm_start import collect_demonstrations
+
+    config = TrainConfig(out=str(tmp_path / "mixed"), obs="local", size=5, sizes=[5, 3], n_envs=4, steps=400,
+                         learning_starts=100, demonstrations=60, imitation_updates=5, eval_every=0, eval_games=0,
+                         checkpoint_every=0, progress=False, tensorboard=False, threads=1)
+    assert config.sizes == (3, 5)
+    meta = train(config).metadata
+    assert meta["mixed_sizes"] == [3, 5] and meta["vec_env"] == "MixedSizesVecEnv"
+    assert TrainConfig.from_dict(json.load(open(os.path.join(config.out, RUN_FILE)))).sizes == (3, 5)
+    # each size's share of the demonstrations is that size's own, in size order
+    observations = collect_demonstrations(config, 60, seed=1)[0]
+    single = [collect_demonstrations(TrainConfig(out="unused", obs="local", size=size, n_envs=4), 30, seed=seed)[0]
+              for size, seed in ((3, 1), (5, 1 + 7919))]
+    assert np.array_equal(observations, np.concatenate(single))

@@ -247,6 +247,59 @@ def test_sb3_wrappers_and_a_short_maskable_ppo_run():
 
 
 @needs_sb3
+def test_mixed_sizes_play_each_sizes_lockstep_games():
+    """Game k of a mixed env seeded S is game k - start of its size's AtlatlVecEnv seeded
+    S + start: the same observations, rewards, dones, infos and masks, step by step."""
+    from atlatl_marl.envs.make import make_mixed_sizes_vec_env
+    from atlatl_marl.envs.vector import MixedSizesVecEnv
+
+    mixed = MixedSizesVecEnv(7, sizes=[3, 5, 4], seed=11)  # 3, 2 and 2 games
+    parts = [AtlatlVecEnv(3, size=3, observation="local", seed=11), AtlatlVecEnv(2, size=5, observation="local", seed=14),
+             AtlatlVecEnv(2, size=4, observation="local", seed=16)]
+    assert mixed.observation_space.shape == (18, 7, 7)
+    assert all(mixed.observation_space.contains(p.observation_space.high) for p in parts)
+    obs = mixed.reset()
+    assert np.array_equal(obs, np.concatenate([p.reset() for p in parts]))
+    rng = np.random.default_rng(0)
+    finished = 0
+    for step in range(120):
+        masks = mixed.masks()
+        assert np.array_equal(masks, np.concatenate([p.masks() for p in parts]))
+        assert np.array_equal(np.stack(mixed.env_method("action_masks")), masks.astype(bool))
+        actions = pick_actions(rng, masks)
+        obs, rewards, dones, infos = mixed.step(actions)
+        ref = [p.step(a) for p, a in zip(parts, np.split(actions, [3, 5]))]
+        assert np.array_equal(obs, np.concatenate([r[0] for r in ref])), step
+        assert np.array_equal(rewards, np.concatenate([r[1] for r in ref])), step
+        assert np.array_equal(dones, np.concatenate([r[2] for r in ref])), step
+        ref_infos = [info for r in ref for info in r[3]]
+        for info, ref_info in zip(infos, ref_infos):
+            assert info.keys() == ref_info.keys()
+            assert all(np.array_equal(info[key], ref_info[key]) for key in info)
+        finished += int(dones.sum())
+        assert all(mixed.observation_space.contains(o) for o in obs)
+    assert finished > 0
+    monitored = make_mixed_sizes_vec_env(4, sizes=(3, 4), seed=0, observation="local", opponent="pass-agg")
+    assert monitored.reset().shape == (4, 18, 7, 7)
+
+
+@needs_sb3
+@pytest.mark.parametrize("kwargs,message", [
+    (dict(sizes=[3]), "two or more"),
+    (dict(sizes=[3, 3]), "two or more"),
+    (dict(sizes=[3, 4], observation="global"), "local observation"),
+    (dict(sizes=[3, 4, 5], n_envs=2), "cannot cover"),
+    (dict(sizes=[3, 4], opponent="dqn:nothing.pt"), "built-in"),
+])
+def test_mixed_sizes_refuse_what_they_cannot_play(kwargs, message):
+    from atlatl_marl.envs.vector import MixedSizesVecEnv
+
+    kwargs = {"n_envs": 4, **kwargs}
+    with pytest.raises(ValueError, match=message):
+        MixedSizesVecEnv(kwargs.pop("n_envs"), **kwargs)
+
+
+@needs_sb3
 @pytest.mark.parametrize("kwargs,message", [
     (dict(size=4, opponent="dqn:nothing.pt"), "built-in"),
     (dict(size=4, observation="nope"), "observation"),

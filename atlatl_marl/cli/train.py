@@ -18,8 +18,11 @@ from atlatl_marl.learn.config import TrainConfig, field_default
 
 
 def default_out(config: TrainConfig) -> str:
-    """``runs/ALGO-OBS-NET-L{size}-seedS`` (or the scenario file's name instead of ``L{size}``)."""
+    """``runs/ALGO-OBS-NET-L{size}-seedS`` (or the scenario file's name instead of ``L{size}``, or
+    ``L3+4+5`` for mixed sizes)."""
     where = f"L{config.size}" if config.scenario is None else os.path.splitext(os.path.basename(config.scenario))[0]
+    if config.sizes:
+        where = "L" + "+".join(map(str, config.sizes))
     return os.path.join("runs", f"{config.algo}-{config.obs}-{config.net}-{where}-seed{config.seed}")
 
 

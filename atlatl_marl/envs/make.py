@@ -69,3 +69,18 @@ def make_vec_env(n_envs: int = 1, seed: int | None = None, stack: int = 1, vec_e
     if seed is not None:
         vec.seed(seed)
     return vec
+
+
+def make_mixed_sizes_vec_env(n_envs: int, sizes, seed: int | None = None, **env_kwargs):
+    """``n_envs`` lockstep games split among generated boards of ``sizes`` (the local observation),
+    as one SB3 VecEnv (:class:`~atlatl_marl.envs.vector.MixedSizesVecEnv` under ``VecMonitor``);
+    game ``k`` is seeded ``seed + k``."""
+    if not lockstep_supports(env_kwargs.get("opponent", "pass-agg")):
+        raise UsageError("mixed sizes play in the lockstep vector env: it needs a built-in opponent "
+                         "(pass-agg, random, random-uniform) and numba")
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from atlatl_marl.envs.vector import MixedSizesVecEnv
+
+    env_kwargs.pop("size", None)
+    return VecMonitor(MixedSizesVecEnv(n_envs, sizes, seed=seed, **env_kwargs), info_keywords=("final_score",))

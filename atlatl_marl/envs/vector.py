@@ -561,4 +561,104 @@ class AtlatlVecEnv(_VecEnvBase):
         return [None for _ in range(self.num_envs)]
 
 
-__all__ = ["AtlatlVecEnv", "OBSERVATION_KINDS"]
+class MixedSizesVecEnv(_VecEnvBase):
+    """Lockstep games on generated boards of several sizes as one VecEnv, for one local-observation
+    model trained across sizes (the local view is 18 x 7 x 7 whatever the board).
+
+    ``n_envs`` games are split as evenly as possible among ``sizes`` (the first sizes get the
+    extra games); each size's games are one :class:`AtlatlVecEnv`, and game ``k`` overall is
+    seeded ``seed + k``. The observation space's bounds are the widest of the sizes'.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, n_envs: int, sizes: Sequence[int], seed: int | None = None, observation: str = "local",
+                 **env_kwargs):
+        sizes = [int(size) for size in sizes]
+        if len(sizes) < 2 or len(set(sizes)) != len(sizes):
+            raise ValueError(f"mixed sizes need two or more different sizes, got {sizes}")
+        if observation != "local":
+            raise ValueError("only the local observation has one shape on every board size")
+        n_envs = int(n_envs)
+        if n_envs < len(sizes):
+            raise ValueError(f"{n_envs} games cannot cover {len(sizes)} sizes")
+        counts = [n_envs // len(sizes) + (i < n_envs % len(sizes)) for i in range(len(sizes))]
+        starts = np.cumsum([0] + counts)
+        self.sizes = sizes
+        self.parts = [AtlatlVecEnv(count, size=size, seed=None if seed is None else int(seed) + int(start),
+                                   observation=observation, **env_kwargs)
+                      for size, count, start in zip(sizes, counts, starts)]
+        self._slices = [slice(int(a), int(b)) for a, b in zip(starts[:-1], starts[1:])]
+        first = self.parts[0]
+        if any(part.action_space != first.action_space for part in self.parts):
+            raise ValueError(f"the sizes {sizes} have different action spaces")
+        import gymnasium
+
+        low = np.minimum.reduce([part.observation_space.low for part in self.parts])
+        high = np.maximum.reduce([part.observation_space.high for part in self.parts])
+        space = gymnasium.spaces.Box(low=low, high=high, dtype=first.observation_space.dtype)
+        super().__init__(n_envs, space, first.action_space)
+        self.render_mode = None
+        self._actions = None
+
+    def reset(self):
+        obs = np.concatenate([part.reset() for part in self.parts])
+        self.reset_infos = [info for part in self.parts for info in part.reset_infos]
+        return obs
+
+    def seed(self, seed: int | None = None):
+        return [s for part, where in zip(self.parts, self._slices)
+                for s in part.seed(None if seed is None else seed + where.start)]
+
+    def step_async(self, actions) -> None:
+        self._actions = np.asarray(actions).reshape(self.num_envs)
+
+    def step_wait(self):
+        if self._actions is None:
+            raise RuntimeError("step_wait() without step_async()")
+        results = [part.step(self._actions[where]) for part, where in zip(self.parts, self._slices)]
+        self._actions = None
+        obs, rewards, dones, infos = zip(*results)
+        return (np.concatenate(obs), np.concatenate(rewards), np.concatenate(dones),
+                [info for part_infos in infos for info in part_infos])
+
+    def masks(self) -> np.ndarray:
+        return np.concatenate([part.masks() for part in self.parts])
+
+    def action_masks(self) -> np.ndarray:
+        return self.masks().astype(bool)
+
+    def close(self) -> None:
+        for part in self.parts:
+            part.close()
+
+    def _part_of(self, k: int):
+        for part, where in zip(self.parts, self._slices):
+            if where.start <= k < where.stop:
+                return part, k - where.start
+        raise IndexError(k)
+
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        out = []
+        for k in self._get_indices(indices):
+            part, j = self._part_of(k)
+            out.append(self.observation_space if attr_name == "observation_space" else part.get_attr(attr_name, [j])[0])
+        return out
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        raise AttributeError(f"the vector env's games are compiled state: {attr_name!r} cannot be set")
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
+        if method_name != "action_masks" or method_args or method_kwargs:
+            raise AttributeError(f"the vector env's games offer only action_masks(), not {method_name!r}")
+        masks = self.action_masks()
+        return [masks[k] for k in self._get_indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        return [None for _ in range(self.num_envs)]
+
+
+__all__ = ["AtlatlVecEnv", "MixedSizesVecEnv", "OBSERVATION_KINDS"]

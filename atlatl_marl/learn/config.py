@@ -13,6 +13,7 @@ import dataclasses
 import os
 from dataclasses import MISSING, dataclass, fields
 
+from atlatl_marl.engine.hexgrid import MAX_MAP_SIDE
 from atlatl_marl.engine.source import require_one_source
 from atlatl_marl.errors import UsageError
 
@@ -142,12 +143,33 @@ def check_settings(config) -> None:
             raise UsageError(f"{f.name} must be at most {maximum}, got {value}")
 
 
+def parse_sizes(text: str) -> tuple:
+    """``"3-12"``, ``"3,5,8"``, ``"3..5 8"``: the sorted board sizes named."""
+    out = []
+    try:
+        for part in text.replace(",", " ").split():
+            if "-" in part or ".." in part:
+                a, b = part.replace("..", "-").split("-")
+                out.extend(range(int(a), int(b) + 1))
+            else:
+                out.append(int(part))
+    except ValueError:
+        out = []
+    if not out or min(out) < 3 or max(out) > MAX_MAP_SIDE:
+        raise ValueError(f"board sizes are sides L from 3 to {MAX_MAP_SIDE}, e.g. 3-12 or 3,5,8")
+    return tuple(sorted(set(out)))
+
+
 @dataclass(kw_only=True)
 class TrainConfig:
     """Everything a run depends on (saved as ``run.json``). The fields are in the order the
     command line lists them."""
 
     size: int | None = setting(default=3, group="scenario", minimum=3, help="the paper's generated L x L boards")
+    sizes: tuple | None = setting("--mixed-sizes", default=None, parse=parse_sizes, metavar="SIZES",
+                                  help="train one model on generated boards of all these sizes at once, e.g. 3-5 "
+                                       "(the local observation and the lockstep env; the games are split evenly "
+                                       "among the sizes, and evaluations play --size)")
     scenario: str | None = setting(default=None, group="scenario", help="one Atlatl .scn scenario file")
     preset: str = setting("--preset", default="lockstep", choices=tuple(PRESETS),
                           help="where the settings left out come from: lockstep (masked DQN over 64 "
@@ -229,6 +251,17 @@ class TrainConfig:
             if getattr(self, name) is None:
                 setattr(self, name, value)
         require_one_source(self.size, self.scenario)
+        if self.sizes is not None:
+            try:  # a saved list, sorted and checked
+                self.sizes = parse_sizes(",".join(map(str, self.sizes)))
+            except (TypeError, ValueError) as e:
+                raise UsageError(f"mixed sizes: {e}") from None
+            if self.scenario is not None or self.obs != "local" or self.vec_env == "dummy" or len(self.sizes) < 2:
+                raise UsageError("--mixed-sizes takes two or more generated sizes, with the local observation "
+                                 "and the lockstep env (no --scenario, --obs global or --vec-env dummy)")
+            if self.n_envs < len(self.sizes):
+                raise UsageError(f"--mixed-sizes {','.join(map(str, self.sizes))} needs at least "
+                                 f"{len(self.sizes)} games (--envs)")
         check_settings(self)
 
     @property

@@ -61,8 +61,10 @@ def env_kwargs(config: TrainConfig) -> dict:
 def make_training_env(config: TrainConfig, seed: int):
     """The run's ``n_envs`` games as an SB3 VecEnv (game k seeded ``seed + k``): the lockstep
     vector env where ``config.vec_env`` allows and the games permit, else SB3's DummyVecEnv."""
-    from atlatl_marl.envs.make import make_vec_env
+    from atlatl_marl.envs.make import make_mixed_sizes_vec_env, make_vec_env
 
+    if config.sizes:
+        return make_mixed_sizes_vec_env(config.n_envs, config.sizes, seed=seed, **env_kwargs(config))
     return make_vec_env(config.n_envs, seed=seed, stack=config.frame_stack, vec_env=config.vec_env,
                         **env_kwargs(config))
 
@@ -380,6 +382,7 @@ def _train_run(config: TrainConfig, checkpointer: Checkpointer, latest: dict | N
     save_model(model_path, inference_state_dict(model), model_config(config, model))
     metadata = {
         "model_file": MODEL_FILE, "preset": config.preset, "algo": config.algo, "obs": config.obs, "size": config.size,
+        "mixed_sizes": list(config.sizes) if config.sizes else None,
         "scenario": config.scenario, "net": config.net, "steps": int(model.num_timesteps),
         "seed": config.seed, "learner": config.learner, "opponent": config.opponent,
         "reward": config.reward, "interface": config.interface, "frame_stack": config.frame_stack,

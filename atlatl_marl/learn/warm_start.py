@@ -38,6 +38,17 @@ MARGIN_WEIGHT = 30.0
 
 
 def collect_demonstrations(config: TrainConfig, count: int, seed: int):
+    """:func:`collect_game_demonstrations` on the run's board, or split evenly among its mixed
+    sizes (concatenated, in size order)."""
+    if not config.sizes:
+        return collect_game_demonstrations(config, config.size, count, seed)
+    counts = [count // len(config.sizes) + (i < count % len(config.sizes)) for i in range(len(config.sizes))]
+    parts = [collect_game_demonstrations(config, size, n, seed + 7919 * i)
+             for i, (size, n) in enumerate(zip(config.sizes, counts)) if n]
+    return tuple(np.concatenate(arrays) for arrays in zip(*parts))
+
+
+def collect_game_demonstrations(config: TrainConfig, size: int | None, count: int, seed: int):
     """``count`` of the teacher's decisions for the learner's units, in the learner's env:
     ``(observations, actions, masks, returns)``, where ``returns[k]`` is the discounted
     (``config.gamma``) sum of the learner's rewards from decision ``k`` to its game's end (the
@@ -47,7 +58,7 @@ def collect_demonstrations(config: TrainConfig, count: int, seed: int):
 
     if config.frame_stack != 1:
         raise UsageError("--demonstrations needs --frame-stack 1")
-    env = SingleAgentEnv(size=None if config.scenario else config.size, scenario=config.scenario,
+    env = SingleAgentEnv(size=None if config.scenario else size, scenario=config.scenario,
                          learner=config.learner, opponent=config.opponent, observation=config.obs,
                          reward=config.reward, interface=config.interface)
     teacher = make_policy(TEACHER, seed=seed)

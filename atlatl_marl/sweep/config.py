@@ -12,7 +12,7 @@ import os
 from dataclasses import dataclass, fields
 
 from atlatl_marl.errors import UsageError
-from atlatl_marl.learn.config import TrainConfig, check_settings, derived, setting
+from atlatl_marl.learn.config import TrainConfig, check_settings, derived, parse_sizes, setting
 
 MODELS = ("local", "global", "rule-based", "random", "local-shared")
 DEFAULT_MODELS = ("local", "global", "rule-based", "random")
@@ -22,23 +22,6 @@ PAPER_LEVELS = list(range(3, 13))
 EVAL_SEED_BASE = 500_000
 #: Each trained model of a level gets its own training seed.
 TRAIN_SEED_OFFSET = {"local": 0, "global": 7, "local-shared": 13}  # evaluation games never overlap the training runs' seeds
-
-
-def parse_levels(text: str) -> tuple:
-    """``"3-12"``, ``"3,5,8"``, ``"3..5 8"``: the sorted levels named."""
-    out = []
-    try:
-        for part in text.replace(",", " ").split():
-            if "-" in part or ".." in part:
-                a, b = part.replace("..", "-").split("-")
-                out.extend(range(int(a), int(b) + 1))
-            else:
-                out.append(int(part))
-    except ValueError:
-        out = []
-    if not out or min(out) < 3:
-        raise ValueError("levels are board sides L >= 3, e.g. 3-12 or 3,5,8")
-    return tuple(sorted(set(out)))
 
 
 def parse_models(text: str) -> tuple:
@@ -56,7 +39,7 @@ class SweepConfig:
     command line lists them."""
 
     out: str = setting("--out", cli_default="runs/sweep", help="output folder")
-    levels: tuple = setting("--levels", default=tuple(PAPER_LEVELS), parse=parse_levels,
+    levels: tuple = setting("--levels", default=tuple(PAPER_LEVELS), parse=parse_sizes,
                             help="levels, e.g. 3-12 or 3,5,8")
     models: tuple = setting("--models", default=DEFAULT_MODELS, parse=parse_models,
                             help=f"comma list of {', '.join(MODELS)}")
