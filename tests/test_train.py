@@ -254,6 +254,18 @@ def test_frame_stacked_run_plays_with_its_own_history(tmp_path):
     assert np.array_equal(one.scores, many.scores)
 
 
+def test_the_batched_pit_loads_a_model_once_warm_up_included(tiny_run, monkeypatch):
+    import atlatl_marl.learn.model_policy as model_policy
+
+    loads = []
+    real = model_policy.load_model
+    monkeypatch.setattr(model_policy, "load_model", lambda *a, **k: loads.append(a) or real(*a, **k))
+    name = f"dqn:{tiny_run.model_path}"
+    result = pit_batched(name, "pass-agg", ScenarioSource(size=3), games=5, seed=2, batch=4)
+    assert len(loads) == 1
+    assert np.array_equal(result.scores, pit(name, "pass-agg", ScenarioSource(size=3), games=5, seed=2).scores)
+
+
 # --- the lockstep preset ----------------------------------------------------------------------
 
 def test_presets_fill_only_what_is_left_out():

@@ -29,14 +29,15 @@ def pit_batched(blue, red, source, games: int, seed: int = 0, batch: int = DEFAU
     forward pass per round. ``blue``/``red`` are policy names or built policies; a built
     policy without ``act_batch`` is used for one game at a time only when ``batch == 1``."""
     batch = max(1, min(int(batch), games))
-    if isinstance(blue, str) and isinstance(red, str) and warm_up:
-        # game 0 once, off the clock: a first run's compiling is not counted in the speed
-        pit_batched(blue, red, source, 1, seed, batch=1, progress=False, warm_up=False)
 
     def build(spec):
         return make_policy(spec) if isinstance(spec, str) else spec
 
     shared = [build(blue), build(red)]
+    if isinstance(blue, str) and isinstance(red, str) and warm_up:
+        # game 0 once, off the clock, with the policies just built (a model is loaded once): a
+        # first run's compiling is not counted in the speed
+        pit_batched(shared[0], shared[1], source, 1, seed, batch=1, progress=False, warm_up=False)
     batched = [hasattr(p, "act_batch") for p in shared]
     for side, spec in enumerate((blue, red)):
         if not batched[side] and not isinstance(spec, str) and batch > 1:
