@@ -129,18 +129,21 @@ def test_training_settings_come_from_train_config():
     derived = {f.name: f.metadata["source_field"] for f in fields(SweepConfig) if "source_field" in f.metadata}
     assert derived == {"preset": "preset", "train_steps": "steps", "net": "net", "algo": "algo", "eval_batch": "eval_batch",
                        "learning_starts": "learning_starts", "max_minutes": "max_minutes",
-                       "demonstrations": "demonstrations", "exploration_initial_eps": "exploration_initial_eps"}
+                       "demonstrations": "demonstrations", "exploration_initial_eps": "exploration_initial_eps",
+                       "imitation": "imitation", "imitation_weight": "imitation_weight"}
     sweep_fields = {f.name: f for f in fields(SweepConfig)}
     assert sweep_fields["train_steps"].metadata["minimum"] == train_fields["steps"].metadata["minimum"]
     assert sweep_fields["net"].metadata["choices"] == train_fields["net"].metadata["choices"]
     config = SweepConfig(out="o", train_steps=5000, net="paper", algo="masked-dqn")
     settings = config.train_settings()
     assert settings == {"preset": "lockstep", "steps": 5000, "net": "paper", "algo": "masked-dqn", "eval_batch": 256,
-                        "learning_starts": 500, "demonstrations": 0, "exploration_initial_eps": 1.0}
+                        "learning_starts": 500, "demonstrations": 0, "exploration_initial_eps": 1.0,
+                        "imitation": "ranking", "imitation_weight": 0.0}
     warm = SweepConfig(out="o", train_steps=5000, max_minutes=2.5, demonstrations=300, exploration_initial_eps=0.1)
     assert {k: warm.train_settings()[k] for k in ("max_minutes", "demonstrations", "exploration_initial_eps")} == {
         "max_minutes": 2.5, "demonstrations": 300, "exploration_initial_eps": 0.1}
-    assert "--train-minutes 2.5 --demonstrations 300 --initial-eps 0.1" in command_line(warm)
+    assert {"--train-minutes 2.5", "--demonstrations 300", "--initial-eps 0.1"} <= {
+        " ".join(pair) for pair in zip(command_line(warm).split(), command_line(warm).split()[1:])}
     TrainConfig(out="o", size=3, **settings)  # they are TrainConfig's keyword arguments
     assert command_line(config).startswith("atlatl sweep --out o --levels 3,4,5,6,7,8,9,10,11,12 --models ")
     assert "--train-steps 5000" in command_line(config) and "--resume-training" not in command_line(config)

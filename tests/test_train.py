@@ -42,7 +42,8 @@ def test_tiny_run_writes_model_and_metadata(tiny_run):
     assert set(meta["hyperparameters"]) == {
         "learning_rate", "buffer_size", "learning_starts", "batch_size", "gamma", "target_update_interval",
         "exploration_initial_eps", "exploration_final_eps", "exploration_fraction", "train_freq",
-        "gradient_steps", "net_arch", "n_envs", "ppo_n_steps", "demonstrations", "imitation_updates", "imitation"}
+        "gradient_steps", "net_arch", "n_envs", "ppo_n_steps", "demonstrations", "imitation_updates", "imitation",
+        "imitation_weight"}
     run = json.load(open(os.path.join(tiny_run.out, RUN_FILE)))
     assert TrainConfig.from_dict(run) == TrainConfig(out=tiny_run.out, obs="global", **TINY)
     assert {"torch", "stable_baselines3", "atlatl_marl"} <= set(meta["versions"])
@@ -436,3 +437,44 @@ def test_one_local_model_trains_across_sizes(tmp_path):
     single = [collect_demonstrations(TrainConfig(out="unused", obs="local", size=size, n_envs=4), 30, seed=seed)[0]
               for size, seed in ((3, 1), (5, 1 + 7919))]
     assert np.array_equal(observations, np.concatenate(single))
+
+
+def test_a_kept_warm_start_loss_holds_pass_aggs_ranking_through_training(tmp_path, monkeypatch):
+    """``--imitation-weight``: masked DQN's updates keep the margin loss on the demonstrations,
+    so the greedy policy still agrees with Pass-Agg after training; a resumed run keeps them
+    too. It needs a masked-DQN warm start."""
+    from atlatl_marl.learn.masked_dqn import large_margin_loss
+
+    q = torch.tensor([[1.0, 3.0, 2.0], [5.0, 0.0, 4.5]])
+    masks = torch.tensor([[True, True, True], [True, True, False]])
+    # row 0: the demonstrated action 1 leads by 1 < margin 2: loss 2 - 1; row 1: action 0 leads by 5 >= 2
+    assert float(large_margin_loss(q, torch.tensor([1, 0]), masks, margin=2.0)) == pytest.approx((1.0 + 0.0) / 2)
+
+    from atlatl_marl.learn.warm_start import collect_demonstrations
+
+    common = dict(obs="local", size=3, n_envs=4, learning_starts=50, demonstrations=1500, imitation_updates=300,
+                  eval_every=0, eval_games=0, progress=False, tensorboard=False, threads=1, learning_rate=5e-3)
+    agreement = {}
+    for weight in (0.0, 1.0):
+        config = TrainConfig(out=str(tmp_path / f"w{weight}"), steps=3000, checkpoint_every=1500,
+                             imitation_weight=weight, **common)
+        train(config)
+        obs, actions, masks, _ = collect_demonstrations(config, 1500, seed=99)  # other games than the fit's
+        net, _ = load_model(os.path.join(config.out, MODEL_FILE))
+        with torch.no_grad():
+            greedy = net(torch.as_tensor(obs)).masked_fill(~torch.as_tensor(masks), -torch.inf).argmax(dim=1)
+        agreement[weight] = float((greedy.numpy() == actions).mean())
+    assert agreement[1.0] > agreement[0.0] + 0.05 and agreement[1.0] > 0.8, agreement
+    # a run killed after its checkpoint at 1,500 steps resumes with the same demonstrations kept
+    from atlatl_marl.learn.masked_dqn import MaskedDQN
+    from atlatl_marl.learn.train import DEMONSTRATION_SEED_OFFSET
+
+    kept = []
+    real = MaskedDQN.keep_demonstrations
+    monkeypatch.setattr(MaskedDQN, "keep_demonstrations", lambda self, *a, **k: kept.append(a) or real(self, *a, **k))
+    for name in (MODEL_FILE, METADATA_FILE):
+        os.remove(os.path.join(config.out, name))
+    train(config, resume=True)
+    assert len(kept) == 1 and np.array_equal(kept[0][1], collect_demonstrations(config, 1500, config.seed + DEMONSTRATION_SEED_OFFSET)[1])
+    with pytest.raises(UsageError, match="imitation-weight"):
+        TrainConfig(out="unused", imitation_weight=1.0)

@@ -218,6 +218,10 @@ class TrainConfig:
     imitation: str = setting("--imitation", default="ranking", choices=IMITATION_TARGETS, hyperparameter=True,
                              help="how the warm start fits the Q-network: rank Pass-Agg's action first, or fit "
                                   "its Q-value to the return that followed, with a margin over the others")
+    imitation_weight: float = setting("--imitation-weight", default=0.0, minimum=0.0, maximum=1000.0,
+                                      hyperparameter=True,
+                                      help="keep the warm start's margin loss on Pass-Agg's decisions in every "
+                                           "masked-DQN update, with this weight (DQfD's lambda; 0: off)")
     train_freq: int | None = setting("--train-freq", default=None, minimum=1, hyperparameter=True,
                                      help="env steps (of all games together) between updates" + BY_PRESET)
     gradient_steps: int | None = setting("--gradient-steps", default=None, minimum=1, maximum=MAX_BATCH, hyperparameter=True,
@@ -262,6 +266,9 @@ class TrainConfig:
             if self.n_envs < len(self.sizes):
                 raise UsageError(f"--mixed-sizes {','.join(map(str, self.sizes))} needs at least "
                                  f"{len(self.sizes)} games (--envs)")
+        if self.imitation_weight and (not self.demonstrations or self.algo != "masked-dqn"):
+            raise UsageError("--imitation-weight keeps a masked-DQN warm start's loss: it needs --demonstrations "
+                             "and --algo masked-dqn")
         check_settings(self)
 
     @property

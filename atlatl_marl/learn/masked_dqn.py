@@ -71,6 +71,17 @@ class MaskedReplayBuffer(ReplayBuffer):
         return MaskedReplayBufferSamples(*tensors, masks)
 
 
+def large_margin_loss(q_values: torch.Tensor, actions: torch.Tensor, masks: torch.Tensor, margin: float) -> torch.Tensor:
+    """DQfD's supervised loss (Hester et al. 2018): how far the best legal action, with ``margin``
+    added to every action but the demonstrated one, is above the demonstrated action's value;
+    zero once that action leads every other legal one by ``margin``."""
+    chosen = q_values.gather(1, actions.reshape(-1, 1)).squeeze(1)
+    margins = torch.full_like(q_values, float(margin))
+    margins.scatter_(1, actions.reshape(-1, 1), 0.0)
+    best = (q_values + margins).masked_fill(~masks, -torch.inf).max(dim=1).values
+    return (best - chosen).mean()
+
+
 def masked_argmax(q_values: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
     """``argmax`` over legal actions only (``masks`` bool, same shape as ``q_values``)."""
     return q_values.masked_fill(~masks, -torch.inf).argmax(dim=1)
@@ -92,6 +103,16 @@ class MaskedDQN(DQN):
         super().__init__(policy, env, *args, replay_buffer_class=replay_buffer_class or MaskedReplayBuffer,
                          **kwargs)
         self._mask_rng = np.random.default_rng(kwargs.get("seed"))
+        self._demonstrations = None
+
+    def keep_demonstrations(self, observations, actions, masks, weight: float, margin: float,
+                            batch_size: int) -> None:
+        """Add ``weight`` times :func:`large_margin_loss` on ``batch_size`` of these
+        demonstrations to every gradient step (DQfD's supervised term, kept through training so
+        that TD's first, noisy updates cannot undo the warm start)."""
+        as_tensor = lambda a: torch.as_tensor(a, device=self.device)  # noqa: E731
+        self._demonstrations = (as_tensor(observations), as_tensor(actions).long(), as_tensor(masks).bool(),
+                                float(weight), float(margin), int(batch_size))
 
     def _env_masks(self) -> np.ndarray:
         return np.stack([np.asarray(m, dtype=bool) for m in self.env.env_method("action_masks")])
@@ -135,8 +156,16 @@ class MaskedDQN(DQN):
                 # a done transition's target ignores next_q (its mask may be skip-only)
                 next_q = torch.where(batch.dones.reshape(-1) > 0, torch.zeros_like(next_q), next_q)
                 target = batch.rewards + (1 - batch.dones) * self.gamma * next_q.reshape(-1, 1)
-            current = torch.gather(self.q_net(batch.observations), dim=1, index=batch.actions.long())
-            loss = F.smooth_l1_loss(current, target)
+            if self._demonstrations is None:
+                current = torch.gather(self.q_net(batch.observations), dim=1, index=batch.actions.long())
+                loss = F.smooth_l1_loss(current, target)
+            else:  # the replay batch and a demonstration batch in one forward pass
+                demo_obs, demo_actions, demo_masks, weight, margin, demo_batch = self._demonstrations
+                pick = torch.as_tensor(self._mask_rng.integers(0, len(demo_actions), size=demo_batch), device=self.device)
+                q_values = self.q_net(torch.cat([batch.observations, demo_obs[pick]]))
+                current = torch.gather(q_values[:len(target)], dim=1, index=batch.actions.long())
+                loss = F.smooth_l1_loss(current, target) + weight * large_margin_loss(
+                    q_values[len(target):], demo_actions[pick], demo_masks[pick], margin)
             losses.append(loss.item())
             self.policy.optimizer.zero_grad()
             loss.backward()

@@ -32,6 +32,8 @@ from atlatl_marl.learn.config import PPO_EPOCHS, TrainConfig
 EVAL_SEED_OFFSET = 10_000
 #: Demonstration games are drawn from this seed offset plus the run's seed.
 DEMONSTRATION_SEED_OFFSET = 20_000
+#: With --imitation-weight, each update's demonstration batch is the replay batch's size over this.
+DEMONSTRATION_BATCH_SHARE = 4
 #: Episodes over which the logged training score is averaged.
 SCORE_WINDOW = 100
 
@@ -130,8 +132,25 @@ def warm_start_model(config: TrainConfig, model) -> dict:
     started = time.perf_counter()
     demos = collect_demonstrations(config, config.demonstrations, config.seed + DEMONSTRATION_SEED_OFFSET)
     agreement = imitate(model, *demos, updates=config.imitation_updates, seed=config.seed, target=config.imitation)
+    keep_demonstrations(config, model, demos)
     return {"demonstrations": config.demonstrations, "updates": config.imitation_updates, "target": config.imitation,
             "agreement": round(agreement, 4), "seconds": round(time.perf_counter() - started, 2)}
+
+
+def keep_demonstrations(config: TrainConfig, model, demos=None) -> None:
+    """With ``--imitation-weight``, hand the demonstrations to masked DQN's updates (collected
+    again, the same ones, when a run resumes)."""
+    from atlatl_marl.learn.warm_start import margin
+
+    if not config.imitation_weight:
+        return
+    if demos is None:
+        from atlatl_marl.learn.warm_start import collect_demonstrations
+
+        demos = collect_demonstrations(config, config.demonstrations, config.seed + DEMONSTRATION_SEED_OFFSET)
+    observations, actions, masks, returns = demos
+    model.keep_demonstrations(observations, actions, masks, weight=config.imitation_weight, margin=margin(returns),
+                              batch_size=max(1, config.batch_size // DEMONSTRATION_BATCH_SHARE))
 
 
 def model_config(config: TrainConfig, model) -> dict:
@@ -351,6 +370,8 @@ def _train_run(config: TrainConfig, checkpointer: Checkpointer, latest: dict | N
     model = build_model(config, env, device)
     started = time.perf_counter()  # the warm start is part of the run's wall time and --max-minutes
     warm_start = warm_start_model(config, model) if latest is None and config.demonstrations else None
+    if latest is not None:
+        keep_demonstrations(config, model)
     state = {"evaluations": [], "next_eval": config.eval_every, "next_checkpoint": config.checkpoint_every,
              "wall_before": 0.0, "resumes": 0}
     if latest is not None:

@@ -115,7 +115,7 @@ def imitate(model, observations, actions, masks, returns, updates: int, seed: in
     if target not in IMITATION_TARGETS:
         raise UsageError(f"imitation target must be one of {', '.join(IMITATION_TARGETS)}, got {target!r}")
     return_all = torch.as_tensor(returns, dtype=torch.float32, device=device)
-    spread = max(float(np.std(returns)), 1e-6)
+    spread = margin(returns) / MARGIN_SHARE
     q_net.train()
     for _ in range(int(updates)):
         index = torch.as_tensor(rng.integers(0, len(actions), size=IMITATION_BATCH), device=device)
@@ -141,12 +141,16 @@ def _returns_loss(q, actions, masks, returns, spread: float):
     loss over the legal actions; both in units of the returns' spread."""
     import torch
 
+    from atlatl_marl.learn.masked_dqn import large_margin_loss
+
     chosen = q.gather(1, actions.reshape(-1, 1)).squeeze(1)
     regression = torch.nn.functional.mse_loss(chosen / spread, returns / spread)
-    margins = torch.full_like(q, MARGIN_SHARE * spread)
-    margins.scatter_(1, actions.reshape(-1, 1), 0.0)
-    best = (q + margins).masked_fill(~masks, -torch.inf).max(dim=1).values
-    return regression + MARGIN_WEIGHT * ((best - chosen) / spread).mean()
+    return regression + MARGIN_WEIGHT * large_margin_loss(q, actions, masks, MARGIN_SHARE * spread) / spread
 
 
-__all__ = ["IMITATION_TARGETS", "TEACHER", "collect_demonstrations", "discounted_returns", "imitate"]
+def margin(returns) -> float:
+    """The large-margin loss's margin for these demonstrations' returns (see MARGIN_SHARE)."""
+    return MARGIN_SHARE * max(float(np.std(np.asarray(returns))), 1e-6)
+
+
+__all__ = ["IMITATION_TARGETS", "TEACHER", "collect_demonstrations", "discounted_returns", "imitate", "margin"]

@@ -56,6 +56,7 @@ class SweepConfig:
                                              "is kept as it is then; --train-steps still sets the schedule)")
     demonstrations: int = derived(TrainConfig, "demonstrations")
     imitation: str = derived(TrainConfig, "imitation")
+    imitation_weight: float = derived(TrainConfig, "imitation_weight")
     exploration_initial_eps: float = derived(TrainConfig, "exploration_initial_eps")
     seed: int = setting("--seed", default=0, minimum=0, maximum=2**30, help="seed of the whole sweep")
     workers: int = setting("--workers", default=1, minimum=1, help="cells run at once (local processes)")
