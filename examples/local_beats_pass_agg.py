@@ -41,6 +41,10 @@ parser.add_argument("--max-minutes", type=float, default=None,
 parser.add_argument("--checkpoint-every", type=int, default=250_000, help="steps between resumable checkpoints")
 parser.add_argument("--demonstrations", type=int, default=0,
                     help="warm-start each run from this many of Pass-Agg's decisions (train --demonstrations)")
+parser.add_argument("--imitation", choices=("ranking", "returns"), default="ranking",
+                    help="how the warm start fits the Q-network (train --imitation)")
+parser.add_argument("--imitation-weight", type=float, default=0.0,
+                    help="keep the warm start's loss in every update with this weight (train --imitation-weight)")
 parser.add_argument("--initial-eps", type=float, default=None, help="the runs' first epsilon (train --initial-eps)")
 parser.add_argument("--games", type=int, default=10_000, help="evaluation games a model")
 parser.add_argument("--eval-seed", type=int, default=0, help="seed of the evaluation games")
@@ -58,7 +62,8 @@ def train_command(args, level, seed):
             "--steps", str(args.steps), "--seed", str(seed), "--out", run_dir(args, level, seed),
             "--eval-every", "50000", "--eval-games", "300", "--checkpoint-every", str(args.checkpoint_every),
             "--no-progress", "--threads", "1"] + (["--max-minutes", str(args.max_minutes)] if args.max_minutes else []) \
-        + (["--demonstrations", str(args.demonstrations)] if args.demonstrations else []) \
+        + (["--demonstrations", str(args.demonstrations), "--imitation", args.imitation,
+            "--imitation-weight", str(args.imitation_weight)] if args.demonstrations else []) \
         + (["--initial-eps", str(args.initial_eps)] if args.initial_eps is not None else [])
 
 
@@ -69,10 +74,12 @@ def train_one(job):
     if os.path.exists(os.path.join(out, RUN_FILE)):
         with open(os.path.join(out, RUN_FILE)) as f:
             saved = json.load(f)
+        warm = (args.imitation, args.imitation_weight) if args.demonstrations else ("ranking", 0.0)
         asked = (level, seed, args.steps, "lockstep", args.max_minutes, args.demonstrations,
-                 1.0 if args.initial_eps is None else args.initial_eps)
+                 1.0 if args.initial_eps is None else args.initial_eps, *warm)
         if (saved["size"], saved["seed"], saved["steps"], saved["preset"], saved.get("max_minutes"),
-                saved.get("demonstrations", 0), saved.get("exploration_initial_eps", 1.0)) != asked:
+                saved.get("demonstrations", 0), saved.get("exploration_initial_eps", 1.0),
+                saved.get("imitation", "ranking"), saved.get("imitation_weight", 0.0)) != asked:
             raise SystemExit(f"{out} holds another run (L={saved['size']}, seed {saved['seed']}, "
                              f"{saved['steps']} steps, at most {saved.get('max_minutes')} minutes); "
                              "choose another --out")
@@ -114,7 +121,8 @@ def main():
     lines = [f"{args.games:,} games a cell against Pass-Agg (seed {args.eval_seed}: the games Pass-Agg plays "
              f"against itself); {args.steps:,} training steps a model"
              + (f", at most {args.max_minutes:g} minutes" if args.max_minutes else "")
-             + (f", warm-started from {args.demonstrations:,} Pass-Agg decisions" if args.demonstrations else "")
+             + (f", warm-started from {args.demonstrations:,} Pass-Agg decisions (--imitation {args.imitation}, "
+                f"--imitation-weight {args.imitation_weight:g})" if args.demonstrations else "")
              + (f", first epsilon {args.initial_eps:g}" if args.initial_eps is not None else "")
              + "; each cell: mean +- standard error (wall time of training, steps reached)", "",
              "| L | " + " | ".join(f"Local, seed {s}" for s in args.seeds)
