@@ -315,7 +315,33 @@ def vec_masks(batch_static, batch_dynamic, geometry, masks):
 
 # --- The VecEnv -----------------------------------------------------------------------------
 
-class AtlatlVecEnv(_VecEnvBase):
+class _CompiledGamesVecEnv(_VecEnvBase):
+    """What the compiled games' VecEnvs share: their games are arrays, not env objects, so the
+    only per-game method is ``action_masks()`` (for maskable algorithms) and nothing is set."""
+
+    metadata = {"render_modes": []}
+
+    def action_masks(self) -> np.ndarray:
+        """Bool masks for maskable algorithms (sb3-contrib's MaskablePPO)."""
+        return self.masks().astype(bool)
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        raise AttributeError(f"the vector env's games are compiled state: {attr_name!r} cannot be set")
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
+        if method_name != "action_masks" or method_args or method_kwargs:
+            raise AttributeError(f"the vector env's games offer only action_masks(), not {method_name!r}")
+        masks = self.action_masks()
+        return [masks[k] for k in self._get_indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        return [None for _ in range(self.num_envs)]
+
+
+class AtlatlVecEnv(_CompiledGamesVecEnv):
     """``n_envs`` lockstep games of :class:`~atlatl_marl.envs.single_agent.SingleAgentEnv` (same arguments;
     ``opponent`` must be a built-in policy name) as one Stable-Baselines3 ``VecEnv``.
 
@@ -326,8 +352,6 @@ class AtlatlVecEnv(_VecEnvBase):
     ``final_score``, ``terminal_observation`` and ``TimeLimit.truncated`` (always False). Wrap it
     in SB3's ``VecMonitor`` for episode statistics.
     """
-
-    metadata = {"render_modes": []}
 
     def __init__(self, n_envs: int, size: int | None = None, scenario: str | os.PathLike | Scenario | None = None,
                  learner="blue", opponent: str = "pass-agg", observation: str = "global", reward: str = "paper",
@@ -521,9 +545,6 @@ class AtlatlVecEnv(_VecEnvBase):
         self._run(vec_masks, self._static, self._dynamic, self._geometry, masks)
         return masks
 
-    def action_masks(self) -> np.ndarray:
-        """Bool masks for maskable algorithms (sb3-contrib's MaskablePPO)."""
-        return self.masks().astype(bool)
 
     def close(self) -> None:
         pass
@@ -545,23 +566,8 @@ class AtlatlVecEnv(_VecEnvBase):
     def get_attr(self, attr_name: str, indices=None) -> list[Any]:
         return [self._attribute(attr_name, k) for k in self._get_indices(indices)]
 
-    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
-        raise AttributeError(f"the vector env's games are compiled state: {attr_name!r} cannot be set")
 
-    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
-        if method_name != "action_masks" or method_args or method_kwargs:
-            raise AttributeError(f"the vector env's games offer only action_masks(), not {method_name!r}")
-        masks = self.action_masks()
-        return [masks[k] for k in self._get_indices(indices)]
-
-    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
-        return [False for _ in self._get_indices(indices)]
-
-    def get_images(self) -> Sequence[np.ndarray | None]:
-        return [None for _ in range(self.num_envs)]
-
-
-class MixedSizesVecEnv(_VecEnvBase):
+class MixedSizesVecEnv(_CompiledGamesVecEnv):
     """Lockstep games on generated boards of several sizes as one VecEnv, for one local-observation
     model trained across sizes (the local view is 18 x 7 x 7 whatever the board).
 
@@ -569,8 +575,6 @@ class MixedSizesVecEnv(_VecEnvBase):
     extra games); each size's games are one :class:`AtlatlVecEnv`, and game ``k`` overall is
     seeded ``seed + k``. The observation space's bounds are the widest of the sizes'.
     """
-
-    metadata = {"render_modes": []}
 
     def __init__(self, n_envs: int, sizes: Sequence[int], seed: int | None = None, observation: str = "local",
                  **env_kwargs):
@@ -623,10 +627,8 @@ class MixedSizesVecEnv(_VecEnvBase):
                 [info for part_infos in infos for info in part_infos])
 
     def masks(self) -> np.ndarray:
+        """int8 ``(n_envs, num_actions)``: every size's masks, in game order."""
         return np.concatenate([part.masks() for part in self.parts])
-
-    def action_masks(self) -> np.ndarray:
-        return self.masks().astype(bool)
 
     def close(self) -> None:
         for part in self.parts:
@@ -645,20 +647,6 @@ class MixedSizesVecEnv(_VecEnvBase):
             out.append(self.observation_space if attr_name == "observation_space" else part.get_attr(attr_name, [j])[0])
         return out
 
-    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
-        raise AttributeError(f"the vector env's games are compiled state: {attr_name!r} cannot be set")
-
-    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
-        if method_name != "action_masks" or method_args or method_kwargs:
-            raise AttributeError(f"the vector env's games offer only action_masks(), not {method_name!r}")
-        masks = self.action_masks()
-        return [masks[k] for k in self._get_indices(indices)]
-
-    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
-        return [False for _ in self._get_indices(indices)]
-
-    def get_images(self) -> Sequence[np.ndarray | None]:
-        return [None for _ in range(self.num_envs)]
 
 
 __all__ = ["AtlatlVecEnv", "MixedSizesVecEnv", "OBSERVATION_KINDS"]
