@@ -147,3 +147,17 @@ def test_training_settings_come_from_train_config():
     TrainConfig(out="o", size=3, **settings)  # they are TrainConfig's keyword arguments
     assert command_line(config).startswith("atlatl sweep --out o --levels 3,4,5,6,7,8,9,10,11,12 --models ")
     assert "--train-steps 5000" in command_line(config) and "--resume-training" not in command_line(config)
+
+
+def test_the_report_says_how_the_models_were_trained(tmp_path):
+    from atlatl_marl.sweep import SweepConfig
+    from atlatl_marl.sweep.report import _training_description
+
+    paper = _training_description(SweepConfig(out=str(tmp_path), preset="paper", train_steps=20000))
+    assert paper.startswith("- trained models: dqn (paper preset), small network, 20,000 steps each, learning starts 2,000")
+    assert paper.endswith("the paper's other hyperparameters")
+    warm = _training_description(SweepConfig(out=str(tmp_path), train_steps=10**6, max_minutes=10, demonstrations=20000,
+                                             exploration_initial_eps=0.1))
+    assert "masked-dqn (lockstep preset)" in warm and "or 10 minutes, whichever came first" in warm
+    assert "warm-started from 20,000 of Pass-Agg's decisions (`--imitation ranking`" in warm
+    assert "first epsilon 0.1" in warm and "the preset's other settings" in warm

@@ -155,14 +155,43 @@ def write_outputs(config: SweepConfig, cells: dict, wall: float) -> None:
     atomic_write_text(os.path.join(out, "report.md"), _report(config, cells, hsd, crossover, wall, t1_md, t2_md))
 
 
-def _training_seconds(config: SweepConfig) -> float:
-    total = 0.0
+def _trained_metadata(config: SweepConfig) -> list[dict]:
+    """The ``model.json`` of every trained model of the sweep found in its folder."""
+    found = []
     for model, level in train_cells(config):
         path = os.path.join(model_dir(config, model, level), METADATA_FILE)
         if os.path.exists(path):
             with open(path) as f:
-                total += float(json.load(f).get("wall_seconds") or 0.0)
-    return total
+                found.append(json.load(f))
+    return found
+
+
+def _training_seconds(config: SweepConfig) -> float:
+    return sum(float(meta.get("wall_seconds") or 0.0) for meta in _trained_metadata(config))
+
+
+def _training_description(config: SweepConfig) -> str:
+    """How the sweep's models were trained, in one line: the settings it resolves to (its
+    preset's included) and the steps the models reached."""
+    from atlatl_marl.learn.config import TrainConfig
+
+    trained = TrainConfig(**config.train_settings(), out="unused", size=min(config.levels))
+    line = (f"- trained models: {trained.algo} ({trained.preset} preset), {trained.net} network, "
+            f"{config.train_steps:,} steps each")
+    if config.max_minutes:
+        line += f" or {config.max_minutes:g} minutes, whichever came first"
+    line += f", learning starts {trained.learning_starts:,}"
+    if trained.demonstrations:
+        line += (f", warm-started from {trained.demonstrations:,} of Pass-Agg's decisions (`--imitation "
+                 f"{trained.imitation}`, `--imitation-weight {trained.imitation_weight:g}`)")
+    if trained.exploration_initial_eps != 1.0:
+        line += f", first epsilon {trained.exploration_initial_eps:g}"
+    line += ("; the paper's other hyperparameters" if trained.preset == "paper"
+             else "; the preset's other settings (docs/learning.md)")
+    steps = [int(meta["steps"]) for meta in _trained_metadata(config) if "steps" in meta]
+    if steps:
+        line += f"; steps reached: {min(steps):,} to {max(steps):,}"
+    return line
 
 
 def _report(config, cells, hsd, crossover, wall, t1_md, t2_md) -> str:
@@ -178,8 +207,7 @@ def _report(config, cells, hsd, crossover, wall, t1_md, t2_md) -> str:
         + (f", {config.trained_eval_games} for trained models" if config.trained_eval_games is not None else "")
         + f"; boards of level L drawn from "
         f"seed {config.seed + EVAL_SEED_BASE} + L (the same boards for every model)",
-        f"- trained models: DQN ({config.algo}), {config.net} network, {config.train_steps} steps each, "
-        f"learning starts {config.learning_starts_for()}, the paper's other hyperparameters",
+        _training_description(config),
         f"- random model: `{config.random_policy}`",
         f"- atlatl-marl {__version__}, Python {platform.python_version()}, numpy {np.__version__}",
         f"- compute in the cells: training {_training_seconds(config):.0f} s (sum of the trained models' wall "
