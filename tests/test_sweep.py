@@ -153,11 +153,12 @@ def test_the_report_says_how_the_models_were_trained(tmp_path):
     from atlatl_marl.sweep import SweepConfig
     from atlatl_marl.sweep.report import _training_description
 
-    paper = _training_description(SweepConfig(out=str(tmp_path), preset="paper", train_steps=20000))
+    paper = _training_description(SweepConfig(out=str(tmp_path), preset="paper", train_steps=20000), [])
     assert paper.startswith("- trained models: dqn (paper preset), small network, 20,000 steps each, learning starts 2,000")
     assert paper.endswith("the paper's other hyperparameters")
     warm = _training_description(SweepConfig(out=str(tmp_path), train_steps=10**6, max_minutes=10, demonstrations=20000,
-                                             exploration_initial_eps=0.1))
+                                             exploration_initial_eps=0.1), [{"steps": 127_424}, {"steps": 1_000_000}])
     assert "masked-dqn (lockstep preset)" in warm and "or 10 minutes, whichever came first" in warm
     assert "warm-started from 20,000 of Pass-Agg's decisions (`--imitation ranking`" in warm
     assert "first epsilon 0.1" in warm and "the preset's other settings" in warm
+    assert warm.endswith("steps reached: 127,424 to 1,000,000") and "steps reached" not in paper

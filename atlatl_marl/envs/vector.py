@@ -545,7 +545,6 @@ class AtlatlVecEnv(_CompiledGamesVecEnv):
         self._run(vec_masks, self._static, self._dynamic, self._geometry, masks)
         return masks
 
-
     def close(self) -> None:
         pass
 
@@ -567,6 +566,11 @@ class AtlatlVecEnv(_CompiledGamesVecEnv):
         return [self._attribute(attr_name, k) for k in self._get_indices(indices)]
 
 
+def split_evenly(total: int, parts: int) -> list[int]:
+    """``total`` split into ``parts`` counts as equal as can be, the first ones one larger."""
+    return [total // parts + (i < total % parts) for i in range(parts)]
+
+
 class MixedSizesVecEnv(_CompiledGamesVecEnv):
     """Lockstep games on generated boards of several sizes as one VecEnv, for one local-observation
     model trained across sizes (the local view is 18 x 7 x 7 whatever the board).
@@ -586,7 +590,7 @@ class MixedSizesVecEnv(_CompiledGamesVecEnv):
         n_envs = int(n_envs)
         if n_envs < len(sizes):
             raise ValueError(f"{n_envs} games cannot cover {len(sizes)} sizes")
-        counts = [n_envs // len(sizes) + (i < n_envs % len(sizes)) for i in range(len(sizes))]
+        counts = split_evenly(n_envs, len(sizes))
         starts = np.cumsum([0] + counts)
         self.sizes = sizes
         self.parts = [AtlatlVecEnv(count, size=size, seed=None if seed is None else int(seed) + int(start),
@@ -648,5 +652,4 @@ class MixedSizesVecEnv(_CompiledGamesVecEnv):
         return out
 
 
-
-__all__ = ["AtlatlVecEnv", "MixedSizesVecEnv", "OBSERVATION_KINDS"]
+__all__ = ["AtlatlVecEnv", "MixedSizesVecEnv", "OBSERVATION_KINDS", "split_evenly"]

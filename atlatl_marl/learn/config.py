@@ -155,9 +155,19 @@ def parse_sizes(text: str) -> tuple:
                 out.append(int(part))
     except ValueError:
         out = []
-    if not out or min(out) < 3 or max(out) > MAX_MAP_SIDE:
+    return check_sizes(out)
+
+
+def check_sizes(sizes) -> tuple:
+    """``sizes`` (integers) sorted and without repeats; ValueError unless each is a board side
+    the generator draws (3 to MAX_MAP_SIDE)."""
+    try:  # each read as the command line reads it, so 3.0 or 3.7 is refused, not rounded
+        out = sorted({int(str(size)) for size in sizes})
+    except (TypeError, ValueError):
+        out = []
+    if not out or out[0] < 3 or out[-1] > MAX_MAP_SIDE:
         raise ValueError(f"board sizes are sides L from 3 to {MAX_MAP_SIDE}, e.g. 3-12 or 3,5,8")
-    return tuple(sorted(set(out)))
+    return tuple(out)
 
 
 @dataclass(kw_only=True)
@@ -257,8 +267,8 @@ class TrainConfig:
         require_one_source(self.size, self.scenario)
         if self.sizes is not None:
             try:  # a saved list, sorted and checked
-                self.sizes = parse_sizes(",".join(map(str, self.sizes)))
-            except (TypeError, ValueError) as e:
+                self.sizes = check_sizes(self.sizes)
+            except ValueError as e:
                 raise UsageError(f"mixed sizes: {e}") from None
             if self.scenario is not None or self.obs != "local" or self.vec_env == "dummy" or len(self.sizes) < 2:
                 raise UsageError("--mixed-sizes takes two or more generated sizes, with the local observation "

@@ -156,16 +156,17 @@ class MaskedDQN(DQN):
                 # a done transition's target ignores next_q (its mask may be skip-only)
                 next_q = torch.where(batch.dones.reshape(-1) > 0, torch.zeros_like(next_q), next_q)
                 target = batch.rewards + (1 - batch.dones) * self.gamma * next_q.reshape(-1, 1)
-            if self._demonstrations is None:
-                current = torch.gather(self.q_net(batch.observations), dim=1, index=batch.actions.long())
-                loss = F.smooth_l1_loss(current, target)
-            else:  # the replay batch and a demonstration batch in one forward pass
+            observations = batch.observations
+            if self._demonstrations is not None:  # a demonstration batch in the same forward pass
                 demo_obs, demo_actions, demo_masks, weight, margin, demo_batch = self._demonstrations
                 pick = torch.as_tensor(self._mask_rng.integers(0, len(demo_actions), size=demo_batch), device=self.device)
-                q_values = self.q_net(torch.cat([batch.observations, demo_obs[pick]]))
-                current = torch.gather(q_values[:len(target)], dim=1, index=batch.actions.long())
-                loss = F.smooth_l1_loss(current, target) + weight * large_margin_loss(
-                    q_values[len(target):], demo_actions[pick], demo_masks[pick], margin)
+                observations = torch.cat([observations, demo_obs[pick]])
+            q_values = self.q_net(observations)
+            current = torch.gather(q_values[:len(target)], dim=1, index=batch.actions.long())
+            loss = F.smooth_l1_loss(current, target)
+            if self._demonstrations is not None:
+                loss = loss + weight * large_margin_loss(q_values[len(target):], demo_actions[pick], demo_masks[pick],
+                                                         margin)
             losses.append(loss.item())
             self.policy.optimizer.zero_grad()
             loss.backward()

@@ -35,6 +35,8 @@ MARGIN_SHARE = 0.1
 #: as their mean), so at weight 1 the regression drowns the ranking (56% agreement after 500
 #: minibatches at L = 5 against 93% for ``ranking``); at 30 it is 97% after 2,000.
 MARGIN_WEIGHT = 30.0
+#: With mixed sizes, size i's demonstration games are seeded this far times i from the first's.
+SIZE_SEED_STRIDE = 7919
 
 
 def collect_demonstrations(config: TrainConfig, count: int, seed: int):
@@ -42,8 +44,10 @@ def collect_demonstrations(config: TrainConfig, count: int, seed: int):
     sizes (concatenated, in size order)."""
     if not config.sizes:
         return collect_game_demonstrations(config, config.size, count, seed)
-    counts = [count // len(config.sizes) + (i < count % len(config.sizes)) for i in range(len(config.sizes))]
-    parts = [collect_game_demonstrations(config, size, n, seed + 7919 * i)
+    from atlatl_marl.envs.vector import split_evenly
+
+    counts = split_evenly(count, len(config.sizes))
+    parts = [collect_game_demonstrations(config, size, n, seed + SIZE_SEED_STRIDE * i)
              for i, (size, n) in enumerate(zip(config.sizes, counts)) if n]
     return tuple(np.concatenate(arrays) for arrays in zip(*parts))
 
@@ -115,7 +119,7 @@ def imitate(model, observations, actions, masks, returns, updates: int, seed: in
     if target not in IMITATION_TARGETS:
         raise UsageError(f"imitation target must be one of {', '.join(IMITATION_TARGETS)}, got {target!r}")
     return_all = torch.as_tensor(returns, dtype=torch.float32, device=device)
-    spread = margin(returns) / MARGIN_SHARE
+    spread = returns_spread(returns)
     q_net.train()
     for _ in range(int(updates)):
         index = torch.as_tensor(rng.integers(0, len(actions), size=IMITATION_BATCH), device=device)
@@ -148,9 +152,15 @@ def _returns_loss(q, actions, masks, returns, spread: float):
     return regression + MARGIN_WEIGHT * large_margin_loss(q, actions, masks, MARGIN_SHARE * spread) / spread
 
 
+def returns_spread(returns) -> float:
+    """The standard deviation of the demonstrations' returns (kept above zero): the ``returns``
+    fit's unit."""
+    return max(float(np.std(np.asarray(returns))), 1e-6)
+
+
 def margin(returns) -> float:
     """The large-margin loss's margin for these demonstrations' returns (see MARGIN_SHARE)."""
-    return MARGIN_SHARE * max(float(np.std(np.asarray(returns))), 1e-6)
+    return MARGIN_SHARE * returns_spread(returns)
 
 
-__all__ = ["IMITATION_TARGETS", "TEACHER", "collect_demonstrations", "discounted_returns", "imitate", "margin"]
+__all__ = ["IMITATION_TARGETS", "TEACHER", "collect_demonstrations", "discounted_returns", "imitate", "margin", "returns_spread"]

@@ -166,13 +166,10 @@ def _trained_metadata(config: SweepConfig) -> list[dict]:
     return found
 
 
-def _training_seconds(config: SweepConfig) -> float:
-    return sum(float(meta.get("wall_seconds") or 0.0) for meta in _trained_metadata(config))
-
-
-def _training_description(config: SweepConfig) -> str:
+def _training_description(config: SweepConfig, trained_metadata: list[dict]) -> str:
     """How the sweep's models were trained, in one line: the settings it resolves to (its
-    preset's included) and the steps the models reached."""
+    preset's included) and the steps the models reached (``trained_metadata``: their
+    ``model.json``)."""
     from atlatl_marl.learn.config import TrainConfig
 
     trained = TrainConfig(**config.train_settings(), out="unused", size=min(config.levels))
@@ -188,7 +185,7 @@ def _training_description(config: SweepConfig) -> str:
         line += f", first epsilon {trained.exploration_initial_eps:g}"
     line += ("; the paper's other hyperparameters" if trained.preset == "paper"
              else "; the preset's other settings (docs/learning.md)")
-    steps = [int(meta["steps"]) for meta in _trained_metadata(config) if "steps" in meta]
+    steps = [int(meta["steps"]) for meta in trained_metadata if "steps" in meta]
     if steps:
         line += f"; steps reached: {min(steps):,} to {max(steps):,}"
     return line
@@ -199,6 +196,8 @@ def _report(config, cells, hsd, crossover, wall, t1_md, t2_md) -> str:
 
     from atlatl_marl import __version__
 
+    trained = _trained_metadata(config)
+    training_seconds = sum(float(meta.get("wall_seconds") or 0.0) for meta in trained)
     lines = [
         "# The paper's experiment, regenerated", "",
         "## What was run", "",
@@ -207,10 +206,10 @@ def _report(config, cells, hsd, crossover, wall, t1_md, t2_md) -> str:
         + (f", {config.trained_eval_games} for trained models" if config.trained_eval_games is not None else "")
         + f"; boards of level L drawn from "
         f"seed {config.seed + EVAL_SEED_BASE} + L (the same boards for every model)",
-        _training_description(config),
+        _training_description(config, trained),
         f"- random model: `{config.random_policy}`",
         f"- atlatl-marl {__version__}, Python {platform.python_version()}, numpy {np.__version__}",
-        f"- compute in the cells: training {_training_seconds(config):.0f} s (sum of the trained models' wall "
+        f"- compute in the cells: training {training_seconds:.0f} s (sum of the trained models' wall "
         f"times), evaluation {sum(c.get('seconds', 0.0) for c in cells.values()):.0f} s (sum over cells); "
         f"wall time of this invocation: {wall:.0f} s (cells already on disk are not re-run)", "",
         "## Results", "", t1_md, t2_md,
