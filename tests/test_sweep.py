@@ -130,7 +130,8 @@ def test_training_settings_come_from_train_config():
     assert derived == {"preset": "preset", "train_steps": "steps", "net": "net", "algo": "algo", "eval_batch": "eval_batch",
                        "learning_starts": "learning_starts", "max_minutes": "max_minutes",
                        "demonstrations": "demonstrations", "exploration_initial_eps": "exploration_initial_eps",
-                       "imitation": "imitation", "imitation_weight": "imitation_weight"}
+                       "imitation": "imitation", "imitation_weight": "imitation_weight",
+                       "imitation_decay_steps": "imitation_decay_steps"}
     sweep_fields = {f.name: f for f in fields(SweepConfig)}
     assert sweep_fields["train_steps"].metadata["minimum"] == train_fields["steps"].metadata["minimum"]
     assert sweep_fields["net"].metadata["choices"] == train_fields["net"].metadata["choices"]
@@ -138,7 +139,7 @@ def test_training_settings_come_from_train_config():
     settings = config.train_settings()
     assert settings == {"preset": "lockstep", "steps": 5000, "net": "paper", "algo": "masked-dqn", "eval_batch": 256,
                         "learning_starts": 500, "demonstrations": 0, "exploration_initial_eps": 1.0,
-                        "imitation": "ranking", "imitation_weight": 0.0}
+                        "imitation": "ranking", "imitation_weight": 0.0, "imitation_decay_steps": 0}
     warm = SweepConfig(out="o", train_steps=5000, max_minutes=2.5, demonstrations=300, exploration_initial_eps=0.1)
     assert {k: warm.train_settings()[k] for k in ("max_minutes", "demonstrations", "exploration_initial_eps")} == {
         "max_minutes": 2.5, "demonstrations": 300, "exploration_initial_eps": 0.1}

@@ -43,7 +43,7 @@ def test_tiny_run_writes_model_and_metadata(tiny_run):
         "learning_rate", "buffer_size", "learning_starts", "batch_size", "gamma", "target_update_interval",
         "exploration_initial_eps", "exploration_final_eps", "exploration_fraction", "train_freq",
         "gradient_steps", "net_arch", "n_envs", "ppo_n_steps", "demonstrations", "imitation_updates", "imitation",
-        "imitation_weight"}
+        "imitation_weight", "imitation_decay_steps"}
     run = json.load(open(os.path.join(tiny_run.out, RUN_FILE)))
     assert TrainConfig.from_dict(run) == TrainConfig(out=tiny_run.out, obs="global", **TINY)
     assert {"torch", "stable_baselines3", "atlatl_marl"} <= set(meta["versions"])
@@ -478,3 +478,37 @@ def test_a_kept_warm_start_loss_holds_pass_aggs_ranking_through_training(tmp_pat
     assert len(kept) == 1 and np.array_equal(kept[0][1], collect_demonstrations(config, 1500, config.seed + DEMONSTRATION_SEED_OFFSET)[1])
     with pytest.raises(UsageError, match="imitation-weight"):
         TrainConfig(out="unused", imitation_weight=1.0)
+    with pytest.raises(UsageError, match="imitation-weight"):
+        TrainConfig(out="unused", demonstrations=10, imitation_decay_steps=100)
+
+
+@pytest.mark.parametrize("weight, decay_steps, steps, expected", [
+    (2.0, 0, 0, 2.0), (2.0, 0, 10**6, 2.0),  # fixed (DQfD)
+    (2.0, 1000, 0, 2.0), (2.0, 1000, 250, 1.5), (2.0, 1000, 1000, 0.0), (2.0, 1000, 5000, 0.0),
+])
+def test_kept_weight_falls_linearly_to_zero(weight, decay_steps, steps, expected):
+    from atlatl_marl.learn.masked_dqn import kept_weight
+
+    assert kept_weight(weight, decay_steps, steps) == pytest.approx(expected)
+
+
+def test_a_decayed_kept_loss_stops_drawing_demonstrations(tmp_path, monkeypatch):
+    """With --imitation-decay-steps the margin loss is in the early updates only: past the decay
+    no update draws a demonstration batch."""
+    import atlatl_marl.learn.masked_dqn as masked_dqn
+
+    calls = []
+    real = masked_dqn.large_margin_loss
+
+    def counted(*args, **kwargs):
+        calls.append(None)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(masked_dqn, "large_margin_loss", counted)
+    config = TrainConfig(out=str(tmp_path / "decay"), obs="local", size=3, n_envs=4, steps=2000, learning_starts=50,
+                         train_freq=4, gradient_steps=1, demonstrations=200, imitation_updates=10,
+                         imitation_weight=1.0, imitation_decay_steps=600, eval_every=0, eval_games=0,
+                         checkpoint_every=0, progress=False, tensorboard=False, threads=1)
+    train(config)
+    # an update every 4 x 4 steps of the four games: about 34 from 50 to 600, the ~87 after it have none
+    assert 28 <= len(calls) <= 40, len(calls)

@@ -232,6 +232,10 @@ class TrainConfig:
                                       hyperparameter=True,
                                       help="keep the warm start's margin loss on Pass-Agg's decisions in every "
                                            "masked-DQN update, with this weight (DQfD's lambda; 0: off)")
+    imitation_decay_steps: int = setting("--imitation-decay-steps", default=0, minimum=0, maximum=MAX_STEPS,
+                                         hyperparameter=True,
+                                         help="lower the kept loss's weight linearly to zero over this many "
+                                              "steps (0: keep it fixed)")
     train_freq: int | None = setting("--train-freq", default=None, minimum=1, hyperparameter=True,
                                      help="env steps (of all games together) between updates" + BY_PRESET)
     gradient_steps: int | None = setting("--gradient-steps", default=None, minimum=1, maximum=MAX_BATCH, hyperparameter=True,
@@ -279,6 +283,8 @@ class TrainConfig:
         if self.imitation_weight and (not self.demonstrations or self.algo != "masked-dqn"):
             raise UsageError("--imitation-weight keeps a masked-DQN warm start's loss: it needs --demonstrations "
                              "and --algo masked-dqn")
+        if self.imitation_decay_steps and not self.imitation_weight:
+            raise UsageError("--imitation-decay-steps lowers the kept warm-start loss: it needs --imitation-weight")
         check_settings(self)
 
     @property

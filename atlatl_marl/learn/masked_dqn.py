@@ -82,6 +82,15 @@ def large_margin_loss(q_values: torch.Tensor, actions: torch.Tensor, masks: torc
     return (best - chosen).mean()
 
 
+def kept_weight(weight: float, decay_steps: int, steps: int) -> float:
+    """The kept demonstration loss's weight after ``steps`` env steps: ``weight`` throughout
+    when ``decay_steps`` is 0 (DQfD), else falling linearly from ``weight`` to zero at
+    ``decay_steps``."""
+    if not decay_steps:
+        return weight
+    return weight * max(0.0, 1.0 - steps / decay_steps)
+
+
 def masked_argmax(q_values: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
     """``argmax`` over legal actions only (``masks`` bool, same shape as ``q_values``)."""
     return q_values.masked_fill(~masks, -torch.inf).argmax(dim=1)
@@ -106,13 +115,23 @@ class MaskedDQN(DQN):
         self._demonstrations = None
 
     def keep_demonstrations(self, observations, actions, masks, weight: float, margin: float,
-                            batch_size: int) -> None:
+                            batch_size: int, decay_steps: int = 0) -> None:
         """Add ``weight`` times :func:`large_margin_loss` on ``batch_size`` of these
         demonstrations to every gradient step (DQfD's supervised term, kept through training so
-        that TD's first, noisy updates cannot undo the warm start)."""
+        that TD's first, noisy updates cannot undo the warm start).
+
+        With ``decay_steps`` the weight falls linearly to zero over that many env steps
+        (:func:`kept_weight`), so the learner starts held at its teacher's level and is then free
+        to pass it; once it is zero the demonstration batch is no longer drawn."""
         as_tensor = lambda a: torch.as_tensor(a, device=self.device)  # noqa: E731
         self._demonstrations = (as_tensor(observations), as_tensor(actions).long(), as_tensor(masks).bool(),
                                 float(weight), float(margin), int(batch_size))
+        self._demonstration_decay_steps = int(decay_steps)
+
+    def _kept_weight(self) -> float:
+        if self._demonstrations is None:
+            return 0.0
+        return kept_weight(self._demonstrations[3], self._demonstration_decay_steps, self.num_timesteps)
 
     def _env_masks(self) -> np.ndarray:
         return np.stack([np.asarray(m, dtype=bool) for m in self.env.env_method("action_masks")])
@@ -157,14 +176,15 @@ class MaskedDQN(DQN):
                 next_q = torch.where(batch.dones.reshape(-1) > 0, torch.zeros_like(next_q), next_q)
                 target = batch.rewards + (1 - batch.dones) * self.gamma * next_q.reshape(-1, 1)
             observations = batch.observations
-            if self._demonstrations is not None:  # a demonstration batch in the same forward pass
-                demo_obs, demo_actions, demo_masks, weight, margin, demo_batch = self._demonstrations
+            weight = self._kept_weight()
+            if weight > 0:  # a demonstration batch in the same forward pass
+                demo_obs, demo_actions, demo_masks, _, margin, demo_batch = self._demonstrations
                 pick = torch.as_tensor(self._mask_rng.integers(0, len(demo_actions), size=demo_batch), device=self.device)
                 observations = torch.cat([observations, demo_obs[pick]])
             q_values = self.q_net(observations)
             current = torch.gather(q_values[:len(target)], dim=1, index=batch.actions.long())
             loss = F.smooth_l1_loss(current, target)
-            if self._demonstrations is not None:
+            if weight > 0:
                 loss = loss + weight * large_margin_loss(q_values[len(target):], demo_actions[pick], demo_masks[pick],
                                                          margin)
             losses.append(loss.item())

@@ -150,7 +150,8 @@ def keep_demonstrations(config: TrainConfig, model, demos=None) -> None:
         demos = collect_demonstrations(config, config.demonstrations, config.seed + DEMONSTRATION_SEED_OFFSET)
     observations, actions, masks, returns = demos
     model.keep_demonstrations(observations, actions, masks, weight=config.imitation_weight, margin=margin(returns),
-                              batch_size=max(1, config.batch_size // DEMONSTRATION_BATCH_SHARE))
+                              batch_size=max(1, config.batch_size // DEMONSTRATION_BATCH_SHARE),
+                              decay_steps=config.imitation_decay_steps)
 
 
 def model_config(config: TrainConfig, model) -> dict:

@@ -57,6 +57,7 @@ class SweepConfig:
     demonstrations: int = derived(TrainConfig, "demonstrations")
     imitation: str = derived(TrainConfig, "imitation")
     imitation_weight: float = derived(TrainConfig, "imitation_weight")
+    imitation_decay_steps: int = derived(TrainConfig, "imitation_decay_steps")
     exploration_initial_eps: float = derived(TrainConfig, "exploration_initial_eps")
     seed: int = setting("--seed", default=0, minimum=0, maximum=2**30, help="seed of the whole sweep")
     workers: int = setting("--workers", default=1, minimum=1, help="cells run at once (local processes)")

@@ -180,7 +180,9 @@ def _training_description(config: SweepConfig, trained_metadata: list[dict]) -> 
     line += f", learning starts {trained.learning_starts:,}"
     if trained.demonstrations:
         line += (f", warm-started from {trained.demonstrations:,} of Pass-Agg's decisions (`--imitation "
-                 f"{trained.imitation}`, `--imitation-weight {trained.imitation_weight:g}`)")
+                 f"{trained.imitation}`, `--imitation-weight {trained.imitation_weight:g}`"
+                 + (f", `--imitation-decay-steps {trained.imitation_decay_steps:,}`"
+                    if trained.imitation_decay_steps else "") + ")")
     if trained.exploration_initial_eps != 1.0:
         line += f", first epsilon {trained.exploration_initial_eps:g}"
     line += ("; the paper's other hyperparameters" if trained.preset == "paper"
