@@ -113,6 +113,7 @@ class MaskedDQN(DQN):
                          **kwargs)
         self._mask_rng = np.random.default_rng(kwargs.get("seed"))
         self._demonstrations = None
+        self._demonstration_decay_steps = 0
 
     def keep_demonstrations(self, observations, actions, masks, weight: float, margin: float,
                             batch_size: int, decay_steps: int = 0) -> None:
@@ -121,8 +122,8 @@ class MaskedDQN(DQN):
         that TD's first, noisy updates cannot undo the warm start).
 
         With ``decay_steps`` the weight falls linearly to zero over that many env steps
-        (:func:`kept_weight`), so the learner starts held at its teacher's level and is then free
-        to pass it; once it is zero the demonstration batch is no longer drawn."""
+        (:func:`kept_weight`): the learner starts held near its teacher and is later left to TD
+        alone; once the weight is zero the demonstration batch is no longer drawn."""
         as_tensor = lambda a: torch.as_tensor(a, device=self.device)  # noqa: E731
         self._demonstrations = (as_tensor(observations), as_tensor(actions).long(), as_tensor(masks).bool(),
                                 float(weight), float(margin), int(batch_size))
