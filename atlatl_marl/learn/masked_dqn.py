@@ -91,6 +91,18 @@ def kept_weight(weight: float, decay_steps: int, steps: int) -> float:
     return weight * max(0.0, 1.0 - steps / decay_steps)
 
 
+class KeptDemonstrations(NamedTuple):
+    """Demonstrations whose margin loss stays in masked DQN's updates (see ``keep_demonstrations``)."""
+
+    observations: torch.Tensor
+    actions: torch.Tensor
+    masks: torch.Tensor
+    weight: float
+    margin: float
+    batch_size: int
+    decay_steps: int
+
+
 def masked_argmax(q_values: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
     """``argmax`` over legal actions only (``masks`` bool, same shape as ``q_values``)."""
     return q_values.masked_fill(~masks, -torch.inf).argmax(dim=1)
@@ -112,8 +124,7 @@ class MaskedDQN(DQN):
         super().__init__(policy, env, *args, replay_buffer_class=replay_buffer_class or MaskedReplayBuffer,
                          **kwargs)
         self._mask_rng = np.random.default_rng(kwargs.get("seed"))
-        self._demonstrations = None
-        self._demonstration_decay_steps = 0
+        self._demonstrations: KeptDemonstrations | None = None
 
     def keep_demonstrations(self, observations, actions, masks, weight: float, margin: float,
                             batch_size: int, decay_steps: int = 0) -> None:
@@ -125,14 +136,13 @@ class MaskedDQN(DQN):
         (:func:`kept_weight`): the learner starts held near its teacher and is later left to TD
         alone; once the weight is zero the demonstration batch is no longer drawn."""
         as_tensor = lambda a: torch.as_tensor(a, device=self.device)  # noqa: E731
-        self._demonstrations = (as_tensor(observations), as_tensor(actions).long(), as_tensor(masks).bool(),
-                                float(weight), float(margin), int(batch_size))
-        self._demonstration_decay_steps = int(decay_steps)
+        self._demonstrations = KeptDemonstrations(as_tensor(observations), as_tensor(actions).long(),
+                                                  as_tensor(masks).bool(), float(weight), float(margin),
+                                                  int(batch_size), int(decay_steps))
 
     def _kept_weight(self) -> float:
-        if self._demonstrations is None:
-            return 0.0
-        return kept_weight(self._demonstrations[3], self._demonstration_decay_steps, self.num_timesteps)
+        kept = self._demonstrations
+        return 0.0 if kept is None else kept_weight(kept.weight, kept.decay_steps, self.num_timesteps)
 
     def _env_masks(self) -> np.ndarray:
         return np.stack([np.asarray(m, dtype=bool) for m in self.env.env_method("action_masks")])
@@ -179,15 +189,16 @@ class MaskedDQN(DQN):
             observations = batch.observations
             weight = self._kept_weight()
             if weight > 0:  # a demonstration batch in the same forward pass
-                demo_obs, demo_actions, demo_masks, _, margin, demo_batch = self._demonstrations
-                pick = torch.as_tensor(self._mask_rng.integers(0, len(demo_actions), size=demo_batch), device=self.device)
-                observations = torch.cat([observations, demo_obs[pick]])
+                kept = self._demonstrations
+                pick = torch.as_tensor(self._mask_rng.integers(0, len(kept.actions), size=kept.batch_size),
+                                       device=self.device)
+                observations = torch.cat([observations, kept.observations[pick]])
             q_values = self.q_net(observations)
             current = torch.gather(q_values[:len(target)], dim=1, index=batch.actions.long())
             loss = F.smooth_l1_loss(current, target)
             if weight > 0:
-                loss = loss + weight * large_margin_loss(q_values[len(target):], demo_actions[pick], demo_masks[pick],
-                                                         margin)
+                loss = loss + weight * large_margin_loss(q_values[len(target):], kept.actions[pick], kept.masks[pick],
+                                                         kept.margin)
             losses.append(loss.item())
             self.policy.optimizer.zero_grad()
             loss.backward()

@@ -179,10 +179,10 @@ def _training_description(config: SweepConfig, trained_metadata: list[dict]) -> 
         line += f" or {config.max_minutes:g} minutes, whichever came first"
     line += f", learning starts {trained.learning_starts:,}"
     if trained.demonstrations:
-        line += (f", warm-started from {trained.demonstrations:,} of Pass-Agg's decisions (`--imitation "
-                 f"{trained.imitation}`, `--imitation-weight {trained.imitation_weight:g}`"
-                 + (f", `--imitation-decay-steps {trained.imitation_decay_steps:,}`"
-                    if trained.imitation_decay_steps else "") + ")")
+        options = [f"`--imitation {trained.imitation}`", f"`--imitation-weight {trained.imitation_weight:g}`"]
+        if trained.imitation_decay_steps:
+            options.append(f"`--imitation-decay-steps {trained.imitation_decay_steps:,}`")
+        line += f", warm-started from {trained.demonstrations:,} of Pass-Agg's decisions ({', '.join(options)})"
     if trained.exploration_initial_eps != 1.0:
         line += f", first epsilon {trained.exploration_initial_eps:g}"
     line += ("; the paper's other hyperparameters" if trained.preset == "paper"
