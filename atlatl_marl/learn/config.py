@@ -65,6 +65,8 @@ MAX_BUFFER = 10_000_000
 MAX_BATCH = 65_536
 #: Frames a run may stack: the paper stacks none; a model file may hold no more (learn/model_file.py).
 MAX_FRAME_STACK = 32
+#: The longest n-step window: gamma ** 20 is below a quarter at the paper's gamma.
+MAX_N_STEP = 20
 MAX_EVAL_GAMES = 10**7
 #: A run's seed, with room for the offsets added to it (evaluation games, resumed envs) below
 #: the 2^32 that SB3's and numpy's legacy seeding accept.
@@ -213,6 +215,9 @@ class TrainConfig:
                                           help="random steps before the first update" + BY_PRESET)
     batch_size: int = setting("--batch-size", default=64, minimum=1, maximum=MAX_BATCH, hyperparameter=True, help="minibatch size")
     gamma: float = setting("--gamma", default=0.93, minimum=0.0, maximum=1.0, hyperparameter=True, help="discount factor")
+    n_step: int = setting("--n-step", default=1, metavar="N", minimum=1, maximum=MAX_N_STEP, hyperparameter=True,
+                          help="DQN's TD target sums N rewards of the game before the target network's "
+                               "value, discounted by gamma ** N (n-step returns; 1: the one-step target)")
     target_update_interval: int = setting("--target-update", default=1000, minimum=1, hyperparameter=True,
                                           help="steps between target network updates")
     exploration_initial_eps: float = setting("--initial-eps", default=1.0, minimum=0.0, maximum=1.0, hyperparameter=True,
@@ -283,6 +288,8 @@ class TrainConfig:
         if self.imitation_weight and (not self.demonstrations or self.algo != "masked-dqn"):
             raise UsageError("--imitation-weight keeps a masked-DQN warm start's loss: it needs --demonstrations "
                              "and --algo masked-dqn")
+        if self.n_step > 1 and self.algo == "maskable-ppo":
+            raise UsageError("--n-step sets DQN's TD target: use --algo masked-dqn or dqn")
         if self.imitation_decay_steps and not self.imitation_weight:
             raise UsageError("--imitation-decay-steps lowers the kept warm-start loss: it needs --imitation-weight")
         check_settings(self)

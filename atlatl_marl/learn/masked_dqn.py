@@ -34,17 +34,29 @@ class MaskedReplayBufferSamples(NamedTuple):
     dones: torch.Tensor
     rewards: torch.Tensor
     next_action_masks: torch.Tensor
+    #: what the target's value is discounted by: gamma, or gamma ** k for a k-step return
+    discounts: torch.Tensor
 
 
 class MaskedReplayBuffer(ReplayBuffer):
-    """A replay buffer that also keeps each transition's next-state action mask."""
+    """A replay buffer that also keeps each transition's next-state action mask.
+
+    With ``n_steps > 1`` a sample is an n-step transition (as SB3's ``NStepReplayBuffer``):
+    the discounted sum of up to ``n_steps`` rewards of one game, the observation and mask where
+    they end, and ``gamma ** k`` for the ``k`` steps taken. A window ends early at a game's end
+    (terminal or truncated) and at the newest stored step, past which the rows are older games.
+    """
 
     def __init__(self, buffer_size, observation_space, action_space, device="auto", n_envs=1,
-                 optimize_memory_usage=False, handle_timeout_termination=True):
+                 optimize_memory_usage=False, handle_timeout_termination=True, n_steps: int = 1,
+                 gamma: float = 0.99):
         super().__init__(buffer_size, observation_space, action_space, device, n_envs,
                          optimize_memory_usage, handle_timeout_termination)
         if optimize_memory_usage:
             raise ValueError("MaskedReplayBuffer keeps next observations: optimize_memory_usage is not supported")
+        if int(n_steps) < 1:
+            raise ValueError(f"n_steps must be at least 1, got {n_steps}")
+        self.n_steps, self.gamma = int(n_steps), float(gamma)
         self.next_action_masks = np.ones((self.buffer_size, self.n_envs, int(action_space.n)), dtype=bool)
 
     def add(self, obs, next_obs, action, reward, done, infos: list[dict[str, Any]]) -> None:
@@ -56,19 +68,39 @@ class MaskedReplayBuffer(ReplayBuffer):
             self.next_action_masks[pos, env_index] = np.asarray(mask, dtype=bool)
         super().add(obs, next_obs, action, reward, done, infos)
 
+    def _window(self, batch_inds: np.ndarray, env_indices: np.ndarray, env):
+        """Each sample's n-step window: its last row, its discounted reward sum and its length."""
+        rows = (batch_inds[:, None] + np.arange(self.n_steps)) % self.buffer_size  # (batch, n)
+        envs = env_indices[:, None]
+        ends = (self.dones[rows, envs] > 0) | (self.timeouts[rows, envs] > 0) | (rows == (self.pos - 1) % self.buffer_size)
+        ends[:, -1] = True
+        last = ends.argmax(axis=1)  # the first row that ends the window
+        taken = np.arange(self.n_steps) <= last[:, None]
+        powers = self.gamma ** np.arange(self.n_steps, dtype=np.float64)
+        rewards = self._normalize_reward(self.rewards[rows, envs], env)
+        returns = (rewards * powers * taken).sum(axis=1)
+        return rows[np.arange(len(rows)), last], returns, last + 1
+
     def _get_samples(self, batch_inds, env=None) -> MaskedReplayBufferSamples:
         env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
-        dones = self.dones[batch_inds, env_indices] * (1 - self.timeouts[batch_inds, env_indices])
+        if self.n_steps == 1:
+            last, rewards = batch_inds, self._normalize_reward(self.rewards[batch_inds, env_indices], env)
+            discounts = np.full(len(batch_inds), self.gamma)
+        else:
+            last, rewards, taken = self._window(np.asarray(batch_inds), env_indices, env)
+            discounts = self.gamma ** taken
+        dones = self.dones[last, env_indices] * (1 - self.timeouts[last, env_indices])
         data = (
             self._normalize_obs(self.observations[batch_inds, env_indices, :], env),
             self.actions[batch_inds, env_indices, :],
-            self._normalize_obs(self.next_observations[batch_inds, env_indices, :], env),
+            self._normalize_obs(self.next_observations[last, env_indices, :], env),
             dones.reshape(-1, 1),
-            self._normalize_reward(self.rewards[batch_inds, env_indices].reshape(-1, 1), env),
+            np.asarray(rewards, dtype=np.float32).reshape(-1, 1),
         )
         tensors = tuple(map(self.to_torch, data))
-        masks = torch.as_tensor(self.next_action_masks[batch_inds, env_indices], device=self.device)
-        return MaskedReplayBufferSamples(*tensors, masks)
+        masks = torch.as_tensor(self.next_action_masks[last, env_indices], device=self.device)
+        discounts = self.to_torch(np.asarray(discounts, dtype=np.float32).reshape(-1, 1))
+        return MaskedReplayBufferSamples(*tensors, masks, discounts)
 
 
 def large_margin_loss(q_values: torch.Tensor, actions: torch.Tensor, masks: torch.Tensor, margin: float) -> torch.Tensor:
@@ -185,7 +217,7 @@ class MaskedDQN(DQN):
                 next_q = next_q.masked_fill(~batch.next_action_masks, -torch.inf).max(dim=1).values
                 # a done transition's target ignores next_q (its mask may be skip-only)
                 next_q = torch.where(batch.dones.reshape(-1) > 0, torch.zeros_like(next_q), next_q)
-                target = batch.rewards + (1 - batch.dones) * self.gamma * next_q.reshape(-1, 1)
+                target = batch.rewards + (1 - batch.dones) * batch.discounts * next_q.reshape(-1, 1)
             observations = batch.observations
             weight = self._kept_weight()
             if weight > 0:  # a demonstration batch in the same forward pass

@@ -109,8 +109,11 @@ def build_model(config: TrainConfig, env, device: str):
 
     from atlatl_marl.learn.masked_dqn import MaskedDQN
 
-    cls = MaskedDQN if config.algo == "masked-dqn" else DQN
     policy_kwargs["net_arch"] = list(config.net_arch)
+    if config.algo == "masked-dqn":  # its own buffer (masks), which takes the n-step window too
+        cls, n_step = MaskedDQN, dict(replay_buffer_kwargs=dict(n_steps=config.n_step, gamma=config.gamma))
+    else:  # SB3's DQN: its NStepReplayBuffer when n_steps > 1
+        cls, n_step = DQN, dict(n_steps=config.n_step)
     # A buffer larger than the run never fills: cap it there and allocate no more than is used.
     buffer_size = max(1, min(config.buffer_size, config.steps))
     return cls("MlpPolicy", env, learning_rate=config.learning_rate, buffer_size=buffer_size,
@@ -120,7 +123,7 @@ def build_model(config: TrainConfig, env, device: str):
                exploration_final_eps=config.exploration_final_eps,
                exploration_fraction=config.exploration_fraction, train_freq=config.train_freq,
                gradient_steps=config.gradient_steps, seed=config.seed, policy_kwargs=policy_kwargs,
-               tensorboard_log=tb, device=device, verbose=0)
+               tensorboard_log=tb, device=device, verbose=0, **n_step)
 
 
 def warm_start_model(config: TrainConfig, model) -> dict:
@@ -381,7 +384,9 @@ def _train_run(config: TrainConfig, checkpointer: Checkpointer, latest: dict | N
         state["wall_before"] = float(saved.get("wall_seconds", 0.0))
         state["resumes"] = int(saved.get("resumes", 0)) + 1
     state["started"] = started if warm_start else time.perf_counter()
-    state["deadline"] = None if config.max_minutes is None else state["started"] + 60.0 * config.max_minutes
+    # --max-minutes bounds the whole run: a resumed run has what its first part left
+    state["deadline"] = (None if config.max_minutes is None
+                         else state["started"] + 60.0 * config.max_minutes - state["wall_before"])
     state["stopped_at_time_limit"] = False
     remaining = config.steps - int(model.num_timesteps)
     if remaining > 0:

@@ -59,6 +59,7 @@ class SweepConfig:
     imitation_weight: float = derived(TrainConfig, "imitation_weight")
     imitation_decay_steps: int = derived(TrainConfig, "imitation_decay_steps")
     exploration_initial_eps: float = derived(TrainConfig, "exploration_initial_eps")
+    n_step: int = derived(TrainConfig, "n_step")
     seed: int = setting("--seed", default=0, minimum=0, maximum=2**30, help="seed of the whole sweep")
     workers: int = setting("--workers", default=1, minimum=1, help="cells run at once (local processes)")
     random_policy: str = setting("--random-policy", default="random", choices=("random", "random-uniform"),

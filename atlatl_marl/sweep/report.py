@@ -185,6 +185,8 @@ def _training_description(config: SweepConfig, trained_metadata: list[dict]) -> 
         line += f", warm-started from {trained.demonstrations:,} of Pass-Agg's decisions ({', '.join(options)})"
     if trained.exploration_initial_eps != 1.0:
         line += f", first epsilon {trained.exploration_initial_eps:g}"
+    if trained.n_step > 1:
+        line += f", {trained.n_step}-step returns"
     line += ("; the paper's other hyperparameters" if trained.preset == "paper"
              else "; the preset's other settings (docs/learning.md)")
     steps = [int(meta["steps"]) for meta in trained_metadata if "steps" in meta]
