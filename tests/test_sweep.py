@@ -131,7 +131,7 @@ def test_training_settings_come_from_train_config():
                        "learning_starts": "learning_starts", "max_minutes": "max_minutes",
                        "demonstrations": "demonstrations", "exploration_initial_eps": "exploration_initial_eps",
                        "imitation": "imitation", "imitation_weight": "imitation_weight",
-                       "imitation_decay_steps": "imitation_decay_steps"}
+                       "imitation_decay_steps": "imitation_decay_steps", "n_step": "n_step"}
     sweep_fields = {f.name: f for f in fields(SweepConfig)}
     assert sweep_fields["train_steps"].metadata["minimum"] == train_fields["steps"].metadata["minimum"]
     assert sweep_fields["net"].metadata["choices"] == train_fields["net"].metadata["choices"]
@@ -139,7 +139,7 @@ def test_training_settings_come_from_train_config():
     settings = config.train_settings()
     assert settings == {"preset": "lockstep", "steps": 5000, "net": "paper", "algo": "masked-dqn", "eval_batch": 256,
                         "learning_starts": 500, "demonstrations": 0, "exploration_initial_eps": 1.0,
-                        "imitation": "ranking", "imitation_weight": 0.0, "imitation_decay_steps": 0}
+                        "imitation": "ranking", "imitation_weight": 0.0, "imitation_decay_steps": 0, "n_step": 1}
     warm = SweepConfig(out="o", train_steps=5000, max_minutes=2.5, demonstrations=300, exploration_initial_eps=0.1)
     assert {k: warm.train_settings()[k] for k in ("max_minutes", "demonstrations", "exploration_initial_eps")} == {
         "max_minutes": 2.5, "demonstrations": 300, "exploration_initial_eps": 0.1}
@@ -163,3 +163,5 @@ def test_the_report_says_how_the_models_were_trained(tmp_path):
     assert "warm-started from 20,000 of Pass-Agg's decisions (`--imitation ranking`" in warm
     assert "first epsilon 0.1" in warm and "the preset's other settings" in warm
     assert warm.endswith("steps reached: 127,424 to 1,000,000") and "steps reached" not in paper
+    assert "-step returns" not in warm
+    assert ", 3-step returns;" in _training_description(SweepConfig(out=str(tmp_path), train_steps=1000, n_step=3), [])

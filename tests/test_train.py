@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import signal
@@ -43,7 +44,7 @@ def test_tiny_run_writes_model_and_metadata(tiny_run):
         "learning_rate", "buffer_size", "learning_starts", "batch_size", "gamma", "target_update_interval",
         "exploration_initial_eps", "exploration_final_eps", "exploration_fraction", "train_freq",
         "gradient_steps", "net_arch", "n_envs", "ppo_n_steps", "demonstrations", "imitation_updates", "imitation",
-        "imitation_weight", "imitation_decay_steps"}
+        "imitation_weight", "imitation_decay_steps", "n_step"}
     run = json.load(open(os.path.join(tiny_run.out, RUN_FILE)))
     assert TrainConfig.from_dict(run) == TrainConfig(out=tiny_run.out, obs="global", **TINY)
     assert {"torch", "stable_baselines3", "atlatl_marl"} <= set(meta["versions"])
@@ -349,6 +350,21 @@ def test_a_time_limit_stops_training_and_keeps_the_model(tmp_path):
     meta = train(config).metadata
     assert meta["stopped_at_time_limit"] and 0 < meta["steps"] < 10**6
     assert load_model(os.path.join(config.out, MODEL_FILE))[1]["algo"] == "masked-dqn"
+
+
+def test_a_resumed_run_has_only_the_time_its_first_part_left(tmp_path, monkeypatch):
+    """--max-minutes bounds the run's whole wall time: resumed from a checkpoint saved after
+    (as if) an hour, a one-minute run stops at once instead of training another minute."""
+    config = TrainConfig(out=str(tmp_path / "resumed"), obs="local", size=3, n_envs=4, steps=4000, learning_starts=10,
+                         max_minutes=1.0, eval_every=0, eval_games=0, checkpoint_every=400, progress=False,
+                         tensorboard=False, threads=1)
+    train(dataclasses.replace(config, steps=800))  # leaves a checkpoint at 800 steps
+    for name in (MODEL_FILE, METADATA_FILE):
+        os.remove(os.path.join(config.out, name))
+    real = Checkpointer.restore
+    monkeypatch.setattr(Checkpointer, "restore", lambda self, model: {**real(self, model), "wall_seconds": 3600.0})
+    meta = train(config, resume=True).metadata
+    assert meta["stopped_at_time_limit"] and meta["steps"] <= 800 + 4 and meta["wall_seconds"] >= 3600
 
 
 def test_a_warm_start_imitates_pass_agg_before_training(tmp_path):
