@@ -46,6 +46,7 @@ parser.add_argument("--imitation", choices=("ranking", "returns"), default="rank
 parser.add_argument("--imitation-weight", type=float, default=0.0,
                     help="keep the warm start's loss in every update with this weight (train --imitation-weight)")
 parser.add_argument("--initial-eps", type=float, default=None, help="the runs' first epsilon (train --initial-eps)")
+parser.add_argument("--n-step", type=int, default=1, help="n-step returns in the TD target (train --n-step)")
 parser.add_argument("--games", type=int, default=10_000, help="evaluation games a model")
 parser.add_argument("--eval-seed", type=int, default=0, help="seed of the evaluation games")
 parser.add_argument("--workers", type=int, default=1, help="runs trained at once (one core each)")
@@ -64,7 +65,8 @@ def train_command(args, level, seed):
             "--no-progress", "--threads", "1"] + (["--max-minutes", str(args.max_minutes)] if args.max_minutes else []) \
         + (["--demonstrations", str(args.demonstrations), "--imitation", args.imitation,
             "--imitation-weight", str(args.imitation_weight)] if args.demonstrations else []) \
-        + (["--initial-eps", str(args.initial_eps)] if args.initial_eps is not None else [])
+        + (["--initial-eps", str(args.initial_eps)] if args.initial_eps is not None else []) \
+        + (["--n-step", str(args.n_step)] if args.n_step > 1 else [])
 
 
 def train_one(job):
@@ -76,10 +78,10 @@ def train_one(job):
             saved = json.load(f)
         warm = (args.imitation, args.imitation_weight) if args.demonstrations else ("ranking", 0.0)
         asked = (level, seed, args.steps, "lockstep", args.max_minutes, args.demonstrations,
-                 1.0 if args.initial_eps is None else args.initial_eps, *warm)
+                 1.0 if args.initial_eps is None else args.initial_eps, *warm, args.n_step)
         if (saved["size"], saved["seed"], saved["steps"], saved["preset"], saved.get("max_minutes"),
                 saved.get("demonstrations", 0), saved.get("exploration_initial_eps", 1.0),
-                saved.get("imitation", "ranking"), saved.get("imitation_weight", 0.0)) != asked:
+                saved.get("imitation", "ranking"), saved.get("imitation_weight", 0.0), saved.get("n_step", 1)) != asked:
             raise SystemExit(f"{out} holds another run (L={saved['size']}, seed {saved['seed']}, "
                              f"{saved['steps']} steps, at most {saved.get('max_minutes')} minutes); "
                              "choose another --out")
@@ -124,6 +126,7 @@ def main():
              + (f", warm-started from {args.demonstrations:,} Pass-Agg decisions (--imitation {args.imitation}, "
                 f"--imitation-weight {args.imitation_weight:g})" if args.demonstrations else "")
              + (f", first epsilon {args.initial_eps:g}" if args.initial_eps is not None else "")
+             + (f", {args.n_step}-step returns" if args.n_step > 1 else "")
              + "; each cell: mean +- standard error (wall time of training, steps reached)", "",
              "| L | " + " | ".join(f"Local, seed {s}" for s in args.seeds)
              + " | Local, mean of seeds | Pass-Agg | Local - Pass-Agg | paper: Local | paper: Pass-Agg |",
