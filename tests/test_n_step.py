@@ -91,6 +91,22 @@ def test_masked_windows_are_sb3s_n_step_transitions(seed, n_steps, n_envs, size)
     assert got.next_action_masks.tolist() == [masks_by_next_obs[float(v)] for v in got.next_observations[:, 0]]
 
 
+def test_masked_dqn_hands_its_own_gamma_and_n_steps_to_its_buffer():
+    """Built directly, without replay-buffer settings, masked DQN's buffer discounts with the
+    algorithm's gamma, and n_steps reaches it without SB3's warning that a custom buffer ignores it."""
+    import warnings
+
+    from atlatl_marl.envs.single_agent import SingleAgentEnv
+    from atlatl_marl.learn.masked_dqn import MaskedDQN
+
+    env = SingleAgentEnv(size=3)
+    for n_steps in (1, 4):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            model = MaskedDQN("MlpPolicy", env, gamma=0.8, n_steps=n_steps, buffer_size=100, device="cpu")
+        assert (model.n_steps, model.replay_buffer.n_steps, model.replay_buffer.gamma) == (n_steps, n_steps, 0.8)
+
+
 def test_n_step_reaches_both_dqns_buffers_and_the_run_files(tmp_path):
     from stable_baselines3.common.buffers import NStepReplayBuffer as SB3NStep
 
@@ -101,7 +117,7 @@ def test_n_step_reaches_both_dqns_buffers_and_the_run_files(tmp_path):
                              algo=algo, n_step=3, eval_every=0, eval_games=0, checkpoint_every=0, progress=False,
                              tensorboard=False, threads=1)
         model = build_model(config, make_training_env(config, seed=0), "cpu")
-        assert model.replay_buffer.n_steps == 3
+        assert model.n_steps == model.replay_buffer.n_steps == 3 and model.replay_buffer.gamma == config.gamma
         assert isinstance(model.replay_buffer, MaskedReplayBuffer if algo == "masked-dqn" else SB3NStep)
         meta = train(config).metadata
         assert meta["hyperparameters"]["n_step"] == 3 and meta["gradient_updates"] > 0

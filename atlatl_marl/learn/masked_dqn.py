@@ -158,6 +158,15 @@ class MaskedDQN(DQN):
         self._mask_rng = np.random.default_rng(kwargs.get("seed"))
         self._demonstrations: KeptDemonstrations | None = None
 
+    def _setup_model(self) -> None:
+        """SB3's setup, with ``n_steps`` and ``gamma`` handed to the masked buffer, which takes
+        the n-step window itself (SB3 sets up n-step returns for its own buffer only, and warns
+        that a custom one ignores ``n_steps``)."""
+        self.replay_buffer_kwargs = {**self.replay_buffer_kwargs, "n_steps": self.n_steps, "gamma": self.gamma}
+        n_steps, self.n_steps = self.n_steps, 1
+        super()._setup_model()
+        self.n_steps = n_steps
+
     def keep_demonstrations(self, observations, actions, masks, weight: float, margin: float,
                             batch_size: int, decay_steps: int = 0) -> None:
         """Add ``weight`` times :func:`large_margin_loss` on ``batch_size`` of these

@@ -109,11 +109,8 @@ def build_model(config: TrainConfig, env, device: str):
 
     from atlatl_marl.learn.masked_dqn import MaskedDQN
 
+    cls = MaskedDQN if config.algo == "masked-dqn" else DQN
     policy_kwargs["net_arch"] = list(config.net_arch)
-    if config.algo == "masked-dqn":  # its own buffer (masks), which takes the n-step window too
-        cls, n_step = MaskedDQN, dict(replay_buffer_kwargs=dict(n_steps=config.n_step, gamma=config.gamma))
-    else:  # SB3's DQN: its NStepReplayBuffer when n_steps > 1
-        cls, n_step = DQN, dict(n_steps=config.n_step)
     # A buffer larger than the run never fills: cap it there and allocate no more than is used.
     buffer_size = max(1, min(config.buffer_size, config.steps))
     return cls("MlpPolicy", env, learning_rate=config.learning_rate, buffer_size=buffer_size,
@@ -123,7 +120,7 @@ def build_model(config: TrainConfig, env, device: str):
                exploration_final_eps=config.exploration_final_eps,
                exploration_fraction=config.exploration_fraction, train_freq=config.train_freq,
                gradient_steps=config.gradient_steps, seed=config.seed, policy_kwargs=policy_kwargs,
-               tensorboard_log=tb, device=device, verbose=0, **n_step)
+               n_steps=config.n_step, tensorboard_log=tb, device=device, verbose=0)
 
 
 def warm_start_model(config: TrainConfig, model) -> dict:
