@@ -72,7 +72,8 @@ class MaskedReplayBuffer(ReplayBuffer):
         """Each sample's n-step window: its last row, its discounted reward sum and its length."""
         rows = (batch_inds[:, None] + np.arange(self.n_steps)) % self.buffer_size  # (batch, n)
         envs = env_indices[:, None]
-        ends = (self.dones[rows, envs] > 0) | (self.timeouts[rows, envs] > 0) | (rows == (self.pos - 1) % self.buffer_size)
+        newest = (self.pos - 1) % self.buffer_size
+        ends = (self.dones[rows, envs] > 0) | (self.timeouts[rows, envs] > 0) | (rows == newest)
         ends[:, -1] = True
         last = ends.argmax(axis=1)  # the first row that ends the window
         taken = np.arange(self.n_steps) <= last[:, None]
