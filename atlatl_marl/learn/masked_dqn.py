@@ -84,12 +84,8 @@ class MaskedReplayBuffer(ReplayBuffer):
 
     def _get_samples(self, batch_inds, env=None) -> MaskedReplayBufferSamples:
         env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
-        if self.n_steps == 1:
-            last, rewards = batch_inds, self._normalize_reward(self.rewards[batch_inds, env_indices], env)
-            discounts = np.full(len(batch_inds), self.gamma)
-        else:
-            last, rewards, taken = self._window(np.asarray(batch_inds), env_indices, env)
-            discounts = self.gamma ** taken
+        last, rewards, taken = self._window(np.asarray(batch_inds), env_indices, env)  # n = 1: the row itself
+        discounts = self.gamma ** taken
         dones = self.dones[last, env_indices] * (1 - self.timeouts[last, env_indices])
         data = (
             self._normalize_obs(self.observations[batch_inds, env_indices, :], env),
