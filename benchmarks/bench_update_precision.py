@@ -3,7 +3,7 @@
 The update is what bounds training on a CPU (see bench_training.py), so a faster update is more
 learning per minute, if it is as good. This times the update alone: the target network's max
 over a batch of next observations, the online network's chosen Q-values, the Huber loss,
-backward and Adam, on random 18 x 7 x 7 local observations. Under autocast the matrix products
+backward and Adam, on random local observations (18 x 7 x 7). Under autocast the matrix products
 run in bfloat16 (oneDNN uses AMX or AVX-512 BF16 where the CPU has them); the loss and the
 optimizer stay in float32. Whether bfloat16's 8-bit mantissa keeps the Q-values' ranking is not
 measured here: that takes training runs at equal wall time. Run it alone on the machine::
@@ -25,19 +25,21 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 import torch.nn.functional as F  # noqa: E402
 
+from atlatl_marl.engine.rules import NUM_ACTIONS_RING1 as ACTIONS  # noqa: E402
+from atlatl_marl.learn.config import TrainConfig, field_default  # noqa: E402
 from atlatl_marl.learn.nets import ActionValueNet  # noqa: E402
+from atlatl_marl.observations import LOCAL_SHAPE  # noqa: E402
 
-ACTIONS = 7
-GAMMA = 0.93
+GAMMA = field_default(TrainConfig, "gamma")
 
 
 def time_update(net: str, batch: int, bf16: bool, repeats: int) -> float:
     """Seconds per update (after a warm-up)."""
-    space = gym.spaces.Box(0.0, 1.0, (18, 7, 7), np.float32)
+    space = gym.spaces.Box(0.0, 1.0, LOCAL_SHAPE, np.float32)
     online, target = ActionValueNet(space, net, ACTIONS), ActionValueNet(space, net, ACTIONS)
     optimizer = torch.optim.Adam(online.parameters(), lr=2e-4)
     generator = torch.Generator().manual_seed(0)
-    obs, next_obs = torch.rand(batch, 18, 7, 7, generator=generator), torch.rand(batch, 18, 7, 7, generator=generator)
+    obs, next_obs = (torch.rand(batch, *LOCAL_SHAPE, generator=generator) for _ in range(2))
     actions = torch.randint(0, ACTIONS, (batch, 1), generator=generator)
     rewards = torch.rand(batch, generator=generator)
 
