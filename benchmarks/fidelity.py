@@ -6,12 +6,21 @@ then prints a Markdown table with each cell's distance from the reference in sta
 (both standard errors combined). Reference figures: the Atlatl engine, 3,000 games a cell
 (boards) and 2,000 a file, as listed in the project's rules notes.
 
+With ``--reference FILE`` (the JSON written by ``benchmarks/atlatl_reference.py``, which plays
+the Atlatl engine's own AIs), every cell of that file is also played here with ``pit``, with the
+same number of games and this run's seed, and set beside Atlatl's figure; ``--only-reference``
+skips the other tables, ``--cells`` picks cells of the file (shell patterns).
+
     python benchmarks/fidelity.py --games 3000 --levels 3 5 8 --scenarios DIR
+    python benchmarks/fidelity.py --only-reference --reference benchmarks/atlatl_reference.json \
+        --scenarios DIR
 """
 
 from __future__ import annotations
 
 import argparse
+import fnmatch
+import json
 import math
 import os
 import sys
@@ -47,6 +56,56 @@ def z_score(mean, sem, ref_mean, ref_sem) -> float:
     return (mean - ref_mean) / spread if spread > 0 else (0.0 if mean == ref_mean else math.inf)
 
 
+def our_policy(atlatl_name: str) -> str:
+    """This project's policy spec for a player name of ``atlatl_reference.py``."""
+    if atlatl_name.startswith("mcts:"):
+        return f"mcts:rollouts={int(atlatl_name[5:])}"
+    return atlatl_name
+
+
+def reference_cells(path: str, patterns=None) -> list[tuple[str, dict]]:
+    """The cells of an ``atlatl_reference.py`` results file, in file order, finished ones only."""
+    with open(path) as handle:
+        data = json.load(handle)
+    cells = [(name, entry) for name, entry in data["cells"].items()
+             if entry["games"] >= entry["target_games"]]
+    if patterns:
+        cells = [(n, e) for n, e in cells if any(fnmatch.fnmatchcase(n, p) for p in patterns)]
+    return cells
+
+
+def cell_source(board: str, scenarios: str | None) -> ScenarioSource:
+    if board.startswith("L") and board[1:].isdigit():
+        return ScenarioSource(size=int(board[1:]))
+    if not scenarios:
+        raise SystemExit(f"error: cell board {board!r} is a scenario file: pass --scenarios DIR")
+    return ScenarioSource(scenario=load_scenario(os.path.join(scenarios, board + ".scn")))
+
+
+def compare_reference(path: str, scenarios: str | None, seed: int, workers: int, patterns=None) -> list[dict]:
+    """Play each reference cell here and print ours beside Atlatl's; returns the rows."""
+    print(f"\n## Atlatl's AIs (cells of {os.path.basename(path)}; ours with seed {seed})\n")
+    print("| blue | red | board | games | ours mean +- sem | Atlatl engine mean +- sem | z | within 3 SEM | "
+          "ours s/game |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    rows = []
+    for name, ref in reference_cells(path, patterns):
+        pair, board = name.split("@")
+        blue, red = pair.split("/")
+        r = pit(our_policy(blue), our_policy(red), cell_source(board, scenarios), ref["games"], seed=seed,
+                workers=workers, progress=False)
+        z = z_score(r.mean, r.sem, ref["mean"], ref["sem"])
+        row = {"cell": name, "blue": blue, "red": red, "board": board, "games": r.games, "mean": r.mean,
+               "sem": r.sem, "ref_mean": ref["mean"], "ref_sem": ref["sem"], "z": z,
+               "seconds_per_game": r.seconds / r.games}
+        rows.append(row)
+        print(f"| {blue} | {red} | {board} | {r.games} | {r.mean:.1f} +- {r.sem:.1f} | "
+              f"{ref['mean']:.1f} +- {ref['sem']:.1f} | {z:+.2f} | {'yes' if abs(z) <= 3 else 'no'} | "
+              f"{row['seconds_per_game']:.4f} |")
+        sys.stdout.flush()
+    return rows
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--games", type=int, default=3000, help="games a board cell")
@@ -55,8 +114,21 @@ def main(argv=None) -> int:
     parser.add_argument("--scenarios", help="folder of sample .scn files (skip the file table if absent)")
     parser.add_argument("--seed", type=int, default=2024)
     parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--reference", help="results JSON of benchmarks/atlatl_reference.py to compare with")
+    parser.add_argument("--cells", nargs="+", help="with --reference: only cells matching these patterns")
+    parser.add_argument("--only-reference", action="store_true", help="only the --reference table")
     args = parser.parse_args(argv)
+    if args.only_reference and not args.reference:
+        parser.error("--only-reference needs --reference FILE")
+    if not args.only_reference:
+        base_tables(args)
+    if args.reference:
+        compare_reference(args.reference, args.scenarios, args.seed, args.workers, args.cells)
+    return 0
 
+
+def base_tables(args) -> None:
+    """The Pass-Agg and random tables against the figures listed above."""
     print(f"## Generated boards ({args.games} games a cell, seed {args.seed}, Pass-Agg red)\n")
     print("| L | blue | ours mean +- sem | Atlatl engine | z | paper Table 1 |")
     print("|---|---|---|---|---|---|")
@@ -87,7 +159,6 @@ def main(argv=None) -> int:
             z = z_score(r.mean, r.sem, ref_mean, ref_sd / math.sqrt(REFERENCE_FILE_GAMES))
             print(f"| {name} | {r.mean:.3f} ({r.std:.1f}) | {ref_mean} ({ref_sd:g}) | {z:+.2f} |")
             sys.stdout.flush()
-    return 0
 
 
 if __name__ == "__main__":
