@@ -14,12 +14,13 @@ HELP = "play two policies head-to-head and report blue's mean score"
 
 DESCRIPTION = ("Play N games of BLUE against RED and print blue's mean score, its standard "
                "error and spread, wins/draws/losses and speed. Game i of seed S is the same "
-               "game whatever the worker count. Policies: " + ", ".join(policy_names()))
+               "game whatever the worker count. Policies (`atlatl policies` lists their options): "
+               + ", ".join(policy_names()))
 
 
 def add_options(p) -> None:
-    p.add_argument("--blue", default="pass-agg", help="blue's policy")
-    p.add_argument("--red", default="pass-agg", help="red's policy")
+    p.add_argument("--blue", default="pass-agg", help="blue's policy spec, e.g. mcts:rollouts=1000")
+    p.add_argument("--red", default="pass-agg", help="red's policy spec")
     add_scenario_group(p)
     p.add_argument("--games", "-n", type=within(int, 1, MAX_GAMES), default=1000,
                    help=f"number of games (at most {MAX_GAMES:,}: their scores are kept in memory)")

@@ -16,7 +16,8 @@ DESCRIPTION = ("Start a local web server for one game and print the address to o
                "page lets one change. Every decision is checked by the rules on the server. Each "
                "finished game is saved as a game record in --records (see `atlatl replay`). The "
                "server answers only on 127.0.0.1 by default, and only requests carrying the token "
-               "in the printed address. Policies: human, " + ", ".join(policy_names()))
+               "in the printed address. Players (`atlatl policies` lists the policies' options): human, "
+               + ", ".join(policy_names()))
 
 
 #: Milliseconds the page may wait between two decisions of a policy.
@@ -24,8 +25,8 @@ MAX_DELAY_MS = 60_000
 
 
 def add_options(p) -> None:
-    p.add_argument("--blue", default="human", help="blue's player: 'human' or a policy name")
-    p.add_argument("--red", default="pass-agg", help="red's player: 'human' or a policy name")
+    p.add_argument("--blue", default="human", help="blue's player: 'human' or a policy spec")
+    p.add_argument("--red", default="pass-agg", help="red's player: 'human' or a policy spec, e.g. mcts:rollouts=1000")
     add_scenario_group(p, size_help="play a board of the paper's generator at size L",
                        scenario_help="play an Atlatl .scn scenario file")
     p.add_argument("--seed", type=within(int, 0), default=0, help="the game: game 0 of `atlatl pit --seed S`")

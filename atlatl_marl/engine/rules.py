@@ -290,12 +290,20 @@ def advance(static, dynamic):
 @kernel(allocates=False)
 def legal_action_mask(static, dynamic, mask, scratch):
     """Fill the int8 ``mask`` for the unit on move (all zeros when the game is over)."""
+    u = dynamic.clock[CLOCK_ON_MOVE]
+    if u < 0:
+        mask[:] = 0
+        return
+    unit_action_mask(u, static, dynamic, mask, scratch)
+
+
+@kernel(allocates=False)
+def unit_action_mask(u, static, dynamic, mask, scratch):
+    """Fill ``mask`` with the actions unit ``u`` would have if it were on move: skip, and each
+    action pointing at a move or fire target (the search enumerates a faction's units with it)."""
     action_hexes, unit_type, unit_faction = static.action_hexes, static.unit_type, static.unit_faction
     unit_hex, occupant = dynamic.unit_hex, dynamic.occupant
     mask[:] = 0
-    u = dynamic.clock[CLOCK_ON_MOVE]
-    if u < 0:
-        return
     mask[SKIP] = 1
     here = unit_hex[u]
     num_actions = static.num_actions

@@ -16,27 +16,9 @@ import numpy as np
 from atlatl_marl.engine.compile import kernel
 from atlatl_marl.engine.game import grid_of
 from atlatl_marl.engine.random_stream import STREAM_SIZE, as_stream, entropy_words, set_game_index, stream_seed
-from atlatl_marl.engine.rules import CLOCK_FACTION, CLOCK_ON_MOVE, DID_ILLEGAL, NUM_ACTIONS_RING1, apply_decision
+from atlatl_marl.engine.rules import NUM_ACTIONS_RING1
 from atlatl_marl.engine.state import clone_dynamic, copy_dynamic, new_generated_game
-from policies.builtin import policy_decision
-
-@kernel(allocates=False)
-def play_loop(static, dynamic, rng, blue_kind, red_kind, memory, mask, scratch):
-    """Decide and apply until the game is over; returns (blue's score, decisions taken).
-
-    Returns -1 decisions when a policy chose an illegal action (a bug: raising here would
-    need the reference counting this loop is compiled without).
-    """
-    clock, score = dynamic.clock, dynamic.score
-    decisions = 0
-    while clock[CLOCK_ON_MOVE] >= 0:
-        faction = clock[CLOCK_FACTION]
-        kind = blue_kind if faction == 0 else red_kind
-        action = policy_decision(kind, static, dynamic, rng, memory[faction], mask, scratch)
-        if apply_decision(action, static, dynamic, scratch)[0] == DID_ILLEGAL:
-            return score[0], -1
-        decisions += 1
-    return score[0], decisions
+from policies.builtin import play_loop
 
 
 @kernel

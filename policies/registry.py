@@ -1,0 +1,255 @@
+"""The policies by name, and the spec grammar that builds one: ``NAME[:key=value,...]``.
+
+A spec is a policy's name, optionally followed by ``:`` and its options as ``key=value`` pairs
+separated by commas (``mcts:rollouts=1000,rollout=pass-agg``), or a prefixed argument
+(``model:PATH``, the rest of the spec taken whole). Every policy declares its options with their
+type, default and bounds, so an unknown name, key or value is refused in one line that says what
+is accepted, and ``atlatl policies`` lists them all.
+
+Factories are ``"module:attribute"`` strings, imported only when a policy is built, the way
+Gymnasium registers its environments: looking a name up imports neither numba (the built-ins'
+kernels) nor torch (a trained model), and this package never imports the layers above it.
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable, Union
+
+from .kinds import BUILTIN_KINDS, ROLLOUT_KINDS
+
+#: A factory, or the ``"module:function"`` entry point of one.
+Factory = Union[Callable[..., Any], str]
+#: The longest part of a user's spec an error message repeats.
+ECHO_LIMIT = 60
+
+
+@dataclass(frozen=True)
+class Option:
+    """One ``key=value`` option of a policy: its type (int, float or a choice) and bounds."""
+
+    name: str
+    kind: type  # int, float or str
+    default: Any
+    help: str
+    low: float | None = None
+    high: float | None = None
+    choices: tuple[str, ...] = ()
+
+    def parse(self, policy: str, text: str):
+        if self.choices:
+            if text not in self.choices:
+                raise ValueError(f"{policy}: {self.name} must be one of {', '.join(self.choices)}, got {echo(text)}")
+            return text
+        what = "an integer" if self.kind is int else "a number"
+        try:
+            value = self.kind(text)
+        except ValueError:
+            raise ValueError(f"{policy}: {self.name} must be {what}{self.bounds()}, got {echo(text)}") from None
+        if (isinstance(value, float) and not math.isfinite(value)) or \
+                (self.low is not None and value < self.low) or (self.high is not None and value > self.high):
+            raise ValueError(f"{policy}: {self.name} must be {what}{self.bounds()}, got {echo(text)}")
+        return value
+
+    def bounds(self) -> str:
+        def shown(x):
+            return f"{int(x):,}" if self.kind is int or float(x).is_integer() and abs(x) < 1e7 else f"{x:g}"
+        if self.low is not None and self.high is not None:
+            return f" in {shown(self.low)}..{shown(self.high)}"
+        if self.low is not None:
+            return f" >= {shown(self.low)}"
+        return ""
+
+    def describe(self) -> str:
+        if self.choices:
+            values = "|".join(self.choices)
+        else:
+            values = ("N" if self.kind is int else "X") + self.bounds()
+        default = "" if self.default is None else f" (default {self.default})"
+        return f"{self.name}={values}{default}: {self.help}"
+
+
+@dataclass(frozen=True)
+class PolicyEntry:
+    """A registered policy: how to build it, what it is, its options."""
+
+    name: str
+    factory: Factory
+    summary: str
+    options: tuple[Option, ...] = ()
+    fast_kind: int | None = None  # runs inside the compiled game loops (policies.builtin)
+    argument: str | None = None  # a prefixed policy's argument (``model:PATH``): taken whole
+    batched: bool = False  # answers many states at once (``act_batch``)
+    check: Callable[[dict], None] | None = field(default=None, compare=False)  # options taken together
+
+    def usage(self) -> str:
+        if self.argument:
+            return f"{self.name}:{self.argument}"
+        if self.options:
+            return f"{self.name}[:{','.join(o.name + '=...' for o in self.options)}]"
+        return self.name
+
+
+_ENTRIES: dict[str, PolicyEntry] = {}
+
+
+def register(name: str, factory: Factory, prefixed: bool = False, summary: str = "", options=(),
+             fast_kind: int | None = None, batched: bool = False, check=None) -> None:
+    """Add a policy: ``factory(seed=..., **options)``, or ``factory(argument, seed=...)`` when
+    ``prefixed``; a ``"module:function"`` string is imported when the policy is first built."""
+    _ENTRIES[name] = PolicyEntry(name, factory, summary, tuple(options), fast_kind, "ARGUMENT" if prefixed else None,
+                                 batched, check)
+
+
+def echo(text: str) -> str:
+    """A user's text quoted for a one-line message: escaped, and cut if long."""
+    text = str(text)
+    cut = text if len(text) <= ECHO_LIMIT else text[:ECHO_LIMIT] + "..."
+    return repr(cut)
+
+
+def entries() -> list[PolicyEntry]:
+    return list(_ENTRIES.values())
+
+
+def parse_spec(spec: str) -> tuple[PolicyEntry, Any]:
+    """The entry a spec names and its arguments: the prefixed argument, or the options as a
+    dict with every default filled in. Raises ValueError in one line."""
+    if not isinstance(spec, str) or not spec.strip():
+        raise ValueError(f"a policy spec must be a non-empty string, got {echo(spec)}")
+    name, sep, rest = spec.partition(":")
+    entry = _ENTRIES.get(name)
+    if entry is None:
+        raise ValueError(f"unknown policy {echo(name)}; choose one of: {', '.join(policy_names())} "
+                         "(`atlatl policies` lists their options)")
+    if entry.argument:
+        if not rest:
+            raise ValueError(f"{name} needs its {entry.argument.lower()}: {entry.usage()}")
+        return entry, rest
+    options = {o.name: o for o in entry.options}
+    values = {o.name: o.default for o in entry.options}
+    if sep and not options:
+        raise ValueError(f"{name} takes no options, got {echo(rest)}")
+    given = set()
+    for item in rest.split(",") if sep else ():
+        key, eq, text = item.partition("=")
+        key = key.strip()
+        if key not in options:
+            raise ValueError(f"{name}: unknown option {echo(key)}; its options: {', '.join(options)}")
+        if not eq or not text.strip():
+            raise ValueError(f"{name}: option {key} needs a value ({key}=...)")
+        if key in given:
+            raise ValueError(f"{name}: option {key} is given twice")
+        given.add(key)
+        values[key] = options[key].parse(name, text.strip())
+    if entry.check is not None:
+        entry.check(values, given)
+    return entry, values
+
+
+def make_policy(spec: str, seed=None):
+    """Build the policy a spec names (``pass-agg``, ``mcts:rollouts=100``, ``model:PATH``, ...);
+    raise ValueError in one line otherwise."""
+    entry, arguments = parse_spec(spec)
+    factory = resolve(entry.factory)
+    if entry.argument:
+        return factory(arguments, seed=seed)
+    return factory(seed=seed, **arguments)
+
+
+def resolve(factory: Factory) -> Callable[..., Any]:
+    if isinstance(factory, str):
+        module, _, attribute = factory.partition(":")
+        return getattr(importlib.import_module(module), attribute)
+    return factory
+
+
+def policy_names() -> list[str]:
+    """The names as a user writes them: ``pass-agg``, ``mcts[:...]``, ``model:PATH``, ..."""
+    return [e.usage() for e in _ENTRIES.values()]
+
+
+def compiled_policy_names() -> tuple[str, ...]:
+    """The names whose policy runs inside the compiled loops (a built-in with a ``fast_kind``)."""
+    return tuple(e.name for e in _ENTRIES.values() if e.fast_kind is not None)
+
+
+def is_model_name(spec: str) -> bool:
+    """Whether ``spec`` names a policy that answers in batches (a trained model)."""
+    name, sep, _ = str(spec).partition(":")
+    entry = _ENTRIES.get(name)
+    return bool(sep) and entry is not None and entry.batched
+
+
+def describe_policies() -> str:
+    """Every policy, what it is and its options: the text of ``atlatl policies``."""
+    lines = []
+    for e in _ENTRIES.values():
+        lines.append(f"{e.usage()}")
+        lines.append(f"    {e.summary}")
+        for o in e.options:
+            lines.append(f"    {o.describe()}")
+    return "\n".join(lines)
+
+
+# -- the search policies' options ------------------------------------------------------------------
+MAX_ROLLOUTS = 1_000_000
+MAX_MS = 600_000
+MAX_NODES = 10_000_000
+DEFAULT_NODES = 1_000_000
+ROLLOUT_HELP = ("the play-out policy for both sides: random = Atlatl's UCT rollout (a uniform draw among "
+                "the faction's legal actions, pass included), random-actor = the random policy, or a "
+                "built-in policy's name")
+
+FLAT_MC_OPTIONS = (
+    Option("rollouts", int, 32, "play-outs of each legal action", 1, MAX_ROLLOUTS),
+    Option("rollout", str, "pass-agg", ROLLOUT_HELP, choices=tuple(ROLLOUT_KINDS)),
+)
+MCTS_OPTIONS = (
+    Option("rollouts", int, 1000, "rollouts from the root per search", 1, MAX_ROLLOUTS),
+    Option("ms", float, None, "a time budget per search in milliseconds instead of rollouts= "
+                              "(games then depend on the machine's speed)", 1, MAX_MS),
+    Option("rollout", str, "random", ROLLOUT_HELP, choices=tuple(ROLLOUT_KINDS)),
+    Option("c", float, None, "the UCB constant (default: the scenario's score range / sqrt(2), as Atlatl)",
+           0, 1e12),
+    Option("nodes", int, DEFAULT_NODES, "the most tree nodes kept (memory: about 50 bytes a node)", 2, MAX_NODES),
+)
+
+
+def _one_budget(values: dict, given: set) -> None:
+    if "ms" in given and "rollouts" in given:
+        raise ValueError("mcts: give rollouts= or ms=, not both (ms= is a time budget per search)")
+
+
+def _register_builtins() -> None:
+
+    register("pass-agg", "policies.pass_agg:PassAgg", fast_kind=BUILTIN_KINDS["pass-agg"],
+             summary="the paper's rule-based agent, as Atlatl runs it: fire if it can, else move towards "
+                     "the enemy and the cities")
+    register("random", "policies.random_actor:RandomActor", fast_kind=BUILTIN_KINDS["random"],
+             summary="Atlatl's random actor: the first unit that can act takes one of its moves or shots "
+                     "at random")
+    register("random-uniform", "policies.random_actor:RandomUniform",
+             fast_kind=BUILTIN_KINDS["random-uniform"],
+             summary="the learner's 7 actions drawn uniformly once per unit and phase; an illegal draw "
+                     "does nothing")
+    register("passive", "policies.simple_ais:Passive", fast_kind=BUILTIN_KINDS["passive"],
+             summary="Atlatl's passive: always passes")
+    register("shootback", "policies.simple_ais:Shootback", fast_kind=BUILTIN_KINDS["shootback"],
+             summary="Atlatl's shootback: fires at an enemy in range where it can, else passes; never moves")
+    register("flat-mc", "policies.search:FlatMonteCarlo", options=FLAT_MC_OPTIONS,
+             summary="flat Monte Carlo: each legal action of the unit on move scored by K play-outs to "
+                     "the end, the best mean taken")
+    register("mcts", "policies.search:UCTSearch", options=MCTS_OPTIONS, check=_one_budget,
+             summary="Atlatl's UCT search over both factions' faction-level actions; plays the best "
+                     "line while on move")
+    for prefix in ("model", "dqn"):
+        _ENTRIES[prefix] = PolicyEntry(prefix, "atlatl_marl.learn.model_policy:make_model_policy",
+                                       "a trained model file (DQN or PPO), loaded without running code "
+                                       "from it" + (" (the same as model:PATH)" if prefix == "dqn" else ""),
+                                       argument="PATH", batched=True)
+
+
+_register_builtins()

@@ -1,0 +1,456 @@
+"""Search on the compiled engine: flat Monte Carlo and Atlatl's UCT, as interchangeable policies.
+
+Both run inside numba kernels over the engine's named state (copy a position, apply decisions,
+play it out with a built-in policy's kernel), so no Python runs per rollout, and both draw every
+random number from the generator the policy is reset with: in ``atlatl pit`` that is the game's
+one generator, so a game is the same whatever the worker count.
+
+**Flat Monte Carlo** (``flat-mc``) scores each legal action of the unit on move by ``rollouts``
+play-outs to the end and takes the best mean for its faction (the first on ties).
+
+**UCT** (``mcts``) is Atlatl's ``mctsearch.uct_search`` as its ``mcts`` AI plays it:
+
+* the tree spans both factions' decisions, over Atlatl's faction-level actions: pass (the
+  faction's phase ends) or one unit's move or fire, for every unit that can still act;
+* a node's untried actions are expanded in a uniformly random order (Atlatl shuffles them);
+* selection maximises ``mean + c * sqrt(ln(parent visits) / visits)``, each node's mean taken
+  from the side of the faction that moved into it, with ``c`` by default the scenario's score
+  range over sqrt(2) (the range as Atlatl's ``mcts`` AI computes it: red's strength plus the
+  cities' most, down to the loss penalty times blue's strength less the cities' most);
+* rollouts play uniformly random faction-level actions, pass included, to the end;
+* the search stops when the root has seen the budget of rollouts (or, with ``ms``, when the
+  time is up) and the faction plays the most valued line of the tree for as long as it is on
+  move, searching again when the line runs out.
+
+A faction-level action maps onto the env's unit on move exactly: skip the units before the
+chosen one, then act with it; a pass skips every unit left. The tree lives in preallocated
+arrays: at most ``nodes`` nodes; once they are used, iterations go on as rollouts from the
+leaves without growing the tree.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import NamedTuple
+
+import numpy as np
+
+from atlatl_marl.engine.compile import kernel
+from atlatl_marl.engine.game import GameState
+from atlatl_marl.engine.rules import (BLUE, CLOCK_FACTION, CLOCK_ON_MOVE, CLOCK_PHASES, DID_ILLEGAL, SKIP,
+                                      URBAN, apply_decision, can_act, draw_integer, legal_action_mask,
+                                      unit_action_mask)
+from atlatl_marl.engine.state import copy_dynamic
+
+from .base import SeededPolicy
+from .builtin import play_loop
+from .kinds import ROLLOUT_KINDS, UNIFORM_ROLLOUT
+from .registry import DEFAULT_NODES, MAX_MS, MAX_NODES, MAX_ROLLOUTS
+
+#: The faction-level pass; unit ``u``'s action ``a`` is coded ``u * num_actions + a`` (a >= 1).
+PASS = 0
+
+
+# -- faction-level actions ------------------------------------------------------------------------
+
+@kernel(allocates=False)
+def faction_actions(static, dynamic, codes, mask, scratch):
+    """Write Atlatl's legal actions of the faction on move into ``codes``; return their count.
+
+    Pass first, then, for each unit that can act and has not been skipped (in unit order), each
+    of its actions. Zero when the game is over. ``codes`` needs ``units * num_actions + 1`` room.
+    """
+    on_move = dynamic.clock[CLOCK_ON_MOVE]
+    if on_move < 0:
+        return 0
+    codes[0] = PASS
+    n = 1
+    num_actions = static.num_actions
+    for u in range(on_move, static.unit_faction.shape[0]):
+        if dynamic.unit_skipped[u] or not can_act(u, static, dynamic):
+            continue
+        unit_action_mask(u, static, dynamic, mask, scratch)
+        for a in range(1, num_actions):
+            if mask[a]:
+                codes[n] = u * num_actions + a
+                n += 1
+    return n
+
+
+@kernel(allocates=False)
+def apply_faction_action(code, static, dynamic, scratch):
+    """Apply the faction-level action ``code`` through the unit on move; False if illegal."""
+    clock = dynamic.clock
+    if code == PASS:
+        phases = clock[CLOCK_PHASES]
+        while clock[CLOCK_ON_MOVE] >= 0 and clock[CLOCK_PHASES] == phases:
+            apply_decision(SKIP, static, dynamic, scratch)
+        return True
+    num_actions = static.num_actions
+    unit = code // num_actions
+    while 0 <= clock[CLOCK_ON_MOVE] < unit:
+        apply_decision(SKIP, static, dynamic, scratch)
+    if clock[CLOCK_ON_MOVE] != unit:
+        return False
+    return apply_decision(code - unit * num_actions, static, dynamic, scratch)[0] != DID_ILLEGAL
+
+
+@kernel(allocates=False)
+def play_out(rollout, static, dynamic, rng, codes, memory, mask, scratch):
+    """Play ``dynamic`` to the end with the rollout policy ``rollout`` on both sides; blue's score."""
+    if rollout == UNIFORM_ROLLOUT:
+        while dynamic.clock[CLOCK_ON_MOVE] >= 0:
+            n = faction_actions(static, dynamic, codes, mask, scratch)
+            apply_faction_action(codes[draw_integer(rng, 0, n)], static, dynamic, scratch)
+        return dynamic.score[0]
+    memory[:] = -1
+    return play_loop(static, dynamic, rng, rollout, rollout, memory, mask, scratch)[0]
+
+
+# -- flat Monte Carlo -----------------------------------------------------------------------------
+
+@kernel(allocates=False)
+def flat_mc_decision(static, root, work, rng, rollouts, rollout, candidates, codes, memory, mask, scratch):
+    """The unit on move's legal action with the best mean of ``rollouts`` play-outs for its faction."""
+    legal_action_mask(static, root, mask, scratch)
+    n = 0
+    for a in range(mask.shape[0]):
+        if mask[a]:
+            candidates[n] = a
+            n += 1
+    if n == 1:
+        return candidates[0]
+    side = 1.0 if root.clock[CLOCK_FACTION] == BLUE else -1.0
+    best_action = candidates[0]
+    best = -math.inf
+    for k in range(n):
+        total = 0.0
+        for _ in range(rollouts):
+            copy_dynamic(work, root)
+            apply_decision(candidates[k], static, work, scratch)
+            total += play_out(rollout, static, work, rng, codes, memory, mask, scratch)
+        mean = side * total / rollouts
+        if mean > best:
+            best = mean
+            best_action = candidates[k]
+    return best_action
+
+
+# -- UCT ------------------------------------------------------------------------------------------
+
+class SearchTree(NamedTuple):
+    """The UCT tree in preallocated arrays, one entry a node (node 0 is the root)."""
+
+    parent: np.ndarray  # int32
+    first_child: np.ndarray  # int32, -1: none yet
+    last_child: np.ndarray  # int32
+    next_sibling: np.ndarray  # int32, -1: the last child
+    children: np.ndarray  # int32: how many are expanded
+    legal: np.ndarray  # int32: how many actions its position has
+    action: np.ndarray  # int64: the faction-level action that led here
+    side: np.ndarray  # float64: +1 when blue made that action, -1 when red did
+    visits: np.ndarray  # int64
+    total: np.ndarray  # float64: the rollouts' scores from ``side``'s point of view
+    size: np.ndarray  # int64 (1,): nodes in use
+
+
+def new_tree(capacity: int) -> SearchTree:
+    return SearchTree(np.empty(capacity, np.int32), np.empty(capacity, np.int32), np.empty(capacity, np.int32),
+                      np.empty(capacity, np.int32), np.empty(capacity, np.int32), np.empty(capacity, np.int32),
+                      np.empty(capacity, np.int64), np.empty(capacity), np.empty(capacity, np.int64),
+                      np.empty(capacity), np.zeros(1, np.int64))
+
+
+@kernel(allocates=False)
+def _new_node(tree, parent, action, side, legal):
+    node = tree.size[0]
+    tree.size[0] = node + 1
+    tree.parent[node] = parent
+    tree.first_child[node] = -1
+    tree.last_child[node] = -1
+    tree.next_sibling[node] = -1
+    tree.children[node] = 0
+    tree.legal[node] = legal
+    tree.action[node] = action
+    tree.side[node] = side
+    tree.visits[node] = 0
+    tree.total[node] = 0.0
+    if parent >= 0:
+        if tree.first_child[parent] < 0:
+            tree.first_child[parent] = node
+        else:
+            tree.next_sibling[tree.last_child[parent]] = node
+        tree.last_child[parent] = node
+        tree.children[parent] += 1
+    return node
+
+
+@kernel(allocates=False)
+def uct_start(static, root, tree, codes, mask, scratch):
+    """Empty the tree down to its root, the position ``root``."""
+    tree.size[0] = 0
+    _new_node(tree, -1, PASS, 1.0, faction_actions(static, root, codes, mask, scratch))
+
+
+@kernel(allocates=False)
+def _is_child_action(tree, node, code):
+    child = tree.first_child[node]
+    while child >= 0:
+        if tree.action[child] == code:
+            return True
+        child = tree.next_sibling[child]
+    return False
+
+
+@kernel(allocates=False)
+def _expand(static, work, rng, tree, node, codes, mask, scratch):
+    """Add one of ``node``'s untried actions, drawn uniformly, and move ``work`` there."""
+    n = faction_actions(static, work, codes, mask, scratch)
+    pick = draw_integer(rng, 0, n - tree.children[node])
+    code = PASS
+    for k in range(n):
+        if not _is_child_action(tree, node, codes[k]):
+            if pick == 0:
+                code = codes[k]
+                break
+            pick -= 1
+    side = 1.0 if work.clock[CLOCK_FACTION] == BLUE else -1.0
+    apply_faction_action(code, static, work, scratch)
+    return _new_node(tree, node, code, side, faction_actions(static, work, codes, mask, scratch))
+
+
+@kernel(allocates=False)
+def _best_child(tree, node, c):
+    """The child with the highest UCB merit (the first on ties, as Python's ``max``)."""
+    log_visits = math.log(tree.visits[node])
+    best_child = -1
+    best = -math.inf
+    child = tree.first_child[node]
+    while child >= 0:
+        visits = tree.visits[child]
+        merit = tree.total[child] / visits + c * math.sqrt(log_visits / visits)
+        if merit > best:
+            best = merit
+            best_child = child
+        child = tree.next_sibling[child]
+    return best_child
+
+
+@kernel(allocates=False)
+def uct_iterations(static, root, work, rng, tree, iterations, c, rollout, codes, memory, mask, scratch):
+    """Run ``iterations`` more select / expand / roll out / back up passes; returns rollouts run."""
+    capacity = tree.parent.shape[0]
+    for _ in range(iterations):
+        copy_dynamic(work, root)
+        node = 0
+        while work.clock[CLOCK_ON_MOVE] >= 0:
+            if tree.children[node] < tree.legal[node]:
+                if tree.size[0] < capacity:
+                    node = _expand(static, work, rng, tree, node, codes, mask, scratch)
+                break
+            node = _best_child(tree, node, c)
+            apply_faction_action(tree.action[node], static, work, scratch)
+        score = play_out(rollout, static, work, rng, codes, memory, mask, scratch)
+        while node >= 0:
+            tree.visits[node] += 1
+            tree.total[node] += tree.side[node] * score
+            node = tree.parent[node]
+    return iterations
+
+
+@kernel(allocates=False)
+def best_line(tree, side, out):
+    """Write the root's most valued line (highest mean at each node) into ``out`` for as long as
+    the faction of ``side`` (+1 blue, -1 red) makes its moves; return its length."""
+    n = 0
+    node = 0
+    while tree.first_child[node] >= 0 and n < out.shape[0]:
+        best = -math.inf
+        best_child = -1
+        child = tree.first_child[node]
+        while child >= 0:
+            mean = tree.total[child] / tree.visits[child]
+            if mean > best:
+                best = mean
+                best_child = child
+            child = tree.next_sibling[child]
+        if tree.side[best_child] != side:
+            break
+        out[n] = tree.action[best_child]
+        n += 1
+        node = best_child
+    return n
+
+
+def merit_constant(game) -> float:
+    """Atlatl's UCB constant for a scenario: its score range over sqrt(2), the range as Atlatl's
+    ``mcts`` AI computes it from the starting strengths, ``cityScore``, ``maxPhases`` and
+    ``lossPenalty``."""
+    scenario = game.scenario
+    blue = sum(u.strength for u in scenario.units if u.faction == BLUE)
+    red = sum(u.strength for u in scenario.units if u.faction != BLUE)
+    has_cities = bool(np.any(np.asarray(scenario.terrain).reshape(-1) == URBAN))
+    cities = float(scenario.city_score) * int(scenario.max_phases) if has_cities else 0.0
+    highest = red + cities
+    lowest = float(scenario.loss_penalty) * blue - cities
+    return (highest - lowest) / math.sqrt(2)
+
+
+# -- the policies ---------------------------------------------------------------------------------
+
+class _Workspace:
+    """Work arrays for one game's shapes: a position to play out in and the kernels' buffers."""
+
+    def __init__(self, state: GameState):
+        game = state.game
+        self.game = game
+        self.work = state.clone().dynamic
+        self.codes = np.empty(game.num_units * game.num_actions + 1, np.int64)
+        self.candidates = np.empty(game.num_actions, np.int64)
+        self.mask = np.empty(game.num_actions, np.int8)
+        self.memory = np.full((2, 2), -1, np.int64)
+        self.scratch = np.empty((2, game.grid.size), np.int64)
+
+
+def _check_rollout(rollout: str) -> int:
+    if rollout not in ROLLOUT_KINDS:
+        raise ValueError(f"unknown rollout {rollout!r}; choose one of: {', '.join(ROLLOUT_KINDS)}")
+    return ROLLOUT_KINDS[rollout]
+
+
+def _check_count(name: str, value, low: int, high: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not low <= value <= high:
+        raise ValueError(f"{name} must be an integer in {low}..{high:,}, got {value!r}")
+    return int(value)
+
+
+class SearchPolicy(SeededPolicy):
+    """What both searches share: their workspace per game and their counters."""
+
+    def __init__(self, seed=None):
+        super().__init__(seed)
+        self._space: _Workspace | None = None
+        self.rollouts_run = 0  # play-outs since the policy was made (the benchmarks read them)
+        self.searches = 0
+
+    def _workspace(self, state: GameState) -> _Workspace:
+        if self._space is None or self._space.game is not state.game:
+            self._space = _Workspace(state)
+        return self._space
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.name!r})"
+
+
+class FlatMonteCarlo(SearchPolicy):
+    """``flat-mc:rollouts=K,rollout=NAME``: K play-outs of each legal action, the best mean."""
+
+    fast_kind = None
+
+    def __init__(self, rollouts: int = 32, rollout: str = "pass-agg", seed=None):
+        super().__init__(seed)
+        self.rollouts = _check_count("rollouts", rollouts, 1, MAX_ROLLOUTS)
+        self.rollout_name = rollout
+        self.rollout = _check_rollout(rollout)
+        self.name = f"flat-mc:rollouts={self.rollouts},rollout={rollout}"
+
+    def act(self, state: GameState) -> int:
+        space = self._workspace(state)
+        action = flat_mc_decision(state.game.static, state.dynamic, space.work, self.rng, self.rollouts,
+                                  self.rollout, space.candidates, space.codes, space.memory, space.mask,
+                                  space.scratch)
+        self.searches += 1
+        self.rollouts_run += self.rollouts * int(state.legal_action_mask().sum())
+        return int(action)
+
+
+class UCTSearch(SearchPolicy):
+    """``mcts:rollouts=N`` (or ``ms=T``), ``rollout=NAME``, ``c=C``, ``nodes=M``: Atlatl's UCT."""
+
+    fast_kind = None
+
+    def __init__(self, rollouts: int = 1000, ms: float | None = None, rollout: str = "random",
+                 c: float | None = None, nodes: int = DEFAULT_NODES, seed=None):
+        super().__init__(seed)
+        self.rollouts = _check_count("rollouts", rollouts, 1, MAX_ROLLOUTS)
+        if ms is not None and not (isinstance(ms, (int, float)) and 1 <= ms <= MAX_MS):
+            raise ValueError(f"ms must be a number of milliseconds in 1..{MAX_MS:,.0f}, got {ms!r}")
+        if c is not None and not (isinstance(c, (int, float)) and 0 <= c < math.inf):
+            raise ValueError(f"c must be a finite number >= 0, got {c!r}")
+        self.ms = None if ms is None else float(ms)
+        self.c = None if c is None else float(c)
+        self.rollout_name = rollout
+        self.rollout = _check_rollout(rollout)
+        self.nodes = _check_count("nodes", nodes, 2, MAX_NODES)
+        budget = f"ms={self.ms:g}" if self.ms is not None else f"rollouts={self.rollouts}"
+        self.name = f"mcts:{budget},rollout={rollout}" + ("" if c is None else f",c={self.c:g}")
+        capacity = self.nodes if self.ms is not None else min(self.nodes, self.rollouts + 1)
+        self.tree = new_tree(capacity)
+        self._line = np.empty(4096, np.int64)
+        self._plan: list[int] = []
+        self._plan_key = None
+        self._constants: dict[int, float] = {}
+
+    def reset(self, seed=None) -> None:
+        super().reset(seed)
+        self._plan, self._plan_key = [], None
+
+    def merit(self, state: GameState) -> float:
+        if self.c is not None:
+            return self.c
+        key = id(state.game)
+        if key not in self._constants:
+            self._constants = {key: merit_constant(state.game)}
+        return self._constants[key]
+
+    def search(self, state: GameState) -> list[int]:
+        """The faction-level line the search finds from ``state``, the faction's own moves only."""
+        space = self._workspace(state)
+        static, root, tree = state.game.static, state.dynamic, self.tree
+        c = self.merit(state)
+        uct_start(static, root, tree, space.codes, space.mask, space.scratch)
+        args = (static, root, space.work, self.rng, tree)
+        rest = (c, self.rollout, space.codes, space.memory, space.mask, space.scratch)
+        if self.ms is None:
+            self.rollouts_run += uct_iterations(*args, self.rollouts, *rest)
+        else:
+            deadline = time.perf_counter() + self.ms / 1000.0
+            chunk = 8
+            while True:
+                started = time.perf_counter()
+                self.rollouts_run += uct_iterations(*args, chunk, *rest)
+                now = time.perf_counter()
+                if now >= deadline:
+                    break
+                per_iteration = (now - started) / chunk
+                chunk = int(max(1, min(chunk * 4, (deadline - now) / max(per_iteration, 1e-9) / 2)))
+        self.searches += 1
+        side = 1.0 if state.faction_on_move == BLUE else -1.0
+        return [int(a) for a in self._line[:best_line(tree, side, self._line)]]
+
+    def act(self, state: GameState) -> int:
+        key = (id(state.game), state.phases_complete, state.faction_on_move)
+        if key != self._plan_key:
+            self._plan, self._plan_key = [], key
+        num_actions = state.game.num_actions
+        for _ in range(2):
+            if not self._plan:
+                self._plan = self.search(state)
+                if not self._plan:
+                    return SKIP
+            code = self._plan[0]
+            if code == PASS:
+                return SKIP
+            unit, action = divmod(code, num_actions)
+            if state.unit_on_move < unit:
+                return SKIP
+            if state.unit_on_move == unit and state.legal_action_mask()[action]:
+                self._plan.pop(0)
+                return action
+            self._plan = []  # out of step with the game (the state was changed elsewhere): search again
+        return SKIP
+
+
+__all__ = ["FlatMonteCarlo", "UCTSearch", "PASS", "faction_actions", "apply_faction_action",
+           "merit_constant", "new_tree", "uct_start", "uct_iterations", "best_line", "flat_mc_decision"]

@@ -1,0 +1,246 @@
+"""Atlatl's other AIs and the searches: legal everywhere, Atlatl's semantics, the spec grammar."""
+
+from __future__ import annotations
+
+import glob
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from atlatl_marl.engine import rules
+from atlatl_marl.engine.game import Game
+from atlatl_marl.engine.scenario import ScenarioError, load_scenario
+from atlatl_marl.play import ScenarioSource, pit, play_game
+from conftest import SCENARIO_DIRS, make_scenario
+from policies import describe_policies, entries, make_policy, parse_spec
+from policies.search import (PASS, UCTSearch, apply_faction_action, faction_actions, merit_constant)
+from test_properties import mixed_scenarios, random_scenarios
+
+NEW_POLICIES = ["passive", "shootback", "flat-mc:rollouts=2", "flat-mc:rollouts=2,rollout=random",
+                "mcts:rollouts=12", "mcts:rollouts=6,rollout=pass-agg,c=50", "mcts:rollouts=4,nodes=3"]
+
+
+def sample_scenarios():
+    out = []
+    for folder in SCENARIO_DIRS:
+        for path in sorted(glob.glob(os.path.join(folder, "*.scn"))):
+            try:
+                out.append(load_scenario(path))
+            except ScenarioError:  # the naval file, refused by the loader
+                continue
+        if out:
+            return out
+    return out
+
+
+SAMPLES = sample_scenarios()
+
+
+def play_checked(state, players):
+    """Play to the end, checking every action against the rules' mask; returns the events."""
+    events = []
+    while not state.is_terminal():
+        action = players[state.faction_on_move].act(state)
+        assert state.legal_action_mask()[action] == 1, (players[state.faction_on_move], action)
+        events.append(state.apply_action(action))
+        assert len(events) < 20_000
+    return events
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenario=st.one_of(random_scenarios, mixed_scenarios(), st.sampled_from(SAMPLES)),
+       spec=st.sampled_from(NEW_POLICIES), other=st.sampled_from(["pass-agg", "random", "shootback"]),
+       side=st.sampled_from([0, 1]), seed=st.integers(0, 2**32 - 1))
+def test_every_new_policy_is_legal_on_every_board_and_sample_file(scenario, spec, other, side, seed):
+    rng = np.random.default_rng(seed)
+    policy, opponent = make_policy(spec), make_policy(other)
+    policy.reset(rng)
+    opponent.reset(rng)
+    players = (policy, opponent) if side == 0 else (opponent, policy)
+    play_checked(Game(scenario).new_initial_state(), players)
+
+
+@pytest.mark.parametrize("scenario", SAMPLES, ids=lambda s: s.name)
+def test_passive_only_skips_and_shootback_never_moves(scenario):
+    state = Game(scenario).new_initial_state()
+    players = (make_policy("passive", 0), make_policy("shootback", 1))
+    while not state.is_terminal():
+        faction = state.faction_on_move
+        could_fire = bool(state.fire_targets(state.unit_on_move))
+        event = state.apply_action(players[faction].act(state))
+        if faction == 0:
+            assert event.kind == "skip"
+        else:
+            assert event.kind == ("fire" if could_fire else "skip")
+
+
+def python_faction_actions(state):
+    """Atlatl's legal actions of the faction on move, from the state's Python queries."""
+    game = state.game
+    codes = {PASS}
+    for u in range(state.unit_on_move, game.num_units):
+        if state.unit_skipped[u] or not state.can_act(u):
+            continue
+        here = int(state.unit_hex[u])
+        for h in state.move_targets(u) + [int(state.unit_hex[t]) for t in state.fire_targets(u)]:
+            a = state.action_towards(u, h)
+            if a > 0:
+                codes.add(u * game.num_actions + a)
+        assert here >= 0
+    return codes
+
+
+@settings(max_examples=25, deadline=None)
+@given(scenario=st.one_of(random_scenarios, mixed_scenarios()), seed=st.integers(0, 2**32 - 1))
+def test_faction_actions_are_atlatls_legal_actions_and_apply_through_the_unit_on_move(scenario, seed):
+    game = Game(scenario)
+    state = game.new_initial_state()
+    rng = np.random.default_rng(seed)
+    codes = np.empty(game.num_units * game.num_actions + 1, np.int64)
+    mask = np.empty(game.num_actions, np.int8)
+    scratch = np.empty((2, game.grid.size), np.int64)
+    while not state.is_terminal():
+        n = faction_actions(game.static, state.dynamic, codes, mask, scratch)
+        assert set(codes[:n].tolist()) == python_faction_actions(state) and n == len(set(codes[:n].tolist()))
+        code = int(codes[rng.integers(n)])
+        faction, phases = state.faction_on_move, state.phases_complete
+        after = state.clone()
+        assert apply_faction_action(code, game.static, after.dynamic, scratch)
+        if code == PASS:  # a pass ends the faction's phase
+            assert after.is_terminal() or after.phases_complete > phases
+        else:  # skip up to the unit, then act with it
+            unit, action = divmod(code, game.num_actions)
+            while state.unit_on_move != unit:
+                assert state.unit_on_move < unit
+                state.apply_action(rules.SKIP)
+            event = state.apply_action(action)
+            assert event.kind in ("move", "fire") and event.faction == faction
+            assert all(np.array_equal(a, b) for a, b in zip(state.dynamic, after.dynamic))
+        state = after
+
+
+def one_shot_scenario():
+    """Blue's infantry beside a weakened red one on a 2-hex strip: firing scores, passing does not."""
+    return make_scenario([".."], [("inf", "blue", 0, 0), ("inf", "red", 1, 0, 60.0)], max_phases=2,
+                         city_score=0.0)
+
+
+@pytest.mark.parametrize("spec", ["flat-mc:rollouts=4", "flat-mc:rollouts=4,rollout=random", "mcts:rollouts=50",
+                                  "mcts:rollouts=50,rollout=pass-agg"])
+def test_the_searches_take_the_shot_that_scores(spec):
+    state = Game(one_shot_scenario()).new_initial_state()
+    policy = make_policy(spec, seed=3)
+    fire = state.action_towards(0, int(state.unit_hex[1]))
+    assert state.legal_action_mask()[fire] and policy.act(state) == fire
+
+
+def test_the_tree_keeps_to_its_bound_and_to_its_budget():
+    state = Game(make_scenario(["....", "....", "...."], [("inf", "blue", 0, 0), ("inf", "blue", 0, 2),
+                                                          ("inf", "red", 3, 1)])).new_initial_state()
+    bounded = UCTSearch(rollouts=300, nodes=10, seed=1)
+    line = bounded.search(state)
+    assert bounded.tree.size[0] <= 10 and line and bounded.tree.visits[0] == 300
+    budget = UCTSearch(rollouts=40, seed=1)
+    budget.search(state)
+    assert budget.tree.visits[0] == 40 and budget.tree.size[0] <= 41
+    timed = UCTSearch(ms=5, seed=1)
+    timed.search(state)
+    assert timed.rollouts_run > 0 and timed.tree.visits[0] == timed.rollouts_run
+
+
+def test_the_merit_constant_is_the_score_range_over_root_two():
+    cities = make_scenario(["#.", ".."], [("inf", "blue", 1, 0), ("inf", "blue", 1, 1, 80.0), ("inf", "red", 0, 1)],
+                           max_phases=10, city_score=24.0, loss_penalty=-2.0)
+    assert merit_constant(Game(cities)) == pytest.approx((100 + 240 - (-2.0 * 180 - 240)) / math.sqrt(2))
+    no_cities = make_scenario([".."], [("inf", "blue", 0, 0), ("inf", "red", 1, 0)], max_phases=10,
+                              city_score=24.0, loss_penalty=-1.0)
+    assert merit_constant(Game(no_cities)) == pytest.approx((100 - (-100)) / math.sqrt(2))
+
+
+def test_search_games_are_the_same_whatever_the_worker_count():
+    source = ScenarioSource(size=3)
+    for spec in ("mcts:rollouts=20", "flat-mc:rollouts=3"):
+        one = pit(spec, "pass-agg", source, 6, seed=4, workers=1, progress=False, chunk=2)
+        two = pit(spec, "pass-agg", source, 6, seed=4, workers=2, progress=False, chunk=3)
+        assert np.array_equal(one.scores, two.scores)
+
+
+def test_a_search_game_replays_from_its_seed():
+    def run():
+        state = Game(SAMPLES[0]).new_initial_state()
+        rng = np.random.default_rng(11)
+        blue, red = make_policy("mcts:rollouts=30"), make_policy("flat-mc:rollouts=2,rollout=random")
+        blue.reset(rng)
+        red.reset(rng)
+        return [(e.unit, e.action) for e in play_checked(state, (blue, red))], state.score
+
+    assert run() == run()
+
+
+# -- the spec grammar ----------------------------------------------------------------------------
+
+@pytest.mark.parametrize("spec, says", [
+    ("nope", "unknown policy 'nope'"),
+    ("", "non-empty"),
+    ("mcts:foo=1", "unknown option 'foo'"),
+    ("mcts:rollouts=abc", "rollouts must be an integer in 1..1,000,000, got 'abc'"),
+    ("mcts:rollouts=0", "rollouts must be an integer"),
+    ("mcts:rollouts=2.5", "rollouts must be an integer"),
+    ("mcts:rollouts", "option rollouts needs a value"),
+    ("mcts:rollouts=5,rollouts=6", "given twice"),
+    ("mcts:rollouts=5,ms=3", "not both"),
+    ("mcts:c=nan", "c must be a number"),
+    ("mcts:c=-1", "c must be a number"),
+    ("mcts:ms=0", "ms must be a number"),
+    ("mcts:rollout=zzz", "rollout must be one of"),
+    ("pass-agg:x=1", "pass-agg takes no options"),
+    ("model:", "model needs its path"),
+    ("x" * 10_000, "unknown policy 'xxxx"),
+    ("bad\nname", "unknown policy 'bad\\nname'"),
+])
+def test_a_bad_spec_is_one_line_that_says_what_is_wrong(spec, says):
+    with pytest.raises(ValueError) as caught:
+        make_policy(spec)
+    message = str(caught.value)
+    assert says in message and "\n" not in message and len(message) < 500
+
+
+def test_every_policy_and_option_is_listed():
+    text = describe_policies()
+    for entry in entries():
+        assert entry.name in text
+        for option in entry.options:
+            assert f"{option.name}=" in text
+    assert parse_spec("mcts:ms=250")[1]["ms"] == 250.0
+    assert make_policy("mcts:rollouts=7,rollout=pass-agg").name == "mcts:rollouts=7,rollout=pass-agg"
+
+
+def test_looking_a_policy_up_imports_no_numba():
+    code = "import sys; from policies import make_policy, parse_spec; parse_spec('mcts:rollouts=5'); " \
+           "print('numba' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_passive_and_shootback_play_in_the_compiled_loop_as_in_python():
+    from atlatl_marl.play.compiled import play_compiled_range
+    from atlatl_marl.play.games import start_game
+
+    source = ScenarioSource(size=4)
+    for blue, red in (("shootback", "pass-agg"), ("pass-agg", "passive"), ("shootback", "random")):
+        kinds = (make_policy(blue).fast_kind, make_policy(red).fast_kind)
+        compiled, _ = play_compiled_range(source, 5, 0, 20, *kinds)
+        python = []
+        for i in range(20):
+            game, rng = start_game(source, 5, i)
+            b, r = make_policy(blue), make_policy(red)
+            b.reset(rng)
+            r.reset(rng)
+            python.append(play_game(game.new_initial_state(), b, r).score)
+        assert np.array_equal(compiled, python)
