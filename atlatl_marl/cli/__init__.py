@@ -27,6 +27,7 @@ SUBCOMMANDS = {
     "train": "atlatl_marl.cli.train",
     "sweep": "atlatl_marl.cli.sweep",
     "play": "atlatl_marl.cli.play",
+    "league": "atlatl_marl.cli.league",
     "policies": "atlatl_marl.cli.policies",
 }
 

@@ -7,7 +7,7 @@ import json
 from atlatl_marl.cli.options import add_scenario_group, positive_int, scenario_source, within
 from atlatl_marl.errors import UsageError
 from atlatl_marl.play.pit import MAX_GAMES
-from policies import is_model_name, policy_names
+from policies import policy_names
 
 HELP = "play two policies head-to-head and report blue's mean score"
 
@@ -39,7 +39,7 @@ def add_options(p) -> None:
 
 
 def run(args) -> int:
-    from atlatl_marl.play import pit
+    from atlatl_marl.play.batched import pit_specs
 
     source = scenario_source(args)
     if args.record and not args.overwrite:  # before the games are played, not after
@@ -51,14 +51,8 @@ def run(args) -> int:
             raise UsageError(f"{exc}: choose another --record folder, or add --overwrite to replace them") from None
     progress = False if args.no_progress or args.json else None
     try:
-        if is_model_name(args.blue) or is_model_name(args.red):
-            from atlatl_marl.play.batched import pit_batched
-
-            result = pit_batched(args.blue, args.red, source, args.games, seed=args.seed, batch=args.batch,
-                                 progress=progress)
-        else:
-            result = pit(args.blue, args.red, source, args.games, seed=args.seed, workers=args.workers,
-                         progress=progress)
+        result = pit_specs(args.blue, args.red, source, args.games, seed=args.seed, workers=args.workers,
+                           batch=args.batch, progress=progress)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     if args.record:

@@ -8,8 +8,8 @@ scores); policies without ``act_batch`` are asked game by game in between.
 from __future__ import annotations
 
 from atlatl_marl.play.games import start_game
-from atlatl_marl.play.pit import GameTally
-from policies import make_policy
+from atlatl_marl.play.pit import GameTally, pit
+from policies import is_model_name, make_policy
 
 #: Default number of games evaluated in lockstep by :func:`pit_batched`.
 DEFAULT_BATCH = 256
@@ -90,6 +90,16 @@ def pit_batched(blue, red, source, games: int, seed: int = 0, batch: int = DEFAU
                     decisions += 1
             tally.decisions += decisions
         return tally.result(_policy_label(blue), _policy_label(red), source, seed, 1)
+
+
+def pit_specs(blue: str, red: str, source, games: int, seed: int = 0, workers: int = 1, batch: int = DEFAULT_BATCH,
+              progress: bool | None = None):
+    """The games ``atlatl pit`` plays for two specs: in lockstep batches when a side is a trained
+    model (one process), else :func:`~atlatl_marl.play.pit.pit` over ``workers`` processes.
+    Both give the same scores for the same games and seed."""
+    if is_model_name(blue) or is_model_name(red):
+        return pit_batched(blue, red, source, games, seed=seed, batch=batch, progress=progress)
+    return pit(blue, red, source, games, seed=seed, workers=workers, progress=progress)
 
 
 def _policy_label(spec) -> str:

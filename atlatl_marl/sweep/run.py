@@ -17,9 +17,7 @@ import math
 import os
 import shutil
 import sys
-import threading
 import time
-from contextlib import contextmanager
 from dataclasses import asdict, fields
 
 import numpy as np
@@ -28,6 +26,7 @@ from atlatl_marl.errors import UsageError
 from atlatl_marl.files import atomic_write, shown
 from atlatl_marl.learn.checkpoints import METADATA_FILE, MODEL_FILE, RUN_FILE
 from atlatl_marl.learn.config import field_default
+from atlatl_marl.sweep.backends import folder_lock, run_tasks
 from atlatl_marl.sweep.config import (TRAIN_SEED_OFFSET, TRAINED, SweepConfig, eval_cells, eval_seed, model_dir,
                                       scores_path, train_cells)
 from atlatl_marl.sweep.report import write_outputs
@@ -35,8 +34,6 @@ from atlatl_marl.sweep.report import write_outputs
 
 #: The lock file that keeps a second sweep out of a folder while one runs there.
 LOCK_FILE = ".sweep.lock"
-#: Seconds between a local worker's checks that the sweep's process is still alive.
-PARENT_CHECK_S = 1.0
 
 
 def train_config(config: SweepConfig, model: str, level: int):
@@ -184,37 +181,6 @@ def check_cells(config: SweepConfig, force: bool = False) -> None:
                 remove(where(config, model, level))
 
 
-@contextmanager
-def folder_lock(folder: str):
-    """Hold the sweep lock of ``folder``; UsageError at once when another sweep holds it."""
-    try:
-        import fcntl
-    except ImportError:  # pragma: no cover - not POSIX: no lock
-        yield
-        return
-    with open(os.path.join(folder, LOCK_FILE), "a") as handle:
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            raise UsageError(f"another sweep is running in {folder}: wait for it, or use another --out") from None
-        try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
-
-
-def _end_with_parent(parent_pid: int) -> None:
-    """A local worker's initializer: end this process when the sweep's process is gone (killed,
-    even with SIGKILL), instead of training on as an orphan."""
-    def watch():
-        while True:
-            if os.getppid() != parent_pid:
-                os._exit(1)
-            time.sleep(PARENT_CHECK_S)
-
-    threading.Thread(target=watch, name="end-with-parent", daemon=True).start()
-
-
 def _run_cell(args):
     kind, config_dict, model, level = args
     config = SweepConfig(**config_dict)
@@ -227,29 +193,7 @@ def _run_cell(args):
 
 def _execute(tasks, config: SweepConfig):
     """Run cell tasks with the chosen backend; yields results as they finish."""
-    if not tasks:
-        return
-    if config.backend == "ray":
-        try:
-            import ray
-        except ImportError:
-            raise UsageError("backend ray needs Ray: pip install 'ray[default]'") from None
-        if not ray.is_initialized():
-            ray.init(address=config.ray_address, ignore_reinit_error=True, log_to_driver=False)
-        remote = ray.remote(num_cpus=1)(_run_cell)
-        pending = [remote.remote(t) for t in tasks]
-        while pending:
-            done, pending = ray.wait(pending, num_returns=1)
-            yield ray.get(done[0])
-    elif config.workers <= 1:
-        for t in tasks:
-            yield _run_cell(t)
-    else:
-        import multiprocessing as mp
-
-        with mp.get_context("spawn").Pool(config.workers, maxtasksperchild=1, initializer=_end_with_parent,
-                                          initargs=(os.getpid(),)) as pool:
-            yield from pool.imap_unordered(_run_cell, tasks)
+    yield from run_tasks(_run_cell, tasks, config.backend, config.workers, config.ray_address)
 
 
 def run_sweep(config: SweepConfig, progress: bool | None = None, force: bool = False) -> dict:
@@ -266,7 +210,7 @@ def run_sweep(config: SweepConfig, progress: bool | None = None, force: bool = F
         os.makedirs(os.path.join(config.out, "scores"), exist_ok=True)
     except OSError as exc:
         raise UsageError(f"cannot make the sweep folder {config.out}: {exc.strerror or exc}") from None
-    with folder_lock(config.out):
+    with folder_lock(config.out, LOCK_FILE, "sweep"):
         check_cells(config, force)
         return _run_cells(config, progress)
 

@@ -1,0 +1,398 @@
+"""A league: every ordered pair of policies (each as blue against each as red), ranked.
+
+Each cell is exactly ``atlatl pit --blue A --red B`` with the league's games and seed (the same
+games, the same scores: :func:`atlatl_marl.play.batched.pit_specs`), saved as one file written
+atomically in ``OUT/cells/``, so a league killed at any point and run again picks up where it
+stopped. A cell is reused only when it was made with this league's settings (the two specs, the
+scenario, games, seed and, for a trained model, the digest of its file); any other is refused,
+or computed again with ``force``. Adding a policy to a league computes only the new pairs.
+
+The outputs in ``OUT``: ``matrix.csv`` and ``matrix.json`` (blue's mean score and its standard
+error for every pair, with wins, draws and losses), ``ranking.csv`` and ``league.md`` (each
+policy's mean margin over the field with its SEM, and Bradley-Terry ratings on the Elo scale
+from the games' outcomes with bootstrap 95% intervals), and ``heatmap.png``.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import json
+import math
+import os
+import re
+import sys
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from atlatl_marl.errors import UsageError
+from atlatl_marl.files import atomic_write, atomic_write_json, atomic_write_text
+from atlatl_marl.sweep.backends import BACKENDS, folder_lock, run_tasks
+
+LOCK_FILE = ".league.lock"
+CELLS_DIR = "cells"
+#: The most policies one league takes (cells grow as the square).
+MAX_POLICIES = 32
+#: Bootstrap samples of the ratings' intervals, and the virtual draws between every two policies
+#: that keep a policy that always wins (or always loses) at a finite rating.
+BOOTSTRAP_SAMPLES = 500
+PRIOR_DRAWS = 1.0
+ELO_PER_NAT = 400.0 / math.log(10.0)
+
+
+@dataclass(frozen=True)
+class LeagueConfig:
+    """One league: its policies (specs), where its games come from, how many, its seed."""
+
+    policies: tuple[str, ...]
+    out: str
+    games: int = 1000
+    seed: int = 0
+    size: int | None = None
+    scenario: str | None = None
+    workers: int = 1
+    backend: str = "local"
+    ray_address: str | None = None
+
+    def __post_init__(self):
+        from atlatl_marl.play.pit import MAX_GAMES
+
+        if len(self.policies) < 2:
+            raise ValueError("a league needs at least two policies")
+        if len(self.policies) > MAX_POLICIES:
+            raise ValueError(f"a league takes at most {MAX_POLICIES} policies, got {len(self.policies)}")
+        if len(set(self.policies)) != len(self.policies):
+            raise ValueError("a policy is listed twice")
+        if not 1 <= self.games <= MAX_GAMES:
+            raise ValueError(f"games must be in 1..{MAX_GAMES:,}, got {self.games}")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {self.backend!r}")
+        if (self.size is None) == (self.scenario is None):
+            raise ValueError("give a board size or a scenario file, one of them")
+
+    def source(self):
+        from atlatl_marl.engine.source import ScenarioSource
+
+        return ScenarioSource.of(size=self.size, scenario=self.scenario)
+
+
+def split_policies(text: str) -> list[str]:
+    """``A,B:k=v,k2=v2,C`` as the specs A, ``B:k=v,k2=v2`` and C: a comma-separated part that
+    holds ``=`` but no ``:`` continues the options of the spec before it."""
+    specs: list[str] = []
+    for part in (p.strip() for p in text.split(",")):
+        if not part:
+            continue
+        if specs and "=" in part and ":" not in part.split("=", 1)[0] and ":" in specs[-1]:
+            specs[-1] += "," + part
+        else:
+            specs.append(part)
+    return specs
+
+
+def cell_file(blue: str, red: str) -> str:
+    """The file name of a pair's cell: readable, and unique through a digest of the two specs."""
+    def slug(spec):
+        return re.sub(r"[^A-Za-z0-9.=-]+", "_", spec)[:40]
+
+    digest = hashlib.sha256(json.dumps([blue, red]).encode()).hexdigest()[:10]
+    return f"{slug(blue)}__{slug(red)}__{digest}.npz"
+
+
+def _model_digest(spec: str) -> str | None:
+    from policies import is_model_name
+
+    if not is_model_name(spec):
+        return None
+    from atlatl_marl.sweep.run import file_digest
+
+    path = spec.partition(":")[2]
+    return file_digest(path) if os.path.isfile(path) else None
+
+
+def expected_meta(config: LeagueConfig, blue: str, red: str) -> dict:
+    """What a cell of this league records about how it was made."""
+    return {"blue": blue, "red": red, "scenario": config.source().describe(), "games": int(config.games),
+            "seed": int(config.seed), "blue_model_sha256": _model_digest(blue), "red_model_sha256": _model_digest(red)}
+
+
+def _cell_path(config: LeagueConfig, blue: str, red: str) -> str:
+    return os.path.join(config.out, CELLS_DIR, cell_file(blue, red))
+
+
+def read_cell(path: str) -> tuple[np.ndarray, dict]:
+    with np.load(path, allow_pickle=False) as data:
+        return data["scores"].astype(np.float64), json.loads(str(data["meta"]))
+
+
+def play_cell(task) -> tuple[str, str, float]:
+    """Play one pair's games (a worker's task) and save them; returns (blue, red, seconds)."""
+    config_dict, blue, red = task
+    config = LeagueConfig(**{**config_dict, "policies": tuple(config_dict["policies"])})
+    from atlatl_marl.play.batched import pit_specs
+
+    meta = expected_meta(config, blue, red)
+    result = pit_specs(blue, red, config.source(), config.games, seed=config.seed, workers=1, progress=False)
+    meta["seconds"] = result.seconds
+    meta["decisions"] = int(result.decisions)
+    scores = np.asarray(result.scores, dtype=np.float64)
+    path = _cell_path(config, blue, red)
+    atomic_write(path, lambda f: np.savez_compressed(f, scores=scores, meta=np.array(json.dumps(meta))))
+    return blue, red, result.seconds
+
+
+def stale_cell(config: LeagueConfig, blue: str, red: str) -> list[str]:
+    """How the pair's cell in the folder differs from this league's (empty: none there, or the same)."""
+    path = _cell_path(config, blue, red)
+    if not os.path.exists(path):
+        return []
+    try:
+        _, saved = read_cell(path)
+    except (OSError, ValueError, KeyError):
+        return ["its file is unreadable"]
+    expected = expected_meta(config, blue, red)
+    return [f"{k}={saved.get(k)!r} (this league: {v!r})" for k, v in expected.items() if saved.get(k) != v]
+
+
+def pairs(config: LeagueConfig) -> list[tuple[str, str]]:
+    return [(b, r) for b in config.policies for r in config.policies]
+
+
+def run_league(config: LeagueConfig, force: bool = False, progress: bool | None = None) -> dict:
+    """Play every missing cell, then write the outputs; returns the league's summary."""
+    from policies import make_policy
+
+    for spec in config.policies:  # a bad spec or model fails here, before any game
+        try:
+            make_policy(spec)
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
+    if os.path.exists(config.out) and not os.path.isdir(config.out):
+        raise UsageError(f"--out {config.out} is a file, not a folder")
+    try:
+        os.makedirs(os.path.join(config.out, CELLS_DIR), exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"cannot make the league folder {config.out}: {exc.strerror or exc}") from None
+    with folder_lock(config.out, LOCK_FILE, "league"):
+        for blue, red in pairs(config):
+            diff = stale_cell(config, blue, red)
+            if diff and not force:
+                raise UsageError(f"the cell {blue} vs {red} in {config.out} was made with other settings: "
+                                 f"{'; '.join(diff[:3])}; use another --out, or --force to play it again")
+            if diff:
+                os.remove(_cell_path(config, blue, red))
+        todo = [(b, r) for b, r in pairs(config) if not os.path.exists(_cell_path(config, b, r))]
+        started = time.perf_counter()
+        _play_cells(config, todo, progress)
+        summary = summarize(config)
+        summary["seconds_this_run"] = time.perf_counter() - started
+        write_outputs(config, summary)
+        return summary
+
+
+def _play_cells(config: LeagueConfig, todo, progress: bool | None) -> None:
+    if not todo:
+        return
+    config_dict = {**asdict(config), "policies": list(config.policies)}
+    if progress is None:
+        progress = sys.stderr.isatty()
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(todo), unit="cell", desc="league", file=sys.stderr)
+    try:
+        tasks = [(config_dict, b, r) for b, r in todo]
+        for k, (blue, red, seconds) in enumerate(run_tasks(play_cell, tasks, config.backend, config.workers,
+                                                           config.ray_address), 1):
+            line = f"league: {k}/{len(todo)} {blue} (blue) vs {red} (red): {config.games} games in {seconds:.1f} s"
+            if bar is not None:
+                bar.write(line, file=sys.stderr)
+                bar.update(1)
+            else:
+                print(line, file=sys.stderr, flush=True)
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+# -- the ranking --------------------------------------------------------------------------------
+
+def _stats(scores: np.ndarray) -> dict:
+    n = len(scores)
+    std = float(scores.std(ddof=1)) if n > 1 else 0.0
+    return {"games": n, "mean": float(scores.mean()), "sem": std / math.sqrt(n) if n > 1 else 0.0, "std": std,
+            "blue_wins": int((scores > 0).sum()), "draws": int((scores == 0).sum()),
+            "red_wins": int((scores < 0).sum())}
+
+
+def field_margins(policies, cells) -> list[tuple[float, float]]:
+    """Each policy's mean margin over the field: its score (from its own side) averaged over both
+    sides of every pairing with another policy, then over the others; and that mean's SEM."""
+    n = len(policies)
+    out = []
+    for i, p in enumerate(policies):
+        margins, variances = [], []
+        for j, q in enumerate(policies):
+            if i == j:
+                continue
+            as_blue, as_red = cells[(p, q)], cells[(q, p)]
+            margins.append((as_blue["mean"] - as_red["mean"]) / 2)
+            variances.append((as_blue["sem"] ** 2 + as_red["sem"] ** 2) / 4)
+        out.append((float(np.mean(margins)), math.sqrt(sum(variances)) / (n - 1)))
+    return out
+
+
+def bradley_terry(wins: np.ndarray, prior: float = PRIOR_DRAWS, iterations: int = 10_000) -> np.ndarray:
+    """Bradley-Terry strengths (log scale, mean 0) from ``wins[i, j]``: games ``i`` won against
+    ``j`` (a draw counts half to each). Each pair also gets ``prior`` virtual draws, so that a
+    policy that wins every game still has a finite rating. Fitted by Hunter's MM iteration."""
+    n = wins.shape[0]
+    w = wins + prior / 2 * (1 - np.eye(n))
+    games = w + w.T
+    total_wins = w.sum(axis=1)
+    strength = np.ones(n)
+    for _ in range(iterations):
+        denominator = (games / (strength[:, None] + strength[None, :])).sum(axis=1)
+        new = total_wins / denominator
+        new /= np.exp(np.log(new).mean())
+        if np.max(np.abs(new - strength) / strength) < 1e-10:
+            strength = new
+            break
+        strength = new
+    log = np.log(strength)
+    return log - log.mean()
+
+
+def _win_matrix(policies, outcomes) -> np.ndarray:
+    """Games won (draws half) by each policy against each other, both sides together."""
+    n = len(policies)
+    wins = np.zeros((n, n))
+    for (i, j), (blue_wins, draws, red_wins) in outcomes.items():
+        if i == j:
+            continue
+        wins[i, j] += blue_wins + draws / 2
+        wins[j, i] += red_wins + draws / 2
+    return wins
+
+
+def ratings(policies, cells, seed: int = 0, samples: int = BOOTSTRAP_SAMPLES):
+    """Elo-scale Bradley-Terry ratings (mean 0) and bootstrap 95% intervals: the games of each
+    cell resampled (win / draw / loss counts drawn anew from the cell's frequencies)."""
+    index = {p: k for k, p in enumerate(policies)}
+    outcomes = {(index[b], index[r]): (c["blue_wins"], c["draws"], c["red_wins"]) for (b, r), c in cells.items()}
+    rating = bradley_terry(_win_matrix(policies, outcomes)) * ELO_PER_NAT
+    rng = np.random.default_rng(seed)
+    draws = np.empty((samples, len(policies)))
+    for s in range(samples):
+        resampled = {}
+        for key, counts in outcomes.items():
+            total = sum(counts)
+            resampled[key] = tuple(rng.multinomial(total, np.asarray(counts) / total)) if total else counts
+        draws[s] = bradley_terry(_win_matrix(policies, resampled), iterations=2000) * ELO_PER_NAT
+    low, high = np.percentile(draws, [2.5, 97.5], axis=0)
+    return rating, low, high
+
+
+def summarize(config: LeagueConfig) -> dict:
+    policies = list(config.policies)
+    cells = {}
+    for blue, red in pairs(config):
+        scores, meta = read_cell(_cell_path(config, blue, red))
+        cells[(blue, red)] = {**_stats(scores), "seconds": meta.get("seconds")}
+    margins = field_margins(policies, cells)
+    rating, low, high = ratings(policies, cells, seed=config.seed)
+    ranking = sorted(({"policy": p, "margin": m, "margin_sem": s, "rating": float(r), "rating_low": float(lo),
+                       "rating_high": float(hi)}
+                      for p, (m, s), r, lo, hi in zip(policies, margins, rating, low, high)),
+                     key=lambda row: -row["margin"])
+    return {"config": {**asdict(config), "policies": policies, "source": config.source().describe()},
+            "policies": policies,
+            "mean": [[cells[(b, r)]["mean"] for r in policies] for b in policies],
+            "sem": [[cells[(b, r)]["sem"] for r in policies] for b in policies],
+            "cells": [{"blue": b, "red": r, **cells[(b, r)]} for b, r in pairs(config)],
+            "ranking": ranking}
+
+
+# -- the outputs --------------------------------------------------------------------------------
+
+def write_outputs(config: LeagueConfig, summary: dict) -> None:
+    out = config.out
+    atomic_write_json(os.path.join(out, "matrix.json"), summary)
+    buffer = io.StringIO()
+    writer = csv.writer(buffer)
+    writer.writerow(["blue", "red", "games", "mean", "sem", "std", "blue_wins", "draws", "red_wins", "seconds"])
+    for c in summary["cells"]:
+        writer.writerow([c["blue"], c["red"], c["games"], f"{c['mean']:.4f}", f"{c['sem']:.4f}", f"{c['std']:.4f}",
+                         c["blue_wins"], c["draws"], c["red_wins"],
+                         "" if c["seconds"] is None else f"{c['seconds']:.2f}"])
+    atomic_write_text(os.path.join(out, "matrix.csv"), buffer.getvalue())
+    buffer = io.StringIO()
+    writer = csv.writer(buffer)
+    writer.writerow(["rank", "policy", "margin", "margin_sem", "rating", "rating_low", "rating_high"])
+    for k, row in enumerate(summary["ranking"], 1):
+        writer.writerow([k, row["policy"], f"{row['margin']:.3f}", f"{row['margin_sem']:.3f}", f"{row['rating']:.1f}",
+                         f"{row['rating_low']:.1f}", f"{row['rating_high']:.1f}"])
+    atomic_write_text(os.path.join(out, "ranking.csv"), buffer.getvalue())
+    atomic_write_text(os.path.join(out, "league.md"), report(summary))
+    draw_heatmap(summary, os.path.join(out, "heatmap.png"))
+
+
+def report(summary: dict) -> str:
+    policies, config = summary["policies"], summary["config"]
+    short = {p: f"P{k + 1}" for k, p in enumerate(policies)}
+    lines = [f"# League on {config['source']}: {config['games']} games a pair, seed {config['seed']}", "",
+             "Each cell is blue's mean score +- its standard error: the row's policy as blue against the "
+             "column's as red, the games of `atlatl pit` with this seed.", ""]
+    lines.append("| blue \\ red | " + " | ".join(short[p] for p in policies) + " |")
+    lines.append("|---|" + "---|" * len(policies))
+    for b, row, sems in zip(policies, summary["mean"], summary["sem"]):
+        lines.append(f"| {short[b]} | " + " | ".join(f"{m:+.1f} +- {s:.1f}" for m, s in zip(row, sems)) + " |")
+    lines += ["", "| | policy |", "|---|---|"] + [f"| {short[p]} | `{p}` |" for p in policies]
+    lines += ["", "## Ranking", "",
+              "Margin: the policy's score from its own side, averaged over both sides of each pairing and "
+              "then over the other policies (+- SEM). Rating: Bradley-Terry on the Elo scale (mean 0) from "
+              f"the games' wins, draws (half) and losses, both sides together, with {PRIOR_DRAWS:g} virtual draw "
+              f"a pair; 95% interval from {BOOTSTRAP_SAMPLES} bootstrap resamples of the games.", "",
+              "| rank | policy | margin over the field | rating | 95% interval |", "|---|---|---|---|---|"]
+    for k, row in enumerate(summary["ranking"], 1):
+        lines.append(f"| {k} | `{row['policy']}` | {row['margin']:+.1f} +- {row['margin_sem']:.1f} | "
+                     f"{row['rating']:+.0f} | {row['rating_low']:+.0f} .. {row['rating_high']:+.0f} |")
+    return "\n".join(lines) + "\n"
+
+
+def draw_heatmap(summary: dict, path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    policies = summary["policies"]
+    mean = np.asarray(summary["mean"])
+    sem = np.asarray(summary["sem"])
+    n = len(policies)
+    fig, ax = plt.subplots(figsize=(2.2 + 1.25 * n, 1.6 + 0.9 * n))
+    limit = float(np.max(np.abs(mean))) or 1.0
+    image = ax.imshow(mean, cmap="RdBu", vmin=-limit, vmax=limit)
+    labels = [p if len(p) <= 28 else p[:26] + ".." for p in policies]
+    ax.set_xticks(range(n), labels, rotation=35, ha="right", fontsize=8)
+    ax.set_yticks(range(n), labels, fontsize=8)
+    ax.set_xlabel("red")
+    ax.set_ylabel("blue")
+    for i in range(n):
+        for j in range(n):
+            dark = abs(mean[i, j]) > 0.6 * limit
+            ax.text(j, i, f"{mean[i, j]:+.0f}\n±{sem[i, j]:.0f}", ha="center", va="center", fontsize=7,
+                    color="white" if dark else "black")
+    bar = fig.colorbar(image, ax=ax, shrink=0.8)
+    bar.set_label("blue's mean score (blue wins above 0)")
+    config = summary["config"]
+    ax.set_title(f"League on {config['source']}: {config['games']} games a pair, seed {config['seed']}", fontsize=9)
+    fig.tight_layout()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=110)
+    plt.close(fig)
+    atomic_write(path, lambda f: f.write(buffer.getvalue()))
