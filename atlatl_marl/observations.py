@@ -487,6 +487,9 @@ OBSERVATIONS = {
     "global": (global_observation, global_shape),
     "local": (local_observation, local_shape),
 }
+#: The observation the envs, ``atlatl train`` and ``atlatl sweep`` use unless told otherwise:
+#: the paper's local one.
+DEFAULT_OBSERVATION = "local"
 
 
 # --- Bounds, for observation spaces ---------------------------------------------------------

@@ -116,7 +116,7 @@ def test_reset_seed_fixes_the_scenario():
 
 
 def test_observation_is_from_the_observer_side():
-    e = raw_env(size=5)
+    e = raw_env(size=5, observation="global")
     e.reset(seed=3)
     blue = e.observe("blue")["observation"]
     red = e.observe("red")["observation"]
@@ -138,7 +138,7 @@ def test_render_modes(mode):
 
 def test_bad_arguments():
     with pytest.raises(ValueError):
-        raw_env()
+        raw_env(size=3, scenario=make_scenario(["..."], [("inf", "blue", 0, 0), ("inf", "red", 2, 0)]))
     with pytest.raises(ValueError):
         raw_env(size=2)
     with pytest.raises(ValueError):

@@ -78,3 +78,59 @@ def test_a_cold_compile_cache_is_announced_in_one_line(monkeypatch, tmp_path, ca
     assert main(["pit", "--size", "3", "--games", "5", "--no-progress"]) == 0
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "compiling the game's rules for this machine, once" in err
+
+
+# --- the envs as a PettingZoo or Gymnasium user meets them ------------------------------------
+
+def test_the_envs_play_a_default_board_with_the_local_observation_the_cli_trains_on():
+    import atlatl_marl
+    from atlatl_marl import observations
+    from atlatl_marl.envs.common import DEFAULT_SIZE
+    from atlatl_marl.envs.single_agent import SingleAgentEnv
+    from atlatl_marl.learn.config import TrainConfig
+
+    env = atlatl_marl.env()  # no arguments: PettingZoo users expect a working board
+    env.reset(seed=0)
+    assert env.unwrapped.game_state.game.width == DEFAULT_SIZE
+    assert env.unwrapped.observation_name == observations.DEFAULT_OBSERVATION == "local"
+    assert env.observation_space("blue")["observation"].shape == observations.LOCAL_SHAPE
+    assert SingleAgentEnv().observation_name == "local"
+    assert TrainConfig(out="x", size=3).obs == observations.DEFAULT_OBSERVATION
+    assert {"env", "raw_env"} <= set(dir(atlatl_marl))
+
+
+@pytest.mark.parametrize("kwargs", [dict(size=5), dict(size=12, observation="global")])
+def test_an_observation_space_prints_in_one_short_line(kwargs):
+    import atlatl_marl
+
+    env = atlatl_marl.env(**kwargs)
+    for space in (env.observation_space("blue"), env.unwrapped.state_space):
+        text = repr(space)
+        assert "\n" not in text and len(text) < 200, text
+    box = env.observation_space("blue")["observation"]
+    assert "channel 17" in repr(box) and box.low.shape == box.shape  # the bounds are still per element
+    assert box.low[17].min() < 0 and box.low[:17].min() == 0
+
+
+@pytest.mark.parametrize("order", ["import atlatl_marl, gymnasium", "import gymnasium, atlatl_marl"])
+def test_gymnasium_make_finds_the_single_agent_env_whichever_is_imported_first(order):
+    import subprocess
+
+    code = (f"{order}\n"
+            "from gymnasium.utils.env_checker import check_env\n"
+            "env = gymnasium.make(atlatl_marl.GYMNASIUM_ID, size=3, opponent='random')\n"
+            "obs, info = env.reset(seed=0)\n"
+            "obs, reward, terminated, truncated, info = env.step(0)\n"
+            "check_env(env.unwrapped, skip_render_check=True)\n"
+            "print(env.unwrapped.spec.id, obs.shape, gymnasium.make(atlatl_marl.GYMNASIUM_ID).unwrapped.size)\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.split() == ["atlatl_marl/Atlatl-v0", "(18,", "7,", "7)", "5"]
+
+
+def test_importing_the_package_does_not_import_gymnasium():
+    import subprocess
+
+    done = subprocess.run([sys.executable, "-c", "import sys, atlatl_marl; print('gymnasium' in sys.modules)"],
+                          capture_output=True, text=True, timeout=60)
+    assert done.stdout.strip() == "False", done.stderr

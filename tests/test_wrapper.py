@@ -241,7 +241,7 @@ def test_bad_arguments_fail_early():
     with pytest.raises(ValueError):
         SingleAgentEnv(size=3, learner="green")
     with pytest.raises(ValueError):
-        SingleAgentEnv()
+        SingleAgentEnv(size=2)
 
 
 @pytest.mark.parametrize("stack, dtype", [(3, None), (2, np.float16)])

@@ -18,8 +18,9 @@ Observations
     ``{"observation": float32 array, "action_mask": int8 array}``. The mask is never empty for
     the agent on move (skip is always legal) and all zeros for the other agent. Channels are
     from the observing faction's side (see :mod:`atlatl_marl.observations`); pick the function
-    with ``observation="global"`` (18 x H x W) or any name in ``OBSERVATIONS``, or pass a
-    callable ``f(state, faction)`` together with ``observation_shape``. The named observations
+    with ``observation="local"`` (the default, the paper's 18 x 7 x 7 window around the unit on
+    move), ``"global"`` (18 x H x W) or any name in ``OBSERVATIONS``, or pass a callable
+    ``f(state, faction)`` together with ``observation_shape``. The named observations
     have finite bounds (every plane in [0, 1] but the score's, bounded by the scenario's largest
     reachable score); a custom one is unbounded.
 
@@ -78,7 +79,7 @@ from atlatl_marl import observations as obs_module
 from atlatl_marl.engine.game import Event, Game, GameState
 from atlatl_marl.engine.rules import BLUE, FACTIONS, NUM_ACTIONS_RING1, NUM_ACTIONS_RING2, RED
 from atlatl_marl.engine.scenario import Scenario, generate
-from atlatl_marl.engine.source import ScenarioSource
+from atlatl_marl.envs.common import DEFAULT_OBSERVATION, observation_box, scenario_source
 from atlatl_marl.files import shown
 
 
@@ -113,12 +114,13 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
                 "render_fps": 4}
 
     def __init__(self, size: int | None = None, scenario: str | os.PathLike | Scenario | None = None,
-                 observation="global", observation_shape=None, num_actions: int | None = None,
+                 observation=DEFAULT_OBSERVATION, observation_shape=None, num_actions: int | None = None,
                  render_mode: str | None = None):
         """``size=L`` plays the paper's generated L x L scenarios (a fresh one each reset);
-        ``scenario=`` a ``.scn`` path or a :class:`Scenario` plays that one every time."""
+        ``scenario=`` a ``.scn`` path or a :class:`Scenario` plays that one every time; with
+        neither, the generated 5 x 5 board."""
         super().__init__()
-        source = ScenarioSource.of(size, scenario)
+        source = scenario_source(size, scenario)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
         self.size = source.size
@@ -149,14 +151,14 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
         low, high = bounds(probe, limit, strongest) if bounds else (-np.inf, np.inf)
         self.observation_spaces = {
             a: spaces.Dict({
-                "observation": spaces.Box(low, high, shape=shape, dtype=np.float32),
+                "observation": observation_box(low, high, shape=shape, dtype=np.float32),
                 "action_mask": spaces.Box(0, 1, shape=(self.num_actions,), dtype=np.int8),
             })
             for a in self.possible_agents
         }
         self.action_spaces = {a: spaces.Discrete(self.num_actions) for a in self.possible_agents}
         low, high = obs_module.global_bounds(probe, limit, strongest)
-        self.state_space = spaces.Box(np.concatenate([low, low]), np.concatenate([high, high]), dtype=np.float32)
+        self.state_space = observation_box(np.concatenate([low, low]), np.concatenate([high, high]), dtype=np.float32)
         self.game_state: GameState | None = None
         self.game: Game | None = None
         self.last_event: Event | None = None

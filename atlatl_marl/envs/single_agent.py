@@ -19,8 +19,8 @@ Actions
     :meth:`SingleAgentEnv.action_masks` gives the legal actions for maskable algorithms.
 
 Observations
-    Any entry of :data:`atlatl_marl.observations.OBSERVATIONS` (``"global"``, ``"local"``), from
-    the learner's side, ``float32``.
+    Any entry of :data:`atlatl_marl.observations.OBSERVATIONS` (``"local"``, the default, or
+    ``"global"``), from the learner's side, ``float32``.
 
 Rewards (``reward=``), from the learner's side, per ``step`` (one learner decision plus every
 decision played before the learner's next one, the opponent's replies included)
@@ -50,7 +50,7 @@ from atlatl_marl import observations as obs_module
 from atlatl_marl.engine.game import Game, GameState
 from atlatl_marl.engine.rules import BLUE, FACTIONS, SKIP
 from atlatl_marl.engine.scenario import Scenario, generate
-from atlatl_marl.engine.source import ScenarioSource
+from atlatl_marl.envs.common import DEFAULT_OBSERVATION, observation_box, scenario_source
 from policies.turns import TurnMemory
 
 #: The paper's terminal bonus, added on the game's final transition.
@@ -96,16 +96,17 @@ class SingleAgentEnv(gymnasium.Env):
     metadata = {"render_modes": ["human", "ansi", "rgb_array"], "render_fps": 4}
 
     def __init__(self, size: int | None = None, scenario: str | os.PathLike | Scenario | None = None,
-                 learner="blue", opponent="pass-agg", observation: str = "global",
+                 learner="blue", opponent="pass-agg", observation: str = DEFAULT_OBSERVATION,
                  reward: str = "paper", interface: str = "paper", num_actions: int | None = None,
                  render_mode: str | None = None):
-        """``size=L`` draws a fresh paper scenario each reset; ``scenario=`` plays one scenario.
+        """``size=L`` draws a fresh paper scenario each reset; ``scenario=`` plays one scenario;
+        with neither, the generated 5 x 5 board.
 
         ``opponent`` is a policy name (see :func:`policies.make_policy`) or a policy object with
         ``act(state)`` and ``reset(seed)``.
         """
         super().__init__()
-        source = ScenarioSource.of(size, scenario)
+        source = scenario_source(size, scenario)
         if reward not in REWARDS:
             raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
         if interface not in INTERFACES:
@@ -135,7 +136,7 @@ class SingleAgentEnv(gymnasium.Env):
                      num_actions=num_actions)
         self.num_actions = probe.num_actions
         low, high = obs_module.OBSERVATION_BOUNDS[observation](probe, source.score_limit(), source.strength_limit())
-        self.observation_space = spaces.Box(low, high, shape=tuple(shape_fn(probe)), dtype=np.float32)
+        self.observation_space = observation_box(low, high, shape=tuple(shape_fn(probe)), dtype=np.float32)
         self.action_space = spaces.Discrete(self.num_actions)
         self.game: Game | None = probe if scenario is not None else None
         self.game_state: GameState | None = None

@@ -40,6 +40,7 @@ from atlatl_marl.engine.scenario import Scenario, draw_generated, paper_scoring
 from atlatl_marl.engine.state import GameDynamic, copy_dynamic, game_static, generated_board, start_dynamic
 from policies.builtin import policy_decision
 from policies.turns import NO_TURN, had_turn, mark_turn
+from atlatl_marl.envs.common import DEFAULT_OBSERVATION, observation_box
 from atlatl_marl.envs.single_agent import INTERFACES, MAX_RESET_DRAWS, REWARDS, SEED_BOUND, TERMINAL_BONUS, SingleAgentEnv
 
 try:  # SB3 is an optional dependency (the ``learn`` extra)
@@ -354,7 +355,7 @@ class AtlatlVecEnv(_CompiledGamesVecEnv):
     """
 
     def __init__(self, n_envs: int, size: int | None = None, scenario: str | os.PathLike | Scenario | None = None,
-                 learner="blue", opponent: str = "pass-agg", observation: str = "global", reward: str = "paper",
+                 learner="blue", opponent: str = "pass-agg", observation: str = DEFAULT_OBSERVATION, reward: str = "paper",
                  interface: str = "paper", num_actions: int | None = None, seed: int | None = None):
         if not COMPILED:
             raise RuntimeError("the lockstep vector env needs numba; use atlatl_marl.envs.make_vec_env instead")
@@ -600,11 +601,9 @@ class MixedSizesVecEnv(_CompiledGamesVecEnv):
         first = self.parts[0]
         if any(part.action_space != first.action_space for part in self.parts):
             raise ValueError(f"the sizes {sizes} have different action spaces")
-        import gymnasium
-
         low = np.minimum.reduce([part.observation_space.low for part in self.parts])
         high = np.maximum.reduce([part.observation_space.high for part in self.parts])
-        space = gymnasium.spaces.Box(low=low, high=high, dtype=first.observation_space.dtype)
+        space = observation_box(low, high, dtype=first.observation_space.dtype)
         super().__init__(n_envs, space, first.action_space)
         self.render_mode = None
         self._actions = None
