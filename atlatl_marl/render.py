@@ -29,8 +29,17 @@ def status_line(state: GameState) -> str:
             f"score {state.score:+.3f}  {on_move}")
 
 
+def ansi_key() -> str:
+    """The text board's key, two lines under it."""
+    types = ", ".join(f"{letter} {name}" for name, letter in TYPE_LETTER.items())
+    terrain = "  ".join(f"{TERRAIN_LETTER[name]} {name}" for name in rules.TERRAINS if TERRAIN_LETTER.get(name, " ") != " ")
+    return ("key: Bi100 a blue infantry unit of strength 100, Rm50 a red mechinf of 50; a capital, BI100: on move\n"
+            f"     unit types: {types}; a city's holder: [b] blue, [r] red, [-] nobody\n"
+            f"     terrain: {terrain}\n")
+
+
 def ansi(state: GameState) -> str:
-    """A text board: one cell per hex, odd columns printed half a line lower.
+    """A text board: one cell per hex, odd columns printed half a line lower, and its key.
 
     A cell is ``B`` or ``R`` plus the unit type letter (upper case for the unit on move) and its
     strength, or the terrain letter; a city shows its owner in brackets.
@@ -59,7 +68,7 @@ def ansi(state: GameState) -> str:
                     text += "[" + ("-" if owner == rules.NEUTRAL else "br"[owner]) + "]"
             chars.append(text.center(cell_w))
         lines.append("".join(chars).rstrip())
-    return status_line(state) + "\n" + "\n".join(lines) + "\n"
+    return status_line(state) + "\n" + "\n".join(lines) + "\n" + ansi_key()
 
 
 def hex_layout(width: int, height: int, radius: float, margin: float, top: float = 0.0):

@@ -100,22 +100,45 @@ def draw_board(ax, state, frame):
     on_move = "game over" if state.is_terminal() else f"{rules.FACTIONS[state.faction_on_move]} on move (gold ring)"
     ax.set_title(f"{game.scenario.name or 'board'}: {game.width} x {game.height}, {on_move}\n"
                  "shaded: the inner 5 x 5 of the local window", fontsize=9)
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    key = [Line2D([], [], ls="", marker="o", ms=9, mfc=FACTION_COLOURS[f], mec="white", mew=2,
+                  label=f"{rules.FACTIONS[f]} unit (its strength)") for f in (rules.BLUE, rules.RED)]
+    key += [Line2D([], [], ls="", marker="o", ms=9, mfc="#888888", mec="gold", mew=2.5, label="the unit on move"),
+            Line2D([], [], ls="", marker="s", ms=5, color="#ffffff", mec="#666666", label="city (neutral; else its owner's colour)")]
+    present = sorted({rules.TERRAINS[t] for t in game.terrain})
+    key += [Patch(facecolor=TERRAIN_COLOURS[t], edgecolor="#666666", label=t) for t in present]
+    ax.legend(handles=key, loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=2, fontsize=7, frameon=False)
 
 
 def draw_channels(fig, spec, planes, width, height, title, perimeter=None):
-    """18 small hex maps in a 3 x 6 block of ``spec``."""
+    """18 small hex maps in a 3 x 6 block of ``spec``, with a colour bar for each of the two scales."""
     block = spec.subgridspec(math.ceil(obs.NUM_CHANNELS / PANEL_COLUMNS), PANEL_COLUMNS, hspace=0.35, wspace=0.05)
     polygons = hex_polygons(width, height)
     edges = None
     if perimeter is not None:
         edges = ["#ff8c00" if perimeter[h] else "#666666" for h in range(width * height)]
+    axes, scales = [], {}
     for ch in range(obs.NUM_CHANNELS):
         ax = fig.add_subplot(block[ch // PANEL_COLUMNS, ch % PANEL_COLUMNS])
+        axes.append(ax)
         cmap, vmin, vmax = channel_range(ch)
-        draw_hexes(ax, polygons, values=planes[ch].ravel(), cmap=cmap, vmin=vmin, vmax=vmax, edges=edges)
+        scales[cmap] = draw_hexes(ax, polygons, values=planes[ch].ravel(), cmap=cmap, vmin=vmin, vmax=vmax, edges=edges)
         ax.set_title(f"{ch} {obs.CHANNEL_NAMES[ch]}", fontsize=7)
         if ch == 0:
             ax.text(0.0, 1.3, title, transform=ax.transAxes, fontsize=10, fontweight="bold", va="bottom")
+    # the 0..1 scale under the left half of the block, the score's beside it at the same height
+    bar = fig.colorbar(scales["viridis"], ax=axes, orientation="horizontal", fraction=0.04, pad=0.04, aspect=40,
+                       shrink=0.45, anchor=(0.0, 1.0))
+    left = bar.ax.get_position()
+    right = axes[-1].get_position().x1
+    score_bar = fig.colorbar(scales["RdBu"], orientation="horizontal",
+                             cax=fig.add_axes([right - left.width, left.y0, left.width, left.height]))
+    bar.set_label(f"channels 0-{obs.CH_SCORE - 1}", fontsize=7)
+    score_bar.set_label(f"channel {obs.CH_SCORE}: own score / {obs.SCORE_SCALE:.0f} (shown clipped to -1..1)", fontsize=7)
+    for b in (bar, score_bar):
+        b.ax.tick_params(labelsize=6)
 
 
 def draw(state, faction, out, profile=obs.PAPER_DECAY, constant_channels="paper", sectors="equal", dpi=110):
@@ -172,7 +195,9 @@ def main() -> None:
         state.apply_action(int(rng.choice(state.legal_actions())))
     faction = state.faction_on_move
     draw(state, faction, args.out, obs.DECAY_PROFILES[args.profile], args.constant_channels, args.sectors)
-    print(f"wrote {args.out}")
+    print(f"wrote {args.out}: the board ({scenario.name or 'a scenario'}, {state.game.width} x {state.game.height}) beside its global "
+          f"(18 x {state.game.height} x {state.game.width}) and local (18 x {obs.LOCAL_SIZE} x {obs.LOCAL_SIZE}) "
+          f"observations, from {rules.FACTIONS[faction]}'s side")
 
 
 if __name__ == "__main__":

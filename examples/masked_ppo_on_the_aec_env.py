@@ -14,12 +14,14 @@ lockstep games and is much faster; this script shows the env working with a clie
 """
 
 import argparse
+import time
 
 import gymnasium
 import numpy as np
 from pettingzoo.utils import BaseWrapper
 from sb3_contrib import MaskablePPO
 from sb3_contrib.common.wrappers import ActionMasker
+from stable_baselines3.common.callbacks import BaseCallback
 
 import atlatl_marl
 from policies import make_policy
@@ -78,6 +80,23 @@ class BlueAgainstPolicy(BaseWrapper, gymnasium.Env):
         return self.observe(self.learner)["observation"]
 
 
+class Progress(BaseCallback):
+    """A line every tenth of the training (on any output, a terminal or a log)."""
+
+    def __init__(self, total: int):
+        super().__init__()
+        self.total, self.every, self.next = total, max(1, total // 10), max(1, total // 10)
+        self.start = time.monotonic()
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self.next:
+            self.next += self.every
+            elapsed = time.monotonic() - self.start
+            print(f"  {self.num_timesteps:,} of {self.total:,} steps, {elapsed:.0f} s "
+                  f"({self.num_timesteps / elapsed:.0f} steps/s)", flush=True)
+        return True
+
+
 def evaluate(model, args) -> np.ndarray:
     """Blue's final scores in ``args.games`` games of the trained model against the opponent, on
     the plain AEC env (the mask from the observation, as any PettingZoo client would)."""
@@ -109,7 +128,10 @@ def main():
     env = ActionMasker(env, lambda e: e.action_mask())
     assert isinstance(env, gymnasium.Env)
     model = MaskablePPO("MlpPolicy", env, n_steps=256, batch_size=64, seed=args.seed, verbose=0)
-    model.learn(total_timesteps=args.steps)
+    print(f"training MaskablePPO for {args.steps:,} steps as blue against {args.opponent} at L = {args.size} "
+          f"({args.observation} observation)", flush=True)
+    model.learn(total_timesteps=args.steps, callback=Progress(args.steps))
+    print(f"playing {args.games} evaluation games", flush=True)
     scores = evaluate(model, args)
     sem = scores.std(ddof=1) / np.sqrt(len(scores)) if len(scores) > 1 else 0.0
     print(f"MaskablePPO ({args.steps} steps, {args.observation} observation) against {args.opponent} at "

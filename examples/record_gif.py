@@ -46,6 +46,8 @@ def main(argv=None) -> int:
         record = record_game(game, args.blue, args.red, rng, rng, info={"seed": args.seed})
     if args.record:
         save_record(record, args.record)
+        print(f"wrote {args.record}: the game's record, {len(record['decisions'])} decisions "
+              f"(atlatl replay {args.record} -o game.html draws it as a page)")
 
     from PIL import Image
 
@@ -53,7 +55,8 @@ def main(argv=None) -> int:
     durations = [FRAME_MS] * (len(frames) - 1) + [LAST_FRAME_MS]
     frames[0].save(args.output, save_all=True, append_images=frames[1:], duration=durations, loop=0,
                    optimize=False, disposal=1)
-    print(f"wrote {args.output}: {len(frames)} frames, final score {record['final']['score']:+.3f}")
+    print(f"wrote {args.output}: an animated GIF of {len(frames)} frames, {record['players']['blue']} (blue) against "
+          f"{record['players']['red']} (red), final score {record['final']['score']:+.3f}")
     return 0
 
 

@@ -132,6 +132,11 @@ def test_render_modes(mode):
     out = e.render()
     if mode == "ansi":
         assert isinstance(out, str) and "phase 1/16" in out
+        board, key = out.split("key: ")
+        assert "BI100" in board and "[r]" in board  # the unit on move, a city red holds
+        for token in ("Bi100", "BI100", "on move", "i infantry", "# urban", "[-] nobody", "[b] blue"):
+            assert token in key
+        assert max(len(line) for line in out.splitlines()) <= 110
     else:
         assert out.dtype == np.uint8 and out.ndim == 3 and out.shape[2] == 3 and out.std() > 0
 

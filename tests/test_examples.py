@@ -1,5 +1,5 @@
-"""The examples that use the env through other projects' clients, run for real on a tiny budget
-(each where its client is installed)."""
+"""The examples and the README's snippet, run for real on a tiny budget (each where what it needs is
+installed): each says what it did and where it wrote it."""
 
 from __future__ import annotations
 
@@ -10,12 +10,13 @@ import sys
 
 import pytest
 
-EXAMPLES = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "examples")
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+EXAMPLES = os.path.join(REPO, "examples")
 
 
-def run_example(name: str, *argv: str) -> str:
+def run_example(name: str, *argv: str, cwd=None) -> str:
     done = subprocess.run([sys.executable, os.path.join(EXAMPLES, name), *argv], capture_output=True, text=True,
-                          timeout=600)
+                          timeout=600, cwd=cwd)
     assert done.returncode == 0, done.stderr[-3000:]
     return done.stdout
 
@@ -23,4 +24,44 @@ def run_example(name: str, *argv: str) -> str:
 def test_maskable_ppo_through_a_pettingzoo_base_wrapper():
     pytest.importorskip("sb3_contrib")
     out = run_example("masked_ppo_on_the_aec_env.py", "--size", "3", "--steps", "512", "--games", "5")
-    assert re.search(r"against pass-agg at L = 3: mean score [+-]\d+\.\d \(standard error \d+\.\d\) over 5 games", out)
+    lines = out.splitlines()
+    # it says what it is doing before the long part, then a line every tenth of the training
+    assert lines[0] == "training MaskablePPO for 512 steps as blue against pass-agg at L = 3 (local observation)"
+    progress = [line for line in lines if re.fullmatch(r"  [\d,]+ of 512 steps, \d+ s \(\d+ steps/s\)", line)]
+    assert len(progress) >= 9
+    assert "playing 5 evaluation games" in lines
+    assert re.search(r"against pass-agg at L = 3: mean score [+-]\d+\.\d \(standard error \d+\.\d\) over 5 games",
+                     lines[-1])
+
+
+def test_record_gif_says_what_it_wrote(tmp_path):
+    pytest.importorskip("PIL")
+    gif, record = tmp_path / "game.gif", tmp_path / "game.json"
+    out = run_example("record_gif.py", "--size", "3", "-o", str(gif), "--record", str(record)).splitlines()
+    assert re.fullmatch(rf"wrote {re.escape(str(record))}: the game's record, \d+ decisions \(atlatl replay "
+                        rf"{re.escape(str(record))} -o game.html draws it as a page\)", out[0])
+    assert re.fullmatch(rf"wrote {re.escape(str(gif))}: an animated GIF of \d+ frames, pass-agg \(blue\) against "
+                        r"random \(red\), final score [+-]\d+\.\d{3}", out[1])
+    assert gif.stat().st_size > 0 and record.stat().st_size > 0
+
+
+def test_draw_observations_says_what_it_wrote(tmp_path):
+    pytest.importorskip("matplotlib")
+    picture = tmp_path / "obs.png"
+    out = run_example("draw_observations.py", "--size", "4", "--out", str(picture))
+    assert out.strip() == (f"wrote {picture}: the board (generated-L4, 4 x 4) beside its global (18 x 4 x 4) and local "
+                           "(18 x 7 x 7) observations, from blue's side")
+    assert picture.stat().st_size > 0
+
+
+def test_the_readme_snippet_prints_what_the_readme_says(tmp_path):
+    with open(os.path.join(REPO, "README.md")) as f:
+        readme = f.read()
+    code = re.search(r"```python\n(import atlatl_marl\n.*?)```", readme, re.S).group(1)
+    claimed = re.search(r"prints the final board and `(blue's final score [+-]\d+\.\d)`", readme).group(1)
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600, cwd=tmp_path,
+                          env={**os.environ, "PYTHONPATH": REPO})
+    assert done.returncode == 0, done.stderr[-3000:]
+    lines = done.stdout.strip().splitlines()
+    assert lines[-1] == claimed
+    assert lines[0].endswith("game over") and any(line.startswith("key: ") for line in lines)

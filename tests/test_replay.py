@@ -426,7 +426,10 @@ def test_cli_pit_records_its_games(tmp_path, capsys):
     out = tmp_path / "games"
     assert cli.main(["pit", "--blue", "pass-agg", "--red", "random", "--size", "3", "--games", "3",
                      "--seed", "5", "--json", "--record", str(out)]) == 0
-    summary = json.loads(capsys.readouterr().out)
+    captured = capsys.readouterr()
+    summary = json.loads(captured.out)  # stdout stays one JSON object; what was written is said on stderr
+    assert captured.err.startswith(f"atlatl pit: recorded 3 game(s) in {out} (game-000000.json .. game-000002.json;")
+    assert captured.err.count("\n") == 1
     finals = [replay.replay_record(replay.load_record(p)).score for p in sorted(out.iterdir())]
     assert len(finals) == 3 and summary["mean"] == pytest.approx(np.mean(finals), abs=1e-9)
     assert summary["min"] == min(finals) and summary["max"] == max(finals)

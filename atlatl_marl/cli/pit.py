@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 
 from atlatl_marl.cli.options import add_scenario_group, positive_int, scenario_source, within
 from atlatl_marl.errors import UsageError
@@ -59,10 +60,13 @@ def run(args) -> int:
         from atlatl_marl.replay.recording import record_pit_games
 
         try:
-            record_pit_games(args.record, args.blue, args.red, source, args.games, seed=args.seed,
-                             overwrite=args.overwrite)
+            paths = record_pit_games(args.record, args.blue, args.red, source, args.games, seed=args.seed,
+                                     overwrite=args.overwrite)
         except OSError as exc:
             raise UsageError(f"cannot record games in {args.record}: {exc.strerror or exc}") from None
+        # on stderr, so that --json's stdout stays one JSON object
+        print(f"atlatl pit: recorded {len(paths)} game(s) in {args.record} ({paths[0].name} .. {paths[-1].name}; "
+              f"atlatl replay {paths[0]} -o game.html draws one)", file=sys.stderr)
     summary = result.summary()
     if args.json:
         try:
