@@ -166,7 +166,7 @@ def served(tmp_path):
 def test_a_legal_decision_is_played_and_the_view_returned(served):
     live, server = served
     action = live.state.legal_actions()[-1]
-    status, view, _ = call(server, "POST", "/api/decide", {"action": int(action)})
+    status, view, _ = call(server, "POST", "/api/decide", {"action": int(action), "step": 0})
     assert status == 200 and view["step"] == 1 == len(live.events)
 
 
@@ -178,11 +178,12 @@ BAD_REQUESTS = [
     ("not JSON", dict(raw=b"{action: 1"), 400),
     ("not an object", dict(raw=b"[1]"), 400),
     ("not UTF-8", dict(raw=b"\xff\xfe"), 400),
-    ("an extra key", dict(body={"action": 0, "also": 1}), 400),
-    ("a string action", dict(body={"action": "0"}), 400),
-    ("an illegal action", dict(body={"action": -1}), 400),
+    ("an extra key", dict(body={"action": 0, "step": 0, "also": 1}), 400),
+    ("no step", dict(body={"action": 0}), 400),
+    ("a string action", dict(body={"action": "0", "step": 0}), 400),
+    ("an illegal action", dict(body={"action": -1, "step": 0}), 400),
     ("a body too large", dict(raw=b" " * (MAX_BODY + 1)), 413),
-    ("no content type", dict(body={"action": 0}, headers={"Content-Type": "text/plain"}), 400),
+    ("no content type", dict(body={"action": 0, "step": 0}, headers={"Content-Type": "text/plain"}), 400),
 ]
 
 
@@ -190,7 +191,7 @@ BAD_REQUESTS = [
 def test_bad_requests_are_refused_and_change_nothing(served, case, kwargs, status):
     live, server = served
     kwargs = dict(kwargs)
-    kwargs.setdefault("body", {"action": 0})
+    kwargs.setdefault("body", {"action": 0, "step": 0})
     before = snapshot(live)
     got, reply, _ = call(server, "POST", "/api/decide", **kwargs)
     assert got == status and isinstance(reply, dict) and reply["error"]
@@ -202,9 +203,9 @@ def test_other_paths_and_methods_are_refused(served):
     before = snapshot(live)
     assert call(server, "GET", "/etc/passwd")[0] == 404
     assert call(server, "GET", "/api/../api/state")[0] == 404
-    assert call(server, "PUT", "/api/decide", {"action": 0})[0] == 405
+    assert call(server, "PUT", "/api/decide", {"action": 0, "step": 0})[0] == 405
     assert call(server, "POST", "/api/new", {"seed": -5})[0] == 400
-    assert call(server, "POST", "/api/advance", {})[0] == 400  # a person is on move
+    assert call(server, "POST", "/api/advance", {"step": 0})[0] == 400  # a person is on move
     assert call(server, "GET", "/api/record")[0] == 404  # no finished game yet
     assert unchanged(live, before)
 

@@ -81,6 +81,12 @@ class ModelPolicy:
                              f"{' x '.join(map(str, self.frame_shape))}, this {game.width} x {game.height} board gives "
                              f"{' x '.join(map(str, frame.shape))}; a model plays boards of the size it was trained on")
 
+    def check_fits(self, state: GameState) -> None:
+        """ModelError (one line) unless this model can play ``state``'s game (its actions and its
+        observation's shape); nothing is marked or remembered."""
+        self._check_fits(state)
+        self._check_fits(state, np.asarray(self._observe(state, state.faction_on_move), dtype=np.float32))
+
     def __repr__(self) -> str:
         return f"ModelPolicy({self.path!r})"
 
@@ -105,24 +111,32 @@ class ModelPolicy:
         import torch
 
         actions = [SKIP] * len(states)
-        pending, frames = [], []
+        pending, frames, undo = [], [], []
         for i, state in enumerate(states):
             if state.unit_on_move < 0:
                 raise ValueError("the game is over: no unit is on move")
             self._check_fits(state)
             turns = self._turns_for(state)
-            if self.paper_interface:
-                if not turns.turns.take_turn(state):
-                    continue  # this unit had its turn this phase
+            if self.paper_interface and turns.turns.had_turn(state):
+                continue  # this unit had its turn this phase
             frame = np.asarray(self._observe(state, state.faction_on_move), dtype=np.float32)
             if frame.shape != self.frame_shape:
-                self._check_fits(state, frame)
+                self._check_fits(state, frame)  # before the turn is marked: a refusal changes nothing
+            undo.append((turns, turns.turns.memory.copy(), list(turns.history.frames)))
+            if self.paper_interface:
+                turns.turns.mark(state)
             frames.append(turns.history.push(frame))
             pending.append(i)
         if not pending:
             return actions
         with torch.no_grad():
             scores = self.net(torch.from_numpy(np.stack(frames)).to(self.device)).cpu().numpy()
+        if not np.isfinite(scores).all():
+            for turns, memory, history in undo:  # a refusal marks no turn: a retry is refused again
+                turns.turns.memory[:] = memory
+                turns.history.frames = history
+            raise ModelError(f"{self._label}: the network gives non-finite Q-values (NaN or infinity) "
+                             "on this position; it cannot play")
         for row, i in zip(scores, pending):
             legal = states[i].legal_action_mask().astype(bool)
             if self.mask:

@@ -4,19 +4,30 @@ A :class:`LiveGame` holds the position and the decisions made so far. A person's
 in through :meth:`LiveGame.decide` and is checked against the rules' legal actions for the unit
 on move (the AEC env's interface: one decision for that unit, exactly the actions of its mask);
 a policy's decision is made by :meth:`LiveGame.advance`, one at a time, so that the page can show
-each as it happens. A refused request raises :class:`LiveError` and changes nothing. When the
-game ends it is saved as an ordinary game record (``atlatl replay`` opens and checks it).
+each as it happens. A decision may name the step it was chosen at (the view's ``step``); one
+chosen at another step is refused (:class:`StaleDecision`), so a second tab's or a retried click
+never lands on another unit. A refused request raises :class:`LiveError` and changes nothing; a
+new game that cannot start (a model file gone bad) leaves the game before it as it was.
+
+The records folder is checked for writing when the game is made. When the game ends it is kept
+as an ordinary game record (``atlatl replay`` opens and checks it), in memory for the page's
+download, and saved in the records folder; if saving fails the game is still kept and served,
+and the view says why it is not saved.
 """
 
 from __future__ import annotations
 
 import os
+import tempfile
 import time
+
+import numpy as np
 
 from atlatl_marl.engine import rules
 from atlatl_marl.engine.game import Event
 from atlatl_marl.engine.source import ScenarioSource
 from atlatl_marl.errors import AtlatlError
+from atlatl_marl.files import shown
 from atlatl_marl.play.games import start_game
 from atlatl_marl.replay.record import record_from_events, save_record
 from atlatl_marl.replay.viewer import describe, frame, on_move_text, phase_text, score_text
@@ -35,6 +46,10 @@ class LiveError(AtlatlError):
     """A request the game refuses (not this side's turn, an illegal action, a bad value)."""
 
 
+class StaleDecision(LiveError):
+    """A decision chosen at another step than the game's (another tab or a retry moved it on)."""
+
+
 class LiveGame:
     """Game ``0`` of seed ``seed`` from ``source`` (the game ``atlatl pit --seed S`` plays first),
     with ``blue`` and ``red`` each a policy name or ``"human"``; finished games are saved in
@@ -48,6 +63,9 @@ class LiveGame:
             if name != HUMAN:
                 make_policy(name)  # a bad name fails here, before any page is served
         self.records_dir = os.fspath(records_dir)
+        _check_writable(self.records_dir)
+        self.record: dict | None = None
+        self.record_error: str | None = None
         self.new_game(seed)
 
     # -- requests ----------------------------------------------------------------------------
@@ -56,23 +74,29 @@ class LiveGame:
         """Start game 0 of ``seed`` afresh (the last game stays saved if it was finished)."""
         if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
             raise LiveError(f"seed must be an integer in 0..{MAX_SEED}")
+        # Everything is made before anything is replaced: a failure leaves the old game whole.
         game, rng = start_game(self.source, seed, 0)
-        self.seed = seed
-        self.game = game
-        self.state = game.new_initial_state()
-        self.events: list[Event] = []
-        self.record_path: str | None = None
-        self.policies = {}
+        state = game.new_initial_state()
+        policies = {}
         for faction, name in self.players.items():
             if name != HUMAN:
                 policy = make_policy(name)
                 policy.reset(rng)
-                self.policies[faction] = policy
+                check = getattr(policy, "check_fits", None)
+                if check is not None:
+                    check(state)  # a model that cannot play this board: one line, before any turn
+                policies[faction] = policy
+        self.seed, self.game, self.state, self.policies = seed, game, state, policies
+        self.events: list[Event] = []
+        self.record_path: str | None = None
+        self.record = None
+        self.record_error = None
         self._finish_if_over()
 
-    def decide(self, action) -> Event:
-        """A person's decision about the unit on move; refused unless a person is on move and
-        ``action`` is one of the unit's legal actions."""
+    def decide(self, action, step: int | None = None) -> Event:
+        """A person's decision about the unit on move; refused unless a person is on move,
+        ``action`` is one of the unit's legal actions and ``step`` (when given) is the game's."""
+        self._check_step(step)
         if self.player_on_move() != HUMAN:
             raise LiveError("it is not a person's turn" if not self.state.is_terminal() else "the game is over")
         if isinstance(action, bool) or not isinstance(action, int):
@@ -81,12 +105,33 @@ class LiveGame:
             raise LiveError(f"action {action} is not legal for the unit on move")
         return self._apply(action)
 
-    def advance(self) -> Event:
-        """One decision of the policy on move; refused when a person (or nobody) is on move."""
+    def advance(self, step: int | None = None) -> Event:
+        """One decision of the policy on move; refused when a person (or nobody) is on move, or
+        when ``step`` (when given) is not the game's."""
+        self._check_step(step)
         if self.player_on_move() in (None, HUMAN):
             raise LiveError("no policy is on move")
         faction = rules.FACTIONS[self.state.faction_on_move]
-        return self._apply(int(self.policies[faction].act(self.state)))
+        action = self.policies[faction].act(self.state)
+        if isinstance(action, bool) or not isinstance(action, (int, np.integer)):
+            raise LiveError(f"the {self.players[faction]} policy gave {type(action).__name__} {shown(action)}, "
+                            "not an integer action")
+        return self._apply(int(action))
+
+    def _check_step(self, step) -> None:
+        if step is None:
+            return
+        if isinstance(step, bool) or not isinstance(step, int):
+            raise LiveError(f"step must be an integer, got {type(step).__name__}")
+        if step != len(self.events):
+            raise StaleDecision(f"chosen at decision {shown(step)}, but the game is at decision "
+                                f"{len(self.events)}: it has moved on")
+
+    def record_name(self) -> str:
+        """The finished game's file name (its saved one, or the one it would have had)."""
+        if self.record_path is not None:
+            return os.path.basename(self.record_path)
+        return f"live-seed{self.seed}.json"
 
     # -- what the page shows -----------------------------------------------------------------
 
@@ -135,9 +180,11 @@ class LiveGame:
             "player_on_move": None if on_move is None else ("human" if human else "ai"),
             "targets": self.targets() if human else [],
             "can_skip": human,
-            "log": [describe(self.game, e, k + 1) for k, e in enumerate(self.events)][-LOG_LINES:],
+            "log": [describe(self.game, self.events[k], k + 1)  # the last lines only: each reply stays small
+                    for k in range(max(0, step - LOG_LINES), step)],
             "result": self.result(),
             "record": None if self.record_path is None else os.path.basename(self.record_path),
+            "record_error": self.record_error,
         }
 
     # -- internals -------------------------------------------------------------------------------
@@ -149,12 +196,18 @@ class LiveGame:
         return event
 
     def _finish_if_over(self) -> None:
-        if self.state.is_terminal() and self.record_path is None:
-            record = record_from_events(self.game, self.events, players=dict(self.players),
-                                        info={"seed": self.seed, "game": 0, "source": self.source.describe(),
-                                              "played": "live"})
-            self.record_path = self._new_record_path()
-            save_record(record, self.record_path)
+        if self.state.is_terminal() and self.record is None:
+            self.record = record_from_events(self.game, self.events, players=dict(self.players),
+                                             info={"seed": self.seed, "game": 0, "source": self.source.describe(),
+                                                   "played": "live"})
+            try:
+                path = self._new_record_path()
+                save_record(self.record, path)
+            except OSError as exc:  # kept in memory all the same: the page can still download it
+                self.record_error = (f"the game could not be saved in {shown(self.records_dir)}: "
+                                     f"{exc.strerror or type(exc).__name__}; download it from the page")
+            else:
+                self.record_path = path
 
     def _new_record_path(self) -> str:
         """A file name no earlier game has taken: ``live-DATE-TIME-seedS[-k].json``."""
@@ -167,4 +220,15 @@ class LiveGame:
         return path
 
 
-__all__ = ["HUMAN", "LiveError", "LiveGame"]
+def _check_writable(folder: str) -> None:
+    """LiveError (one line) unless a file can be made in ``folder`` (made if missing)."""
+    try:
+        os.makedirs(folder, exist_ok=True)
+        handle, probe = tempfile.mkstemp(prefix=".atlatl-write-check-", dir=folder)
+        os.close(handle)
+        os.unlink(probe)
+    except OSError as exc:
+        raise LiveError(f"cannot save games in {shown(folder)}: {exc.strerror or type(exc).__name__}") from None
+
+
+__all__ = ["HUMAN", "LiveError", "LiveGame", "StaleDecision"]
