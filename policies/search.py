@@ -38,9 +38,8 @@ import numpy as np
 
 from atlatl_marl.engine.compile import kernel
 from atlatl_marl.engine.game import GameState
-from atlatl_marl.engine.rules import (BLUE, CLOCK_FACTION, CLOCK_ON_MOVE, CLOCK_PHASES, DID_ILLEGAL, SKIP,
-                                      URBAN, apply_decision, can_act, draw_integer, legal_action_mask,
-                                      unit_action_mask)
+from atlatl_marl.engine.rules import (BLUE, CLOCK_FACTION, CLOCK_ON_MOVE, DID_ILLEGAL, SKIP, URBAN, advance,
+                                      apply_decision, draw_integer, legal_action_mask, unit_action_mask)
 from atlatl_marl.engine.state import copy_dynamic
 
 from .base import SeededPolicy
@@ -67,8 +66,12 @@ def faction_actions(static, dynamic, codes, mask, scratch):
     codes[0] = PASS
     n = 1
     num_actions = static.num_actions
-    for u in range(on_move, static.unit_faction.shape[0]):
-        if dynamic.unit_skipped[u] or not can_act(u, static, dynamic):
+    faction = dynamic.clock[CLOCK_FACTION]
+    unit_faction, unit_alive, unit_done, unit_skipped = static.unit_faction, dynamic.unit_alive, dynamic.unit_done, \
+        dynamic.unit_skipped
+    for u in range(on_move, unit_faction.shape[0]):
+        # can_act's cheap tests; a unit without targets adds no action to the mask below
+        if unit_skipped[u] or not unit_alive[u] or unit_done[u] or unit_faction[u] != faction:
             continue
         unit_action_mask(u, static, dynamic, mask, scratch)
         for a in range(1, num_actions):
@@ -80,17 +83,33 @@ def faction_actions(static, dynamic, codes, mask, scratch):
 
 @kernel(allocates=False)
 def apply_faction_action(code, static, dynamic, scratch):
-    """Apply the faction-level action ``code`` through the unit on move; False if illegal."""
+    """Apply the faction-level action ``code`` through the unit on move; False if illegal.
+
+    Skipping the units before the chosen one (or, for a pass, all of them) one decision at a time
+    ends in the same position as marking them skipped and finding the next unit on move once,
+    which is what this does: the flags of units that were never on move are cleared again as soon
+    as the faction acts or its phase ends.
+    """
     clock = dynamic.clock
+    on_move = clock[CLOCK_ON_MOVE]
+    if on_move < 0:
+        return False
+    unit_faction, unit_skipped = static.unit_faction, dynamic.unit_skipped
     if code == PASS:
-        phases = clock[CLOCK_PHASES]
-        while clock[CLOCK_ON_MOVE] >= 0 and clock[CLOCK_PHASES] == phases:
-            apply_decision(SKIP, static, dynamic, scratch)
+        faction = clock[CLOCK_FACTION]
+        for v in range(on_move, unit_faction.shape[0]):
+            if unit_faction[v] == faction:
+                unit_skipped[v] = True
+        advance(static, dynamic)
         return True
     num_actions = static.num_actions
     unit = code // num_actions
-    while 0 <= clock[CLOCK_ON_MOVE] < unit:
-        apply_decision(SKIP, static, dynamic, scratch)
+    if unit > on_move:
+        faction = clock[CLOCK_FACTION]
+        for v in range(on_move, unit):
+            if unit_faction[v] == faction:
+                unit_skipped[v] = True
+        advance(static, dynamic)
     if clock[CLOCK_ON_MOVE] != unit:
         return False
     return apply_decision(code - unit * num_actions, static, dynamic, scratch)[0] != DID_ILLEGAL

@@ -307,6 +307,22 @@ def unit_action_mask(u, static, dynamic, mask, scratch):
     mask[SKIP] = 1
     here = unit_hex[u]
     num_actions = static.num_actions
+    if num_actions == NUM_ACTIONS_RING1:
+        # only the six neighbours have actions: a free one is a move target when its cost fits
+        # (the search below finds exactly these), an occupied one a fire target when in range
+        for k in range(NUM_ACTIONS_RING1 - 1):
+            there = action_hexes[here, k]
+            if there < 0:
+                continue
+            target = occupant[there]
+            if target >= 0:
+                if in_fire_range(u, target, unit_type, unit_faction, unit_hex, occupant, static.distance):
+                    mask[k + 1] = 1
+            else:
+                cost = MOVE_COST[unit_type[u], static.terrain[there]]
+                if cost != IMPASSABLE and cost <= MOVEMENT_POINTS:
+                    mask[k + 1] = 1
+        return
     n = move_targets(here, unit_type[u], static.terrain, static.neighbours, occupant, scratch[0], scratch[1])
     for k in range(n):
         a = action_towards(here, scratch[0, k], action_hexes, num_actions)
@@ -364,14 +380,21 @@ def apply_decision(action, static, dynamic, scratch):
             dynamic.score[0] += static.loss_penalty * scored
         did = DID_FIRE
     elif target < 0:
-        n = move_targets(here, unit_type[u], terrain, static.neighbours, occupant, scratch[0], scratch[1])
-        for k in range(n):
-            if scratch[0, k] == there:
-                occupant[here] = -1
-                occupant[there] = u
-                unit_hex[u] = there
-                did = DID_MOVE
-                break
+        if action < NUM_ACTIONS_RING1:  # a neighbour: reached directly when its cost fits, or not at all
+            cost = MOVE_COST[unit_type[u], terrain[there]]
+            reachable = cost != IMPASSABLE and cost <= MOVEMENT_POINTS
+        else:
+            reachable = False
+            n = move_targets(here, unit_type[u], terrain, static.neighbours, occupant, scratch[0], scratch[1])
+            for k in range(n):
+                if scratch[0, k] == there:
+                    reachable = True
+                    break
+        if reachable:
+            occupant[here] = -1
+            occupant[there] = u
+            unit_hex[u] = there
+            did = DID_MOVE
     if did == DID_ILLEGAL:
         return DID_ILLEGAL, -1, 0.0, False, here, -1
     dynamic.unit_done[u] = True

@@ -370,7 +370,8 @@ def scenario_to_dict(scenario: Scenario) -> dict:
         })
     owner = "neutral" if scenario.initial_city_owner == rules.NEUTRAL else rules.FACTIONS[scenario.initial_city_owner]
     return {
-        "map": {"hexes": hexes, "fogOfWar": False, "initialCityOwnership": owner},
+        # Atlatl's map loader also reads the drawing's edges and paths: none, so that it loads the file
+        "map": {"hexes": hexes, "edges": [], "paths": [], "fogOfWar": False, "initialCityOwnership": owner},
         "units": units,
         "score": {"maxPhases": scenario.max_phases, "lossPenalty": scenario.loss_penalty,
                   "cityScore": scenario.city_score},
