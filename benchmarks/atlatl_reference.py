@@ -26,8 +26,8 @@ checkout's ``server/scenarios``).
 
 A cell is ``BLUE/RED@BOARD`` (``passive/pass-agg@L5``, ``mcts:100/pass-agg@2v1-5x5``). Figures
 are blue's final score: mean, standard deviation, standard error and games. They are written to
-``--out`` (JSON) after every ``--save-every`` games; a rerun continues each cell from where it
-stopped and reuses finished cells whose settings match.
+``--out`` (JSON) after every ``--save-every`` games; a rerun with the same seed continues each
+cell from where it stopped (or, given more ``--games``, plays on) and reuses finished cells.
 
 Needs a Python with the packages Atlatl's modules import at load time (``psutil``,
 ``websockets``); the project itself is not imported.
@@ -314,15 +314,17 @@ def run_cells(atlatl: Atlatl, cells: list[str], games: int, seed: int, out: str 
         blue, red, board = parse_cell(cell)
         source = board_source(atlatl, board, scenario_dirs)
         entry = data["cells"].get(cell)
-        if entry is not None and (entry["seed"] != seed or entry["target_games"] != games):
+        if entry is not None and entry["seed"] != seed:
             if not overwrite:
-                raise SystemExit(f"error: {out} has {cell} with seed {entry['seed']} and "
-                                 f"{entry['target_games']} games; pass --overwrite to replace it")
+                raise SystemExit(f"error: {out} has {cell} with seed {entry['seed']}, not {seed}; "
+                                 "pass --overwrite to replace it")
             entry = None
         if entry is None:
             entry = {"seed": seed, "target_games": games, "games": 0, "sum": 0.0, "sum_sq": 0.0,
                      "min": None, "max": None, "cpu_s": 0.0, "decisions": 0}
             data["cells"][cell] = entry
+        # game i of a cell is the same game whatever the count asked for: a larger --games goes on
+        entry["target_games"] = max(entry["target_games"], games)
         if entry["games"] >= games:
             print(f"{cell}: done ({entry['games']} games), mean {entry['mean']:.2f} +- {entry['sem']:.2f}",
                   flush=True)
@@ -429,7 +431,7 @@ def main(argv=None) -> int:
     play.add_argument("--out", help="JSON results file (resumed if it exists)")
     play.add_argument("--scenarios", action="append", default=[], help="folder of .scn files")
     play.add_argument("--save-every", type=int, default=50, help="write the results every N games")
-    play.add_argument("--overwrite", action="store_true", help="replace cells whose settings differ")
+    play.add_argument("--overwrite", action="store_true", help="replace cells played with another seed")
     timing = sub.add_parser("time-search", help="uct_search rollouts/s from the start of generated boards")
     timing.add_argument("--size", type=int, default=5)
     timing.add_argument("--rollouts", type=int, default=1000)

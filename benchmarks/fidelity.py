@@ -7,9 +7,9 @@ then prints a Markdown table with each cell's distance from the reference in sta
 (boards) and 2,000 a file, as listed in the project's rules notes.
 
 With ``--reference FILE`` (the JSON written by ``benchmarks/atlatl_reference.py``, which plays
-the Atlatl engine's own AIs), every cell of that file is also played here with ``pit``, with the
-same number of games and this run's seed, and set beside Atlatl's figure; ``--only-reference``
-skips the other tables, ``--cells`` picks cells of the file (shell patterns).
+the Atlatl engine's own AIs), every cell of that file is also played here with ``pit``, with as many
+games as Atlatl's and this run's seed, and set beside Atlatl's figure; ``--only-reference`` skips
+the other tables, ``--cells`` picks cells of the file (shell patterns).
 
     python benchmarks/fidelity.py --games 3000 --levels 3 5 8 --scenarios DIR
     python benchmarks/fidelity.py --only-reference --reference benchmarks/atlatl_reference.json \
@@ -64,11 +64,11 @@ def our_policy(atlatl_name: str) -> str:
 
 
 def reference_cells(path: str, patterns=None) -> list[tuple[str, dict]]:
-    """The cells of an ``atlatl_reference.py`` results file, in file order, finished ones only."""
+    """The cells of an ``atlatl_reference.py`` results file, in file order: those with at least two
+    games (a cell stopped early counts with the games it has)."""
     with open(path) as handle:
         data = json.load(handle)
-    cells = [(name, entry) for name, entry in data["cells"].items()
-             if entry["games"] >= entry["target_games"]]
+    cells = [(name, entry) for name, entry in data["cells"].items() if entry["games"] >= 2]
     if patterns:
         cells = [(n, e) for n, e in cells if any(fnmatch.fnmatchcase(n, p) for p in patterns)]
     return cells

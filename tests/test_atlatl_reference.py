@@ -79,13 +79,13 @@ def test_bad_cells_are_one_line_errors(cell):
     assert message.startswith("error: ") and "\n" not in message
 
 
-def test_fidelity_maps_the_players_and_keeps_finished_cells(tmp_path):
+def test_fidelity_maps_the_players_and_keeps_cells_with_games(tmp_path):
     fidelity = _load("fidelity")
     assert fidelity.our_policy("mcts:100") == "mcts:rollouts=100"
     assert fidelity.our_policy("shootback") == "shootback"
     path = tmp_path / "ref.json"
     cell = {"games": 10, "target_games": 10, "mean": 1.0, "sem": 0.5}
     path.write_text(json.dumps({"cells": {"passive/pass-agg@L3": cell, "shootback/random@L5": cell,
-                                          "passive/random@L8": dict(cell, games=4)}}))
+                                          "passive/random@L8": dict(cell, games=1)}}))
     assert [n for n, _ in fidelity.reference_cells(str(path))] == ["passive/pass-agg@L3", "shootback/random@L5"]
     assert [n for n, _ in fidelity.reference_cells(str(path), ["*@L5"])] == ["shootback/random@L5"]
