@@ -134,3 +134,58 @@ def test_importing_the_package_does_not_import_gymnasium():
     done = subprocess.run([sys.executable, "-c", "import sys, atlatl_marl; print('gymnasium' in sys.modules)"],
                           capture_output=True, text=True, timeout=60)
     assert done.stdout.strip() == "False", done.stderr
+
+
+# --- a trained model played outside what it was trained for -------------------------------------
+
+MODELS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "docs", "models")
+
+
+@pytest.mark.parametrize("blue,red,size,note", [
+    ("pass-agg", "model:LOCAL", 5, "was trained as blue on L = 3 and plays red on L = 5 here"),
+    ("pass-agg", "model:LOCAL", 3, "was trained as blue on L = 3 and plays red on L = 3 here"),
+    ("model:LOCAL", "pass-agg", 4, "was trained as blue on L = 3 and plays blue on L = 4 here"),
+    ("model:LOCAL", "pass-agg", 3, None),
+])
+def test_a_model_played_outside_its_side_or_sizes_says_so_in_one_line(monkeypatch, capsys, blue, red, size, note):
+    pytest.importorskip("torch")
+    import atlatl_marl.learn.model_policy as model_policy
+
+    monkeypatch.setattr(model_policy, "_NOTED", set())
+    local = os.path.join(MODELS, "dqn-local-small-L3.pt")
+    args = ["pit", "--blue", blue.replace("LOCAL", local), "--red", red.replace("LOCAL", local),
+            "--size", str(size), "--games", "4", "--no-progress"]
+    assert main(args) == 0
+    err = capsys.readouterr().err
+    if note is None:
+        assert err == ""
+    else:
+        assert err == (f"note: dqn-local-small-L3.pt {note}: its local observation fits, but how well it plays "
+                       "there is untested\n")
+
+
+def test_a_model_whose_observation_cannot_fit_the_board_is_refused_without_a_note(monkeypatch, capsys):
+    pytest.importorskip("torch")
+    import atlatl_marl.learn.model_policy as model_policy
+
+    monkeypatch.setattr(model_policy, "_NOTED", set())
+    model = "model:" + os.path.join(MODELS, "dqn-global-small-L3.pt")
+    assert main(["pit", "--blue", model, "--size", "5", "--games", "2", "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("atlatl pit: error: dqn-global-small-L3.pt: the model takes global observations of "
+                          "18 x 3 x 3") and err.count("\n") == 1 and "note:" not in err
+
+
+def test_the_note_reads_the_run_folders_description(tmp_path):
+    pytest.importorskip("torch")
+    import shutil
+
+    from atlatl_marl.learn.model_policy import trained_for
+
+    shutil.copy(os.path.join(MODELS, "dqn-local-small-L3.pt"), tmp_path / "model.pt")
+    assert trained_for(tmp_path / "model.pt") is None  # no description: no note, play goes on
+    (tmp_path / "model.json").write_text(json.dumps({"learner": "red", "size": None, "mixed_sizes": [3, 4],
+                                                     "scenario": None}))
+    assert trained_for(tmp_path / "model.pt") == {"learner": "red", "sizes": [3, 4], "scenario": None}
+    (tmp_path / "model.json").write_text("{not json")
+    assert trained_for(tmp_path / "model.pt") is None

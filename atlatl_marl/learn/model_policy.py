@@ -13,16 +13,52 @@ file format: :mod:`atlatl_marl.learn.model_file`.
 from __future__ import annotations
 
 import os
+import sys
 import weakref
 
 import numpy as np
 
 from atlatl_marl.engine.game import GameState
-from atlatl_marl.engine.rules import NUM_ACTIONS_RING2, SKIP
-from atlatl_marl.files import display_name
+from atlatl_marl.engine.rules import FACTIONS, NUM_ACTIONS_RING2, SKIP
+from atlatl_marl.errors import AtlatlError
+from atlatl_marl.files import display_name, read_json_file
 from atlatl_marl.learn.model_file import ModelError, load_model
 from atlatl_marl.envs.stacking import FrameHistory
 from policies.turns import TurnMemory
+
+
+#: Largest description (``model.json``) read beside a model file for :func:`trained_for`.
+MAX_DESCRIPTION_BYTES = 4 * 1024 * 1024
+#: The notes already printed in this process (each once, however many policies play the model).
+_NOTED: set[str] = set()
+
+
+def trained_for(path) -> dict | None:
+    """What the description beside the model file ``path`` says it was trained for:
+    ``{"learner": "blue" | "red", "sizes": [L, ...] or None (a scenario), "scenario": ...}``,
+    from ``NAME.json`` beside ``NAME.pt`` or the run folder's ``model.json``; None when neither
+    is there or readable. (Only for the note of :class:`ModelPolicy`: loading never reads it.)"""
+    from atlatl_marl.learn.checkpoints import METADATA_FILE
+
+    stem = os.path.splitext(os.fspath(path))[0]
+    for candidate in (stem + ".json", os.path.join(os.path.dirname(os.fspath(path)), METADATA_FILE)):
+        if not os.path.isfile(candidate):
+            continue
+        try:
+            meta = read_json_file(candidate, MAX_DESCRIPTION_BYTES, "model description", AtlatlError)
+        except AtlatlError:
+            return None
+        if not isinstance(meta, dict) or meta.get("learner") not in FACTIONS:
+            return None
+        sizes = meta.get("mixed_sizes") or ([meta["size"]] if meta.get("size") is not None else None)
+        if sizes is not None and not all(isinstance(L, int) and not isinstance(L, bool) for L in sizes):
+            return None
+        return {"learner": meta["learner"], "sizes": sizes, "scenario": meta.get("scenario")}
+    return None
+
+
+def _sizes_text(sizes) -> str:
+    return "L = " + ", ".join(str(L) for L in sizes)
 
 
 class _PerGame:
@@ -67,6 +103,41 @@ class ModelPolicy:
         self.frame_shape = (shape[0] // self.stack, shape[1], shape[2])
         self.n_actions = int(config["n_actions"])
         self._label = "model" if path is None else display_name(path)
+        self.trained = None if path is None else trained_for(path)
+        self._seen_boards: set = set()
+
+    def untrained_note(self, state: GameState) -> str | None:
+        """One line when ``state`` is outside what the model was trained for (the other side, or
+        a generated board of another size) but its observation fits the network, from the
+        description beside its file; else None (a board whose observation does not fit is
+        refused by the shape check instead)."""
+        from atlatl_marl import observations as obs_module
+
+        if self.trained is None:
+            return None
+        game, side = state.game, FACTIONS[state.faction_on_move]
+        if tuple(obs_module.OBSERVATIONS[self.config["observation"]][1](game)) != self.frame_shape:
+            return None
+        trained_sizes = self.trained["sizes"]
+        other_side = side != self.trained["learner"]
+        other_size = trained_sizes is not None and not (game.width == game.height and game.width in trained_sizes)
+        if not (other_side or other_size):
+            return None
+        trained = f"as {self.trained['learner']}" + (f" on {_sizes_text(trained_sizes)}" if trained_sizes else "")
+        board = f"L = {game.width}" if game.width == game.height else f"a {game.width} x {game.height} board"
+        return (f"note: {self._label} was trained {trained} and plays {side} on {board} here: its "
+                f"{self.config['observation']} observation fits, but how well it plays there is untested")
+
+    def _note_once(self, state: GameState) -> None:
+        """Print :meth:`untrained_note` on stderr, once per process for each kind of board and side."""
+        key = (state.faction_on_move, state.game.width, state.game.height)
+        if key in self._seen_boards:
+            return
+        self._seen_boards.add(key)
+        note = self.untrained_note(state)
+        if note is not None and note not in _NOTED:
+            _NOTED.add(note)
+            print(note, file=sys.stderr, flush=True)
 
     def _check_fits(self, state: GameState, frame: np.ndarray | None = None) -> None:
         """ModelError (one line) unless this model can play ``state``'s game: the same number of
@@ -116,6 +187,7 @@ class ModelPolicy:
             if state.unit_on_move < 0:
                 raise ValueError("the game is over: no unit is on move")
             self._check_fits(state)
+            self._note_once(state)
             turns = self._turns_for(state)
             if self.paper_interface and turns.turns.had_turn(state):
                 continue  # this unit had its turn this phase
