@@ -96,12 +96,12 @@ class Browser:
                 return message
             self._pending.append(message)
 
-    def open(self, url: str) -> None:
+    def open(self, url: str, viewport: tuple[int, int] = VIEWPORT) -> None:
         target = self.send("Target.createTarget", {"url": "about:blank"}, browser_level=True)["targetId"]
         self.session = self.send("Target.attachToTarget", {"targetId": target, "flatten": True},
                                  browser_level=True)["sessionId"]
         self.send("Page.enable")
-        self.send("Emulation.setDeviceMetricsOverride", {"width": VIEWPORT[0], "height": VIEWPORT[1],
+        self.send("Emulation.setDeviceMetricsOverride", {"width": viewport[0], "height": viewport[1],
                                                          "deviceScaleFactor": 1, "mobile": False})
         self.send("Page.navigate", {"url": url})
         self.wait_for("Page.loadEventFired")
@@ -163,3 +163,45 @@ class Browser:
         os.close(self._in)
         os.close(self._out)
         shutil.rmtree(self.profile, ignore_errors=True)
+
+
+#: The window sizes the pages' layout is checked at: a small window and a large screen.
+WINDOW_SIZES = ((640, 400), (1600, 1000))
+#: Where the layout checks save their screenshots (``NAME-WxH.png``), when set.
+SCREENSHOTS_ENV = "ATLATL_SCREENSHOTS"
+
+
+def check_page_layout(b: Browser, open_page, name: str, expected_key: list[str]) -> dict:
+    """Open the page (``open_page(viewport)``) at each of :data:`WINDOW_SIZES` and check what a
+    person sees there (the screenshots in docs/ are these, ``ATLATL_SCREENSHOTS=docs``): the whole board and the controls inside the window, the board larger
+    in the larger window, the key beside or below the board (not over it) with every item of
+    ``expected_key``, and the status line printed once (not again inside the board). Saves
+    the screenshots under ``$ATLATL_SCREENSHOTS`` when that is set. Returns the board's width
+    at each size."""
+    from PIL import Image
+
+    widths = {}
+    for width, height in WINDOW_SIZES:
+        open_page((width, height))
+        board, key, controls = b.rect("#board"), b.rect("#key"), b.rect("#controls")
+        for what, r in (("board", board), ("controls", controls)):
+            assert r["x"] >= 0 and r["x"] + r["width"] <= width + 0.5, f"{what} overflows a {width} px window"
+            assert r["y"] + r["height"] <= height + 0.5, f"{what} is below the fold of a {width} x {height} window"
+        beside = key["x"] >= board["x"] + board["width"] - 0.5
+        below = key["y"] >= board["y"] + board["height"] - 0.5
+        assert beside or below, "the key overlaps the board"
+        items = b.js("Array.from(document.querySelectorAll('#key li span')).map(function (s) { return s.textContent; })")
+        missing = [item for item in expected_key if item not in items]
+        assert not missing, f"the key lacks {missing}"
+        assert b.js("document.querySelectorAll('#key li svg *').length") > 2 * len(items)  # each item is drawn
+        assert "phase" not in b.js("document.getElementById('board').textContent")
+        picture = b.screenshot()
+        assert picture.std() > 20
+        widths[(width, height)] = board["width"]
+        folder = os.environ.get(SCREENSHOTS_ENV)
+        if folder:
+            shot = Image.fromarray(picture).quantize(colors=256, method=Image.Quantize.FASTOCTREE)  # a quarter the bytes
+            shot.save(os.path.join(folder, f"{name}-{width}x{height}.png"), optimize=True)
+    small, large = (widths[size] for size in WINDOW_SIZES)
+    assert large > 1.5 * small, f"the board does not scale with the window ({small:.0f} px, then {large:.0f} px)"
+    return widths

@@ -326,6 +326,24 @@ def test_a_person_plays_a_whole_game_in_chromium(browser, samples, tmp_path, boa
     assert replay_record(record).score == score_at_end
 
 
+def test_the_play_page_layout_and_key_at_a_small_and_a_large_window(browser, samples, tmp_path):
+    from browser import check_page_layout
+
+    live = LiveGame(ScenarioSource.of(scenario=os.path.join(samples, "mobile-defense.scn")), "pass-agg", "human",
+                    seed=1, records_dir=tmp_path)
+    key = ["blue unit, its strength below", "red unit, its strength below", "the unit on move (outlined)",
+           "city held by blue", "city held by red", "city held by nobody", "click: move there",
+           "click: fire at that enemy", "the last decision: move (dot where it came from)",
+           "mechanised infantry", "armour", "artillery", "clear", "urban"]
+    with serving(live) as server:
+        def open_page(viewport):
+            browser.open(server.url, viewport)
+            settle(browser, live)
+            assert browser.js("document.querySelectorAll('#board .target').length") > 0  # red's move, marked
+
+        check_page_layout(browser, open_page, "play", key)
+
+
 def test_atlatl_play_serves_until_interrupted(tmp_path):
     """The command prints the address, serves the game there, and stops on Ctrl-C."""
     import signal

@@ -460,6 +460,17 @@ def _picture_distance(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.abs(_blocks(a) - _blocks(b)).max())
 
 
+def _as_on_the_page(b: Browser, picture: np.ndarray, shown: np.ndarray) -> np.ndarray:
+    """rgb_array's ``picture`` as the page draws it: without the status band (the page prints
+    that line above the board) or the padding to the picture's minimum width, scaled to the
+    board's size on the page (``shown``, its screenshot)."""
+    from PIL import Image
+
+    natural = int(b.js("+document.getElementById('board').dataset.naturalWidth"))
+    board = picture[int(render.STYLE["header"]):, :natural]
+    return np.asarray(Image.fromarray(board).resize((shown.shape[1], shown.shape[0]), Image.BILINEAR))
+
+
 def _expect(state) -> tuple[str, float]:
     """Phase number (as the page must show it) and score, straight from the rules' state."""
     phase = state.game.max_phases if state.is_terminal() else state.phases_complete + 1
@@ -512,9 +523,10 @@ def test_viewer_in_headless_chromium(browser, tmp_path):
     whole = browser.screenshot()
     assert len(np.unique(whole.reshape(-1, 3), axis=0)) > 50 and whole.std() > 20
     board = browser.screenshot(browser.rect("#board"))
-    same = _picture_distance(board, render.rgb_array(*states[first_fire]))
-    other = _picture_distance(board, render.rgb_array(*states[first_fire + 1]))
+    same = _picture_distance(board, _as_on_the_page(browser, render.rgb_array(*states[first_fire]), board))
+    other = _picture_distance(board, _as_on_the_page(browser, render.rgb_array(*states[first_fire + 1]), board))
     assert same < SAME_PICTURE_MAX < other
+    assert "phase" not in browser.js("document.getElementById('board').textContent")  # the line is printed once
 
     # Back, ten at a time, the ends, and the buttons.
     browser.press("ArrowLeft")
@@ -551,6 +563,18 @@ def test_viewer_in_headless_chromium(browser, tmp_path):
     paused_at = browser.step()
     assert paused_at >= 3
     check(paused_at)
+
+
+def test_viewer_layout_and_key_at_a_small_and_a_large_window(browser):
+    from browser import check_page_layout
+
+    page = os.path.join(REPO, "docs", "replay-mobile-defense.html")  # the docs' sample page (a test checks it is current)
+    key = ["blue unit, its strength below", "red unit, its strength below", "the unit on move (outlined)",
+           "city held by blue", "city held by red", "city held by nobody",
+           "the last decision: fire (ring on the target)", "the last decision: move (dot where it came from)",
+           "mechanised infantry", "armour", "artillery", "clear", "urban"]
+    check_page_layout(browser, lambda viewport: browser.open("file://" + page + "#step=11", viewport), "replay", key)
+    assert "click: move there" not in browser.text("key")  # nothing to click on a replay
 
 
 def test_viewer_opens_at_the_step_in_the_url(browser, tmp_path):
