@@ -65,3 +65,31 @@ def test_the_readme_snippet_prints_what_the_readme_says(tmp_path):
     lines = done.stdout.strip().splitlines()
     assert lines[-1] == claimed
     assert lines[0].endswith("game over") and any(line.startswith("key: ") for line in lines)
+
+
+def _number(text: str) -> float:
+    return float(text.replace(",", ""))
+
+
+def test_the_readme_figures_agree_with_the_cli_and_docs_speed():
+    """The README's sample output starts with the CLI's own compile notice, and its Speed
+    section's figures are docs/speed.md's (whole process within its rounding, in-process exact)."""
+    from atlatl_marl.cli import COMPILE_TIME
+
+    with open(os.path.join(REPO, "README.md")) as f:
+        readme = f.read()
+    with open(os.path.join(REPO, "docs", "speed.md")) as f:
+        speed = f.read()
+    assert f"atlatl pit: compiling the game's rules for this machine, once ({COMPILE_TIME})...\n" in readme
+    table = {int(m.group(1)): (_number(m.group(2)), _number(m.group(3)))
+             for m in re.finditer(r"^\| (\d+) \| ([\d,]+) \| [\d.,]+ \| [^|]+\| ([\d,]+) \|",
+                                  speed.split("Environments", 1)[0], re.M)}  # the games table
+    section = readme.split("## Speed", 1)[1]
+    whole, in_process = section.split("in-process", 1)
+    whole_figures = re.findall(r"([\d,]+)(?: games/s)? at L = (\d+)", whole)
+    in_figures = re.findall(r"([\d,]+)(?: games/s)? at L = (\d+)", in_process.split(".", 1)[0])
+    assert len(whole_figures) == 4 and len(in_figures) == 2
+    for figure, level in whole_figures:
+        assert abs(_number(figure) - table[int(level)][0]) <= 0.02 * table[int(level)][0], (figure, level)
+    for figure, level in in_figures:
+        assert _number(figure) == table[int(level)][1], (figure, level)

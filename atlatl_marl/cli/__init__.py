@@ -90,6 +90,11 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: How long the first run's compile takes, as measured on a cold cache (`atlatl pit` on a shared
+#: 2-core machine: 25-31 s of CPU time, 28-57 s of wall time as the load went from 1.3 to 2).
+COMPILE_TIME = "about 30 s, more on a busy machine"
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -99,7 +104,7 @@ def main(argv=None) -> int:
     from atlatl_marl.engine.compile import cache_is_cold
 
     if cache_is_cold():
-        print(f"atlatl {args.command}: compiling the game's rules for this machine, once (10-20 s)...",
+        print(f"atlatl {args.command}: compiling the game's rules for this machine, once ({COMPILE_TIME})...",
               file=sys.stderr, flush=True)
     with _watching_ctrl_c() as ctrl_c:
         return _run(args, ctrl_c)
