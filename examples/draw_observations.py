@@ -142,6 +142,15 @@ def draw_channels(fig, spec, planes, width, height, title, perimeter=None):
 
 
 def draw(state, faction, out, profile=obs.PAPER_DECAY, constant_channels="paper", sectors="equal", dpi=110):
+    import matplotlib.pyplot as plt
+
+    fig = figure(state, faction, profile, constant_channels, sectors)
+    fig.savefig(out, dpi=dpi, bbox_inches="tight")
+    plt.close(fig)
+
+
+def figure(state, faction, profile=obs.PAPER_DECAY, constant_channels="paper", sectors="equal"):
+    """The matplotlib figure: the board with its key, then both observations with their colour bars."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -165,8 +174,7 @@ def draw(state, faction, out, profile=obs.PAPER_DECAY, constant_channels="paper"
                   f"local observation, 18 x 7 x 7, perimeter outlined\n"
                   f"(decay {profile.name}, constant channels {constant_channels}, sectors {sectors})",
                   perimeter=perimeter)
-    fig.savefig(out, dpi=dpi, bbox_inches="tight")
-    plt.close(fig)
+    return fig
 
 
 def main() -> None:

@@ -54,6 +54,30 @@ def test_draw_observations_says_what_it_wrote(tmp_path):
     assert picture.stat().st_size > 0
 
 
+def test_the_observation_figure_has_its_colour_bars_and_a_key():
+    pytest.importorskip("matplotlib")
+    import importlib.util
+
+    import matplotlib.pyplot as plt
+
+    spec = importlib.util.spec_from_file_location("draw_observations", os.path.join(EXAMPLES, "draw_observations.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    from atlatl_marl.engine.game import Game
+
+    state = Game(module.figure5_board()).new_initial_state()
+    fig = module.figure(state, state.faction_on_move)
+    try:
+        bars = sorted(ax.get_xlabel() for ax in fig.axes if hasattr(ax, "_colorbar"))
+        assert len(bars) == 4  # the 0..1 scale and the score's, under each observation
+        assert bars.count("channels 0-16") == 2 and sum("channel 17" in label for label in bars) == 2
+        keys = [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]
+        texts = [t.get_text() for t in keys[0].get_texts()]
+        assert len(keys) == 1 and "the unit on move" in texts and "urban" in texts and "clear" in texts
+    finally:
+        plt.close(fig)
+
+
 def test_the_readme_snippet_prints_what_the_readme_says(tmp_path):
     with open(os.path.join(REPO, "README.md")) as f:
         readme = f.read()
