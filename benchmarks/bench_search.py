@@ -5,7 +5,8 @@ For each level, ``--boards`` boards of the paper's generator (board k drawn with
 searched from their first position: this project's UCT (``mcts``, random rollouts, Atlatl's
 merit constant) with ``--rollouts`` rollouts, and flat Monte Carlo with ``--flat-rollouts``
 play-outs per action (Pass-Agg rollouts). Decisions/s plays one game a board of each search as
-blue against Pass-Agg and divides the search's decisions by the time it took. Everything runs in
+blue against Pass-Agg (UCT with ``--game-rollouts``) and divides the search's decisions by the
+time it took. Everything runs in
 this one process on one thread; compiling happens before any clock starts.
 
 With ``--atlatl DIR`` (a checkout of the public Atlatl engine; its modules need ``psutil`` and
@@ -97,6 +98,7 @@ def main(argv=None) -> int:
     parser.add_argument("--levels", type=int, nargs="+", default=list(range(3, 13)))
     parser.add_argument("--rollouts", type=int, default=1000, help="UCT rollouts per search (both engines)")
     parser.add_argument("--flat-rollouts", type=int, default=16, help="flat-mc play-outs per action")
+    parser.add_argument("--game-rollouts", type=int, default=100, help="UCT rollouts per search in the decisions/s games")
     parser.add_argument("--boards", type=int, default=3, help="boards a level (board k: generator seed k)")
     parser.add_argument("--atlatl", metavar="DIR", help="an Atlatl checkout: time its uct_search beside ours")
     parser.add_argument("--atlatl-levels", type=int, nargs="+", default=[5], help="levels Atlatl is timed at")
@@ -128,7 +130,7 @@ def main(argv=None) -> int:
                     save_scenario(scenario, path)
                     theirs_s += atlatl_uct(atlatl, path, args.rollouts)
                 if not args.no_games:
-                    uct_games.append(decisions_per_s(scenario, f"mcts:rollouts={args.rollouts}"))
+                    uct_games.append(decisions_per_s(scenario, f"mcts:rollouts={args.game_rollouts}"))
                     flat_games.append(decisions_per_s(scenario, f"flat-mc:rollouts={args.flat_rollouts}"))
             total = args.rollouts * args.boards
             row = {"level": level, "boards": args.boards, "rollouts": args.rollouts,
@@ -151,7 +153,8 @@ def main(argv=None) -> int:
                   f"{cell('atlatl_rollouts_per_s', ',.1f'):>18} {cell('ratio', ',.0f'):>8}", flush=True)
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"rows": rows, "flat_rollouts": args.flat_rollouts}, f, indent=1)
+            json.dump({"rows": rows, "flat_rollouts": args.flat_rollouts, "game_rollouts": args.game_rollouts}, f,
+                      indent=1)
     return 0
 
 

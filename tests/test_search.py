@@ -244,3 +244,73 @@ def test_passive_and_shootback_play_in_the_compiled_loop_as_in_python():
             r.reset(rng)
             python.append(play_game(game.new_initial_state(), b, r).score)
         assert np.array_equal(compiled, python)
+
+
+@pytest.mark.slow
+def test_a_person_plays_a_whole_game_against_mcts_in_atlatl_play(tmp_path):
+    """``atlatl play --blue human --red mcts:rollouts=1000 --size 5``: the server plays red's
+    searched decisions and a person's (random legal) clicks to the end, and saves the record."""
+    import http.client
+    import json
+    import signal
+
+    proc = subprocess.Popen([sys.executable, "-m", "atlatl_marl", "play", "--blue", "human", "--red",
+                             "mcts:rollouts=1000", "--size", "5", "--no-browser", "--records", str(tmp_path)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        lines = [proc.stdout.readline() for _ in range(3)]
+        assert lines[0].startswith("human (blue) vs mcts:rollouts=1000 (red)")
+        url = next(line.split()[1] for line in lines if line.startswith("open "))
+        host_port, token = url.split("//")[1].split("/")[0], url.split("?token=")[1]
+
+        def post(path, body):
+            connection = http.client.HTTPConnection(host_port, timeout=120)
+            connection.request("POST", path, body=json.dumps(body), headers={
+                "X-Atlatl-Token": token, "Content-Type": "application/json", "Host": host_port})
+            reply = connection.getresponse()
+            view = json.loads(reply.read())
+            connection.close()
+            assert reply.status == 200, view
+            return view
+
+        rng = np.random.default_rng(0)
+        connection = http.client.HTTPConnection(host_port, timeout=60)
+        connection.request("GET", "/api/state", headers={"X-Atlatl-Token": token, "Host": host_port})
+        view = json.loads(connection.getresponse().read())
+        connection.close()
+        ai_moves = 0
+        while view["result"] is None:
+            if view["player_on_move"] == "human":
+                choices = [t["action"] for t in view["targets"]] + [0]
+                view = post("/api/decide", {"action": int(rng.choice(choices)), "step": view["step"]})
+            else:
+                view = post("/api/advance", {"step": view["step"]})
+                ai_moves += 1
+        assert ai_moves > 0 and view["record"]
+        assert os.path.exists(os.path.join(tmp_path, view["record"]))
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=30) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+@pytest.mark.parametrize("opponent", ["passive", "shootback", "flat-mc:rollouts=2", "mcts:rollouts=10"])
+def test_the_envs_take_the_new_policies_as_their_opponent(opponent):
+    from atlatl_marl.envs.make import lockstep_supports, make_vec_env
+    from atlatl_marl.envs.single_agent import SingleAgentEnv
+
+    env = SingleAgentEnv(size=3, opponent=opponent)
+    obs, _ = env.reset(seed=1)
+    done = False
+    while not done:
+        mask = env.action_masks()
+        obs, reward, terminated, truncated, _ = env.step(int(np.flatnonzero(mask)[-1]))
+        done = terminated or truncated
+    # the built-ins run inside the lockstep vector env's kernel; the searches in the per-game envs
+    assert lockstep_supports(opponent) == (opponent in ("passive", "shootback"))
+    vec = make_vec_env(2, seed=0, size=3, opponent=opponent)
+    vec.reset()
+    vec.step(np.zeros(2, dtype=np.int64))
+    vec.close()
