@@ -107,6 +107,7 @@ def played(scenario, blue="pass-agg", red="pass-agg", seed=0):
 
 # --- The files written by a reading of Atlatl's code --------------------------------------------
 
+@pytest.mark.slow
 def test_pass_agg_log_matches_the_rules_to_the_last_bit():
     record, checked = atlatl_log.import_log(PASS_AGG_LOG)
     messages = atlatl_log.read_log(PASS_AGG_LOG)
@@ -120,6 +121,7 @@ def test_pass_agg_log_matches_the_rules_to_the_last_bit():
     assert replay.replay_record(record).score == final["score"]
 
 
+@pytest.mark.slow
 def test_log_with_actions_and_two_games():
     games = atlatl_log.split_games(atlatl_log.read_log(RANDOM_LOG))
     assert len(games) == 2
@@ -150,6 +152,7 @@ def test_an_impossible_move_is_caught():
 
 # --- Logs of this engine's own games ----------------------------------------------------------------
 
+@pytest.mark.slow
 @pytest.mark.parametrize("with_actions", [False, True])
 @pytest.mark.parametrize("blue", ["pass-agg", "random"])
 def test_this_engines_games_read_back(tmp_path, blue, with_actions):
@@ -165,6 +168,7 @@ def test_this_engines_games_read_back(tmp_path, blue, with_actions):
         assert ours == theirs
 
 
+@pytest.mark.slow
 def test_mixed_arms_game_reads_back_without_actions(tmp_path):
     sc = replay.game_of(atlatl_log.import_log(PASS_AGG_LOG)[0]).scenario
     game, events, result = played(sc, seed=4)
@@ -226,6 +230,7 @@ def run_cli(*args):
     return subprocess.run([sys.executable, "-m", "atlatl_marl", *args], capture_output=True, text=True)
 
 
+@pytest.mark.slow
 def test_cli_checks_a_log_writes_a_page_and_a_record(tmp_path):
     out = run_cli("replay", PASS_AGG_LOG, "--check")
     assert out.returncode == 0, out.stderr

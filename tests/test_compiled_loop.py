@@ -43,6 +43,7 @@ def _per_decision_scores(source, blue, red, games, seed):
     return np.array(scores)
 
 
+@pytest.mark.slow
 @needs_numba
 @pytest.mark.parametrize("kind,value", SOURCES)
 @pytest.mark.parametrize("blue,red", PAIRS)
@@ -64,6 +65,7 @@ print(json.dumps(pit(blue, red, source, int(games), seed=11, progress=False).sco
 """
 
 
+@pytest.mark.slow
 @needs_numba
 def test_compiled_path_equals_interpreted_rules(samples):
     """The same kernels interpreted by CPython (ATLATL_NO_JIT=1) give bit-identical scores."""

@@ -21,6 +21,7 @@ def run_example(name: str, *argv: str, cwd=None) -> str:
     return done.stdout
 
 
+@pytest.mark.slow
 def test_maskable_ppo_through_a_pettingzoo_base_wrapper():
     pytest.importorskip("sb3_contrib")
     out = run_example("masked_ppo_on_the_aec_env.py", "--size", "3", "--steps", "512", "--games", "5")

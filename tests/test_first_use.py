@@ -37,6 +37,7 @@ def test_a_missing_module_of_no_extra_keeps_its_traceback():
     assert missing_extra_message(ModuleNotFoundError(name="atlatl_marl.nothing")) is None
 
 
+@pytest.mark.slow
 def test_a_run_that_fails_before_its_first_checkpoint_does_not_block_its_retry(monkeypatch, tmp_path):
     import atlatl_marl.learn.train as train_module
 
@@ -55,6 +56,7 @@ def test_a_run_that_fails_before_its_first_checkpoint_does_not_block_its_retry(m
     assert json.load(open(os.path.join(out, RUN_FILE)))["steps"] == 300
 
 
+@pytest.mark.slow
 def test_training_draws_no_progress_bar_into_a_log(tmp_path, capsys):
     assert main(TRAIN + ["--out", str(tmp_path / "run")]) == 0  # progress on by default
     captured = capsys.readouterr()

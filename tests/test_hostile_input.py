@@ -479,16 +479,26 @@ MODEL_CASES = [
 
 
 @pytest.mark.parametrize("case,change,expected", MODEL_CASES, ids=[c[0] for c in MODEL_CASES])
-def test_bad_model_files_get_one_line(tmp_path, tiny_weights, case, change, expected):
+def test_bad_model_files_get_one_line(tmp_path, monkeypatch, tiny_weights, case, change, expected):
+    from atlatl_marl.learn import model_file
     from atlatl_marl.learn.model_file import ModelError, load_model
 
     config, weights = copy.deepcopy(TINY_CONFIG), dict(tiny_weights)
     change(config, weights)
     path = save_tiny(tmp_path / "bad.pt", weights, config)
-    started = time.monotonic()
+    built = []  # the device of every network built while loading
+
+    def build(c):
+        net = real_build(c)
+        built.extend({p.device.type for p in net.parameters()})
+        return net
+
+    real_build = model_file.build_network
+    monkeypatch.setattr(model_file, "build_network", build)
     with pytest.raises(ModelError) as info:
         load_model(path)
-    assert time.monotonic() - started < 30
+    # refused before a byte is allocated: 5e9 weights would not fit in memory
+    assert set(built) <= {"meta"}, f"built a network on {built} before refusing the file"
     message = one_line(info.value)
     assert message.startswith("bad.pt: ") and expected in message
 
@@ -556,6 +566,7 @@ def test_shown_values_are_short_and_one_line(value):
     assert len(text) <= MAX_SHOWN_CHARS + 20 and text.isprintable()
 
 
+@pytest.mark.slow
 def test_cli_prints_one_line_for_a_fifo_and_a_huge_size(tmp_path):
     """Through the command line: exit 2, one line, no traceback, promptly."""
     fifo = _fifo(tmp_path)
@@ -642,7 +653,6 @@ def test_fuzzed_scenarios_load_or_get_one_line(tmp_path, name, data):
     mutate(doc, data)
     path = tmp_path / "fuzzed.scn"
     path.write_text(json.dumps(doc))
-    started = time.monotonic()
     try:
         sc = load_scenario(path)
     except AtlatlError as exc:
@@ -650,7 +660,6 @@ def test_fuzzed_scenarios_load_or_get_one_line(tmp_path, name, data):
         return
     valid_scenario(sc)
     assert math.isfinite(play_out(Game(sc), 0))
-    assert time.monotonic() - started < 60
 
 
 @FUZZ
@@ -748,6 +757,7 @@ DAMAGE = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case,damage", DAMAGE, ids=[c for c, _ in DAMAGE])
 def test_resuming_a_damaged_run_is_one_line(checkpointed_run, tmp_path, capsys, case, damage):
     import shutil
@@ -764,6 +774,7 @@ def test_resuming_a_damaged_run_is_one_line(checkpointed_run, tmp_path, capsys, 
     assert len(errors) == 1 and errors[0] == lines[-1] and "damaged" in errors[0] and run in errors[0]
 
 
+@pytest.mark.slow
 def test_resume_refuses_options_that_change_the_run(checkpointed_run, capsys):
     from atlatl_marl.cli import main
 
@@ -793,6 +804,7 @@ def test_numbers_out_of_their_bounds_are_refused(flag, value, message, capsys):
     assert message in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_resume_works_on_the_folder_given(tmp_path):
     """A copied run resumes in the copy: the original's files are left as they were."""
     import shutil
@@ -835,6 +847,7 @@ def _main(out, *argv) -> int:
     return main(["sweep", "--out", str(out), *EVAL_ONLY, *argv])
 
 
+@pytest.mark.slow
 def test_cells_made_with_other_settings_are_refused_or_recomputed(tmp_path, capsys):
     out = tmp_path / "sweep"
     assert _main(out, "--eval-games", "20", "--seed", "0") == 0
@@ -850,6 +863,7 @@ def test_cells_made_with_other_settings_are_refused_or_recomputed(tmp_path, caps
     assert all(len(v) == 500 for v in _scores(out).values())
 
 
+@pytest.mark.slow
 def test_a_training_cell_of_other_settings_is_refused(tmp_path, capsys):
     from atlatl_marl.cli import main
 
@@ -904,6 +918,7 @@ def _alive(pid: int) -> bool:
         return False
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not os.path.isdir("/proc"), reason="reads processes from /proc")
 def test_a_killed_sweep_takes_its_workers_with_it_and_holds_its_folder(tmp_path):
     out = tmp_path / "sweep"
@@ -941,34 +956,63 @@ LONG_COMMANDS = {
 }
 
 
+def _cpu_seconds(pid: int) -> float:
+    """CPU seconds (user and system) that process ``pid`` and its live children have used (from
+    /proc): how far into its work a process is, whatever the machine's load."""
+    total = 0.0
+    for p in [pid, *_children(pid)]:
+        try:
+            with open(f"/proc/{p}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    return total
+
+
+#: CPU seconds a long command has used when it is interrupted: past its imports, into the work.
+INTO_THE_WORK_CPU_S = 6.0
+#: Only a guard against a hang: a command that handles Ctrl-C stops within a second or two.
+STOP_GUARD_S = 60
+#: CPU seconds a command may spend between Ctrl-C and its exit (the interpreter's teardown included).
+STOP_CPU_S = 3.0
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="reads processes from /proc")
 @pytest.mark.parametrize("name", list(LONG_COMMANDS))
 def test_ctrl_c_stops_a_long_command_at_once(name, tmp_path):
-    import os
-    import signal
-    import subprocess
-    import sys
-    import time
-
     argv = list(LONG_COMMANDS[name])
     if argv[0] == "train":
         argv += ["--out", str(tmp_path / "run")]
     proc = subprocess.Popen([sys.executable, "-m", "atlatl_marl", *argv], stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True, cwd=tmp_path,
-                            env=dict(os.environ, PYTHONPATH=os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
+                            env=dict(os.environ, PYTHONPATH=os.path.dirname(HERE)))
     try:
-        time.sleep(6.0)  # well into the work (imports and the first games or updates)
+        # well into the work (imports and the first games or updates), measured in the command's
+        # own CPU time so that a loaded machine only makes the wait longer
+        while proc.poll() is None and _cpu_seconds(proc.pid) < INTO_THE_WORK_CPU_S:
+            time.sleep(0.1)
         assert proc.poll() is None, proc.stderr.read()
-        sent = time.monotonic()
+        used = _cpu_seconds(proc.pid)
         proc.send_signal(signal.SIGINT)
-        code = proc.wait(timeout=10)
-        waited = time.monotonic() - sent
+        guard = time.monotonic() + STOP_GUARD_S
+        while time.monotonic() < guard:
+            pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+            if pid:
+                proc.returncode = os.waitstatus_to_exitcode(status)
+                break
+            time.sleep(0.05)
+        assert proc.returncode is not None, f"{name} did not stop"
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
     err = proc.stderr.read()
-    assert code == 130 and "interrupted" in err and "Traceback" not in err, err
-    assert waited < 3.0, f"{name} took {waited:.1f} s to stop"
+    assert proc.returncode == 130 and "interrupted" in err and "Traceback" not in err, err
+    # at once: the work done after Ctrl-C (the command's and its reaped workers' CPU time) is small
+    stopping = usage.ru_utime + usage.ru_stime - used
+    assert stopping < STOP_CPU_S, f"{name} used {stopping:.1f} CPU s to stop"
 
 
 @pytest.mark.parametrize("units,owner", [

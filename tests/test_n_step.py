@@ -107,6 +107,7 @@ def test_masked_dqn_hands_its_own_gamma_and_n_steps_to_its_buffer():
         assert (model.n_steps, model.replay_buffer.n_steps, model.replay_buffer.gamma) == (n_steps, n_steps, 0.8)
 
 
+@pytest.mark.slow
 def test_n_step_reaches_both_dqns_buffers_and_the_run_files(tmp_path):
     from stable_baselines3.common.buffers import NStepReplayBuffer as SB3NStep
 

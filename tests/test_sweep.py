@@ -48,6 +48,7 @@ def straight(tmp_path_factory):
     return out, proc
 
 
+@pytest.mark.slow
 def test_tiny_sweep_produces_every_output(straight):
     out, proc = straight
     for name in OUTPUTS:
@@ -60,6 +61,7 @@ def test_tiny_sweep_produces_every_output(straight):
     assert "Table 1" in proc.stdout
 
 
+@pytest.mark.slow
 def test_killed_sweep_restarted_gives_the_same_files(straight, tmp_path):
     out_a, _ = straight
     out_b = tmp_path / "killed"
@@ -85,6 +87,7 @@ def test_killed_sweep_restarted_gives_the_same_files(straight, tmp_path):
     assert before == {p: os.path.getmtime(p) for p in glob.glob(os.path.join(out_b, "scores", "*.npz"))}
 
 
+@pytest.mark.slow
 def test_ray_backend_gives_the_same_cells(straight, tmp_path):
     """--backend ray (a local Ray instance here) computes the very same cells as local processes."""
     pytest.importorskip("ray")

@@ -169,6 +169,7 @@ def test_checkpoint_round_trip(tmp_path):
         assert np.array_equal(getattr(fresh.replay_buffer, name)[:n], getattr(model.replay_buffer, name)[:n])
 
 
+@pytest.mark.slow
 def test_resume_after_sigkill(tmp_path):
     """Kill a CLI run with SIGKILL after its first checkpoint; --resume finishes it."""
     out = str(tmp_path / "killed")
@@ -177,10 +178,16 @@ def test_resume_after_sigkill(tmp_path):
     args = base + ["--size", "3", "--obs", "global", "--net", "small", "--steps", "1280",
                    "--learning-starts", "50", "--checkpoint-every", "200", "--eval-every", "0",
                    "--eval-games", "0", "--no-tensorboard"]
-    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    # the first run holds still once its first checkpoint is saved, so that it is surely alive
+    # (and not finished) when it is killed: the checkpoint is the event the test waits for
+    held = ("import sys, threading; from atlatl_marl.cli import main; from atlatl_marl.learn import checkpoints; "
+            "save = checkpoints.Checkpointer.save; "
+            "checkpoints.Checkpointer.save = lambda self, *a, **k: (save(self, *a, **k), threading.Event().wait()); "
+            "sys.exit(main())")
+    proc = subprocess.Popen([sys.executable, "-c", held, *args[3:]], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE)
     latest = os.path.join(out, CHECKPOINT_DIR, LATEST_FILE)
-    deadline = time.monotonic() + 60
-    while not os.path.exists(latest) and proc.poll() is None and time.monotonic() < deadline:
+    while not os.path.exists(latest) and proc.poll() is None:
         time.sleep(0.05)
     assert proc.poll() is None, proc.stderr.read().decode()
     proc.send_signal(signal.SIGKILL)
@@ -315,6 +322,7 @@ def test_a_run_with_few_updates_is_warned_about():
     assert check_run_length(TrainConfig(out="x")) is None  # the default run
 
 
+@pytest.mark.slow
 def test_lockstep_training_run(tmp_path):
     """The default preset trains masked DQN over the lockstep vector env and writes a model that
     plays as model:PATH."""
@@ -352,6 +360,7 @@ def test_a_time_limit_stops_training_and_keeps_the_model(tmp_path):
     assert load_model(os.path.join(config.out, MODEL_FILE))[1]["algo"] == "masked-dqn"
 
 
+@pytest.mark.slow
 def test_a_resumed_run_has_only_the_time_its_first_part_left(tmp_path, monkeypatch):
     """--max-minutes bounds the run's whole wall time: resumed from a checkpoint saved after
     (as if) an hour, a one-minute run stops at once instead of training another minute."""
@@ -367,6 +376,7 @@ def test_a_resumed_run_has_only_the_time_its_first_part_left(tmp_path, monkeypat
     assert meta["stopped_at_time_limit"] and meta["steps"] <= 800 + 4 and meta["wall_seconds"] >= 3600
 
 
+@pytest.mark.slow
 def test_a_warm_start_imitates_pass_agg_before_training(tmp_path):
     """The Q-network first learns to rank Pass-Agg's decisions first (a random one agrees on
     about a third of them); the warm start's time counts in the run's wall time."""
@@ -396,6 +406,7 @@ def test_discounted_returns_stop_at_each_game_end(rewards, game_ends, gamma, exp
     assert discounted_returns(rewards, game_ends, gamma) == pytest.approx(expected)
 
 
+@pytest.mark.slow
 def test_the_returns_warm_start_ranks_pass_agg_first_on_the_returns_scale():
     """``--imitation returns``: Pass-Agg's action comes first (a random net agrees on about a third)
     and its Q-values are on the scale of the returns that followed it, where the ``ranking``
@@ -436,6 +447,7 @@ def test_mixed_sizes_are_checked_before_a_run(kwargs, message):
         TrainConfig(out="unused", **kwargs)
 
 
+@pytest.mark.slow
 def test_one_local_model_trains_across_sizes(tmp_path):
     """``--mixed-sizes 3,5``: the games and the warm start's demonstrations cover both sizes, and
     the model is saved as any other (it plays any size)."""
@@ -455,6 +467,7 @@ def test_one_local_model_trains_across_sizes(tmp_path):
     assert np.array_equal(observations, np.concatenate(single))
 
 
+@pytest.mark.slow
 def test_a_kept_warm_start_loss_holds_pass_aggs_ranking_through_training(tmp_path, monkeypatch):
     """``--imitation-weight``: masked DQN's updates keep the margin loss on the demonstrations,
     so the greedy policy still agrees with Pass-Agg after training; a resumed run keeps them
@@ -508,6 +521,7 @@ def test_kept_weight_falls_linearly_to_zero(weight, decay_steps, steps, expected
     assert kept_weight(weight, decay_steps, steps) == pytest.approx(expected)
 
 
+@pytest.mark.slow
 def test_a_decayed_kept_loss_stops_drawing_demonstrations(tmp_path, monkeypatch):
     """With --imitation-decay-steps the margin loss is in the early updates only: past the decay
     no update draws a demonstration batch."""
