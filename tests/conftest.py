@@ -6,8 +6,12 @@ import os
 
 import pytest
 
-from atlatl_marl.engine import rules
-from atlatl_marl.engine.scenario import Scenario, UnitSpec
+from atlatl_marl.kernel_cache import use_source_keyed_cache
+
+use_source_keyed_cache()  # as the atlatl command does, before any kernel is defined
+
+from atlatl_marl.engine import rules  # noqa: E402
+from atlatl_marl.engine.scenario import Scenario, UnitSpec  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 REPO = os.path.dirname(HERE)

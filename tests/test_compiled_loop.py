@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from atlatl_marl.engine import compile as _jit
+from atlatl_marl.kernel_cache import prune_stale_caches
 from atlatl_marl.play import ScenarioSource, game_rng, pit, play_game
 from atlatl_marl.engine.scenario import load_scenario
 from policies import make_policy
@@ -56,6 +57,7 @@ def test_compiled_loop_equals_per_decision_play(samples, kind, value, blue, red)
 PLAIN_SCRIPT = """
 import json, sys
 from atlatl_marl.engine import compile as _jit
+from atlatl_marl.kernel_cache import prune_stale_caches
 from atlatl_marl.play import ScenarioSource, pit
 from atlatl_marl.engine.scenario import load_scenario
 assert not _jit.COMPILED
@@ -89,5 +91,5 @@ def test_stale_cache_folders_are_pruned(tmp_path):
                       ("unrelated", 3 * 86400)):
         (tmp_path / name).mkdir()
         os.utime(tmp_path / name, (now - age, now - age))
-    _jit._prune_stale_caches(str(tmp_path), keep="numba-current")
+    prune_stale_caches(str(tmp_path), keep="numba-current")
     assert sorted(os.listdir(tmp_path)) == ["numba-current", "numba-young", "unrelated"]

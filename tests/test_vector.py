@@ -339,13 +339,48 @@ def test_batch_views_have_the_games_numba_types(samples, kwargs):
 
 # --- the compiled cache --------------------------------------------------------------------
 
-CACHE_DIR_SCRIPT = "import numba, atlatl_marl.engine.compile; print(numba.config.CACHE_DIR)"
+CACHE_DIR_SCRIPT = "from atlatl_marl import kernel_cache; print(kernel_cache.use_source_keyed_cache())"
+IMPORT_SCRIPT = ("import os, numba, atlatl_marl.engine, atlatl_marl.envs, policies; "
+                 "print(repr(numba.config.CACHE_DIR), os.environ.get('NUMBA_CACHE_DIR'))")
+
+
+def _without_cache_variable(pythonpath) -> dict:
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["PYTHONPATH"] = str(pythonpath)
+    return env
+
+
+@needs_numba
+def test_importing_the_package_sets_no_cache_of_numbas(tmp_path):
+    """A library's import changes no process-wide setting: numba's cache folder stays numba's own,
+    and no folder is removed."""
+    import subprocess
+    import sys
+
+    from conftest import REPO
+
+    import shutil
+
+    for package in ("atlatl_marl", "policies"):
+        shutil.copytree(os.path.join(REPO, package), tmp_path / package,
+                        ignore=shutil.ignore_patterns("__pycache__"))
+    env = _without_cache_variable(tmp_path)
+    stale = tmp_path / "atlatl_marl" / "__pycache__" / "numba-0000000000000000"
+    stale.mkdir(parents=True)
+    os.utime(stale, (0, 0))
+    numba_default = subprocess.run([sys.executable, "-c", "import numba; print(repr(numba.config.CACHE_DIR))"],
+                                   env=env, check=True, capture_output=True, text=True).stdout.split()[0]
+    out = subprocess.run([sys.executable, "-c", IMPORT_SCRIPT], env=env, cwd=tmp_path, check=True,
+                         capture_output=True, text=True).stdout.split()
+    assert out == [numba_default, "None"]
+    assert stale.is_dir()  # an old cache folder is the entry points' to prune
 
 
 @needs_numba
 def test_editing_any_kernel_file_starts_a_fresh_cache(tmp_path):
-    """numba checks a cached kernel against its own file only, so the cache folder is keyed on
-    every kernel source: an edit of the rules must not leave the game loop's old copy in use."""
+    """numba checks a cached kernel against its own file only, so the entry points' cache folder
+    is keyed on every kernel source: an edit of the rules must not leave the game loop's old copy
+    in use."""
     import shutil
     import subprocess
     import sys
@@ -355,8 +390,7 @@ def test_editing_any_kernel_file_starts_a_fresh_cache(tmp_path):
     for package in ("atlatl_marl", "policies"):
         shutil.copytree(os.path.join(REPO, package), tmp_path / package,
                         ignore=shutil.ignore_patterns("__pycache__"))
-    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
-    env["PYTHONPATH"] = str(tmp_path)
+    env = _without_cache_variable(tmp_path)
 
     def cache_dir():
         return subprocess.run([sys.executable, "-c", CACHE_DIR_SCRIPT], env=env, cwd=tmp_path, check=True,
@@ -368,3 +402,19 @@ def test_editing_any_kernel_file_starts_a_fresh_cache(tmp_path):
     with open(tmp_path / "atlatl_marl" / "engine" / "rules.py", "a") as f:
         f.write("\n# an edit\n")
     assert cache_dir() != before
+
+
+def test_the_command_line_caches_in_the_source_keyed_folder(tmp_path):
+    """``atlatl`` sets numba's own variable before the kernels are defined, so the command and
+    its worker processes share the source-keyed cache."""
+    import subprocess
+    import sys
+
+    from conftest import REPO
+
+    script = ("import os, sys; from atlatl_marl.cli import main; from atlatl_marl import kernel_cache; "
+              "main(['pit', '--size', '3', '--games', '1', '--no-progress']); import numba; "
+              "print(numba.config.CACHE_DIR == os.environ['NUMBA_CACHE_DIR'] == kernel_cache.source_keyed_cache_dir())")
+    out = subprocess.run([sys.executable, "-c", script], env=_without_cache_variable(REPO), check=True,
+                         capture_output=True, text=True).stdout
+    assert out.strip().endswith("True")

@@ -96,6 +96,9 @@ COMPILE_TIME = "about 30 s, more on a busy machine"
 
 
 def main(argv=None) -> int:
+    from atlatl_marl.kernel_cache import use_source_keyed_cache
+
+    use_source_keyed_cache()  # before the subcommands' imports define the kernels
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "func", None) is None:

@@ -1,4 +1,6 @@
-"""Compiling the rule kernels with numba, when it is installed.
+"""Compiling the rule kernels with numba, when it is installed (importing it sets nothing: where
+the compiled code is cached is numba's choice, or the entry point's, see
+:mod:`atlatl_marl.kernel_cache`).
 
 Every rule is written once, as a plain Python function over numpy arrays (the "kernels" in
 :mod:`atlatl_marl.engine.rules`, the policies, the compiled loops). ``@kernel`` compiles it with ``numba.njit`` (cached
@@ -10,7 +12,6 @@ that call it often (``GameState.run``, the lockstep vector env).
 
 from __future__ import annotations
 
-import hashlib
 import os
 
 try:  # pragma: no cover - depends on the install
@@ -20,78 +21,24 @@ try:  # pragma: no cover - depends on the install
 except ImportError:  # pragma: no cover
     _numba = None
 
+#: ``atlatl_marl/``, whose ``__pycache__`` folders hold numba's own cache of the kernels.
+_PACKAGE_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 #: True when kernels are compiled.
 COMPILED = _numba is not None
-#: The packages whose modules define kernels (this one and the policies beside it), searched
-#: with their subpackages.
-_KERNEL_PACKAGES = ("atlatl_marl", "policies")
-#: ``atlatl_marl/``: the compiled cache lives in its ``__pycache__``.
-_PACKAGE_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
-
-def _kernel_sources_digest() -> str:
-    """A hash of every module that defines kernels, for the name of the cache folder.
-
-    numba checks a cached function against its own file only: a kernel that calls a kernel of
-    another file (the game loop calls the rules) keeps running the old callee from its cache
-    after that file changes. Keying the whole cache on all kernel sources makes any such edit
-    start a fresh cache (one compile) instead.
-    """
-    root = os.path.dirname(_PACKAGE_DIR)
-    digest = hashlib.sha256()
-    for package in _KERNEL_PACKAGES:
-        top = os.path.join(root, package)
-        for folder, subfolders, names in sorted(os.walk(top)):
-            subfolders[:] = sorted(d for d in subfolders if d != "__pycache__")
-            for name in sorted(names):
-                if not name.endswith(".py"):
-                    continue
-                path = os.path.join(folder, name)
-                with open(path, "rb") as f:
-                    text = f.read()
-                if b"@kernel" in text:
-                    digest.update(f"{os.path.relpath(path, root)}\0".encode())
-                    digest.update(text)
-    return digest.hexdigest()[:16]
-
-
-#: Cache folders of earlier kernel sources older than this are removed at import.
-STALE_CACHE_SECONDS = 24 * 3600
-
-
-def _prune_stale_caches(folder: str, keep: str) -> None:
-    """Remove the cache folders of earlier kernel sources (about 6 MB each), once a day old, so
-    that editing a rule does not pile them up; a young one may still serve a running process."""
-    import shutil
-    import time
-
-    try:
-        names = os.listdir(folder)
-    except OSError:
-        return
-    for name in names:
-        path = os.path.join(folder, name)
-        if name.startswith("numba-") and name != keep:
-            try:
-                if time.time() - os.path.getmtime(path) > STALE_CACHE_SECONDS:
-                    shutil.rmtree(path, ignore_errors=True)
-            except OSError:
-                pass
-
-
-if _numba is not None and not os.environ.get("NUMBA_CACHE_DIR"):  # pragma: no branch
-    _CACHE_PARENT = os.path.join(_PACKAGE_DIR, "__pycache__")
-    _CACHE_NAME = "numba-" + _kernel_sources_digest()
-    _numba.config.CACHE_DIR = os.path.join(_CACHE_PARENT, _CACHE_NAME)
-    _prune_stale_caches(_CACHE_PARENT, keep=_CACHE_NAME)
 
 
 def cache_is_cold() -> bool:
     """Whether no kernel of these sources is compiled on disk yet, so that the first game of this
-    run compiles them (10-20 s, once per machine and source version); False when not compiled."""
+    run compiles them (10-20 s, once per machine and source version); False when not compiled.
+
+    Looks in numba's cache folder (``NUMBA_CACHE_DIR``, which the ``atlatl`` command sets, see
+    :mod:`atlatl_marl.kernel_cache`), or else in the package's own ``__pycache__`` folders."""
     if _numba is None:
         return False
-    for _, _, names in os.walk(_numba.config.CACHE_DIR):
+    top = _numba.config.CACHE_DIR or _PACKAGE_DIR
+    for _, subfolders, names in os.walk(top):
+        if not _numba.config.CACHE_DIR:  # not the source-keyed folders of the entry points
+            subfolders[:] = [d for d in subfolders if not d.startswith("numba-")]
         if any(name.endswith(".nbi") for name in names):
             return False
     return True
