@@ -66,17 +66,19 @@ SCORE_SCALE = 1000.0
 # --- The 18 planes --------------------------------------------------------------------------
 
 @kernel
-def fill_planes(planes, faction, static, dynamic):
-    """Write ``faction``'s view into ``planes`` (zeros, ``(18, num_hexes)``), all but the legal
-    targets (see :func:`hex_planes`).
+def fill_planes(planes, faction, static, dynamic, scratch):
+    """Write ``faction``'s view into ``planes`` (zeros, ``(18, num_hexes)``): the 18 channels of
+    :func:`hex_planes`. ``scratch`` is the rules' work space (``rules.new_scratch``).
 
     A kernel over the rules' ``static``/``dynamic`` named tuples (their fields are documented in
-    :mod:`atlatl_marl.engine.state`), so that it compiles with them; "can still act" asks the
-    rules' own ``can_act``.
+    :mod:`atlatl_marl.engine.state`), so that it compiles with them; "can still act" and the
+    legal targets ask the rules' own ``can_act``, ``move_targets`` and ``fire_targets``. The one
+    home of the planes: :func:`hex_planes` and the lockstep vector env both call it.
     """
     terrain, unit_type, unit_faction = static.terrain, static.unit_type, static.unit_faction
     unit_strength, unit_hex, unit_alive = dynamic.unit_strength, dynamic.unit_hex, dynamic.unit_alive
     city_hexes, city_owner, clock, score = static.city_hexes, dynamic.city_owner, dynamic.clock, dynamic.score
+    occupant = dynamic.occupant
     phase = PHASE_DECAY ** clock[rules.CLOCK_PHASES]
     own_score = (score[0] if faction == rules.BLUE else -score[0]) / SCORE_SCALE
     for h in range(terrain.shape[0]):
@@ -102,19 +104,21 @@ def fill_planes(planes, faction, static, dynamic):
         for u in range(unit_hex.shape[0]):
             if rules.can_act(u, static, dynamic):
                 planes[CH_CAN_ACT, unit_hex[u]] = 1.0
+        n = rules.move_targets(unit_hex[on_move], unit_type[on_move], terrain, static.neighbours, occupant,
+                               scratch[0], scratch[1])
+        for i in range(n):
+            planes[CH_LEGAL, scratch[0, i]] = 1.0
+        n = rules.fire_targets(on_move, unit_type, unit_faction, unit_hex, static.action_hexes, occupant,
+                               static.distance, scratch[0])
+        for i in range(n):
+            planes[CH_LEGAL, unit_hex[scratch[0, i]]] = 1.0
 
 
 def hex_planes(state: GameState, faction: int) -> np.ndarray:
     """The 18 channels, one value per hex (``float32``, shape ``(18, num_hexes)``)."""
     game = state.game
     planes = np.zeros((NUM_CHANNELS, game.grid.size), dtype=np.float32)
-    state.run(fill_planes, planes, int(faction), game.static, state.dynamic)
-    u = state.unit_on_move
-    if u >= 0 and state.faction_on_move == faction:
-        planes[CH_LEGAL, state.move_targets(u)] = 1.0
-        targets = state.fire_targets(u)
-        if targets:
-            planes[CH_LEGAL, state.unit_hex[targets]] = 1.0
+    state.run(fill_planes, planes, int(faction), game.static, state.dynamic, rules.new_scratch(game.grid.size))
     return planes
 
 
@@ -423,17 +427,36 @@ def localize(planes: np.ndarray, width: int, height: int, centre: int,
     return out.reshape(planes.shape[0], LOCAL_SIZE, LOCAL_SIZE)
 
 
-def default_centre_unit(state: GameState, faction: int) -> int:
+@kernel(allocates=False)
+def centre_unit(faction, static, dynamic):
     """The unit a local observation centres on when none is named, or -1 for none.
 
     The unit on move while the observer is on move; otherwise (the other faction's phase, or
     the game is over) the observer's first effective unit in unit order, the one its next
     phase will usually put first.
     """
-    if state.unit_on_move >= 0 and state.faction_on_move == faction:
-        return int(state.unit_on_move)
-    own = np.flatnonzero(state.unit_alive & (state.game.unit_faction == faction))
-    return int(own[0]) if own.size else -1
+    clock = dynamic.clock
+    u = clock[rules.CLOCK_ON_MOVE]
+    if u >= 0 and clock[rules.CLOCK_FACTION] == faction:
+        return u
+    for v in range(static.unit_faction.shape[0]):
+        if dynamic.unit_alive[v] and static.unit_faction[v] == faction:
+            return v
+    return -1
+
+
+@kernel(allocates=False)
+def centre_hex(faction, static, dynamic, width, height):
+    """The hex of :func:`centre_unit`, or the board's middle hex when there is no such unit."""
+    u = centre_unit(faction, static, dynamic)
+    if u >= 0:
+        return dynamic.unit_hex[u]
+    return (height // 2) * width + width // 2
+
+
+def default_centre_unit(state: GameState, faction: int) -> int:
+    """:func:`centre_unit` of a game state."""
+    return int(state.run(centre_unit, int(faction), state.game.static, state.dynamic))
 
 
 def local_observation(state: GameState, faction: int, unit: int | None = None,
@@ -447,8 +470,7 @@ def local_observation(state: GameState, faction: int, unit: int | None = None,
     """
     game = state.game
     if unit is None:
-        unit = default_centre_unit(state, faction)
-        centre = int(state.unit_hex[unit]) if unit >= 0 else (game.height // 2) * game.width + game.width // 2
+        centre = int(state.run(centre_hex, int(faction), game.static, state.dynamic, game.width, game.height))
     else:
         unit = int(unit)
         if not (0 <= unit < game.num_units and state.unit_alive[unit]):

@@ -323,7 +323,7 @@ def test_batch_views_have_the_games_numba_types(samples, kwargs):
     """A game of the batch reaches the rules with the numba types of Game.static and
     GameState.dynamic, so each rule kernel is compiled once for both (scalars included)."""
     from atlatl_marl.engine import Game, generate, load_scenario
-    from atlatl_marl.envs.vector import game_views
+    from atlatl_marl.envs.lockstep import game_views
 
     if "scenario" in kwargs:
         kwargs = dict(scenario=load_scenario(os.path.join(samples, kwargs["scenario"] + ".scn")))
@@ -332,7 +332,7 @@ def test_batch_views_have_the_games_numba_types(samples, kwargs):
         game = Game(generate(kwargs["size"], 0))
     env = AtlatlVecEnv(2, seed=0, **kwargs)
     env.reset()
-    static, dynamic = game_views(1, env._static, env._dynamic, env._geometry)
+    static, dynamic = game_views(1, env._batch)
     assert numba.typeof(static) == numba.typeof(game.static)
     assert numba.typeof(dynamic) == numba.typeof(game.new_initial_state().dynamic)
 

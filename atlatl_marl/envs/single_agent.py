@@ -48,19 +48,16 @@ from gymnasium import spaces
 
 from atlatl_marl import observations as obs_module
 from atlatl_marl.engine.game import Game, GameState
-from atlatl_marl.engine.rules import BLUE, FACTIONS, SKIP
+from atlatl_marl.engine.random_stream import STREAM_SIZE
+from atlatl_marl.engine.rules import BLUE, FACTIONS, SKIP, new_scratch
 from atlatl_marl.engine.scenario import Scenario, generate
 from atlatl_marl.envs.common import DEFAULT_OBSERVATION, observation_box, scenario_source
-from policies.turns import TurnMemory
+from atlatl_marl.envs.learner import (EXTERNAL_OPPONENT, MAX_RESET_DRAWS, REWARDS, SEED_BOUND, TERMINAL_BONUS,
+                                      LearnerRules, learner_action, play_until_learner, step_reward,
+                                      transition_reward)
+from policies.turns import TurnMemory, new_turn_memory
 
-#: The paper's terminal bonus, added on the game's final transition.
-TERMINAL_BONUS = 25.0
-REWARDS = ("paper", "atlatl", "raw")
 INTERFACES = ("paper", "free")
-#: Generated scenarios in which the learner never gets a decision are redrawn at most this often.
-MAX_RESET_DRAWS = 100
-#: Bound for drawing per-episode seeds of the opponent.
-SEED_BOUND = 2**63 - 1
 
 
 def learner_sign(faction: int) -> float:
@@ -70,14 +67,12 @@ def learner_sign(faction: int) -> float:
 
 def paper_reward(delta: float, strength_now: float, strength_start: float, terminal: bool,
                  kind: str = "paper") -> float:
-    """The reward of one transition from the learner's side (see the module docstring)."""
-    if kind == "raw":
-        return float(delta)
-    ratio = strength_now / strength_start if strength_start > 0 else 0.0
-    gain = max(float(delta), 0.0) * ratio
-    if not terminal:
-        return gain
-    return gain + (TERMINAL_BONUS * ratio if kind == "atlatl" else TERMINAL_BONUS)
+    """The reward of one transition from the learner's side (see the module docstring); the
+    kernel :func:`atlatl_marl.envs.learner.transition_reward` that both envs' steps call."""
+    if kind not in REWARDS:
+        raise ValueError(f"reward must be one of {REWARDS}, got {kind!r}")
+    return float(transition_reward(float(delta), float(strength_now), float(strength_start), bool(terminal),
+                                   REWARDS.index(kind)))
 
 
 def _faction_index(faction) -> int:
@@ -142,6 +137,12 @@ class SingleAgentEnv(gymnasium.Env):
         self.game_state: GameState | None = None
         self._start_strength = 0.0
         self._turns = TurnMemory()
+        # the kernels' view of the settings: the opponent is always played from Python here
+        self._rules = LearnerRules(int(self.learner), interface == INTERFACES[0], EXTERNAL_OPPONENT,
+                                   REWARDS.index(reward))
+        self._no_stream = np.zeros(STREAM_SIZE, np.uint64)  # the kernels' opponent generator, unused here
+        self._no_memory = new_turn_memory()  # and its turn memory
+        self._mask = np.zeros(self.num_actions, np.int8)
 
     # -- Gymnasium API -------------------------------------------------------------------------
 
@@ -153,6 +154,7 @@ class SingleAgentEnv(gymnasium.Env):
             self.game_state = self.game.new_initial_state()
             self.opponent.reset(int(self.np_random.integers(SEED_BOUND)))
             self._turns = TurnMemory()
+            self._scratch = new_scratch(self.game.grid.size)
             self._start_strength = self.game_state.faction_strength(self.learner)
             self._play_until_learner()
             if not self.game_state.is_terminal():
@@ -168,18 +170,15 @@ class SingleAgentEnv(gymnasium.Env):
             raise RuntimeError("step() called on a finished episode: call reset() first")
         action = int(action)
         score_before = state.score
-        mask = state.legal_action_mask()
-        illegal = not (0 <= action < self.num_actions and mask[action])
-        self._turns.mark(state)
-        state.apply_action(SKIP if illegal else action)
+        static, dynamic = state.game.static, state.dynamic
+        illegal = bool(state.run(learner_action, action if 0 <= action < self.num_actions else -1, static, dynamic,
+                                 self._turns.memory, self._mask, self._scratch))
         self._play_until_learner()
-        delta = self.sign * (state.score - score_before)
+        reward, delta = state.run(step_reward, static, dynamic, self._rules, score_before, self._start_strength)
         terminated = state.is_terminal()
-        reward = paper_reward(delta, state.faction_strength(self.learner), self._start_strength,
-                              terminated, self.reward_kind)
         info = self._info()
         info["illegal"] = illegal
-        info["score_delta"] = delta
+        info["score_delta"] = float(delta)
         if terminated:
             info["final_score"] = info["score"]
         return self._observation(), float(reward), terminated, False, info
@@ -207,12 +206,10 @@ class SingleAgentEnv(gymnasium.Env):
 
     def _play_until_learner(self) -> None:
         """Play the opponent's decisions (and the learner's automatic skips) until the learner
-        has a fresh decision or the game is over."""
+        has a fresh decision or the game is over: the kernel plays the skips and hands each of
+        the opponent's moves back to be asked of the policy object."""
         state = self.game_state
-        while state.unit_on_move >= 0:
-            if state.faction_on_move != self.learner:
-                state.apply_action(self.opponent.act(state))
-            elif self.interface == "paper" and self._turns.had_turn(state):
-                state.apply_action(SKIP)
-            else:
-                return
+        static, dynamic = state.game.static, state.dynamic
+        while state.run(play_until_learner, static, dynamic, self._rules, self._no_stream, self._no_memory,
+                        self._turns.memory, self._mask, self._scratch):
+            state.apply_action(self.opponent.act(state))
