@@ -179,9 +179,10 @@ def stream_seed(state, entropy, n_words):
 
 
 
-def entropy_words(seed: int) -> np.ndarray:
+def entropy_words(seed: int) -> tuple[np.ndarray, int]:
     """A run seed as SeedSequence's 32-bit entropy words (least significant first), with room
-    for a game index's words after them (see :func:`set_game_index`)."""
+    for a game index's words after them (see :func:`set_game_index`): ``(words, how many
+    words the seed takes)``."""
     seed = int(seed)
     if seed < 0:
         raise ValueError(f"a seed must be non-negative, got {seed}")
