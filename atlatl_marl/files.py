@@ -20,8 +20,8 @@ import math
 import os
 import re
 import reprlib
+import secrets
 import stat
-import tempfile
 from typing import Callable, IO
 
 #: Longest integer (in digits) a JSON input may hold: a 256-bit seed has 78 digits and nothing
@@ -134,6 +134,54 @@ def read_bytes(path: str | os.PathLike, max_bytes: int, error: type[Exception]) 
         os.close(fd)
 
 
+def open_regular(path: str | os.PathLike, error: type[Exception]) -> IO[bytes]:
+    """The regular file at ``path`` opened for binary reading (a FIFO, a device or a folder
+    raises ``error`` with one line, without blocking), for readers that take a file object
+    (``torch.load``, ``np.load``) and whose size is bounded otherwise."""
+    fd = _open_regular(path, error, display_name(path))
+    os.set_blocking(fd, True)
+    return os.fdopen(fd, "rb")
+
+
+#: Most members a zip file (a model file, a checkpoint) may list: a model has tens of tensors.
+MAX_ZIP_MEMBERS = 100_000
+#: Largest inflation a zip member may claim: ``torch.save`` stores its members uncompressed, so
+#: any compression at all is unusual, and this much is a zip bomb.
+MAX_ZIP_RATIO = 100
+
+
+def check_zip(data: bytes | IO[bytes], name: str, max_inflated: int, error: type[Exception]) -> None:
+    """Refuse, with one line from ``error``, a zip file whose directory claims more than
+    ``max_inflated`` bytes in all, more than :data:`MAX_ZIP_MEMBERS` members, or a member
+    inflating more than :data:`MAX_ZIP_RATIO` times; before anything is inflated. (A reader
+    inflates a member to the size its directory entry claims, no further.) Not a zip: no-op,
+    the reader that follows says what it is."""
+    import io
+    import zipfile
+
+    source = io.BytesIO(data) if isinstance(data, (bytes, bytearray, memoryview)) else data
+    start = source.tell()
+    try:
+        try:
+            archive = zipfile.ZipFile(source)
+        except (zipfile.BadZipFile, OSError, ValueError):
+            return
+        with archive:
+            members = archive.infolist()
+            if len(members) > MAX_ZIP_MEMBERS:
+                raise error(f"{name}: a zip of {len(members)} members (at most {MAX_ZIP_MEMBERS})")
+            total = 0
+            for member in members:
+                total += member.file_size
+                if total > max_inflated:
+                    raise error(f"{name}: its members inflate to more than the {max_inflated} bytes allowed")
+                if member.file_size > MAX_ZIP_RATIO * max(member.compress_size, 1) and member.file_size > 1 << 20:
+                    raise error(f"{name}: member {shown(member.filename)} inflates {member.file_size} bytes from "
+                                f"{member.compress_size} (more than {MAX_ZIP_RATIO} times: a zip bomb)")
+    finally:
+        source.seek(start)
+
+
 def read_head(path: str | os.PathLike, count: int) -> bytes:
     """The first ``count`` bytes of the regular file at ``path``; ``b""`` for anything else (a
     missing file, a FIFO, a device), without blocking."""
@@ -239,12 +287,20 @@ def read_json_file(path: str | os.PathLike, max_bytes: int, kind: str, error: ty
 
 def atomic_write(path: str | os.PathLike, write: Callable[[IO[bytes]], None]) -> None:
     """Create or replace the file at ``path`` with what ``write(f)`` writes into the binary file
-    ``f``: a unique temporary file beside it, fsynced, then renamed over ``path``."""
+    ``f``: a unique temporary file beside it, fsynced, then renamed over ``path``.
+
+    The temporary file is created with mode 0o666 and the kernel applies the umask, so a new file
+    gets what ``open`` would give it without the process umask being read (reading it means
+    setting it, which other threads would see). A regular file being replaced keeps its
+    permission bits, never its setuid, setgid or sticky bits; a symlink planted at ``path`` is
+    replaced by the file, and its target's mode is not copied."""
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".tmp", dir=folder)
+    fd, tmp = _new_temporary(folder, os.path.basename(path))
     try:
-        os.fchmod(fd, _new_file_mode(path))  # mkstemp makes it private; give it a new file's mode
+        mode = _replaced_mode(path)
+        if mode is not None:
+            os.fchmod(fd, mode)
         with os.fdopen(fd, "wb") as f:
             write(f)
             f.flush()
@@ -258,14 +314,25 @@ def atomic_write(path: str | os.PathLike, write: Callable[[IO[bytes]], None]) ->
         raise
 
 
-def _new_file_mode(path: str) -> int:
-    """The mode of the file being replaced, or what ``open`` would give a new one (the umask's)."""
+def _new_temporary(folder: str, base: str) -> tuple[int, str]:
+    """A new, unique file ``.BASE.XXXX.tmp`` in ``folder`` (mode 0o666 less the umask)."""
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_NOFOLLOW", 0)
+    for _ in range(100):
+        tmp = os.path.join(folder, f".{base}.{secrets.token_hex(6)}.tmp")
+        try:
+            return os.open(tmp, flags, 0o666), tmp
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"no free temporary name for {base} in {folder}")  # pragma: no cover
+
+
+def _replaced_mode(path: str) -> int | None:
+    """The permission bits of the regular file at ``path`` (not a link's target), or None."""
     try:
-        return os.stat(path).st_mode & 0o7777
+        st = os.lstat(path)
     except OSError:
-        umask = os.umask(0)
-        os.umask(umask)
-        return 0o666 & ~umask
+        return None
+    return st.st_mode & 0o777 if stat.S_ISREG(st.st_mode) else None
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:

@@ -109,7 +109,7 @@ def timed_call(server, *args, **kwargs):
 # --- 1. idle and slow clients ------------------------------------------------------------------------
 
 def test_an_idle_and_a_trickling_client_delay_nobody(served):
-    """One idle socket held every request 9.8 s; a byte every 5 s held them for ever."""
+    """Reported: one idle socket held every request 9.8 s; a byte every 5 s held them for ever."""
     live, server = served
     idle, trickle = Pest(server), Pest(server, every=0.5)
     try:
@@ -253,14 +253,19 @@ def test_a_records_folder_that_cannot_be_written_is_refused_at_start(tmp_path):
     assert "cannot save games in" in one_line(info.value)
 
 
-def test_atlatl_play_refuses_an_unwritable_records_folder_in_one_line(tmp_path, capsys):
-    from atlatl_marl.cli import main
+def test_atlatl_play_refuses_an_unwritable_records_folder_in_one_line(tmp_path):
+    import subprocess
+    import sys
 
     blocker = tmp_path / "a-file"
     blocker.write_text("")
-    assert main(["play", "--size", "3", "--no-browser", "--records", str(blocker / "records")]) == 2
-    err = capsys.readouterr().err.strip()
-    assert "cannot save games in" in err and len(err.splitlines()) == 1
+    try:  # before the check, the server started and served: the timeout ends it
+        done = subprocess.run([sys.executable, "-m", "atlatl_marl", "play", "--size", "3", "--no-browser",
+                               "--records", str(blocker / "records")], capture_output=True, text=True, timeout=60)
+    except subprocess.TimeoutExpired:
+        pytest.fail("atlatl play served with a records folder it cannot write")
+    err = done.stderr.strip()
+    assert done.returncode == 2 and "cannot save games in" in err and len(err.splitlines()) == 1
 
 
 def test_a_finished_game_is_kept_when_saving_fails(tmp_path):
@@ -412,7 +417,7 @@ def test_host_ipv6_loopback_listens(tmp_path):
 # --- 8. the decision log ------------------------------------------------------------------------------
 
 def test_a_view_describes_only_the_lines_it_shows(tmp_path, monkeypatch):
-    """Every reply rebuilt the whole decision log: 7 ms became 51 ms by 16k decisions."""
+    """Every reply rebuilt the whole decision log (reported: 7 ms became 51 ms by 16k decisions)."""
     live = LiveGame(ScenarioSource(size=6), "human", "human", seed=0, records_dir=tmp_path)
     play_session(live, np.random.default_rng(0))
     assert len(live.events) > 3 * LOG_LINES

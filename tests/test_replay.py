@@ -344,14 +344,14 @@ def test_a_placeholder_in_a_name_stays_text():
 def test_frames_follow_the_rules():
     record = mobile_record()
     data = viewer.viewer_data(record)
-    for frame, (state, event) in zip(data["frames"], replay.replay_states(record)):
+    for frame, (state, event) in zip(viewer.full_frames(data), replay.replay_states(record)):
         assert frame["score_text"] == f"{state.score:+.3f}" and frame["unit_on_move"] == state.unit_on_move
         alive = [int(h) for h in np.where(state.unit_alive, state.unit_hex, -1)]
         assert frame["unit_hex"] == alive
         assert (frame["line"] is None) == (event is None or event.kind == "skip")
         if frame["line"] is not None:
             assert frame["line"] == {"kind": event.kind, "from_hex": event.from_hex, "to_hex": event.to_hex}
-    assert data["frames"][-1]["phase_text"].endswith("(game over)")
+    assert list(viewer.full_frames(data))[-1]["phase_text"].endswith("(game over)")
 
 
 # --- rgb_array -------------------------------------------------------------------------------

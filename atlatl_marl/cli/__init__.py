@@ -113,11 +113,22 @@ def main(argv=None) -> int:
         return _run(args, ctrl_c)
 
 
+#: The longest error line the command line prints: a message quoting a 1 MB name is cut here.
+MAX_ERROR_CHARS = 1000
+
+
+def one_line(message: str) -> str:
+    """``message`` as one printable line of at most MAX_ERROR_CHARS characters: a path holding
+    a newline cannot split it, and a huge name is not repeated in full."""
+    text = "".join(c if c.isprintable() else repr(c)[1:-1] for c in message[:4 * MAX_ERROR_CHARS])
+    return text if len(text) <= MAX_ERROR_CHARS else text[:MAX_ERROR_CHARS - 3] + "..."
+
+
 def _run(args, ctrl_c: dict) -> int:
     try:
         return int(args.func(args) or 0)
     except AtlatlError as exc:
-        print(f"atlatl {args.command}: error: {exc}", file=sys.stderr)
+        print(f"atlatl {args.command}: error: {one_line(str(exc))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"atlatl {args.command}: interrupted", file=sys.stderr)

@@ -271,7 +271,12 @@ class GameState:
     # -- transitions ---------------------------------------------------------------------------
 
     def apply_action(self, action: int) -> Event:
-        """Apply the decision ``action`` about the unit on move; raise ValueError if illegal."""
+        """Apply the decision ``action`` about the unit on move; raise ValueError if illegal.
+
+        ``action`` is an integer (Python's or numpy's, or a one-element integer array) in
+        ``0..num_actions-1``: a float (``3.9``), a string (``'3'``) or a boolean is a TypeError and
+        an integer out of range (``2**64``) a ValueError, before the rules see it."""
+        action = checked_action(action, self.game.num_actions)
         u = self.unit_on_move
         if u < 0:
             raise ValueError("the game is over: no unit is on move")
@@ -287,4 +292,19 @@ class GameState:
                      float(scored), bool(killed), self.score - score_before, self.phases_complete - phases_before)
 
 
-__all__ = ["Event", "Game", "GameState", "grid_of", "largest_hit", "score_change_range", "score_limit"]
+def checked_action(action, num_actions: int) -> int:
+    """``action`` as a Python int, checked to be an integer action in ``0..num_actions-1``."""
+    if isinstance(action, np.ndarray) and action.size == 1 and action.dtype.kind in "iu":
+        action = action.reshape(()).item()
+    if isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer)):
+        text = repr(action)
+        text = text if len(text) <= 40 else text[:40] + "..."
+        raise TypeError(f"an action must be an integer, got {type(action).__name__} {text}")
+    action = int(action)
+    if not 0 <= action < num_actions:
+        what = str(action) if action.bit_length() <= 64 else f"an integer of {action.bit_length()} bits"
+        raise ValueError(f"action {what} is outside the action space 0..{num_actions - 1}")
+    return action
+
+
+__all__ = ["Event", "Game", "GameState", "checked_action", "grid_of", "largest_hit", "score_change_range", "score_limit"]

@@ -65,12 +65,19 @@ class ScenarioSource:
         return f"L={self.size}" if self.size is not None else (self.scenario.name or "scenario")
 
 
+#: Fixed-scenario games kept built, newest last: the scenarios a process plays at a time (a pit's
+#: one or two, a league's few). The cache used to keep every scenario ever played (about 130 kB a
+#: file, never cleared).
+GAME_CACHE_SIZE = 8
 _GAME_CACHE: dict[int, Game] = {}
 
 
 def _fixed_game(scenario: Scenario) -> Game:
     key = id(scenario)
-    game = _GAME_CACHE.get(key)
+    game = _GAME_CACHE.pop(key, None)
     if game is None or game.scenario is not scenario:
-        game = _GAME_CACHE[key] = Game(scenario)
+        game = Game(scenario)
+    _GAME_CACHE[key] = game  # (re)inserted newest
+    while len(_GAME_CACHE) > GAME_CACHE_SIZE:
+        del _GAME_CACHE[next(iter(_GAME_CACHE))]
     return game

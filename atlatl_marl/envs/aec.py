@@ -200,8 +200,16 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
         self._sync_after_transition(self.game_state.score)
         self._cumulative_rewards = dict(self.rewards)
 
+    def _faction(self, agent) -> int:
+        """The faction index of ``agent``; one-line errors for another name or before reset()."""
+        if agent not in FACTIONS:
+            raise ValueError(f"no agent {shown(agent)}: the agents are {' and '.join(FACTIONS)}")
+        if getattr(self, "game_state", None) is None:
+            raise RuntimeError("call reset() first: no game has started")
+        return FACTIONS.index(agent)
+
     def observe(self, agent):
-        faction = FACTIONS.index(agent)
+        faction = self._faction(agent)
         state = self.game_state
         observation = self._observe_fn(state, faction)
         if state.faction_on_move == faction and state.unit_on_move >= 0:
@@ -212,6 +220,7 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
 
     def state(self) -> np.ndarray:
         """PettingZoo's global state: blue's global observation, then red's (``36 x H x W``)."""
+        self._faction(FACTIONS[0])
         return np.concatenate([obs_module.global_observation(self.game_state, BLUE),
                                obs_module.global_observation(self.game_state, RED)])
 
@@ -219,13 +228,15 @@ class raw_env(AECEnv):  # noqa: N801 - PettingZoo's naming convention
         """The reward for an illegal move by ``agent`` that ends the game: 1 below the lowest
         change of its score that any legal continuation could still bring (so its return is
         lower than any legal continuation's)."""
-        faction = FACTIONS.index(agent)
+        faction = self._faction(agent)
         state = self.game_state
         lowest, _ = state.final_score_range(faction)
         now = state.score if faction == BLUE else -state.score
         return float(lowest - now - 1.0)
 
     def step(self, action):
+        if getattr(self, "game_state", None) is None:
+            raise RuntimeError("call reset() first: no game has started")
         agent = self.agent_selection
         if self.terminations[agent] or self.truncations[agent]:
             self._was_dead_step(action)

@@ -49,6 +49,22 @@ except ImportError:  # pragma: no cover
     _VecEnvBase = object
 
 
+#: Most games one vector env plays in lockstep: four times training's MAX_ENVS (1024). Each game
+#: holds its own state and observation rows, so 10**9 games asked for tens of GB before failing.
+MAX_VEC_GAMES = 4096
+
+
+def game_count(n_envs) -> int:
+    """``n_envs`` checked before anything is allocated for it: an integer (1.5 is not rounded to
+    1) in ``1..MAX_VEC_GAMES``."""
+    if isinstance(n_envs, (bool, np.bool_)) or not isinstance(n_envs, (int, np.integer)):
+        raise TypeError(f"n_envs must be an integer, got {type(n_envs).__name__} {str(n_envs)[:40]}")
+    if not 1 <= n_envs <= MAX_VEC_GAMES:
+        shown_count = n_envs if int(n_envs).bit_length() < 64 else "more"
+        raise ValueError(f"n_envs must be in 1..{MAX_VEC_GAMES}, got {shown_count}")
+    return int(n_envs)
+
+
 def _indices(indices, n: int) -> list[int]:
     """The env indices an SB3 ``VecEnv`` method is asked about: all, one, or a list."""
     if indices is None:
@@ -106,9 +122,7 @@ class AtlatlVecEnv(_CompiledGamesVecEnv):
         if _VecEnvBase is object:
             raise ImportError("the vector env is a Stable-Baselines3 VecEnv: install the learn extra "
                               "(pip install 'atlatl-marl[learn]')")
-        n_envs = int(n_envs)
-        if n_envs < 1:
-            raise ValueError(f"n_envs must be at least 1, got {n_envs}")
+        n_envs = game_count(n_envs)
         if observation not in OBSERVATION_CODES:
             raise ValueError(f"the vector env builds the observations {sorted(OBSERVATION_CODES)}, not "
                              f"{observation!r}; use atlatl_marl.envs.make_vec_env for others")
@@ -323,7 +337,7 @@ class MixedSizesVecEnv(_CompiledGamesVecEnv):
             raise ValueError(f"mixed sizes need two or more different sizes, got {sizes}")
         if observation != "local":
             raise ValueError("only the local observation has one shape on every board size")
-        n_envs = int(n_envs)
+        n_envs = game_count(n_envs)
         if n_envs < len(sizes):
             raise ValueError(f"{n_envs} games cannot cover {len(sizes)} sizes")
         counts = split_evenly(n_envs, len(sizes))

@@ -7,22 +7,28 @@ A run directory holds::
     model.json          how it was trained: observation, board, network, steps, versions, evaluations
     tb/                 TensorBoard logs (score, evaluation, loss, exploration)
     checkpoints/        latest.json, the latest checkpoint and the replay buffer in chunks
+    .run.lock           held (``flock``) by the one process training in the folder
 
 Every file is written with :func:`atlatl_marl.files.atomic_write` (a unique temporary name,
 fsync, rename), and ``latest.json`` is pointed at a checkpoint only once the checkpoint and its
 buffer chunks are in place, so a run killed at any moment, SIGKILL included, resumes from its
-last checkpoint. torch and numpy are imported inside the functions.
+last checkpoint. One process at a time trains in a run folder (:func:`holding_run_folder`),
+and every run file is read as the other loaders read theirs: only a regular file (a FIFO or a
+device is refused without blocking), JSON strictly and size-capped, zip files (checkpoints)
+checked before anything is inflated. torch and numpy are imported inside the functions.
 """
 
 from __future__ import annotations
 
+import errno
+import functools
 import json
 import os
 from contextlib import contextmanager
 from dataclasses import asdict
 
 from atlatl_marl.errors import UsageError
-from atlatl_marl.files import atomic_write, atomic_write_json
+from atlatl_marl.files import atomic_write, atomic_write_json, check_zip, open_regular, read_json_file
 from atlatl_marl.learn.config import TrainConfig
 
 RUN_FILE = "run.json"
@@ -32,6 +38,13 @@ CHECKPOINT_DIR = "checkpoints"
 LATEST_FILE = "latest.json"
 TENSORBOARD_DIR = "tb"
 CHECKPOINT_FORMAT = "atlatl-marl-checkpoint"
+RUN_LOCK_FILE = ".run.lock"
+#: Largest ``run.json`` or ``latest.json`` read: a run's settings or a list of buffer chunks are a
+#: few kB (a chunk a checkpoint, and checkpoints are minutes apart).
+MAX_RUN_JSON_BYTES = 16 * 1024 * 1024
+#: Largest checkpoint inflated: the learner, its target and Adam's two moments, four times the
+#: largest model file (``MAX_MODEL_BYTES``, 512 MiB).
+MAX_CHECKPOINT_BYTES = 4 * 512 * 1024 * 1024
 REPLAY_ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts",
                  "next_action_masks")
 
@@ -45,6 +58,57 @@ def _write_json(path: str, data) -> None:
 def has_run(out: str) -> bool:
     """Whether ``out`` holds a run (its ``run.json``)."""
     return os.path.exists(os.path.join(out, RUN_FILE))
+
+
+#: Write failures that are the disk's, not the run's: a full disk, a quota, a read-only mount.
+_FULL = (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EFBIG)
+
+
+def holding_run_folder(train):
+    """Decorate ``train(config, resume=False, ...)`` to hold an exclusive ``flock`` on
+    ``config.out/.run.lock`` for the whole run, as ``atlatl sweep`` holds its folder: a second
+    ``atlatl train`` (or ``--resume``) on the same folder is refused at once with one line. A
+    fresh run checks again under the lock that the folder holds no run, so two started together
+    cannot both pass the command line's check. The lock is the kernel's: a killed run holds it
+    no longer."""
+    @functools.wraps(train)
+    def locked(config, resume: bool = False, *args, **kwargs):
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - not POSIX: no lock
+            return train(config, resume, *args, **kwargs)
+        made = not os.path.exists(config.out)
+        lock_path = os.path.join(config.out, RUN_LOCK_FILE)
+        try:
+            os.makedirs(config.out, exist_ok=True)
+            handle = open(lock_path, "a")
+        except OSError as exc:
+            raise UsageError(f"cannot make the run folder {config.out}: {exc.strerror or exc}") from None
+        with handle:
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                raise UsageError(f"another atlatl train is running in {config.out}: wait for it, "
+                                 "or use another --out") from None
+            if not resume and has_run(config.out):
+                raise UsageError(f"{config.out} already holds a run: use --resume, or another --out")
+            try:
+                return train(config, resume, *args, **kwargs)
+            except OSError as exc:
+                if exc.errno not in _FULL:
+                    raise
+                raise UsageError(f"cannot write in {config.out} ({exc.strerror}): the last checkpoint is whole; "
+                                 "make room and continue with --resume") from None
+            finally:
+                if made and os.listdir(config.out) == [RUN_LOCK_FILE]:  # refused before it began: leave nothing
+                    try:
+                        os.remove(lock_path)
+                        os.rmdir(config.out)
+                    except OSError:
+                        pass
+                fcntl.flock(handle, fcntl.LOCK_UN)
+
+    return locked
 
 
 def write_run_config(config: TrainConfig) -> None:
@@ -73,11 +137,24 @@ def read_run_config(out: str) -> TrainConfig:
     path = os.path.join(out, RUN_FILE)
     if not os.path.exists(path):
         raise UsageError(f"{out} holds no {RUN_FILE}: nothing to resume")
-    with reading_run_file(path), open(path) as f:
-        data = json.load(f)
+    data = read_run_json(path, "run file")
+    with reading_run_file(path):
         if not isinstance(data, dict):
             raise ValueError("not a JSON object")
         return TrainConfig.from_dict(data)
+
+
+def read_run_json(path: str, kind: str):
+    """A run's JSON file, read strictly (a regular file of at most MAX_RUN_JSON_BYTES); one
+    UsageError line naming the file otherwise."""
+    class _Damaged(Exception):
+        pass
+
+    try:
+        return read_json_file(path, MAX_RUN_JSON_BYTES, kind, _Damaged)
+    except _Damaged as exc:
+        raise UsageError(f"{path} is damaged ({exc}): the run cannot be resumed from it; "
+                         "start it again in another --out") from None
 
 
 def write_metadata(out: str, metadata: dict) -> None:
@@ -105,8 +182,8 @@ class Checkpointer:
         path = os.path.join(self.dir, LATEST_FILE)
         if not os.path.exists(path):
             return None
-        with reading_run_file(path), open(path) as f:
-            latest = json.load(f)
+        latest = read_run_json(path, "checkpoint index")
+        with reading_run_file(path):
             if not isinstance(latest, dict) or not isinstance(latest.get("checkpoint"), str) \
                     or not isinstance(latest.get("chunks"), list):
                 raise ValueError("not a checkpoint index")
@@ -162,8 +239,9 @@ class Checkpointer:
         if latest is None:
             raise FileNotFoundError(f"no checkpoint in {self.dir}")
         checkpoint = os.path.join(self.dir, latest["checkpoint"])
-        with reading_run_file(checkpoint):
-            payload = torch.load(checkpoint, map_location=model.device, weights_only=True)
+        with reading_run_file(checkpoint), open_regular(checkpoint, UsageError) as f:
+            check_zip(f, checkpoint, MAX_CHECKPOINT_BYTES, UsageError)
+            payload = torch.load(f, map_location=model.device, weights_only=True)
             if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
                 raise UsageError(f"{checkpoint} is not a checkpoint of this tool")
             extra = self._load_checkpoint(model, payload)
@@ -191,7 +269,7 @@ class Checkpointer:
             if os.path.basename(chunk["file"]) != chunk["file"]:
                 raise ValueError("a replay chunk name with a folder in it")
             path = os.path.join(self.dir, chunk["file"])
-            with reading_run_file(path), np.load(path, allow_pickle=False) as data:
+            with reading_run_file(path), open_regular(path, UsageError) as f, np.load(f, allow_pickle=False) as data:
                 index = np.arange(int(chunk["start"]), int(chunk["stop"])) % buffer.buffer_size
                 for a in REPLAY_ARRAYS:
                     if a in data.files and hasattr(buffer, a):

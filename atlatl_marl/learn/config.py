@@ -152,6 +152,8 @@ def parse_sizes(text: str) -> tuple:
         for part in text.replace(",", " ").split():
             if "-" in part or ".." in part:
                 a, b = part.replace("..", "-").split("-")
+                if not 3 <= int(a) <= int(b) <= MAX_MAP_SIDE:  # before the range is built (3-10**8 was 5 GB)
+                    raise ValueError(part)
                 out.extend(range(int(a), int(b) + 1))
             else:
                 out.append(int(part))

@@ -22,7 +22,7 @@ import numpy as np
 from atlatl_marl.engine.hexgrid import MAX_MAP_SIDE
 from atlatl_marl.engine.rules import NUM_ACTIONS_RING1, NUM_ACTIONS_RING2
 from atlatl_marl.errors import AtlatlError
-from atlatl_marl.files import atomic_write, display_name, read_bytes, shown
+from atlatl_marl.files import atomic_write, check_zip, display_name, read_bytes, shown
 from atlatl_marl.learn.config import MAX_FRAME_STACK
 
 MODEL_FORMAT = "atlatl-marl-model"
@@ -161,6 +161,7 @@ def load_model(path: str | os.PathLike, device: str = "cpu"):
     if not os.path.exists(path):
         raise ModelError(f"{where}: no such model file")
     raw = read_bytes(path, MAX_MODEL_BYTES, ModelError)  # a regular file, size capped while read
+    check_zip(raw, where, MAX_MODEL_BYTES, ModelError)  # what it inflates to, before any inflating
     try:
         payload = torch.load(io.BytesIO(raw), map_location="cpu", weights_only=True)
     except Exception as exc:  # an unpickling refusal or a corrupt file
@@ -177,7 +178,29 @@ def load_model(path: str | os.PathLike, device: str = "cpu"):
     except (RuntimeError, KeyError, TypeError) as exc:
         raise ModelError(f"{where}: weights do not fit the network ({str(exc).splitlines()[0]})") from None
     net.to(device).eval()
+    _probe(net, config, where, device)
     return net, config
+
+
+#: Observations of the probe batch a loaded network must answer with finite values.
+PROBE_BATCH = 4
+
+
+def _probe(net, config: dict, where: str, device: str) -> None:
+    """ModelError unless the network's outputs are finite on a probe batch (all zeros, all ones,
+    and random 0/1 planes like an observation's): finite weights can still overflow (all weights
+    x1e37 gave NaN Q-values, argmax picked skip, and pit printed a normal-looking score)."""
+    import torch
+
+    shape = tuple(config["obs_shape"])
+    generator = torch.Generator().manual_seed(0)
+    batch = torch.stack([torch.zeros(shape), torch.ones(shape),
+                         *(torch.randint(0, 2, shape, generator=generator).float() for _ in range(PROBE_BATCH - 2))])
+    with torch.no_grad():
+        out = net(batch.to(device))
+    if not bool(torch.isfinite(out).all()):
+        raise ModelError(f"{where}: the network gives non-finite Q-values (NaN or infinity) on a probe batch: "
+                         "its weights overflow")
 
 
 __all__ = ["MODEL_FORMAT", "ModelError", "build_network", "load_model", "save_model"]

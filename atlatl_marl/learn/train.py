@@ -24,8 +24,8 @@ import time
 from dataclasses import dataclass
 
 from atlatl_marl.errors import UsageError
-from atlatl_marl.learn.checkpoints import (MODEL_FILE, RUN_FILE, TENSORBOARD_DIR, Checkpointer, write_metadata,
-                                           write_run_config)
+from atlatl_marl.learn.checkpoints import (MODEL_FILE, RUN_FILE, TENSORBOARD_DIR, Checkpointer, holding_run_folder,
+                                           write_metadata, write_run_config)
 from atlatl_marl.learn.config import PPO_EPOCHS, TrainConfig
 
 #: Evaluation games are drawn from this seed offset plus the run's seed (never trained on).
@@ -331,6 +331,7 @@ class TrainResult:
     metadata: dict
 
 
+@holding_run_folder
 def train(config: TrainConfig, resume: bool = False) -> TrainResult:
     """Train (or resume) the run ``config.out``; writes the model file and its metadata."""
     import torch

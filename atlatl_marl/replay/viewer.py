@@ -134,15 +134,62 @@ def versus_text(players: dict) -> str:
     return f"{players.get('blue', '?')} (blue) vs {players.get('red', '?')} (red)"
 
 
+#: The per-unit and per-city lists of a frame, which a change lists as ``[index, value]`` pairs.
+FRAME_ARRAYS = ("unit_hex", "unit_label", "city_owner")
+#: Fewest steps between two whole frames of a page (see :func:`viewer_data`).
+MIN_KEYFRAME_EVERY = 64
+
+
+def frame_change(before: dict, after: dict) -> dict:
+    """What changed from the frame ``before`` to ``after``: the fields that differ, and for the
+    lists of :data:`FRAME_ARRAYS` only the ``[index, value]`` pairs that differ."""
+    change = {k: v for k, v in after.items() if k not in FRAME_ARRAYS and before.get(k) != v}
+    for key in FRAME_ARRAYS:
+        pairs = [[i, b] for i, (a, b) in enumerate(zip(before[key], after[key])) if a != b]
+        if pairs:
+            change[key] = pairs
+    return change
+
+
+def apply_change(before: dict, change: dict) -> dict:
+    """The frame after ``change`` (the page's ``applyChange`` does the same)."""
+    after = {**before, **change}
+    for key in FRAME_ARRAYS:
+        if key in change:
+            values = list(before[key])
+            for i, value in change[key]:
+                values[i] = value
+            after[key] = values
+    return after
+
+
+def full_frames(data: dict) -> Iterator[dict]:
+    """Every step's whole frame from a page's data (:func:`viewer_data`)."""
+    current = None
+    for step, entry in enumerate(data["frames"]):
+        current = entry if step % data["keyframe_every"] == 0 else apply_change(current, entry)
+        yield current
+
+
 def viewer_data(record: dict, name: str | None = None) -> dict:
-    """Everything the viewer page draws: :func:`board_data` and one :func:`frame` per step."""
-    frames, game = [], None
+    """Everything the viewer page draws: :func:`board_data` and a frame per step, stored as
+    changes so that a page grows with what happens, not with steps x board: step ``k`` is the
+    whole frame when ``k`` is a multiple of ``keyframe_every``, else its :func:`frame_change`
+    from step ``k - 1``. The whole frames are one every ``max(64, units + cities)`` steps, so
+    together they are about the size of the changes, and the page reaches any step from the
+    whole frame before it in at most that many changes. (A 32 x 32 game of 512 units and 1000
+    phases was reported to make a 456 MB page, a whole frame per decision.)"""
+    changes, game, previous, every = [], None, None, MIN_KEYFRAME_EVERY
     for step, (state, event) in enumerate(replay_states(record, name)):
-        game = state.game
-        frames.append(frame(state, event, step))
+        if game is None:
+            game = state.game
+            every = max(MIN_KEYFRAME_EVERY, game.num_units + len(game.city_hexes))
+        current = frame(state, event, step)
+        changes.append(current if step % every == 0 else frame_change(previous, current))
+        previous = current
     players = record.get("players") or {}
     data = board_data(game, str(record.get("name") or "game"), versus_text(players))
-    data.update({"big_step": BIG_STEP, "frames": frames})
+    data.update({"big_step": BIG_STEP, "keyframe_every": every, "frames": changes})
     return data
 
 
@@ -200,4 +247,4 @@ def frames_rgb(record: dict, name: str | None = None) -> Iterator[np.ndarray]:
 
 __all__ = ["PLAY_INTERVALS_MS", "DEFAULT_PLAY_INTERVAL_MS", "BIG_STEP", "phase_text", "score_text",
            "on_move_text", "unit_label", "describe", "frame", "board_data", "versus_text", "viewer_data",
-           "page_template", "with_board_script", "script_json", "html_text", "fill_page", "replay_html", "write_html", "frames_rgb"]
+           "page_template", "with_board_script", "frame_change", "apply_change", "full_frames", "script_json", "html_text", "fill_page", "replay_html", "write_html", "frames_rgb"]
