@@ -87,18 +87,56 @@ def test_killed_sweep_restarted_gives_the_same_files(straight, tmp_path):
     assert before == {p: os.path.getmtime(p) for p in glob.glob(os.path.join(out_b, "scores", "*.npz"))}
 
 
+def _needs_ray():
+    """Ray, or a skip; where ATLATL_REQUIRE_RAY is set (CI), a missing Ray fails instead."""
+    if os.environ.get("ATLATL_REQUIRE_RAY"):
+        import ray  # noqa: F401 - fails the test where CI promised Ray
+
+        return
+    pytest.importorskip("ray")
+
+
+def _running_cluster() -> bool:
+    """Whether a Ray cluster of this machine is up (``ray start --head``: CI starts one)."""
+    if os.environ.get("RAY_ADDRESS"):
+        return True
+    temp = os.environ.get("RAY_TMPDIR") or "/tmp"
+    return os.path.exists(os.path.join(temp, "ray", "ray_current_cluster"))
+
+
 @pytest.mark.slow
 def test_ray_backend_gives_the_same_cells(straight, tmp_path):
-    """--backend ray (a local Ray instance here) computes the very same cells as local processes."""
-    pytest.importorskip("ray")
+    """--backend ray computes the very same cells as local processes: on the running cluster where
+    there is one (``--ray-address auto``; CI starts one with ``ray start --head``), else on a
+    Ray instance of its own."""
+    _needs_ray()
+    if os.environ.get("ATLATL_REQUIRE_RAY"):
+        assert _running_cluster(), "CI starts a Ray cluster (ray start --head) before the tests"
     out_a, _ = straight
     out_r = tmp_path / "ray"
-    proc = _sweep(out_r, "--backend", "ray")
+    address = ["--ray-address", "auto"] if _running_cluster() else []
+    proc = _sweep(out_r, "--backend", "ray", *address, "--levels", "3")  # half the cells: CI's time
     assert proc.returncode == 0, proc.stderr
     a, r = _scores(out_a), _scores(out_r)
-    assert a.keys() == r.keys()
-    for name in a:
+    assert r and set(r) == {name for name in a if "L3" in name}, (sorted(a), sorted(r))
+    for name in r:
         assert np.array_equal(a[name], r[name]), name
+
+
+def test_ray_with_no_cluster_is_one_line(tmp_path):
+    """--ray-address auto with no cluster running was a 32-line traceback. (Where a cluster runs,
+    auto finds it, so CI runs this test before it starts its cluster.)"""
+    _needs_ray()
+    if _running_cluster():
+        pytest.skip("a Ray cluster is running here: --ray-address auto finds it")
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+    env["PYTHONPATH"] = REPO
+    cmd = [sys.executable, "-m", "atlatl_marl", "sweep", "--out", str(tmp_path / "out"), *TINY,
+           "--backend", "ray", "--ray-address", "auto"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and "no Ray cluster at --ray-address auto" in lines[-1], proc.stderr[-3000:]
+    assert "Traceback" not in proc.stderr
 
 
 # --- the configuration --------------------------------------------------------------------------

@@ -59,7 +59,13 @@ def run_tasks(fn, tasks, backend: str = "local", workers: int = 1, ray_address: 
         except ImportError:
             raise UsageError("backend ray needs Ray: pip install 'ray[default]'") from None
         if not ray.is_initialized():
-            ray.init(address=ray_address, ignore_reinit_error=True, log_to_driver=False)
+            try:
+                ray.init(address=ray_address, ignore_reinit_error=True, log_to_driver=False)
+            except (ConnectionError, RuntimeError, ValueError) as exc:  # no cluster there, or a refusal
+                reason = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:160]
+                where = f"at --ray-address {ray_address}" if ray_address else "could be started on this machine"
+                raise UsageError(f"no Ray cluster {where}: {reason} (start one with `ray start --head`, "
+                                 "or leave --ray-address out for a Ray of this machine)") from None
         remote = ray.remote(num_cpus=1)(fn)
         pending = [remote.remote(t) for t in tasks]
         while pending:
