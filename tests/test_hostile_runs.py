@@ -405,3 +405,17 @@ def test_the_replay_page_shows_every_step_from_its_changes(browser, tmp_path):
     order = [len(whole) - 1, 0, data["keyframe_every"] + 3, 5, *np.random.default_rng(0).integers(0, len(whole), 40)]
     for step in order:
         assert browser.js(f"window.atlatlFrameAt({int(step)})") == whole[int(step)], step
+
+
+def test_pit_refuses_a_seed_its_records_could_not_hold(tmp_path, capsys):
+    """pit --seed with more than 100 digits wrote records that replay refused."""
+    with pytest.raises(SystemExit) as info:  # argparse's refusal of an option's value
+        main(["pit", "--size", "3", "--games", "1", "--seed", "1" * 101, "--record", str(tmp_path / "r")])
+    assert info.value.code == 2 and "--seed" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()
+    from atlatl_marl.cli.pit import MAX_SEED
+
+    assert main(["pit", "--size", "3", "--games", "1", "--seed", str(MAX_SEED), "--record", str(tmp_path / "ok")]) == 0
+    from atlatl_marl.replay.record import load_record, replay_record
+
+    replay_record(load_record(str(tmp_path / "ok" / "game-000000.json")))

@@ -10,6 +10,10 @@ from atlatl_marl.errors import UsageError
 from atlatl_marl.play.pit import MAX_GAMES
 from policies import policy_names
 
+#: Largest --seed: a 256-bit seed (78 digits) fits the records, which hold at most
+#: MAX_JSON_INT_DIGITS (100) digits an integer; a longer seed wrote records replay refused.
+MAX_SEED = 2**256 - 1
+
 HELP = "play two policies head-to-head and report blue's mean score"
 
 
@@ -25,7 +29,7 @@ def add_options(p) -> None:
     add_scenario_group(p)
     p.add_argument("--games", "-n", type=within(int, 1, MAX_GAMES), default=1000,
                    help=f"number of games (at most {MAX_GAMES:,}: their scores are kept in memory)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the whole run")
+    p.add_argument("--seed", type=within(int, None, MAX_SEED), default=0, help="seed of the whole run")
     p.add_argument("--workers", "-j", type=positive_int, default=1, help="processes to play in")
     p.add_argument("--batch", type=positive_int, default=256,
                    help="games played in lockstep when a policy answers in batches (dqn:PATH): one "
