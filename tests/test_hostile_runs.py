@@ -419,3 +419,20 @@ def test_pit_refuses_a_seed_its_records_could_not_hold(tmp_path, capsys):
     from atlatl_marl.replay.record import load_record, replay_record
 
     replay_record(load_record(str(tmp_path / "ok" / "game-000000.json")))
+
+
+def test_pit_record_on_a_small_disk_stops_before_playing(tmp_path, capsys, monkeypatch):
+    """pit --record on a small disk played every game before it found it could not write."""
+    from collections import namedtuple
+
+    from atlatl_marl.play import batched
+
+    played = []
+    real = getattr(batched, "pit_specs", None)
+    monkeypatch.setattr(batched, "pit_specs", lambda *a, **k: played.append(1) or real(*a, **k), raising=False)
+    small = namedtuple("statvfs", "f_bavail f_frsize")(10, 4096)  # 40 kB free
+    monkeypatch.setattr(os, "statvfs", lambda path: small)
+    assert main(["pit", "--size", "3", "--games", "1000", "--record", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err
+    assert "cannot record games in" in err and "MB are free" in err and err.count("\n") == 1
+    assert not played

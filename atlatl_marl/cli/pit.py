@@ -54,6 +54,15 @@ def run(args) -> int:
             refuse_used_folder(args.record)
         except FileExistsError as exc:
             raise UsageError(f"{exc}: choose another --record folder, or add --overwrite to replace them") from None
+    if args.record:  # a folder that cannot be written, or too small, before any game is played
+        from atlatl_marl.replay.recording import check_room
+
+        try:
+            check_room(args.record, args.blue, args.red, source, args.games, seed=args.seed)
+        except OSError as exc:
+            raise UsageError(f"cannot record games in {args.record}: {exc.strerror or exc}") from None
+        except ValueError as exc:  # a bad policy name
+            raise UsageError(str(exc)) from None
     progress = False if args.no_progress or args.json else None
     try:
         result = pit_specs(args.blue, args.red, source, args.games, seed=args.seed, workers=args.workers,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import os
 import re
 from pathlib import Path
@@ -80,4 +81,32 @@ def record_pit_games(directory: str | os.PathLike, blue: str, red: str, source, 
     return paths
 
 
-__all__ = ["GAME_FILE", "game_files", "record_game", "record_pit_games", "refuse_used_folder"]
+#: Room asked for beyond the estimate of the records' size (games differ in length).
+ROOM_MARGIN = 1.5
+
+
+def check_room(directory: str | os.PathLike, blue: str, red: str, source, games: int, seed: int = 0) -> None:
+    """OSError (one line) unless ``directory`` (made if missing) can be written and has room for
+    about ``games`` records like game 0's, with a margin of :data:`ROOM_MARGIN`; checked before
+    any game is played, so a small disk is found at once, not after every game was played."""
+    import tempfile
+
+    from atlatl_marl.replay.record import dumps_record
+
+    out = Path(directory)
+    out.mkdir(parents=True, exist_ok=True)
+    handle, probe = tempfile.mkstemp(prefix=".atlatl-write-check-", dir=out)
+    os.close(handle)
+    os.unlink(probe)
+    game, rng = start_game(source, seed, 0)
+    one = len(dumps_record(record_game(game, blue, red, rng, rng,
+                                       info={"seed": int(seed), "game": 0, "source": source.describe()})))
+    need = int(one * int(games) * ROOM_MARGIN)
+    stats = os.statvfs(out)
+    free = stats.f_bavail * stats.f_frsize
+    if need > free:
+        raise OSError(errno.ENOSPC, f"{games} records need about {need / 1e6:.1f} MB there, "
+                                    f"{free / 1e6:.1f} MB are free")
+
+
+__all__ = ["GAME_FILE", "check_room", "game_files", "record_game", "record_pit_games", "refuse_used_folder"]
