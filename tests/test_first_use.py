@@ -19,6 +19,7 @@ TRAIN = ["train", "--size", "3", "--obs", "local", "--envs", "4", "--steps", "30
 
 def test_a_missing_extra_is_one_line_with_its_install_command(monkeypatch, tmp_path, capsys):
     monkeypatch.setitem(sys.modules, "torch", None)  # `import torch` now fails as if not installed
+    monkeypatch.setattr(compile_module, "cache_is_cold", lambda: False)  # no compile notice before the error
     out = str(tmp_path / "run")
     assert main(TRAIN + ["--out", out]) == 2
     err = capsys.readouterr().err.strip()
