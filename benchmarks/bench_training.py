@@ -110,7 +110,8 @@ def bench_eval(net: str, obs: str, size: int, games: int) -> dict:
     """Games/s of a model file against Pass-Agg: per decision (pit) and in lockstep (pit_batched)."""
     from atlatl_marl.play import ScenarioSource, pit
     from atlatl_marl.learn.config import TrainConfig
-    from atlatl_marl.learn.train import build_model, inference_state_dict, make_training_env, model_config
+    from atlatl_marl.learn.model_file import inference_state_dict, model_config
+    from atlatl_marl.learn.train import build_model, make_training_env
     from atlatl_marl.learn.model_file import save_model
     from atlatl_marl.play.batched import pit_batched
 

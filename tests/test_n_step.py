@@ -122,7 +122,7 @@ def test_n_step_reaches_both_dqns_buffers_and_the_run_files(tmp_path):
         assert isinstance(model.replay_buffer, MaskedReplayBuffer if algo == "masked-dqn" else SB3NStep)
         meta = train(config).metadata
         assert meta["hyperparameters"]["n_step"] == 3 and meta["gradient_updates"] > 0
-    with pytest.raises(UsageError, match="--n-step"):
+    with pytest.raises(UsageError, match="n_step sets"):
         TrainConfig(out="unused", algo="maskable-ppo", n_step=3)
     with pytest.raises(UsageError):
         TrainConfig(out="unused", n_step=0)

@@ -18,8 +18,8 @@ from atlatl_marl.play import ScenarioSource, pit
 from atlatl_marl.errors import UsageError
 from atlatl_marl.learn.checkpoints import CHECKPOINT_DIR, LATEST_FILE, METADATA_FILE, MODEL_FILE, RUN_FILE, Checkpointer
 from atlatl_marl.learn.config import TrainConfig
-from atlatl_marl.learn.train import (build_model, current_policy, inference_state_dict, make_training_env,
-                                     model_config, train)
+from atlatl_marl.learn.model_file import inference_state_dict, model_config
+from atlatl_marl.learn.train import build_model, current_policy, make_training_env, train
 from policies import make_policy
 from atlatl_marl.learn.model_file import ModelError, load_model, save_model
 from atlatl_marl.play.batched import pit_batched
@@ -241,6 +241,76 @@ def test_train_config_checks_its_fields():
         TrainConfig(out="x", steps=0)
 
 
+def test_library_errors_name_settings_and_the_command_line_names_flags(tmp_path, capsys):
+    """A Python caller reads the names it typed (fields), the command line's user the flags."""
+    from atlatl_marl.cli import main
+
+    with pytest.raises(UsageError) as info:
+        TrainConfig(out="x", imitation_weight=1.0)
+    assert "imitation_weight" in str(info.value) and "demonstrations" in str(info.value) and "--" not in str(info.value)
+    with pytest.raises(UsageError) as info:
+        TrainConfig(out="x", sizes=(3, 4), obs="global")
+    assert "--" not in str(info.value) and "obs=global" in str(info.value)
+    assert main(["train", "--imitation-weight", "1", "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err
+    assert "--imitation-weight keeps" in err and "--demonstrations and --algo masked-dqn" in err
+    assert main(["train", "--steps", "100", "--out", str(tmp_path / "r2"), "--no-tensorboard"]) == 2
+    assert "--steps 100 leaves no gradient update" in capsys.readouterr().err
+    assert main(["sweep", "--out", str(tmp_path / "s"), "--levels", "3", "--models", "local", "--train-steps", "100",
+                 "--eval-games", "2", "--no-progress", "--demonstrations", "10", "--imitation-decay-steps", "5"]) == 2
+    assert "--imitation-decay-steps lowers the kept warm-start loss: it needs --imitation-weight" in capsys.readouterr().err
+
+
+def test_saved_settings_this_version_does_not_know_are_refused():
+    saved = dataclasses.asdict(TrainConfig(out="x"))
+    assert TrainConfig.from_dict(saved) == TrainConfig(out="x")
+    with pytest.raises(UsageError, match="unknown setting.s. learning_rat "):
+        TrainConfig.from_dict({**saved, "learning_rat": 0.1})
+
+
+def test_train_help_lists_each_presets_values(capsys):
+    from atlatl_marl.cli import main
+
+    with pytest.raises(SystemExit):
+        main(["train", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    for option, values in (("--steps STEPS", "lockstep: 200000; paper: 100000"),
+                           ("--buffer BUFFER", "lockstep: 300000; paper: 1000000"),
+                           ("--envs ENVS", "lockstep: 64; paper: 1")):
+        assert f"{option} " in text and f"(default: {values})" in text, option
+    assert "the preset's" not in text and "PRESETS" not in text
+
+
+def test_sweep_help_shows_defaults_as_they_are_typed(capsys):
+    from atlatl_marl.cli import main
+
+    with pytest.raises(SystemExit):
+        main(["sweep", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "(default: 3-12)" in text and "(default: local,global,rule-based,random)" in text
+    assert "(3, 4" not in text and "('local'" not in text
+
+
+def test_a_training_setting_marked_for_sweeps_is_a_sweep_option_too():
+    """Declared once: every TrainConfig field marked sweep=True is a SweepConfig field with the
+    same flag, passed on to the training cells."""
+    from dataclasses import fields
+
+    from atlatl_marl.cli import build_parser
+    from atlatl_marl.sweep import SweepConfig
+
+    marked = [f for f in fields(TrainConfig) if f.metadata.get("sweep")]
+    assert {"n_step", "imitation_weight", "preset"} <= {f.name for f in marked}
+    sweep_fields = {f.name: f for f in fields(SweepConfig)}
+    sweep_options = {s for a in build_parser()._subparsers._group_actions[0].choices["sweep"]._actions
+                     for s in a.option_strings}
+    for f in marked:
+        assert sweep_fields[f.name].metadata["source_field"] == f.name
+        assert set(f.metadata["flags"]) <= sweep_options
+    settings = SweepConfig(out="o", n_step=3).train_settings()
+    assert settings["n_step"] == 3 and TrainConfig(out="o", size=3, **settings).n_step == 3
+
+
 def test_user_errors_are_one_line(tmp_path, capsys):
     from atlatl_marl.cli import main
 
@@ -282,16 +352,20 @@ def test_presets_fill_only_what_is_left_out():
 
     default = TrainConfig(out="x")
     assert default.preset == "lockstep"
-    assert all(getattr(default, k) == v for k, v in PRESETS["lockstep"].items())
+    assert all(getattr(default, k) == v for k, v in PRESETS["lockstep"].items() if k != "buffer_size")
+    assert default.buffer_size == min(PRESETS["lockstep"]["buffer_size"], default.steps) == 200_000  # capped
     paper = TrainConfig(out="x", preset="paper", train_freq=1)
     assert (paper.algo, paper.net, paper.n_envs, paper.train_freq, paper.gradient_steps) == ("dqn", "paper", 1, 1, 1)
-    assert paper.learning_starts == 10_000 and paper.exploration_fraction == 1.0 and paper.buffer_size == 1_000_000
+    assert paper.learning_starts == 10_000 and paper.exploration_fraction == 1.0
+    assert paper.buffer_size == paper.steps == 100_000  # the paper's 10^6, capped at the run's steps
+    assert TrainConfig(out="x", preset="paper", steps=2_000_000).buffer_size == 1_000_000
 
 
 def test_the_paper_preset_is_the_papers_dqn():
     """Learning rate 2e-4, buffer 1e6, learning starts 10k, batch 64, gamma 0.93, target update
-    1000, epsilon 1.0 -> 0.01 over the whole run, an update of 1 gradient step every 4 steps."""
-    c = TrainConfig(out="x", preset="paper")
+    1000, epsilon 1.0 -> 0.01 over the whole run, an update of 1 gradient step every 4 steps
+    (at 10^6 steps or more: a shorter run caps the buffer at its steps, which changes nothing)."""
+    c = TrainConfig(out="x", preset="paper", steps=1_000_000)
     assert (c.algo, c.net, c.n_envs, c.learning_rate, c.buffer_size, c.learning_starts, c.batch_size, c.gamma,
             c.target_update_interval, c.exploration_initial_eps, c.exploration_final_eps, c.exploration_fraction,
             c.train_freq, c.gradient_steps) == ("dqn", "paper", 1, 2e-4, 1_000_000, 10_000, 64, 0.93, 1000, 1.0,
@@ -430,7 +504,7 @@ def test_the_returns_warm_start_ranks_pass_agg_first_on_the_returns_scale():
         fitted[target] = (agreement, abs(chosen.mean() - returns.mean()))
     assert fitted["returns"][0] > 0.7
     assert fitted["returns"][1] < 0.25 * returns.mean() < fitted["ranking"][1]
-    with pytest.raises(UsageError, match="imitation target"):
+    with pytest.raises(ValueError, match="target must be one of"):
         imitate(model, observations, actions, masks, returns, updates=1, seed=0, target="other")
 
 
@@ -505,9 +579,9 @@ def test_a_kept_warm_start_loss_holds_pass_aggs_ranking_through_training(tmp_pat
         os.remove(os.path.join(config.out, name))
     train(config, resume=True)
     assert len(kept) == 1 and np.array_equal(kept[0][1], collect_demonstrations(config, 1500, config.seed + DEMONSTRATION_SEED_OFFSET)[1])
-    with pytest.raises(UsageError, match="imitation-weight"):
+    with pytest.raises(UsageError, match="imitation_weight"):
         TrainConfig(out="unused", imitation_weight=1.0)
-    with pytest.raises(UsageError, match="imitation-weight"):
+    with pytest.raises(UsageError, match="imitation_weight"):
         TrainConfig(out="unused", demonstrations=10, imitation_decay_steps=100)
 
 

@@ -124,11 +124,22 @@ def one_line(message: str) -> str:
     return text if len(text) <= MAX_ERROR_CHARS else text[:MAX_ERROR_CHARS - 3] + "..."
 
 
+def _in_command_terms(exc: AtlatlError, command: str) -> str:
+    """The error's message, naming settings by this command's flags where it names them at all
+    (a subcommand module's ``CONFIG`` is the config class its options come from)."""
+    config = getattr(importlib.import_module(SUBCOMMANDS[command]), "CONFIG", None)
+    if config is None or not hasattr(exc, "in_terms"):
+        return str(exc)
+    from atlatl_marl.cli.options import flag_names
+
+    return exc.in_terms(flag_names(config))
+
+
 def _run(args, ctrl_c: dict) -> int:
     try:
         return int(args.func(args) or 0)
     except AtlatlError as exc:
-        print(f"atlatl {args.command}: error: {one_line(str(exc))}", file=sys.stderr)
+        print(f"atlatl {args.command}: error: {one_line(_in_command_terms(exc, args.command))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"atlatl {args.command}: interrupted", file=sys.stderr)

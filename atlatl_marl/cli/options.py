@@ -120,8 +120,42 @@ def _with_default(f) -> str:
     return f.metadata["help"] if default is None else f"{f.metadata['help']} (default: {default})"
 
 
+def shown_default(value) -> str:
+    """A default as one would type it: ``3-12`` for a run of sizes, ``local,global`` for names."""
+    if isinstance(value, (tuple, list)):
+        if len(value) > 2 and all(isinstance(v, int) for v in value) and list(value) == list(
+                range(value[0], value[0] + len(value))):
+            return f"{value[0]}-{value[-1]}"
+        return ",".join(map(str, value))
+    return str(value)
+
+
+def _preset_values(name: str) -> str:
+    """``lockstep: 200000; paper: 100000``: what each preset gives the setting ``name``."""
+    from atlatl_marl.learn.config import PRESETS
+
+    return "; ".join(f"{preset}: {shown_default(values[name])}" for preset, values in PRESETS.items())
+
+
+def flag_names(cls) -> dict:
+    """Each setting of the dataclass ``cls`` by its command-line flag (field -> ``--flag``); a
+    field derived from another config's is known by its source's name too, so that errors of
+    the config it feeds (a sweep's TrainConfig) name the option that set it."""
+    names = {}
+    for f in fields(cls):
+        flags = f.metadata.get("flags") or (("--" + f.name,) if f.metadata.get("group") == "scenario" else ())
+        if flags:
+            flag = next((x for x in flags if x.startswith("--")), flags[0])
+            names[f.name] = flag
+            names.setdefault(f.metadata.get("source_field", f.name), flag)
+    return names
+
+
 def add_config_options(parser: argparse.ArgumentParser, cls) -> None:
-    """An option for every field of the dataclass ``cls`` that declares one, in field order."""
+    """An option for every field of the dataclass ``cls`` that declares one, in field order.
+
+    A setting its preset gives lists every preset's value; other defaults are shown as one
+    would type them (:func:`shown_default`)."""
     hints = typing.get_type_hints(cls)
     by_name = {f.name: f for f in fields(cls)}
     groups: dict[str, argparse._MutuallyExclusiveGroup] = {}
@@ -142,6 +176,10 @@ def add_config_options(parser: argparse.ArgumentParser, cls) -> None:
         flags = meta["flags"]
         default = None if group is not None else _default(f)
         help_text = _with_default(f) if group is not None else meta.get("help")
+        if meta.get("preset"):
+            help_text = f"{help_text} (default: {_preset_values(meta.get('source_field', f.name))})"
+        elif isinstance(default, (tuple, list)):
+            help_text = f"{help_text} (default: {shown_default(default)})"
         base = _base_type(hints[f.name])
         if base is bool:
             target.add_argument(*flags, dest=f.name, action="store_false" if default else "store_true",

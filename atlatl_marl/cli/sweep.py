@@ -11,6 +11,8 @@ import os
 from atlatl_marl.cli.options import add_config_options, config_kwargs
 from atlatl_marl.sweep.config import SweepConfig
 
+#: The config class the options come from (errors name its settings by their flags).
+CONFIG = SweepConfig
 HELP = "regenerate the paper's tables, figures and HSD test"
 DESCRIPTION = ("Train what needs training and evaluate every model against Pass-Agg at every level; "
                "writes tables (Markdown, CSV, the paper's numbers beside ours), figures, the HSD "

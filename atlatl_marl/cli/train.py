@@ -26,6 +26,8 @@ def default_out(config: TrainConfig) -> str:
     return os.path.join("runs", f"{config.algo}-{config.obs}-{config.net}-{where}-seed{config.seed}")
 
 
+#: The config class the options come from (errors name its settings by their flags).
+CONFIG = TrainConfig
 HELP = "train a learner (masked DQN, the paper's DQN, MaskablePPO) against a policy"
 DESCRIPTION = ("Train a learner against an opponent policy (Pass-Agg by default). The preset gives "
                "the settings left out: lockstep (default) trains masked DQN over 64 games stepped "

@@ -2,9 +2,12 @@
 
 Each field says everything about itself in ``dataclasses.field(metadata=...)``, built with
 :func:`setting`: its help text, its choices, its command-line flags, its bounds, and whether it
-is a hyperparameter (listed in ``model.json``). The ``atlatl train`` command builds its options
-from these fields, and the sweep derives its training settings from them (:func:`derived`), so
-a setting is never declared twice. Nothing here imports torch or the command line.
+is a hyperparameter (listed in ``model.json``), whether its preset gives it, whether a sweep
+passes it on. The ``atlatl train`` command builds its options from these fields, and the sweep
+takes the training settings marked ``sweep=True`` as its own (see
+:func:`atlatl_marl.sweep.config.with_training_settings`), so a setting is declared once, here.
+Errors name the settings as the caller knows them (:class:`SettingError`: field names here,
+flags on the command line). Nothing here imports torch or the command line.
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import os
 from dataclasses import MISSING, dataclass, fields
+from typing import Callable
 
 from atlatl_marl.engine.hexgrid import MAX_MAP_SIDE
 from atlatl_marl.engine.source import require_one_source
@@ -21,9 +25,6 @@ ALGOS = ("dqn", "masked-dqn", "maskable-ppo")
 VEC_ENVS = ("auto", "lockstep", "dummy")
 #: MaskablePPO's passes over each rollout (sb3-contrib's default, which training keeps).
 PPO_EPOCHS = 10
-#: Appended to the help of the settings a preset gives.
-BY_PRESET = " (default: the preset's)"
-
 #: Named sets of the settings that differ between ways of training; a field left at None takes
 #: its preset's value. ``paper`` is the paper's DQN exactly (one env, an update every 4 steps,
 #: epsilon over the whole run, its residual network). ``lockstep`` spends a CPU's time on
@@ -40,6 +41,31 @@ PRESETS = {
 }
 #: Most torch threads chosen by default.
 MAX_DEFAULT_THREADS = 4
+
+
+def _as_field(name: str, value=MISSING) -> str:
+    return name if value is MISSING else f"{name}={value}"
+
+
+class SettingError(UsageError):
+    """A usage error about settings, in the caller's terms: ``str()`` names them as fields
+    (``steps=1280``), :meth:`in_terms` as the caller's own names for them (the command line's
+    ``--steps 1280``).
+
+    ``describe(name)`` writes the message; ``name(field)`` or ``name(field, value)`` names a
+    setting (with its value)."""
+
+    def __init__(self, describe: Callable[[Callable], str]):
+        self.describe = describe
+        super().__init__(describe(_as_field))
+
+    def in_terms(self, names: dict) -> str:
+        """The message with each setting named by ``names`` (field -> name, e.g. its flag)."""
+        def name(field: str, value=MISSING) -> str:
+            shown = names.get(field, field)
+            return shown if value is MISSING else (f"{shown} {value}" if shown.startswith("-") else f"{shown}={value}")
+
+        return self.describe(name)
 
 
 def default_threads() -> int:
@@ -78,7 +104,7 @@ IMITATION_TARGETS = ("ranking", "returns")
 def setting(*flags: str, default=MISSING, default_factory=MISSING, help: str | None = None,
             choices: tuple | None = None, metavar: str | None = None, parse=None, minimum: int | None = None,
             maximum: float | None = None, cli_default=MISSING, group: str | None = None, hyperparameter: bool = False,
-            invocation: bool = False, **extra):
+            invocation: bool = False, preset: bool = False, sweep: bool = False, **extra):
     """A config field and its description, all of it in the field's ``metadata``.
 
     ``flags``: its command-line option strings (none: not on the command line). ``help``,
@@ -91,11 +117,15 @@ def setting(*flags: str, default=MISSING, default_factory=MISSING, help: str | N
     ``"scenario"`` (fields ``size`` and ``scenario``) is the shared ``--size L | --scenario FILE``.
     A boolean field is a switch (``--no-x`` for one that defaults to True). ``hyperparameter``:
     listed among the run's hyperparameters. ``invocation``: a setting of this invocation, not of
-    the run (``--resume`` takes it from the command line, not from the saved run).
+    the run (``--resume`` takes it from the command line, not from the saved run). ``preset``:
+    left out (None), the preset's value (:data:`PRESETS`); the field's type is the value's after
+    that. ``sweep``: ``atlatl sweep`` takes it too, and passes it on to every training cell.
     """
+    if preset:
+        default = None
     meta = {"flags": tuple(flags), "help": help, "choices": choices, "metavar": metavar, "parse": parse,
             "minimum": minimum, "maximum": maximum, "group": group, "hyperparameter": hyperparameter, "invocation": invocation,
-            **extra}
+            "preset": preset, "sweep": sweep, **extra}
     if cli_default is not MISSING:
         meta["cli_default"] = cli_default
     return dataclasses.field(default=default, default_factory=default_factory, metadata=meta)
@@ -114,7 +144,8 @@ def field_default(cls, name: str):
 def derived(cls, name: str, *flags: str, **overrides):
     """A field of another config that is ``cls``'s field ``name``: the same description
     (flags, choices, bounds, help, default), with ``overrides`` and ``flags`` replacing parts.
-    Its metadata names the source field (``"source_field"``)."""
+    Its metadata names the source field (``"source_field"``). For a setting the other config
+    renames or gives another default; one it takes as it is needs only ``sweep=True`` here."""
     source = {f.name: f for f in fields(cls)}[name]
     meta = dict(source.metadata)
     if flags:
@@ -122,27 +153,30 @@ def derived(cls, name: str, *flags: str, **overrides):
     default = overrides.pop("default", MISSING)
     if default is MISSING:
         default = field_default(cls, name)
+    else:
+        meta["preset"] = False  # a default of its own, not the preset's
     unknown = set(overrides) - set(meta) - {"cli_default"}
     if unknown:
         raise TypeError(f"unknown setting description(s) {sorted(unknown)}")
-    meta.update(overrides, source_field=name)
+    meta.update(overrides, source_field=name, sweep=False)
     return dataclasses.field(default=default, metadata=meta)
 
 
 def check_settings(config) -> None:
-    """UsageError unless every field of ``config`` is within its declared choices and bounds
+    """SettingError unless every field of ``config`` is within its declared choices and bounds
     (None is a setting left out, to be filled elsewhere)."""
     for f in fields(config):
         value = getattr(config, f.name)
         if value is None:
             continue
         choices, minimum, maximum = (f.metadata.get(k) for k in ("choices", "minimum", "maximum"))
+        name = f.name
         if choices is not None and value not in choices:
-            raise UsageError(f"{f.name} must be one of {', '.join(map(str, choices))}, got {value!r}")
+            raise SettingError(lambda n: f"{n(name)} must be one of {', '.join(map(str, choices))}, got {value!r}")
         if minimum is not None and value < minimum:
-            raise UsageError(f"{f.name} must be at least {minimum}, got {value}")
+            raise SettingError(lambda n: f"{n(name)} must be at least {minimum}, got {value}")
         if maximum is not None and value > maximum:
-            raise UsageError(f"{f.name} must be at most {maximum}, got {value}")
+            raise SettingError(lambda n: f"{n(name)} must be at most {maximum}, got {value}")
 
 
 def parse_sizes(text: str) -> tuple:
@@ -186,15 +220,15 @@ class TrainConfig:
                                        "among the sizes, and evaluations play --size)")
     scenario: str | None = setting(default=None, group="scenario", help="one Atlatl .scn scenario file")
     preset: str = setting("--preset", default="lockstep", choices=tuple(PRESETS),
+                          sweep=True,
                           help="where the settings left out come from: lockstep (masked DQN over 64 "
                                "lockstep envs, one update per 16 steps) or paper (the paper's DQN, "
-                               "unchanged); see PRESETS")
+                               "unchanged); each such option lists both presets' values")
     obs: str = setting("--obs", default="local", choices=("local", "global"), help="observation")
-    net: str | None = setting("--net", default=None, choices=("paper", "small"), help="network" + BY_PRESET)
-    algo: str | None = setting("--algo", default=None, choices=ALGOS,
-                               help="dqn is the paper's; masked-dqn masks greedy, exploration and target"
-                                    + BY_PRESET)
-    steps: int | None = setting("--steps", default=None, minimum=1, maximum=MAX_STEPS, help="learner decisions to train for" + BY_PRESET)
+    net: str = setting("--net", preset=True, choices=("paper", "small"), help="network")
+    algo: str = setting("--algo", preset=True, choices=ALGOS,
+                        help="dqn is the paper's; masked-dqn masks greedy, exploration and target")
+    steps: int = setting("--steps", preset=True, minimum=1, maximum=MAX_STEPS, help="learner decisions to train for")
     seed: int = setting("--seed", default=0, minimum=0, maximum=MAX_SEED, help="seed of the run")
     learner: str = setting("--learner", default="blue", choices=("blue", "red"), help="learner's faction")
     opponent: str = setting("--opponent", default="pass-agg", help="opponent policy name")
@@ -204,60 +238,60 @@ class TrainConfig:
                              help="paper: each unit once per phase in unit order; free: every rules decision")
     frame_stack: int = setting("--frame-stack", default=1, metavar="K", minimum=1, maximum=MAX_FRAME_STACK,
                                help="stack the last K observations (SuperSuit) on the channel axis")
-    n_envs: int | None = setting("--envs", default=None, minimum=1, maximum=MAX_ENVS, hyperparameter=True,
-                                 help="games stepped together" + BY_PRESET)
-    vec_env: str | None = setting("--vec-env", default=None, choices=VEC_ENVS,
-                                  help="lockstep: all games in one compiled call (a built-in opponent, no "
-                                       "frame stacking); dummy: SB3's DummyVecEnv of single-agent envs; "
-                                       "auto: lockstep where it can" + BY_PRESET)
+    n_envs: int = setting("--envs", preset=True, minimum=1, maximum=MAX_ENVS, hyperparameter=True,
+                          help="games stepped together")
+    vec_env: str = setting("--vec-env", preset=True, choices=VEC_ENVS,
+                           help="lockstep: all games in one compiled call (a built-in opponent, no "
+                           "frame stacking); dummy: SB3's DummyVecEnv of single-agent envs; "
+                           "auto: lockstep where it can")
     learning_rate: float = setting("--lr", default=2e-4, minimum=1e-12, maximum=1.0, hyperparameter=True, help="learning rate")
-    buffer_size: int | None = setting("--buffer", default=None, minimum=1, maximum=MAX_BUFFER, hyperparameter=True,
-                                      help="replay buffer size (capped at --steps)" + BY_PRESET)
-    learning_starts: int | None = setting("--learning-starts", default=None, minimum=0, hyperparameter=True,
-                                          help="random steps before the first update" + BY_PRESET)
+    buffer_size: int = setting("--buffer", preset=True, minimum=1, maximum=MAX_BUFFER, hyperparameter=True,
+                               help="replay buffer size (capped at --steps)")
+    learning_starts: int = setting("--learning-starts", preset=True, minimum=0, hyperparameter=True,
+                                   help="random steps before the first update")
     batch_size: int = setting("--batch-size", default=64, minimum=1, maximum=MAX_BATCH, hyperparameter=True, help="minibatch size")
     gamma: float = setting("--gamma", default=0.93, minimum=0.0, maximum=1.0, hyperparameter=True, help="discount factor")
-    n_step: int = setting("--n-step", default=1, metavar="N", minimum=1, maximum=MAX_N_STEP, hyperparameter=True,
+    n_step: int = setting("--n-step", sweep=True, default=1, metavar="N", minimum=1, maximum=MAX_N_STEP, hyperparameter=True,
                           help="DQN's TD target sums N rewards of the game before the target network's "
                                "value, discounted by gamma ** N (n-step returns; 1: the one-step target)")
     target_update_interval: int = setting("--target-update", default=1000, minimum=1, hyperparameter=True,
                                           help="steps between target network updates")
-    exploration_initial_eps: float = setting("--initial-eps", default=1.0, minimum=0.0, maximum=1.0, hyperparameter=True,
+    exploration_initial_eps: float = setting("--initial-eps", sweep=True, default=1.0, minimum=0.0, maximum=1.0, hyperparameter=True,
                                              help="initial epsilon")
-    exploration_fraction: float | None = setting("--exploration-fraction", default=None, minimum=0.0, maximum=1.0, hyperparameter=True,
-                                                 help="share of the run over which epsilon decays" + BY_PRESET)
+    exploration_fraction: float = setting("--exploration-fraction", preset=True, minimum=0.0, maximum=1.0, hyperparameter=True,
+                                          help="share of the run over which epsilon decays")
     exploration_final_eps: float = setting("--final-eps", default=0.01, minimum=0.0, maximum=1.0, hyperparameter=True, help="final epsilon")
-    demonstrations: int = setting("--demonstrations", default=0, minimum=0, maximum=MAX_BUFFER, hyperparameter=True,
+    demonstrations: int = setting("--demonstrations", sweep=True, default=0, minimum=0, maximum=MAX_BUFFER, hyperparameter=True,
                                   help="Pass-Agg decisions the DQN's Q-network first learns to imitate (0: none; "
                                        "see learn/warm_start.py)")
     imitation_updates: int = setting("--imitation-updates", default=2000, minimum=1, maximum=MAX_STEPS,
                                      hyperparameter=True, help="supervised minibatches of the warm start")
-    imitation: str = setting("--imitation", default="ranking", choices=IMITATION_TARGETS, hyperparameter=True,
+    imitation: str = setting("--imitation", sweep=True, default="ranking", choices=IMITATION_TARGETS, hyperparameter=True,
                              help="how the warm start fits the Q-network: rank Pass-Agg's action first, or fit "
                                   "its Q-value to the return that followed, with a margin over the others")
-    imitation_weight: float = setting("--imitation-weight", default=0.0, minimum=0.0, maximum=1000.0,
+    imitation_weight: float = setting("--imitation-weight", sweep=True, default=0.0, minimum=0.0, maximum=1000.0,
                                       hyperparameter=True,
                                       help="keep the warm start's margin loss on Pass-Agg's decisions in every "
                                            "masked-DQN update, with this weight (DQfD's lambda; 0: off)")
-    imitation_decay_steps: int = setting("--imitation-decay-steps", default=0, minimum=0, maximum=MAX_STEPS,
+    imitation_decay_steps: int = setting("--imitation-decay-steps", sweep=True, default=0, minimum=0, maximum=MAX_STEPS,
                                          hyperparameter=True,
                                          help="lower the kept loss's weight linearly to zero over this many "
                                               "steps (0: keep it fixed)")
-    train_freq: int | None = setting("--train-freq", default=None, minimum=1, hyperparameter=True,
-                                     help="env steps (of all games together) between updates" + BY_PRESET)
-    gradient_steps: int | None = setting("--gradient-steps", default=None, minimum=1, maximum=MAX_BATCH, hyperparameter=True,
-                                         help="gradient steps per update" + BY_PRESET)
+    train_freq: int = setting("--train-freq", preset=True, minimum=1, hyperparameter=True,
+                              help="env steps (of all games together) between updates")
+    gradient_steps: int = setting("--gradient-steps", preset=True, minimum=1, maximum=MAX_BATCH, hyperparameter=True,
+                                  help="gradient steps per update")
     net_arch: list = setting(default_factory=lambda: [64, 64], hyperparameter=True,
                              help="hidden layers of the head")
     # MaskablePPO's rollout length per env (its other settings are sb3-contrib's defaults)
-    ppo_n_steps: int | None = setting("--ppo-n-steps", default=None, minimum=1, maximum=MAX_STEPS, hyperparameter=True,
-                                      help="MaskablePPO's rollout length per env" + BY_PRESET)
+    ppo_n_steps: int = setting("--ppo-n-steps", preset=True, minimum=1, maximum=MAX_STEPS, hyperparameter=True,
+                               help="MaskablePPO's rollout length per env")
     # bookkeeping
-    checkpoint_every: int | None = setting("--checkpoint-every", default=None, minimum=0,
-                                           help="steps (0: never)" + BY_PRESET)
-    eval_every: int | None = setting("--eval-every", default=None, minimum=0, help="steps (0: never)" + BY_PRESET)
+    checkpoint_every: int = setting("--checkpoint-every", preset=True, minimum=0,
+                                    help="steps (0: never)")
+    eval_every: int = setting("--eval-every", preset=True, minimum=0, help="steps (0: never)")
     eval_games: int = setting("--eval-games", default=200, minimum=0, maximum=MAX_EVAL_GAMES, help="games per evaluation")
-    eval_batch: int = setting(default=256, minimum=1, maximum=MAX_BATCH, help="evaluation games played in lockstep")
+    eval_batch: int = setting(sweep=True, default=256, minimum=1, maximum=MAX_BATCH, help="evaluation games played in lockstep")
     max_minutes: float | None = setting("--max-minutes", default=None, parse=positive_minutes,
                                         help="stop training after this much wall time (the model is saved "
                                              "as it is then; --steps still sets the schedule)")
@@ -271,7 +305,7 @@ class TrainConfig:
 
     def __post_init__(self):
         if self.preset not in PRESETS:
-            raise UsageError(f"preset must be one of {', '.join(PRESETS)}, got {self.preset!r}")
+            raise SettingError(lambda n: f"{n('preset')} must be one of {', '.join(PRESETS)}, got {self.preset!r}")
         for name, value in PRESETS[self.preset].items():
             if getattr(self, name) is None:
                 setattr(self, name, value)
@@ -280,21 +314,26 @@ class TrainConfig:
             try:  # a saved list, sorted and checked
                 self.sizes = check_sizes(self.sizes)
             except ValueError as e:
-                raise UsageError(f"mixed sizes: {e}") from None
+                reason = str(e)  # the lambda outlives the except clause, which unbinds e
+                raise SettingError(lambda n: f"{n('sizes')}: {reason}") from None
             if self.scenario is not None or self.obs != "local" or self.vec_env == "dummy" or len(self.sizes) < 2:
-                raise UsageError("--mixed-sizes takes two or more generated sizes, with the local observation "
-                                 "and the lockstep env (no --scenario, --obs global or --vec-env dummy)")
+                raise SettingError(lambda n: f"{n('sizes')} takes two or more generated sizes, with the local "
+                                             f"observation and the lockstep env (no {n('scenario')}, "
+                                             f"{n('obs', 'global')} or {n('vec_env', 'dummy')})")
             if self.n_envs < len(self.sizes):
-                raise UsageError(f"--mixed-sizes {','.join(map(str, self.sizes))} needs at least "
-                                 f"{len(self.sizes)} games (--envs)")
+                raise SettingError(lambda n: f"{n('sizes', ','.join(map(str, self.sizes)))} needs at least "
+                                             f"{len(self.sizes)} games ({n('n_envs')})")
         if self.imitation_weight and (not self.demonstrations or self.algo != "masked-dqn"):
-            raise UsageError("--imitation-weight keeps a masked-DQN warm start's loss: it needs --demonstrations "
-                             "and --algo masked-dqn")
+            raise SettingError(lambda n: f"{n('imitation_weight')} keeps a masked-DQN warm start's loss: it needs "
+                                         f"{n('demonstrations')} and {n('algo', 'masked-dqn')}")
         if self.n_step > 1 and self.algo == "maskable-ppo":
-            raise UsageError("--n-step sets DQN's TD target: use --algo masked-dqn or dqn")
+            raise SettingError(lambda n: f"{n('n_step')} sets DQN's TD target: use {n('algo', 'masked-dqn')} or dqn")
         if self.imitation_decay_steps and not self.imitation_weight:
-            raise UsageError("--imitation-decay-steps lowers the kept warm-start loss: it needs --imitation-weight")
+            raise SettingError(lambda n: f"{n('imitation_decay_steps')} lowers the kept warm-start loss: it needs "
+                                         f"{n('imitation_weight')}")
         check_settings(self)
+        # a buffer larger than the run never fills: the run allocates, and records, no more than it uses
+        self.buffer_size = min(self.buffer_size, self.steps)
 
     @property
     def updates_planned(self) -> int:
@@ -308,8 +347,14 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, data: dict) -> "TrainConfig":
+        """The config of saved settings (``run.json``); SettingError for a setting this version
+        does not know (a newer tool's run, or a damaged file), rather than dropping it."""
         known = {f.name for f in fields(cls)}
-        return cls(**{k: v for k, v in data.items() if k in known})
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise SettingError(lambda n: f"unknown setting(s) {', '.join(map(n, unknown))} (saved by another "
+                                         "version of this tool, or damaged)")
+        return cls(**data)
 
     def hyperparameters(self) -> dict:
         """The learning algorithm's settings (``model.json``'s ``hyperparameters``)."""

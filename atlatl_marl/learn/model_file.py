@@ -23,7 +23,7 @@ from atlatl_marl.engine.hexgrid import MAX_MAP_SIDE
 from atlatl_marl.engine.rules import NUM_ACTIONS_RING1, NUM_ACTIONS_RING2
 from atlatl_marl.errors import AtlatlError
 from atlatl_marl.files import atomic_write, check_zip, display_name, read_bytes, shown
-from atlatl_marl.learn.config import MAX_FRAME_STACK
+from atlatl_marl.learn.config import MAX_FRAME_STACK, TrainConfig
 
 MODEL_FORMAT = "atlatl-marl-model"
 MODEL_FORMAT_VERSION = 1
@@ -203,4 +203,45 @@ def _probe(net, config: dict, where: str, device: str) -> None:
                          "its weights overflow")
 
 
-__all__ = ["MODEL_FORMAT", "ModelError", "build_network", "load_model", "save_model"]
+# --- export from a training run --------------------------------------------------------------
+
+def model_config(config: TrainConfig, model) -> dict:
+    """The config a model file stores for a training run's SB3 ``model`` (see the module docstring)."""
+    shape = [int(s) for s in model.observation_space.shape]
+    return {"algo": config.algo, "observation": config.obs, "obs_shape": shape,
+            "frame_stack": int(config.frame_stack), "n_actions": int(model.action_space.n),
+            "net": config.net, "net_arch": [int(a) for a in config.net_arch],
+            "activation": "tanh" if config.algo == "maskable-ppo" else "relu",
+            "extractor_kwargs": {}, "masked": config.algo != "dqn", "interface": config.interface}
+
+
+def inference_state_dict(model) -> dict:
+    """The weights of the acting network under :class:`~atlatl_marl.nets.ActionValueNet`'s keys."""
+    if hasattr(model, "q_net"):  # DQN: SB3's QNetwork has those keys already
+        return dict(model.q_net.state_dict())
+    policy = model.policy  # MaskablePPO: shared extractor, the actor's MLP, then the action head
+    state = {f"features_extractor.{k}": v for k, v in policy.features_extractor.state_dict().items()}
+    policy_net = policy.mlp_extractor.policy_net
+    state.update({f"q_net.{k}": v for k, v in policy_net.state_dict().items()})
+    head = len(policy_net)
+    state.update({f"q_net.{head}.{k}": v for k, v in policy.action_net.state_dict().items()})
+    return state
+
+
+def exported_network(config: TrainConfig, model):
+    """``(network, config)``: a copy of the training run's acting network, as a model file would
+    give it back (:func:`build_network` with the model's current weights, in eval mode)."""
+    cfg = model_config(config, model)
+    net = build_network(cfg)
+    net.load_state_dict(inference_state_dict(model))
+    net.to(model.device).eval()
+    return net, cfg
+
+
+def export_model(path: str | os.PathLike, config: TrainConfig, model) -> None:
+    """Write the training run's SB3 ``model`` as a model file."""
+    save_model(path, inference_state_dict(model), model_config(config, model))
+
+
+__all__ = ["MODEL_FORMAT", "ModelError", "build_network", "export_model", "exported_network", "inference_state_dict",
+           "load_model", "model_config", "save_model"]

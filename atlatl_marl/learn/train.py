@@ -18,7 +18,6 @@ torch and Stable-Baselines3 are imported inside the functions, so ``atlatl pit``
 from __future__ import annotations
 
 import os
-import platform
 import sys
 import time
 from dataclasses import dataclass
@@ -26,7 +25,7 @@ from dataclasses import dataclass
 from atlatl_marl.errors import UsageError
 from atlatl_marl.learn.checkpoints import (MODEL_FILE, RUN_FILE, TENSORBOARD_DIR, Checkpointer, holding_run_folder,
                                            write_metadata, write_run_config)
-from atlatl_marl.learn.config import PPO_EPOCHS, TrainConfig
+from atlatl_marl.learn.config import PPO_EPOCHS, SettingError, TrainConfig
 
 #: Evaluation games are drawn from this seed offset plus the run's seed (never trained on).
 EVAL_SEED_OFFSET = 10_000
@@ -34,8 +33,6 @@ EVAL_SEED_OFFSET = 10_000
 DEMONSTRATION_SEED_OFFSET = 20_000
 #: With --imitation-weight, each update's demonstration batch is the replay batch's size over this.
 DEMONSTRATION_BATCH_SHARE = 4
-#: Episodes over which the logged training score is averaged.
-SCORE_WINDOW = 100
 
 
 # --- building blocks ----------------------------------------------------------------------------
@@ -81,13 +78,14 @@ def check_run_length(config: TrainConfig) -> str | None:
     updates = config.updates_planned
     if updates == 0:
         if config.algo == "maskable-ppo":
-            raise UsageError(f"--steps {config.steps} is less than one rollout ({config.ppo_n_steps} steps x "
-                             f"{config.n_envs} envs): MaskablePPO would never update")
-        raise UsageError(f"--steps {config.steps} leaves no gradient update: learning starts after "
-                         f"{config.learning_starts} steps and updates come every {config.train_freq * config.n_envs}")
+            raise SettingError(lambda n: f"{n('steps', config.steps)} is less than one rollout "
+                                         f"({n('ppo_n_steps', config.ppo_n_steps)} steps x "
+                                         f"{n('n_envs', config.n_envs)} envs): MaskablePPO would never update")
+        raise SettingError(lambda n: f"{n('steps', config.steps)} leaves no gradient update: learning starts after "
+                                     f"{n('learning_starts', config.learning_starts)} steps and updates come every "
+                                     f"{config.train_freq * config.n_envs}")
     if updates < FEW_UPDATES:
-        return (f"warning: this run makes only {updates} gradient updates; the model will barely learn "
-                f"(raise --steps)")
+        return f"warning: this run makes only {updates} gradient updates; the model will barely learn (raise steps)"
     return None
 
 
@@ -111,9 +109,7 @@ def build_model(config: TrainConfig, env, device: str):
 
     cls = MaskedDQN if config.algo == "masked-dqn" else DQN
     policy_kwargs["net_arch"] = list(config.net_arch)
-    # A buffer larger than the run never fills: cap it there and allocate no more than is used.
-    buffer_size = max(1, min(config.buffer_size, config.steps))
-    return cls("MlpPolicy", env, learning_rate=config.learning_rate, buffer_size=buffer_size,
+    return cls("MlpPolicy", env, learning_rate=config.learning_rate, buffer_size=config.buffer_size,
                learning_starts=config.learning_starts, batch_size=config.batch_size, gamma=config.gamma,
                target_update_interval=config.target_update_interval,
                exploration_initial_eps=config.exploration_initial_eps,
@@ -128,7 +124,8 @@ def warm_start_model(config: TrainConfig, model) -> dict:
     from atlatl_marl.learn.warm_start import collect_demonstrations, imitate
 
     if config.algo == "maskable-ppo":
-        raise UsageError("--demonstrations warm-starts DQN's Q-network: use --algo masked-dqn or dqn")
+        raise SettingError(lambda n: f"{n('demonstrations')} warm-starts DQN's Q-network: use "
+                                     f"{n('algo', 'masked-dqn')} or dqn")
     started = time.perf_counter()
     demos = collect_demonstrations(config, config.demonstrations, config.seed + DEMONSTRATION_SEED_OFFSET)
     agreement = imitate(model, *demos, updates=config.imitation_updates, seed=config.seed, target=config.imitation)
@@ -154,40 +151,13 @@ def keep_demonstrations(config: TrainConfig, model, demos=None) -> None:
                               decay_steps=config.imitation_decay_steps)
 
 
-def model_config(config: TrainConfig, model) -> dict:
-    """The config stored in a model file (see :mod:`atlatl_marl.learn.model_file`)."""
-    shape = [int(s) for s in model.observation_space.shape]
-    return {"algo": config.algo, "observation": config.obs, "obs_shape": shape,
-            "frame_stack": int(config.frame_stack), "n_actions": int(model.action_space.n),
-            "net": config.net, "net_arch": [int(a) for a in config.net_arch],
-            "activation": "tanh" if config.algo == "maskable-ppo" else "relu",
-            "extractor_kwargs": {}, "masked": config.algo != "dqn", "interface": config.interface}
-
-
-def inference_state_dict(model) -> dict:
-    """The weights of the acting network under :class:`~atlatl_marl.nets.ActionValueNet`'s keys."""
-    if hasattr(model, "q_net"):  # DQN: SB3's QNetwork has those keys already
-        return dict(model.q_net.state_dict())
-    policy = model.policy  # MaskablePPO: shared extractor, the actor's MLP, then the action head
-    state = {f"features_extractor.{k}": v for k, v in policy.features_extractor.state_dict().items()}
-    policy_net = policy.mlp_extractor.policy_net
-    state.update({f"q_net.{k}": v for k, v in policy_net.state_dict().items()})
-    head = len(policy_net)
-    state.update({f"q_net.{head}.{k}": v for k, v in policy.action_net.state_dict().items()})
-    return state
-
-
 def current_policy(config: TrainConfig, model):
     """The model's current greedy policy as a :class:`atlatl_marl.learn.model_policy.ModelPolicy` (weights copied)."""
-    from atlatl_marl.learn.model_file import build_network
+    from atlatl_marl.learn.model_file import exported_network
     from atlatl_marl.learn.model_policy import ModelPolicy
 
-    cfg = model_config(config, model)
-    net = build_network(cfg)
-    net.load_state_dict(inference_state_dict(model))
-    net.to(model.device).eval()
-    policy = ModelPolicy(network=net, config=cfg, device=str(model.device))
-    return policy
+    net, cfg = exported_network(config, model)
+    return ModelPolicy(network=net, config=cfg, device=str(model.device))
 
 
 def evaluation_source(config: TrainConfig):
@@ -207,119 +177,6 @@ def evaluate(config: TrainConfig, model, games: int, seed: int) -> dict:
     sign = 1.0 if config.learner == "blue" else -1.0
     return {"step": int(model.num_timesteps), "games": games, "seed": seed,
             "mean": sign * result.mean, "sem": result.sem}
-
-
-def versions() -> dict:
-    import gymnasium
-    import numpy
-    import pettingzoo
-    import stable_baselines3
-    import torch
-
-    from atlatl_marl import __version__
-
-    out = {"atlatl_marl": __version__, "python": platform.python_version(), "numpy": numpy.__version__,
-           "torch": torch.__version__, "stable_baselines3": stable_baselines3.__version__,
-           "gymnasium": gymnasium.__version__, "pettingzoo": pettingzoo.__version__}
-    try:
-        import sb3_contrib
-
-        out["sb3_contrib"] = sb3_contrib.__version__
-    except ImportError:  # pragma: no cover - optional
-        pass
-    return out
-
-
-# --- the callback ---------------------------------------------------------------------------------
-
-#: Steps between returns of freed memory to the system (see :func:`release_free_memory`).
-MALLOC_TRIM_EVERY = 250
-
-
-def release_free_memory() -> None:
-    """Hand memory that torch has freed back to the operating system (glibc only).
-
-    Training allocates and frees multi-megabyte activations at every gradient step; glibc keeps
-    the freed blocks in its heap, and a run's resident memory grew without bound (4.3 GB after
-    8,000 steps of the small net at L = 7, 14 GB later on). ``malloc_trim`` releases them.
-    """
-    import ctypes
-    import ctypes.util
-
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        libc.malloc_trim(0)
-    except (OSError, AttributeError):  # not glibc: nothing to do
-        pass
-
-
-def make_callback(config: TrainConfig, checkpointer: Checkpointer, state: dict):
-    """One SB3 callback: progress bar, score logging, periodic evaluation and checkpoints.
-
-    Evaluation and checkpoints happen at the end of a rollout, when the counters, the buffer and
-    the networks agree with each other.
-    """
-    from collections import deque
-
-    import numpy as np
-    from stable_baselines3.common.callbacks import BaseCallback
-
-    class TrainingCallback(BaseCallback):
-        def _on_training_start(self) -> None:
-            self.scores = deque(maxlen=SCORE_WINDOW)
-            self.bar = None
-            if config.progress and sys.stderr.isatty():  # a bar in a log file is noise
-                from tqdm import tqdm
-
-                self.bar = tqdm(total=config.steps, initial=self.model.num_timesteps, unit="step",
-                                desc="train", file=sys.stderr, dynamic_ncols=True)
-            self.last_seen = self.model.num_timesteps
-            self.next_trim = self.model.num_timesteps + MALLOC_TRIM_EVERY
-
-        def _on_step(self) -> bool:
-            for done, info in zip(self.locals["dones"], self.locals["infos"]):
-                if done and "final_score" in info:
-                    self.scores.append(float(info["final_score"]))
-            if self.scores:
-                self.logger.record("atlatl/score", float(np.mean(self.scores)))
-            if self.bar is not None:
-                now = self.model.num_timesteps
-                self.bar.update(now - self.last_seen)
-                self.last_seen = now
-                if now % 500 == 0 and self.scores:
-                    post = {"score": f"{np.mean(self.scores):+.1f}"}
-                    if hasattr(self.model, "exploration_rate"):
-                        post["eps"] = f"{self.model.exploration_rate:.2f}"
-                    if state["evaluations"]:
-                        post["eval"] = f"{state['evaluations'][-1]['mean']:+.1f}"
-                    self.bar.set_postfix(post, refresh=False)
-            if state["deadline"] is not None and time.perf_counter() >= state["deadline"]:
-                state["stopped_at_time_limit"] = True
-                return False
-            return True
-
-        def _on_rollout_end(self) -> None:
-            now = self.model.num_timesteps
-            if now >= self.next_trim:
-                self.next_trim = now + MALLOC_TRIM_EVERY
-                release_free_memory()
-            if config.eval_every and config.eval_games and now >= state["next_eval"]:
-                result = evaluate(config, self.model, config.eval_games, config.seed + EVAL_SEED_OFFSET)
-                state["evaluations"].append(result)
-                state["next_eval"] = now + config.eval_every
-                self.logger.record("eval/mean_score", result["mean"])
-                self.logger.record("eval/sem", result["sem"])
-            if config.checkpoint_every and now >= state["next_checkpoint"]:
-                state["next_checkpoint"] = now + config.checkpoint_every
-                state["wall_seconds"] = state["wall_before"] + time.perf_counter() - state["started"]
-                checkpointer.save(self.model, {k: v for k, v in state.items()
-                                               if k not in ("started", "deadline", "stopped_at_time_limit")})
-
-        def _on_training_end(self) -> None:
-            if self.bar is not None:
-                self.bar.close()
-
-    return TrainingCallback()
 
 
 # --- the run --------------------------------------------------------------------------------------
@@ -365,7 +222,11 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
 
 
 def _train_run(config: TrainConfig, checkpointer: Checkpointer, latest: dict | None, device: str) -> TrainResult:
-    """The body of :func:`train`, once the run folder is set up."""
+    """The body of :func:`train`, once the run folder is set up: the env, the model, the warm
+    start, the run's :class:`~atlatl_marl.learn.run_loop.RunState`, SB3's loop, the model file."""
+    from atlatl_marl.learn.model_file import export_model
+    from atlatl_marl.learn.run_loop import RunState, TrainingCallback, versions
+
     # the env's stream starts afresh on resume: seed it away from the games already played
     env_seed = config.seed + (latest["step"] if latest else 0)
     env = make_training_env(config, env_seed)
@@ -374,37 +235,30 @@ def _train_run(config: TrainConfig, checkpointer: Checkpointer, latest: dict | N
     warm_start = warm_start_model(config, model) if latest is None and config.demonstrations else None
     if latest is not None:
         keep_demonstrations(config, model)
-    state = {"evaluations": [], "next_eval": config.eval_every, "next_checkpoint": config.checkpoint_every,
-             "wall_before": 0.0, "resumes": 0}
+    state = RunState(next_eval=config.eval_every, next_checkpoint=config.checkpoint_every)
     if latest is not None:
-        saved = checkpointer.restore(model)
-        state.update({k: v for k, v in saved.items() if k in state})
-        state["wall_before"] = float(saved.get("wall_seconds", 0.0))
-        state["resumes"] = int(saved.get("resumes", 0)) + 1
-    state["started"] = started if warm_start else time.perf_counter()
-    # --max-minutes bounds the whole run: a resumed run has what its first part left
-    state["deadline"] = (None if config.max_minutes is None
-                         else state["started"] + 60.0 * config.max_minutes - state["wall_before"])
-    state["stopped_at_time_limit"] = False
+        state.resume_from(checkpointer.restore(model))
+    state.start_clock(started if warm_start else time.perf_counter(), config.max_minutes)
     remaining = config.steps - int(model.num_timesteps)
     if remaining > 0:
+        def evaluation(trained) -> dict:
+            return evaluate(config, trained, config.eval_games, config.seed + EVAL_SEED_OFFSET)
+
         tb_name = config.algo.upper().replace("-", "_")
-        model.learn(total_timesteps=remaining, callback=make_callback(config, checkpointer, state),
+        model.learn(total_timesteps=remaining, callback=TrainingCallback(config, checkpointer, state, evaluation),
                     reset_num_timesteps=latest is None, tb_log_name=tb_name)
-    wall = state["wall_before"] + time.perf_counter() - state["started"]
+    wall = state.wall_seconds()
     final_eval = None
     if config.eval_games:
-        last = state["evaluations"][-1] if state["evaluations"] else None
+        last = state.evaluations[-1] if state.evaluations else None
         if last is not None and last["step"] == int(model.num_timesteps):
             final_eval = last  # taken at the last rollout end, one gradient step before the end
         else:
             final_eval = evaluate(config, model, config.eval_games, config.seed + EVAL_SEED_OFFSET)
-            state["evaluations"].append(final_eval)
-
-    from atlatl_marl.learn.model_file import save_model
+            state.evaluations.append(final_eval)
 
     model_path = os.path.join(config.out, MODEL_FILE)
-    save_model(model_path, inference_state_dict(model), model_config(config, model))
+    export_model(model_path, config, model)
     metadata = {
         "model_file": MODEL_FILE, "preset": config.preset, "algo": config.algo, "obs": config.obs, "size": config.size,
         "mixed_sizes": list(config.sizes) if config.sizes else None,
@@ -416,9 +270,9 @@ def _train_run(config: TrainConfig, checkpointer: Checkpointer, latest: dict | N
         "steps_per_second": round(int(model.num_timesteps) / wall, 1) if wall > 0 else None,
         "vec_env": type(getattr(env, "venv", env)).__name__,
         "gradient_updates": int(getattr(model, "_n_updates", 0)),
-        "resumes": state["resumes"], "stopped_at_time_limit": state["stopped_at_time_limit"],
+        "resumes": state.resumes, "stopped_at_time_limit": state.stopped_at_time_limit,
         "warm_start": warm_start,
-        "evaluations": state["evaluations"], "final_evaluation": final_eval,
+        "evaluations": state.evaluations, "final_evaluation": final_eval,
         "versions": versions(), "trained_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
     write_metadata(config.out, metadata)

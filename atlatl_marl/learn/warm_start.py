@@ -20,8 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from atlatl_marl.errors import UsageError
-from atlatl_marl.learn.config import IMITATION_TARGETS, TrainConfig
+from atlatl_marl.learn.config import IMITATION_TARGETS, SettingError, TrainConfig
 
 #: The teacher whose decisions are imitated.
 TEACHER = "pass-agg"
@@ -61,7 +60,7 @@ def collect_game_demonstrations(config: TrainConfig, size: int | None, count: in
     from policies import make_policy
 
     if config.frame_stack != 1:
-        raise UsageError("--demonstrations needs --frame-stack 1")
+        raise SettingError(lambda n: f"{n('demonstrations')} needs {n('frame_stack', 1)}")
     env = SingleAgentEnv(size=None if config.scenario else size, scenario=config.scenario,
                          learner=config.learner, opponent=config.opponent, observation=config.obs,
                          reward=config.reward, interface=config.interface)
@@ -117,7 +116,7 @@ def imitate(model, observations, actions, masks, returns, updates: int, seed: in
     act_all = torch.as_tensor(actions, device=device)
     mask_all = torch.as_tensor(masks, device=device)
     if target not in IMITATION_TARGETS:
-        raise UsageError(f"imitation target must be one of {', '.join(IMITATION_TARGETS)}, got {target!r}")
+        raise ValueError(f"target must be one of {', '.join(IMITATION_TARGETS)}, got {target!r}")
     return_all = torch.as_tensor(returns, dtype=torch.float32, device=device)
     spread = returns_spread(returns)
     q_net.train()

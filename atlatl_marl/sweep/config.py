@@ -2,8 +2,11 @@
 
 Its fields are described as :class:`atlatl_marl.learn.config.TrainConfig`'s are (help, choices,
 flags, bounds in the field's metadata, see :func:`atlatl_marl.learn.config.setting`), and the
-settings it passes on to training (steps, network, algorithm, ...) are TrainConfig's own fields,
-derived from them (:func:`atlatl_marl.learn.config.derived`), so they are declared only there.
+settings it passes on to training are TrainConfig's own fields: those TrainConfig marks
+``sweep=True`` join SweepConfig as they are (:func:`with_training_settings`), and the few the
+sweep renames or gives its own default (``--train-steps``, ``--net small``, ...) are derived
+here (:func:`atlatl_marl.learn.config.derived`). A new training option is declared only in
+TrainConfig.
 """
 
 from __future__ import annotations
@@ -13,6 +16,20 @@ from dataclasses import dataclass, fields
 
 from atlatl_marl.errors import UsageError
 from atlatl_marl.learn.config import TrainConfig, check_settings, derived, parse_sizes, setting
+
+
+def with_training_settings(cls):
+    """Add to the config class ``cls`` (before ``@dataclass``) every TrainConfig field marked
+    ``sweep=True`` that ``cls`` does not declare itself, as a field derived from it, after
+    ``cls``'s own fields."""
+    hints = TrainConfig.__annotations__
+    annotations = cls.__dict__.get("__annotations__", {})
+    for f in fields(TrainConfig):
+        if f.metadata.get("sweep") and f.name not in annotations:
+            annotations[f.name] = hints[f.name]
+            setattr(cls, f.name, derived(TrainConfig, f.name))
+    cls.__annotations__ = annotations
+    return cls
 
 MODELS = ("local", "global", "rule-based", "random", "local-shared")
 DEFAULT_MODELS = ("local", "global", "rule-based", "random")
@@ -34,32 +51,26 @@ def parse_models(text: str) -> tuple:
 
 
 @dataclass(kw_only=True)
+@with_training_settings
 class SweepConfig:
     """Everything a sweep depends on (saved in ``sweep.json``). The fields are in the order the
-    command line lists them."""
+    command line lists them; the training settings TrainConfig marks ``sweep=True`` follow."""
 
     out: str = setting("--out", cli_default="runs/sweep", help="output folder")
     levels: tuple = setting("--levels", default=tuple(PAPER_LEVELS), parse=parse_sizes,
                             help="levels, e.g. 3-12 or 3,5,8")
     models: tuple = setting("--models", default=DEFAULT_MODELS, parse=parse_models,
                             help=f"comma list of {', '.join(MODELS)}")
-    preset: str = derived(TrainConfig, "preset")
     train_steps: int = derived(TrainConfig, "steps", "--train-steps", default=20_000,
                                help="DQN steps per trained model")
     eval_games: int = setting("--eval-games", default=1000, minimum=2, help="games per evaluation cell")
     trained_eval_games: int | None = setting("--trained-eval-games", default=None, minimum=2,
                                              help="games per cell for the trained models (default: --eval-games)")
     net: str = derived(TrainConfig, "net", default="small", help="network of trained models")
-    algo: str | None = derived(TrainConfig, "algo", choices=("dqn", "masked-dqn"), help="learning algorithm (default: the preset's)")
+    algo: str | None = derived(TrainConfig, "algo", choices=("dqn", "masked-dqn"), help="learning algorithm")
     max_minutes: float | None = derived(TrainConfig, "max_minutes", "--train-minutes",
                                         help="stop each model's training after this much wall time (the model "
                                              "is kept as it is then; --train-steps still sets the schedule)")
-    demonstrations: int = derived(TrainConfig, "demonstrations")
-    imitation: str = derived(TrainConfig, "imitation")
-    imitation_weight: float = derived(TrainConfig, "imitation_weight")
-    imitation_decay_steps: int = derived(TrainConfig, "imitation_decay_steps")
-    exploration_initial_eps: float = derived(TrainConfig, "exploration_initial_eps")
-    n_step: int = derived(TrainConfig, "n_step")
     seed: int = setting("--seed", default=0, minimum=0, maximum=2**30, help="seed of the whole sweep")
     workers: int = setting("--workers", default=1, minimum=1, help="cells run at once (local processes)")
     random_policy: str = setting("--random-policy", default="random", choices=("random", "random-uniform"),
@@ -71,8 +82,7 @@ class SweepConfig:
                                       help="ray.init(address=...) for a cluster (default: local)")
     resume_training: bool = setting("--resume-training", default=False,
                                     help="continue cut-short training cells from their checkpoints (not bit-identical)")
-    # training and evaluation settings the command line leaves alone
-    eval_batch: int = derived(TrainConfig, "eval_batch")
+    # training settings the sweep decides itself
     #: None: the paper's 10k random steps scaled down with the budget (see learning_starts_for)
     learning_starts: int | None = derived(TrainConfig, "learning_starts", flags=(), default=None)
 

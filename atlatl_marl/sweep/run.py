@@ -150,6 +150,8 @@ def stale_train_cell(config: SweepConfig, model: str, level: int) -> list[str]:
         saved = {}
     # a setting added after the cell was trained was then at its default
     saved = {**{f.name: field_default(type(wanted), f.name) for f in fields(wanted) if f.name not in saved}, **saved}
+    if isinstance(saved.get("buffer_size"), int) and isinstance(saved.get("steps"), int):
+        saved["buffer_size"] = min(saved["buffer_size"], saved["steps"])  # as TrainConfig caps it (older cells did not)
     return _differences(saved, expected)
 
 
