@@ -9,7 +9,6 @@ Each case was a hang, a traceback, memory exhausted or a wrong result before its
 from __future__ import annotations
 
 import errno
-import io
 import json
 import os
 import resource

@@ -22,7 +22,7 @@ import pytest
 from atlatl_marl.engine.source import ScenarioSource
 from atlatl_marl.live import server as server_module
 from atlatl_marl.live import session as session_module
-from atlatl_marl.live.server import MAX_BODY, LiveServer
+from atlatl_marl.live.server import LiveServer
 from atlatl_marl.live.session import LOG_LINES, LiveError, LiveGame
 from atlatl_marl.replay.record import load_record, replay_record
 from test_hostile_input import TINY_CONFIG, one_line, save_tiny
