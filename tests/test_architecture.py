@@ -53,3 +53,21 @@ def test_the_private_apis_are_those_written_against():
         if hashlib.sha256(inspect.getsource(fn).encode()).hexdigest()[:16] != digest:
             changed.append(f"{module}.{name}")
     assert not changed, f"changed upstream since our copies were written: {changed}"
+
+
+def _tool(name: str) -> str | None:
+    local = os.path.join(os.path.dirname(sys.executable), name)
+    return local if os.path.exists(local) else shutil.which(name)
+
+
+@pytest.mark.skipif(_tool("ruff") is None, reason="ruff is not installed (the test extra)")
+def test_the_code_is_ruff_clean():
+    proc = subprocess.run([_tool("ruff"), "check", "."], cwd=REPO, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-2000:]
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(_tool("mypy") is None, reason="mypy is not installed (the test extra)")
+def test_the_engine_type_checks():
+    proc = subprocess.run([_tool("mypy")], cwd=REPO, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-2000:]

@@ -13,7 +13,9 @@ that call it often (``GameState.run``, the lockstep vector env).
 from __future__ import annotations
 
 import os
+from typing import Any
 
+_numba: Any  # the numba module, or None where kernels run interpreted
 try:  # pragma: no cover - depends on the install
     if os.environ.get("ATLATL_NO_JIT", "") not in ("", "0"):
         raise ImportError("disabled by ATLATL_NO_JIT")

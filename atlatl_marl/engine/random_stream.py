@@ -247,5 +247,5 @@ if COMPILED:  # pragma: no branch - the type exists only where kernels are compi
             return stream_integers(stream.state, low, high)
         return impl
 else:  # pragma: no cover
-    def as_stream(state):
+    def as_stream(state):  # type: ignore[misc]  # the compiled path's intrinsic has no Python body
         raise RuntimeError("the game stream exists only where kernels are compiled")

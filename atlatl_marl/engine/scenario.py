@@ -167,7 +167,7 @@ def generate(size: int, rng: np.random.Generator | int | None = None) -> Scenari
     unit_hex = np.empty(2 * size, dtype=np.int64)
     unit_faction = np.empty(2 * size, dtype=np.int64)
     n, city, pair = draw_generated(size, rng, unit_hex, unit_faction, np.empty(size * size, dtype=np.int64))
-    units = []
+    units: list[UnitSpec] = []
     for k in range(n):
         faction = int(unit_faction[k])
         number = sum(1 for u in units if u.faction == faction) + 1

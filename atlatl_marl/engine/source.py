@@ -45,6 +45,7 @@ class ScenarioSource:
         """Game of the next draw of ``rng`` (generated boards), or the fixed scenario's game."""
         if self.scenario is not None:
             return _fixed_game(self.scenario)
+        assert self.size is not None  # a source holds exactly one of the two
         return Game(generate(self.size, rng))
 
     def score_limit(self) -> float:
@@ -62,7 +63,9 @@ class ScenarioSource:
         return FULL_STRENGTH
 
     def describe(self) -> str:
-        return f"L={self.size}" if self.size is not None else (self.scenario.name or "scenario")
+        if self.scenario is None:
+            return f"L={self.size}"
+        return self.scenario.name or "scenario"
 
 
 #: Fixed-scenario games kept built, newest last: the scenarios a process plays at a time (a pit's

@@ -213,3 +213,6 @@ class SingleAgentEnv(gymnasium.Env):
         while state.run(play_until_learner, static, dynamic, self._rules, self._no_stream, self._no_memory,
                         self._turns.memory, self._mask, self._scratch):
             state.apply_action(self.opponent.act(state))
+
+
+__all__ = ["INTERFACES", "REWARDS", "TERMINAL_BONUS", "SingleAgentEnv", "learner_sign", "paper_reward"]
