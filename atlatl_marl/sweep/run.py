@@ -25,7 +25,7 @@ import numpy as np
 from atlatl_marl.errors import UsageError
 from atlatl_marl.files import atomic_write, shown
 from atlatl_marl.learn.checkpoints import METADATA_FILE, MODEL_FILE, RUN_FILE
-from atlatl_marl.learn.config import field_default
+from atlatl_marl.learn.config import SettingError, field_default
 from atlatl_marl.sweep.backends import folder_lock, run_tasks
 from atlatl_marl.sweep.config import (TRAIN_SEED_OFFSET, TRAINED, SweepConfig, eval_cells, eval_seed, model_dir,
                                       scores_path, train_cells)
@@ -202,7 +202,7 @@ def run_sweep(config: SweepConfig, progress: bool | None = None, force: bool = F
     """Run every missing cell, then rebuild the outputs; returns the summary of every cell.
     Cells made with other settings are refused, or computed again with ``force``."""
     if os.path.exists(config.out) and not os.path.isdir(config.out):
-        raise UsageError(f"--out {config.out} is a file, not a folder")
+        raise SettingError(lambda n: f"{n('out', config.out)} is a file, not a folder")
     import importlib.util
 
     for module in ("matplotlib", "scipy"):  # the outputs need them: say so before any training
