@@ -155,3 +155,15 @@ def test_the_command_prints_the_ranking(tmp_path, capsys):
                  str(tmp_path / "cli"), "--no-progress"]) == 0
     out = capsys.readouterr().out
     assert "1. pass-agg" in out and "2. passive" in out and "heatmap.png" in out
+
+
+@pytest.mark.parametrize("spec, label", [
+    ("pass-agg", "pass-agg"),
+    ("model:docs/results/x/local-L5-seed2/model.pt", "model:local-L5-seed2"),
+    ("model:runs/best.pt", "model:best.pt"),
+    ("mcts:rollouts=300,rollout=pass-agg,c=2,nodes=99999", "mcts:rollouts=300,rollout=pa.."),
+])
+def test_the_heatmap_labels_are_short(spec, label):
+    from atlatl_marl.sweep.league import short_label
+
+    assert short_label(spec) == label

@@ -364,6 +364,15 @@ def report(summary: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def short_label(spec: str, limit: int = 30) -> str:
+    """A spec short enough for a picture's axis: a model by its folder (or file) name."""
+    name, sep, path = spec.partition(":")
+    if sep and name in ("model", "dqn"):
+        parts = os.path.normpath(path).split(os.sep)
+        spec = f"{name}:{parts[-2] if len(parts) > 1 and parts[-1] == 'model.pt' else parts[-1]}"
+    return spec if len(spec) <= limit else spec[:limit - 2] + ".."
+
+
 def draw_heatmap(summary: dict, path: str) -> None:
     import matplotlib
 
@@ -377,7 +386,7 @@ def draw_heatmap(summary: dict, path: str) -> None:
     fig, ax = plt.subplots(figsize=(2.2 + 1.25 * n, 1.6 + 0.9 * n))
     limit = float(np.max(np.abs(mean))) or 1.0
     image = ax.imshow(mean, cmap="RdBu", vmin=-limit, vmax=limit)
-    labels = [p if len(p) <= 28 else p[:26] + ".." for p in policies]
+    labels = [short_label(p) for p in policies]
     ax.set_xticks(range(n), labels, rotation=35, ha="right", fontsize=8)
     ax.set_yticks(range(n), labels, fontsize=8)
     ax.set_xlabel("red")
