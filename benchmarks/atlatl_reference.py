@@ -34,7 +34,7 @@ Needs a Python with the packages Atlatl's modules import at load time (``psutil`
 
     python benchmarks/atlatl_reference.py --atlatl ATLATL_DIR play --games 3000 \\
         --out benchmarks/atlatl_reference.json passive/pass-agg@L5 pass-agg/shootback@L5
-    python benchmarks/atlatl_reference.py --atlatl ATLATL_DIR play --preset ais --games 3000 --out FILE
+    python benchmarks/atlatl_reference.py --atlatl ATLATL_DIR play --preset ais --only '*@L5' --games 3000 --out FILE
     python benchmarks/atlatl_reference.py --atlatl ATLATL_DIR time-search --size 5 --rollouts 1000
     python benchmarks/atlatl_reference.py --atlatl ATLATL_DIR check-generator
 """
@@ -42,6 +42,7 @@ Needs a Python with the packages Atlatl's modules import at load time (``psutil`
 from __future__ import annotations
 
 import argparse
+import fnmatch
 import hashlib
 import importlib
 import json
@@ -426,6 +427,7 @@ def main(argv=None) -> int:
     play = sub.add_parser("play", help="play cells and write their figures")
     play.add_argument("cells", nargs="*", help="BLUE/RED@BOARD, e.g. shootback/pass-agg@L5")
     play.add_argument("--preset", action="append", default=[], help="named cell list: ais, check")
+    play.add_argument("--only", nargs="+", metavar="PATTERN", help="keep only the cells matching these shell patterns")
     play.add_argument("--games", type=int, default=3000, help="games a cell (default 3000)")
     play.add_argument("--seed", type=int, default=2024)
     play.add_argument("--out", help="JSON results file (resumed if it exists)")
@@ -451,8 +453,10 @@ def main(argv=None) -> int:
     cells = list(args.cells)
     for name in args.preset:
         cells += preset_cells(name)
+    if args.only:
+        cells = [c for c in cells if any(fnmatch.fnmatchcase(c, p) for p in args.only)]
     if not cells:
-        parser.error("play needs cells or --preset")
+        parser.error("play needs cells or --preset (and --only patterns that match some)")
     if args.games < 2 or args.save_every < 1:
         parser.error("--games must be at least 2 and --save-every at least 1")
     dirs = args.scenarios + [os.path.join(atlatl.server, "scenarios")]

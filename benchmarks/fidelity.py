@@ -96,8 +96,9 @@ def compare_reference(path: str, scenarios: str | None, seed: int, workers: int,
                 workers=workers, progress=False)
         z = z_score(r.mean, r.sem, ref["mean"], ref["sem"])
         row = {"cell": name, "blue": blue, "red": red, "board": board, "games": r.games, "mean": r.mean,
-               "sem": r.sem, "ref_mean": ref["mean"], "ref_sem": ref["sem"], "z": z,
-               "seconds_per_game": r.seconds / r.games}
+               "sd": r.std, "sem": r.sem, "ref_mean": ref["mean"], "ref_sd": ref["sd"], "ref_sem": ref["sem"],
+               "z": z if math.isfinite(z) else None, "seconds_per_game": r.seconds / r.games,
+               "ref_cpu_s_per_game": ref["cpu_s"] / ref["games"] if ref.get("cpu_s") else None}
         rows.append(row)
         print(f"| {blue} | {red} | {board} | {r.games} | {r.mean:.1f} +- {r.sem:.1f} | "
               f"{ref['mean']:.1f} +- {ref['sem']:.1f} | {z:+.2f} | {'yes' if abs(z) <= 3 else 'no'} | "
@@ -117,13 +118,19 @@ def main(argv=None) -> int:
     parser.add_argument("--reference", help="results JSON of benchmarks/atlatl_reference.py to compare with")
     parser.add_argument("--cells", nargs="+", help="with --reference: only cells matching these patterns")
     parser.add_argument("--only-reference", action="store_true", help="only the --reference table")
+    parser.add_argument("--json-out", help="with --reference: also write the compared cells to this JSON file")
     args = parser.parse_args(argv)
     if args.only_reference and not args.reference:
         parser.error("--only-reference needs --reference FILE")
     if not args.only_reference:
         base_tables(args)
     if args.reference:
-        compare_reference(args.reference, args.scenarios, args.seed, args.workers, args.cells)
+        rows = compare_reference(args.reference, args.scenarios, args.seed, args.workers, args.cells)
+        if args.json_out:
+            with open(args.json_out, "w") as handle:
+                json.dump({"seed": args.seed, "reference": os.path.basename(args.reference), "cells": rows},
+                          handle, indent=1)
+                handle.write("\n")
     return 0
 
 
