@@ -64,8 +64,11 @@ def decisions_per_s(scenario, spec: str) -> tuple[float, float]:
 
 
 def atlatl_uct(atlatl, path: str, rollouts: int) -> float:
-    """Seconds (process time) of Atlatl's ``uct_search`` from the first position of the file."""
+    """Seconds (process time) of Atlatl's ``uct_search`` from the first position of the file,
+    with the merit constant Atlatl's mcts AI computes (``atlatl_reference.merit_constant``)."""
     import random
+
+    from atlatl_reference import merit_constant as atlatl_merit
 
     with open(path) as f:
         scenario = json.load(f)
@@ -79,18 +82,6 @@ def atlatl_uct(atlatl, path: str, rollouts: int) -> float:
     if not line:
         raise RuntimeError("Atlatl's uct_search returned no action")
     return seconds
-
-
-def atlatl_merit(scenario: dict) -> float:
-    """The merit constant as Atlatl's mcts AI computes it from a scenario's parameters."""
-    import math
-
-    cities = sum(1 for h in scenario["map"]["hexes"] if h["terrain"] == "urban")
-    score = scenario["score"]
-    city_term = (cities > 0) * score["cityScore"] * score["maxPhases"]
-    red = sum(u["currentStrength"] for u in scenario["units"] if u["faction"] == "red")
-    blue = sum(u["currentStrength"] for u in scenario["units"] if u["faction"] == "blue")
-    return ((red + city_term) - (score["lossPenalty"] * blue - city_term)) / math.sqrt(2)
 
 
 def main(argv=None) -> int:

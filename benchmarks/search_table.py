@@ -52,6 +52,7 @@ def play(spec: str, level: int, games: int, seed: int) -> dict:
 
 
 def run_cell(spec: str, level: int, args) -> dict:
+    play(spec, level, 1, args.seed)  # loads the compiled kernels, which the probe should not time
     probe = play(spec, level, args.probe, args.seed)
     games = int(min(args.max_games, max(args.min_games, args.budget / max(probe["cpu_s_per_game"], 1e-9))))
     cell = play(spec, level, games, args.seed)
