@@ -98,6 +98,22 @@ class Atlatl:
             raise SystemExit(f"error: cannot import Atlatl's modules ({exc}); "
                              "this Python needs the packages they import (psutil, websockets)") from None
 
+    def skip_forced_passes(self) -> None:
+        """A variant, not Atlatl as published: wherever a pass is the only legal action (units
+        that may still act but have no move or fire target), apply it at once, as this project's
+        engine ends such a phase itself. Games play out alike; only the search's tree loses the
+        one-action nodes. For explaining a difference in the search, not as a reference."""
+        base = self.game.Game
+
+        class SkipForcedPasses(base):
+            def transition(self, state, action):
+                state = base.transition(self, state, action)
+                while not state["status"]["isTerminal"] and len(base.legal_actions(self, state)) == 1:
+                    state = base.transition(self, state, {"type": "pass"})
+                return state
+
+        self.game.Game = SkipForcedPasses
+
     def fingerprint(self) -> str:
         digest = hashlib.sha256()
         for name in ATLATL_FILES:
@@ -308,8 +324,13 @@ def save_results(path: str, data: dict) -> None:
 
 
 def run_cells(atlatl: Atlatl, cells: list[str], games: int, seed: int, out: str | None,
-              scenario_dirs: list[str], save_every: int, overwrite: bool) -> dict:
+              scenario_dirs: list[str], save_every: int, overwrite: bool, variant: str | None = None) -> dict:
     data = load_results(out) if out else {"cells": {}}
+    if data["cells"] and data.get("variant") != variant:
+        raise SystemExit(f"error: {out} holds games of variant {data.get('variant')}, not {variant}: "
+                         "use another --out")
+    if variant:
+        data["variant"] = variant
     data["atlatl_fingerprint"] = atlatl.fingerprint()
     for cell in cells:
         blue, red, board = parse_cell(cell)
@@ -434,6 +455,9 @@ def main(argv=None) -> int:
     play.add_argument("--scenarios", action="append", default=[], help="folder of .scn files")
     play.add_argument("--save-every", type=int, default=50, help="write the results every N games")
     play.add_argument("--overwrite", action="store_true", help="replace cells played with another seed")
+    play.add_argument("--skip-forced-passes", action="store_true",
+                      help="a variant, not Atlatl as published: apply a pass at once where it is the only legal "
+                           "action (as this project's engine does); recorded in --out")
     timing = sub.add_parser("time-search", help="uct_search rollouts/s from the start of generated boards")
     timing.add_argument("--size", type=int, default=5)
     timing.add_argument("--rollouts", type=int, default=1000)
@@ -460,7 +484,12 @@ def main(argv=None) -> int:
     if args.games < 2 or args.save_every < 1:
         parser.error("--games must be at least 2 and --save-every at least 1")
     dirs = args.scenarios + [os.path.join(atlatl.server, "scenarios")]
-    data = run_cells(atlatl, cells, args.games, args.seed, args.out, dirs, args.save_every, args.overwrite)
+    variant = None
+    if args.skip_forced_passes:
+        atlatl.skip_forced_passes()
+        variant = "skip-forced-passes"
+    data = run_cells(atlatl, cells, args.games, args.seed, args.out, dirs, args.save_every, args.overwrite,
+                     variant)
     print("\n| cell | games | mean | sd | sem |\n|---|---|---|---|---|")
     for cell in cells:
         e = data["cells"][cell]
