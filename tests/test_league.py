@@ -167,3 +167,23 @@ def test_the_heatmap_labels_are_short(spec, label):
     from atlatl_marl.sweep.league import short_label
 
     assert short_label(spec) == label
+
+
+@pytest.mark.slow
+def test_a_league_on_ray_plays_the_same_cells(tmp_path):
+    """--backend ray: the same cells as local processes, on CI's running cluster (``--ray-address
+    auto``) or on a Ray of this machine."""
+    from test_sweep import _needs_ray, _running_cluster
+
+    _needs_ray()
+    policies = ("pass-agg", "shootback", "flat-mc:rollouts=1")
+    local = run_league(league(tmp_path / "local", policies=policies, games=8), progress=False)
+    address = "auto" if _running_cluster() else None
+    import ray
+
+    try:
+        remote = run_league(league(tmp_path / "ray", policies=policies, games=8, backend="ray",
+                                   ray_address=address), progress=False)
+    finally:
+        ray.shutdown()
+    assert local["mean"] == remote["mean"] and local["sem"] == remote["sem"]
