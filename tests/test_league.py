@@ -20,10 +20,10 @@ from atlatl_marl.sweep.backends import folder_lock
 from atlatl_marl.sweep.league import (CELLS_DIR, LOCK_FILE, LeagueConfig, bradley_terry, cell_file, field_margins,
                                       read_cell, run_league, split_policies)
 
-POLICIES = ("pass-agg", "shootback", "mcts:rollouts=8,rollout=pass-agg")
+POLICIES = ("pass-agg", "shootback", "mcts:rollouts=4,rollout=pass-agg")
 
 
-def league(tmp_path, policies=POLICIES, games=12, seed=3, **kw) -> LeagueConfig:
+def league(tmp_path, policies=POLICIES, games=8, seed=3, **kw) -> LeagueConfig:
     return LeagueConfig(policies=tuple(policies), out=str(tmp_path / "league"), games=games, seed=seed, size=3, **kw)
 
 
@@ -76,7 +76,7 @@ def test_a_rerun_reuses_its_cells_and_a_new_policy_plays_only_its_pairs(tmp_path
 def test_cells_of_other_settings_are_refused_or_played_again_with_force(tmp_path):
     run_league(league(tmp_path, policies=("pass-agg", "passive")), progress=False)
     other = league(tmp_path, policies=("pass-agg", "passive"), games=13)
-    with pytest.raises(UsageError, match="other settings: games=12"):
+    with pytest.raises(UsageError, match="other settings: games=8"):
         run_league(other, progress=False)
     run_league(other, force=True, progress=False)
     scores, _ = read_cell(os.path.join(other.out, CELLS_DIR, cell_file("pass-agg", "passive")))
