@@ -131,7 +131,8 @@ def play_out(rollout, static, dynamic, rng, codes, memory, mask, scratch):
 
 @kernel(allocates=False)
 def flat_mc_decision(static, root, work, rng, rollouts, rollout, candidates, codes, memory, mask, scratch):
-    """The unit on move's legal action with the best mean of ``rollouts`` play-outs for its faction."""
+    """The unit on move's legal action with the best mean of ``rollouts`` play-outs for its
+    faction, and the play-outs run (none when only one action is legal)."""
     legal_action_mask(static, root, mask, scratch)
     n = 0
     for a in range(mask.shape[0]):
@@ -139,7 +140,7 @@ def flat_mc_decision(static, root, work, rng, rollouts, rollout, candidates, cod
             candidates[n] = a
             n += 1
     if n == 1:
-        return candidates[0]
+        return candidates[0], 0
     side = 1.0 if root.clock[CLOCK_FACTION] == BLUE else -1.0
     best_action = candidates[0]
     best = -math.inf
@@ -153,7 +154,7 @@ def flat_mc_decision(static, root, work, rng, rollouts, rollout, candidates, cod
         if mean > best:
             best = mean
             best_action = candidates[k]
-    return best_action
+    return best_action, n * rollouts
 
 
 # -- UCT ------------------------------------------------------------------------------------------
@@ -376,11 +377,11 @@ class FlatMonteCarlo(SearchPolicy):
 
     def act(self, state: GameState) -> int:
         space = self._workspace(state)
-        action = flat_mc_decision(state.game.static, state.dynamic, space.work, self.rng, self.rollouts,
+        action, played = flat_mc_decision(state.game.static, state.dynamic, space.work, self.rng, self.rollouts,
                                   self.rollout, space.candidates, space.codes, space.memory, space.mask,
                                   space.scratch)
         self.searches += 1
-        self.rollouts_run += self.rollouts * int(state.legal_action_mask().sum())
+        self.rollouts_run += int(played)
         return int(action)
 
 
