@@ -130,16 +130,22 @@ def play_out(rollout, static, dynamic, rng, codes, memory, mask, scratch):
 # -- flat Monte Carlo -----------------------------------------------------------------------------
 
 @kernel(allocates=False)
-def flat_mc_decision(static, root, work, rng, rollouts, rollout, candidates, codes, memory, mask, scratch):
+def flat_mc_decision(static, root, work, rng, rollouts, rollout, candidates, values, codes, memory, mask, scratch):
     """The unit on move's legal action with the best mean of ``rollouts`` play-outs for its
-    faction, and the play-outs run (none when only one action is legal)."""
+    faction, and the play-outs run (none when only one action is legal).
+
+    ``values[a]`` is left holding action ``a``'s mean for the faction on move (-inf where it is
+    illegal; with one legal action, that action's 0.0, since nothing was played): a teacher's
+    per-action estimates, which learning from search regresses on."""
     legal_action_mask(static, root, mask, scratch)
     n = 0
     for a in range(mask.shape[0]):
+        values[a] = -math.inf
         if mask[a]:
             candidates[n] = a
             n += 1
     if n == 1:
+        values[candidates[0]] = 0.0
         return candidates[0], 0
     side = 1.0 if root.clock[CLOCK_FACTION] == BLUE else -1.0
     best_action = candidates[0]
@@ -151,6 +157,7 @@ def flat_mc_decision(static, root, work, rng, rollouts, rollout, candidates, cod
             apply_decision(candidates[k], static, work, scratch)
             total += play_out(rollout, static, work, rng, codes, memory, mask, scratch)
         mean = side * total / rollouts
+        values[candidates[k]] = mean
         if mean > best:
             best = mean
             best_action = candidates[k]
@@ -328,6 +335,7 @@ class _Workspace:
         self.work = state.clone().dynamic
         self.codes = np.empty(game.num_units * game.num_actions + 1, np.int64)
         self.candidates = np.empty(game.num_actions, np.int64)
+        self.values = np.empty(game.num_actions, np.float64)
         self.mask = np.empty(game.num_actions, np.int8)
         self.memory = np.full((2, 2), -1, np.int64)
         self.scratch = np.empty((2, game.grid.size), np.int64)
@@ -376,13 +384,18 @@ class FlatMonteCarlo(SearchPolicy):
         self.name = f"flat-mc:rollouts={self.rollouts},rollout={rollout}"
 
     def act(self, state: GameState) -> int:
+        return self.act_with_values(state)[0]
+
+    def act_with_values(self, state: GameState) -> tuple[int, np.ndarray]:
+        """The decision and each action's mean play-out score for the faction on move (-inf:
+        illegal), the array being the policy's own, overwritten by the next decision."""
         space = self._workspace(state)
         action, played = flat_mc_decision(state.game.static, state.dynamic, space.work, self.rng, self.rollouts,
-                                  self.rollout, space.candidates, space.codes, space.memory, space.mask,
-                                  space.scratch)
+                                          self.rollout, space.candidates, space.values, space.codes, space.memory,
+                                          space.mask, space.scratch)
         self.searches += 1
         self.rollouts_run += int(played)
-        return int(action)
+        return int(action), space.values
 
 
 class UCTSearch(SearchPolicy):

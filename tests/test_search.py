@@ -140,6 +140,25 @@ def test_the_searches_take_the_shot_that_scores(spec):
     assert state.legal_action_mask()[fire] and policy.act(state) == fire
 
 
+@settings(max_examples=20, deadline=None)
+@given(scenario=random_scenarios, seed=st.integers(0, 2**32 - 1), rollout=st.sampled_from(["pass-agg", "random"]))
+def test_flat_mc_values_are_each_legal_actions_mean_and_its_choice_the_best(scenario, seed, rollout):
+    """The teacher's per-action values: finite for each legal action, -inf for the others, the
+    choice their first argmax, and ``act`` the same decision from the same generator."""
+    state = Game(scenario).new_initial_state()
+    policy = make_policy(f"flat-mc:rollouts=1,rollout={rollout}", seed=seed)
+    replay = make_policy(f"flat-mc:rollouts=1,rollout={rollout}", seed=seed)
+    for _ in range(6):
+        if state.is_terminal():
+            break
+        action, values = policy.act_with_values(state)
+        legal = state.legal_action_mask().astype(bool)
+        assert np.all(np.isneginf(values[~legal])) and np.all(np.isfinite(values[legal]))
+        assert values[action] == values[legal].max() and action == int(np.flatnonzero(values == values.max())[0])
+        assert replay.act(state) == action  # act is act_with_values' decision
+        state.apply_action(action)
+
+
 def test_the_tree_keeps_to_its_bound_and_to_its_budget():
     state = Game(make_scenario(["....", "....", "...."], [("inf", "blue", 0, 0), ("inf", "blue", 0, 2),
                                                           ("inf", "red", 3, 1)])).new_initial_state()
