@@ -5,9 +5,9 @@ import pytest
 from atlatl_marl.cli import build_parser
 
 BAD_OPTIONS = [
-    ("train", ["--size", "3", "--scenario", "x.scn"]), ("train", ["--steps", "0"]), ("train", ["--algo", "ppo"]),
+    ("train", ["--size", "3", "--scenario", "x.scn"]), ("train", ["--steps", "-1"]), ("train", ["--algo", "ppo"]),
     ("train", ["--size", "2"]), ("train", ["--envs", "x"]),
-    ("sweep", ["--eval-games", "1"]), ("sweep", ["--train-steps", "0"]), ("sweep", ["--levels", "2-4"]),
+    ("sweep", ["--eval-games", "1"]), ("sweep", ["--train-steps", "-1"]), ("sweep", ["--levels", "2-4"]),
     ("sweep", ["--models", "local,alien"]), ("sweep", ["--algo", "maskable-ppo"]),
     ("pit", ["--size", "3", "--games", "0"]), ("pit", ["--size", "2"]), ("pit", []),
 ]

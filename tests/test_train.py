@@ -44,7 +44,8 @@ def test_tiny_run_writes_model_and_metadata(tiny_run):
         "learning_rate", "buffer_size", "learning_starts", "batch_size", "gamma", "target_update_interval",
         "exploration_initial_eps", "exploration_final_eps", "exploration_fraction", "train_freq",
         "gradient_steps", "net_arch", "n_envs", "ppo_n_steps", "demonstrations", "imitation_updates", "imitation",
-        "imitation_weight", "imitation_decay_steps", "n_step"}
+        "imitation_weight", "imitation_decay_steps", "n_step", "teacher", "teacher_labels", "teacher_rounds",
+        "teacher_updates", "teacher_loss", "teacher_pool"}
     run = json.load(open(os.path.join(tiny_run.out, RUN_FILE)))
     assert TrainConfig.from_dict(run) == TrainConfig(out=tiny_run.out, obs="global", **TINY)
     assert {"torch", "stable_baselines3", "atlatl_marl"} <= set(meta["versions"])
@@ -237,8 +238,10 @@ def test_train_options_are_the_config_fields():
 def test_train_config_checks_its_fields():
     with pytest.raises(UsageError, match="algo"):
         TrainConfig(out="x", algo="ppo")
-    with pytest.raises(UsageError, match="steps must be at least 1"):
-        TrainConfig(out="x", steps=0)
+    with pytest.raises(UsageError, match="steps must be at least 0"):
+        TrainConfig(out="x", steps=-1)
+    with pytest.raises(UsageError, match="steps=0 trains nothing without a teacher"):
+        TrainConfig(out="x", preset="lockstep", steps=0)
 
 
 def test_library_errors_name_settings_and_the_command_line_names_flags(tmp_path, capsys):
@@ -274,9 +277,10 @@ def test_train_help_lists_each_presets_values(capsys):
     with pytest.raises(SystemExit):
         main(["train", "--help"])
     text = " ".join(capsys.readouterr().out.split())
-    for option, values in (("--steps STEPS", "lockstep: 200000; paper: 100000"),
-                           ("--buffer BUFFER", "lockstep: 300000; paper: 1000000"),
-                           ("--envs ENVS", "lockstep: 64; paper: 1")):
+    for option, values in (("--steps STEPS", "search: 0; lockstep: 200000; paper: 100000"),
+                           ("--buffer BUFFER", "search: 300000; lockstep: 300000; paper: 1000000"),
+                           ("--envs ENVS", "search: 64; lockstep: 64; paper: 1"),
+                           ("--teacher SPEC", "search: flat-mc:rollouts=32; lockstep: none; paper: none")):
         assert f"{option} " in text and f"(default: {values})" in text, option
     assert "the preset's" not in text and "PRESETS" not in text
 

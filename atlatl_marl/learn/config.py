@@ -32,13 +32,26 @@ PPO_EPOCHS = 10
 #: pass, one batch-64 update per 16 decisions, epsilon over the first fifth of the run, the small
 #: network (docs/learning.md has the comparison that chose it).
 PRESETS = {
+    "search": dict(algo="masked-dqn", net="small", steps=0, n_envs=64, vec_env="auto", buffer_size=300_000,
+                   learning_starts=5_000, exploration_fraction=0.2, train_freq=1, gradient_steps=4, ppo_n_steps=128,
+                   checkpoint_every=100_000, eval_every=50_000, teacher="flat-mc:rollouts=32",
+                   teacher_labels=240_000, teacher_rounds=12, teacher_updates=2_000),
     "lockstep": dict(algo="masked-dqn", net="small", steps=200_000, n_envs=64, vec_env="auto",
                      buffer_size=300_000, learning_starts=5_000, exploration_fraction=0.2, train_freq=1,
-                     gradient_steps=4, ppo_n_steps=128, checkpoint_every=100_000, eval_every=50_000),
+                     gradient_steps=4, ppo_n_steps=128, checkpoint_every=100_000, eval_every=50_000, teacher="none",
+                     teacher_labels=0, teacher_rounds=1, teacher_updates=0),
     "paper": dict(algo="dqn", net="paper", steps=100_000, n_envs=1, vec_env="dummy", buffer_size=1_000_000,
                   learning_starts=10_000, exploration_fraction=1.0, train_freq=4, gradient_steps=1,
-                  ppo_n_steps=2048, checkpoint_every=10_000, eval_every=10_000),
+                  ppo_n_steps=2048, checkpoint_every=10_000, eval_every=10_000, teacher="none", teacher_labels=0,
+                  teacher_rounds=1, teacher_updates=0),
 }
+#: The teacher setting that means none.
+NO_TEACHER = "none"
+#: Most labels a run collects, rounds it makes and labels it keeps: a pool of 2M local
+#: observations is 3.5 GB of float16.
+MAX_TEACHER_LABELS = 10**8
+MAX_TEACHER_ROUNDS = 10_000
+MAX_TEACHER_POOL = 2_000_000
 #: Most torch threads chosen by default.
 MAX_DEFAULT_THREADS = 4
 
@@ -99,6 +112,8 @@ MAX_EVAL_GAMES = 10**7
 MAX_SEED = 2**31 - 1
 #: How a warm start fits the Q-network to the demonstrations (see learn/warm_start.py).
 IMITATION_TARGETS = ("ranking", "returns")
+#: How learning from a teacher fits the network (see learn/teacher.py).
+TEACHER_LOSSES = ("action", "values", "both")
 
 
 def setting(*flags: str, default=MISSING, default_factory=MISSING, help: str | None = None,
@@ -228,7 +243,9 @@ class TrainConfig:
     net: str = setting("--net", preset=True, choices=("paper", "small"), help="network")
     algo: str = setting("--algo", preset=True, choices=ALGOS,
                         help="dqn is the paper's; masked-dqn masks greedy, exploration and target")
-    steps: int = setting("--steps", preset=True, minimum=1, maximum=MAX_STEPS, help="learner decisions to train for")
+    steps: int = setting("--steps", preset=True, minimum=0, maximum=MAX_STEPS,
+                         help="learner decisions to train for (after the teacher, if any; 0: none, the teacher's "
+                              "network as it is)")
     seed: int = setting("--seed", default=0, minimum=0, maximum=MAX_SEED, help="seed of the run")
     learner: str = setting("--learner", default="blue", choices=("blue", "red"), help="learner's faction")
     opponent: str = setting("--opponent", default="pass-agg", help="opponent policy name")
@@ -277,6 +294,26 @@ class TrainConfig:
                                          hyperparameter=True,
                                          help="lower the kept loss's weight linearly to zero over this many "
                                               "steps (0: keep it fixed)")
+    teacher: str = setting("--teacher", preset=True, metavar="SPEC", hyperparameter=True,
+                           help="first learn from this policy's decisions, rounds of collect-label-fit "
+                                "(expert iteration): any policy spec, e.g. flat-mc:rollouts=32, pass-agg, "
+                                "model:PATH; none: no teacher (see learn/teacher.py)")
+    teacher_labels: int = setting("--teacher-labels", preset=True, minimum=0, maximum=MAX_TEACHER_LABELS,
+                                  hyperparameter=True, help="decisions the teacher labels over all rounds")
+    teacher_rounds: int = setting("--teacher-rounds", preset=True, minimum=1, maximum=MAX_TEACHER_ROUNDS,
+                                  hyperparameter=True,
+                                  help="collect-label-fit rounds; the teacher plays the first, the learner the others")
+    teacher_updates: int = setting("--teacher-updates", preset=True, minimum=0, maximum=MAX_STEPS, hyperparameter=True,
+                                   help="minibatches fitted to the labels in each round")
+    teacher_loss: str = setting("--teacher-loss", default="both", choices=TEACHER_LOSSES, hyperparameter=True,
+                                help="fit the teacher's action (cross-entropy), its per-action values where it has "
+                                     "them (flat-mc: regression of centred values), or both")
+    teacher_pool: int = setting("--teacher-pool", default=400_000, minimum=1, maximum=MAX_TEACHER_POOL,
+                                hyperparameter=True, help="labels kept to fit on (the newest)")
+    teacher_workers: int = setting("--teacher-workers", default_factory=lambda: max(1, (os.cpu_count() or 1) - 1),
+                                   minimum=0, maximum=256, invocation=True,
+                                   help="processes that collect labels while the network fits (0: in this "
+                                        "process, in turn); the labels do not depend on it")
     train_freq: int = setting("--train-freq", preset=True, minimum=1, hyperparameter=True,
                               help="env steps (of all games together) between updates")
     gradient_steps: int = setting("--gradient-steps", preset=True, minimum=1, maximum=MAX_BATCH, hyperparameter=True,
@@ -331,9 +368,19 @@ class TrainConfig:
         if self.imitation_decay_steps and not self.imitation_weight:
             raise SettingError(lambda n: f"{n('imitation_decay_steps')} lowers the kept warm-start loss: it needs "
                                          f"{n('imitation_weight')}")
+        if self.steps == 0 and not self.has_teacher:
+            raise SettingError(lambda n: f"{n('steps', 0)} trains nothing without a {n('teacher')}")
+        if self.has_teacher and (self.algo == "maskable-ppo" or self.frame_stack != 1 or not self.teacher_labels):
+            raise SettingError(lambda n: f"{n('teacher')} fits a DQN's Q-network to labels: it needs "
+                                         f"{n('algo', 'masked-dqn')} or dqn, {n('frame_stack', 1)} and "
+                                         f"{n('teacher_labels')} above 0")
         check_settings(self)
         # a buffer larger than the run never fills: the run allocates, and records, no more than it uses
-        self.buffer_size = min(self.buffer_size, self.steps)
+        self.buffer_size = max(1, min(self.buffer_size, self.steps))
+
+    @property
+    def has_teacher(self) -> bool:
+        return self.teacher != NO_TEACHER
 
     @property
     def updates_planned(self) -> int:

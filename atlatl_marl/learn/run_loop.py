@@ -35,7 +35,7 @@ class RunState:
 
     ``evaluations`` (each a dict of :func:`atlatl_marl.learn.train.evaluate`), ``next_eval`` and
     ``next_checkpoint`` (the steps at which the next ones are due), ``wall_before`` (the seconds
-    of the run's earlier parts) and ``resumes`` are saved in every checkpoint; ``started``
+    of the run's earlier parts), ``resumes`` and ``teacher_round`` (the teacher's rounds done) are saved in every checkpoint; ``started``
     (``time.perf_counter()`` when this part's clock started), ``deadline`` (that clock's value at
     which training stops, None for no limit) and ``stopped_at_time_limit`` belong to this part.
     """
@@ -45,16 +45,21 @@ class RunState:
     evaluations: list = field(default_factory=list)
     wall_before: float = 0.0
     resumes: int = 0
+    teacher_round: int = 0
     started: float = 0.0
     deadline: float | None = None
     stopped_at_time_limit: bool = False
 
     #: The fields a checkpoint keeps.
-    SAVED = ("evaluations", "next_eval", "next_checkpoint", "wall_before", "resumes")
+    SAVED = ("evaluations", "next_eval", "next_checkpoint", "wall_before", "resumes", "teacher_round")
 
     def wall_seconds(self) -> float:
         """The run's wall time so far, its earlier parts included."""
         return self.wall_before + time.perf_counter() - self.started
+
+    def out_of_time(self) -> bool:
+        """Whether this part's deadline has passed."""
+        return self.deadline is not None and time.perf_counter() >= self.deadline
 
     def saved(self) -> dict:
         """What a checkpoint keeps of the state (with the wall time so far)."""
@@ -62,7 +67,7 @@ class RunState:
 
     def resume_from(self, saved: dict) -> None:
         """Take a checkpoint's :meth:`saved` state, as the next part of the run."""
-        for name in ("evaluations", "next_eval", "next_checkpoint"):
+        for name in ("evaluations", "next_eval", "next_checkpoint", "teacher_round"):
             if name in saved:
                 setattr(self, name, saved[name])
         self.wall_before = float(saved.get("wall_seconds", 0.0))
@@ -73,6 +78,11 @@ class RunState:
         resumed run has what its first parts left."""
         self.started = started
         self.deadline = None if max_minutes is None else started + 60.0 * max_minutes - self.wall_before
+
+
+def elapsed(seconds: float) -> str:
+    """``12m05s``: a run's wall time in its log lines."""
+    return f"{int(seconds // 60)}m{int(seconds % 60):02d}s"
 
 
 def release_free_memory() -> None:
@@ -168,6 +178,8 @@ class TrainingCallback(BaseCallback):
             state.next_eval = now + config.eval_every
             self.logger.record("eval/mean_score", result["mean"])
             self.logger.record("eval/sem", result["sem"])
+            print(f"step {now:,}/{config.steps:,}: score {result['mean']:+.1f} +- {result['sem']:.1f} "
+                  f"({result['games']} games), {elapsed(state.wall_seconds())}", file=sys.stderr, flush=True)
         if config.checkpoint_every and now >= state.next_checkpoint:
             state.next_checkpoint = now + config.checkpoint_every
             self.checkpointer.save(self.model, state.saved())
@@ -177,4 +189,4 @@ class TrainingCallback(BaseCallback):
             self.bar.close()
 
 
-__all__ = ["RunState", "TrainingCallback", "release_free_memory", "versions"]
+__all__ = ["RunState", "TrainingCallback", "elapsed", "release_free_memory", "versions"]

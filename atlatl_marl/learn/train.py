@@ -75,6 +75,8 @@ FEW_UPDATES = 1000
 def check_run_length(config: TrainConfig) -> str | None:
     """UsageError for a run that would make no gradient update at all; a one-line warning for
     one that makes very few (None when there is nothing to say)."""
+    if config.steps == 0:  # a teacher's run, with no DQN after it
+        return None
     updates = config.updates_planned
     if updates == 0:
         if config.algo == "maskable-ppo":
@@ -181,6 +183,24 @@ def evaluate(config: TrainConfig, model, games: int, seed: int) -> dict:
 
 # --- the run --------------------------------------------------------------------------------------
 
+def log(line: str) -> None:
+    """A line of the run's story on stderr (flushed, so a log file shows it as it happens)."""
+    print(line, file=sys.stderr, flush=True)
+
+
+def describe_run(config: TrainConfig) -> str:
+    """One line of what a run will do."""
+    where = f"scenario {config.scenario}" if config.scenario else (
+        f"L = {','.join(map(str, config.sizes))}" if config.sizes else f"L = {config.size}")
+    parts = [f"{config.learner} {config.obs} learner against {config.opponent}, {where}, preset {config.preset}"]
+    if config.has_teacher:
+        parts.append(f"teacher {config.teacher}: {config.teacher_labels:,} labels in {config.teacher_rounds} rounds")
+    if config.steps:
+        parts.append(f"{config.algo} {config.steps:,} steps")
+    if config.max_minutes:
+        parts.append(f"at most {config.max_minutes:g} min")
+    return ", ".join(parts)
+
 @dataclass
 class TrainResult:
     out: str
@@ -197,6 +217,8 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
 
     try:
         make_policy(config.opponent)  # fail fast on a bad name
+        if config.has_teacher:
+            make_policy(config.teacher)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     warning = check_run_length(config)
@@ -232,6 +254,7 @@ def _train_run(config: TrainConfig, checkpointer: Checkpointer, latest: dict | N
     env = make_training_env(config, env_seed)
     model = build_model(config, env, device)
     started = time.perf_counter()  # the warm start is part of the run's wall time and --max-minutes
+    log(f"atlatl train: {describe_run(config)}; writing {config.out}")
     warm_start = warm_start_model(config, model) if latest is None and config.demonstrations else None
     if latest is not None:
         keep_demonstrations(config, model)
@@ -239,11 +262,19 @@ def _train_run(config: TrainConfig, checkpointer: Checkpointer, latest: dict | N
     if latest is not None:
         state.resume_from(checkpointer.restore(model))
     state.start_clock(started if warm_start else time.perf_counter(), config.max_minutes)
-    remaining = config.steps - int(model.num_timesteps)
-    if remaining > 0:
-        def evaluation(trained) -> dict:
-            return evaluate(config, trained, config.eval_games, config.seed + EVAL_SEED_OFFSET)
 
+    def evaluation(trained) -> dict:
+        return evaluate(config, trained, config.eval_games, config.seed + EVAL_SEED_OFFSET)
+
+    teacher = None
+    if config.has_teacher and state.teacher_round < config.teacher_rounds and not state.out_of_time():
+        from atlatl_marl.learn.teacher import learn_from_teacher
+
+        teacher = learn_from_teacher(config, model, state, env_kwargs(config),
+                                     (lambda: evaluation(model)) if config.eval_games else None,
+                                     lambda: checkpointer.save(model, state.saved()), log)
+    remaining = config.steps - int(model.num_timesteps)
+    if remaining > 0 and not state.out_of_time():
         tb_name = config.algo.upper().replace("-", "_")
         model.learn(total_timesteps=remaining, callback=TrainingCallback(config, checkpointer, state, evaluation),
                     reset_num_timesteps=latest is None, tb_log_name=tb_name)
@@ -271,7 +302,7 @@ def _train_run(config: TrainConfig, checkpointer: Checkpointer, latest: dict | N
         "vec_env": type(getattr(env, "venv", env)).__name__,
         "gradient_updates": int(getattr(model, "_n_updates", 0)),
         "resumes": state.resumes, "stopped_at_time_limit": state.stopped_at_time_limit,
-        "warm_start": warm_start,
+        "warm_start": warm_start, "teacher": teacher,
         "evaluations": state.evaluations, "final_evaluation": final_eval,
         "versions": versions(), "trained_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }

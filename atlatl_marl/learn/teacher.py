@@ -1,0 +1,375 @@
+"""Learning from a teacher: expert iteration (DAgger-style) onto the learner's Q-network.
+
+Any policy spec can teach: a search (``flat-mc:...``, ``mcts:...``), ``pass-agg``, a model. The
+run alternates rounds:
+
+1. **collect**: games of the learner's env are played, and at every decision of the learner's
+   units the teacher is asked for its action (and, where it has them, its value for each legal
+   action: flat Monte Carlo's per-action means). The decision played is the teacher's in the
+   first round (there is no learner yet) and the learner's own greedy one after that, so the
+   labels come from the states the learner visits (DAgger, Ross et al. 2011);
+2. **train**: the Q-network is fitted to every label kept so far (a bounded pool, oldest
+   dropped first): cross-entropy onto the teacher's action over the legal ones, and/or
+   regression of the legal actions' centred outputs onto the teacher's centred values.
+
+Collection runs in worker processes over the compiled engine while the main process trains on
+the labels it has (round ``r``'s collection plays the network of round ``r - 1``), so the two
+cores both work. A round's labels are split into a fixed number of chunks, each seeded on its
+own, so the labels do not depend on the number of workers. The teacher's time is the run's
+time: ``--max-minutes`` bounds the whole of it, and ``model.json`` records labels/s. Pass-Agg
+as teacher over one round is the warm start of :mod:`atlatl_marl.learn.warm_start`.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from concurrent.futures import Future, ProcessPoolExecutor
+from dataclasses import dataclass
+from typing import Callable, NamedTuple
+
+import numpy as np
+
+from atlatl_marl.learn.config import TEACHER_LOSSES, TrainConfig
+
+#: Label chunks per round, each seeded apart, spread over the workers.
+CHUNKS_PER_ROUND = 8
+#: Seeds of the collection games: the run's seed plus this, plus a stride per round and chunk.
+LABEL_SEED_OFFSET = 30_000
+ROUND_SEED_STRIDE = 1_000
+TEACHER_BATCH = 256
+TEACHER_LEARNING_RATE = 1e-3
+#: The regression's unit: the spread of the teacher's centred values over the first round.
+MIN_VALUE_SPREAD = 1e-3
+
+
+class Labels(NamedTuple):
+    """The teacher's labels of some of the learner's decisions (only those with a choice: more
+    than one legal action). Observations are kept as float16, half the memory of the pool."""
+
+    observations: np.ndarray  # float16 (n, *obs_shape)
+    masks: np.ndarray  # bool (n, actions)
+    actions: np.ndarray  # int64 (n,)
+    values: np.ndarray  # float32 (n, actions): the teacher's value per legal action, NaN elsewhere or unknown
+
+    @classmethod
+    def empty(cls, obs_shape, actions: int) -> "Labels":
+        return cls(np.empty((0, *obs_shape), np.float16), np.empty((0, actions), bool), np.empty(0, np.int64),
+                   np.empty((0, actions), np.float32))
+
+    @property
+    def rows(self) -> int:
+        return len(self.actions)
+
+    def joined(self, other: "Labels", limit: int) -> "Labels":
+        """These labels and ``other``'s, keeping the newest ``limit``."""
+        return Labels(*(np.concatenate([a, b])[-limit:] for a, b in zip(self, other)))
+
+
+@dataclass(frozen=True)
+class LabelTask:
+    """One chunk of collection, as a worker process receives it (plain data, no torch objects)."""
+
+    env_kwargs: dict
+    teacher: str
+    labels: int
+    seed: int
+    network: dict | None  # the model-file config of the learner's network; None: the teacher plays
+    weights: dict | None  # its state dict as numpy arrays
+
+
+def _teacher_decision(teacher, state):
+    """The teacher's action and per-action values (NaN where it has none)."""
+    if hasattr(teacher, "act_with_values"):
+        action, values = teacher.act_with_values(state)
+        return int(action), np.where(np.isfinite(values), values, np.nan).astype(np.float32)
+    return int(teacher.act(state)), None
+
+
+def label_games(task: LabelTask) -> Labels:
+    """Play the learner's env from ``task.seed`` until ``task.labels`` decisions with a choice are
+    labelled by the teacher; the decisions played are the learner network's greedy ones, or the
+    teacher's when there is no network yet."""
+    from atlatl_marl.envs.single_agent import SingleAgentEnv
+    from policies import make_policy
+
+    env = SingleAgentEnv(**task.env_kwargs)
+    teacher = make_policy(task.teacher, seed=task.seed)
+    net = None
+    if task.network is not None:
+        import torch
+
+        from atlatl_marl.learn.model_file import build_network
+
+        net = build_network(task.network)
+        net.load_state_dict({k: torch.as_tensor(v) for k, v in task.weights.items()})
+        net.eval()
+    n_actions = env.action_space.n
+    observations = np.empty((task.labels, *env.observation_space.shape), np.float16)
+    masks = np.empty((task.labels, n_actions), bool)
+    actions = np.empty(task.labels, np.int64)
+    values = np.full((task.labels, n_actions), np.nan, np.float32)
+    games = 0
+    obs, info = env.reset(seed=task.seed)
+    teacher.reset(task.seed)
+    k = 0
+    while k < task.labels:
+        mask = info["action_mask"]
+        state = env.game_state
+        if mask.sum() == 1:  # no choice: nothing to learn, nothing to ask
+            played = int(np.argmax(mask))
+        else:
+            action, teacher_values = _teacher_decision(teacher, state)
+            observations[k], masks[k], actions[k] = obs, mask, action
+            if teacher_values is not None:
+                values[k] = teacher_values
+            k += 1
+            played = action if net is None else _greedy(net, obs, mask)
+        obs, _, terminated, truncated, info = env.step(played)
+        if terminated or truncated:
+            games += 1
+            obs, info = env.reset(seed=task.seed + games)
+            teacher.reset(task.seed + games)
+    return Labels(observations, masks, actions, values)
+
+
+def _greedy(net, obs, mask) -> int:
+    import torch
+
+    with torch.no_grad():
+        q = net(torch.as_tensor(obs, dtype=torch.float32).unsqueeze(0))[0].numpy()
+    return int(np.argmax(np.where(mask, q, -np.inf)))
+
+
+def _worker_setup() -> None:
+    """Each collection worker: one torch thread (the cores are the workers')."""
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:  # pragma: no cover - the learn extra is installed wherever this runs
+        pass
+
+
+class Collector:
+    """The collection workers of a run: ``submit`` a round, get a future of its labels."""
+
+    def __init__(self, workers: int):
+        import multiprocessing
+
+        self.workers = workers
+        self.pool = None if workers == 0 else ProcessPoolExecutor(
+            workers, mp_context=multiprocessing.get_context("spawn"), initializer=_worker_setup)
+
+    def submit(self, tasks: list[LabelTask]) -> Callable[[], Labels]:
+        """Start the tasks; the returned function waits for them and joins their labels in order."""
+        if self.pool is None:  # in this process, when called
+            return lambda: _join([label_games(t) for t in tasks])
+        futures: list[Future] = [self.pool.submit(label_games, t) for t in tasks]
+        return lambda: _join([f.result() for f in futures])
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _join(parts: list[Labels]) -> Labels:
+    return Labels(*(np.concatenate(arrays) for arrays in zip(*parts)))
+
+
+def split_evenly(total: int, parts: int) -> list[int]:
+    return [total // parts + (1 if i < total % parts else 0) for i in range(parts)]
+
+
+def round_tasks(config: TrainConfig, env_kwargs: dict, round_index: int, labels: int, network, weights) -> list[LabelTask]:
+    """The chunks of one round of collection (their seeds depend only on the run and round); with
+    mixed sizes, the chunks take the sizes in turn, as many labels of each."""
+    sizes = tuple(config.sizes or ())
+    chunks = -(-CHUNKS_PER_ROUND // len(sizes)) * len(sizes) if sizes else CHUNKS_PER_ROUND
+    base = config.seed + LABEL_SEED_OFFSET + ROUND_SEED_STRIDE * chunks * round_index
+    tasks = []
+    for i, n in enumerate(split_evenly(labels, chunks)):
+        kwargs = env_kwargs if not sizes else {**env_kwargs, "size": sizes[i % len(sizes)]}
+        if n:
+            tasks.append(LabelTask(kwargs, config.teacher, n, base + ROUND_SEED_STRIDE * i, network, weights))
+    return tasks
+
+
+def default_workers() -> int:
+    """Collection processes: all the CPUs but the one that trains, at least one."""
+    return max(1, (os.cpu_count() or 1) - 1)
+
+
+# --- the fit ------------------------------------------------------------------------------------
+
+def value_spread(labels: Labels) -> float:
+    """The standard deviation of the teacher's values centred on each state's mean over its legal
+    actions: the regression's unit (1.0 when the teacher gives no values)."""
+    centred = labels.values - np.nanmean(np.where(labels.masks, labels.values, np.nan), axis=1, keepdims=True) \
+        if labels.rows and np.isfinite(labels.values).any() else None
+    if centred is None:
+        return 1.0
+    return max(float(np.nanstd(centred)), MIN_VALUE_SPREAD)
+
+
+def teacher_loss(q, actions, masks, values, loss: str, spread: float):
+    """The fit's loss on one minibatch of Q-network outputs ``q``: ``action`` is cross-entropy onto
+    the teacher's action among the legal ones; ``values`` regresses each legal output, centred
+    on the state's mean, onto the teacher's centred value (in units of ``spread``); ``both`` adds
+    them. States without values contribute cross-entropy only."""
+    import torch
+
+    if loss not in TEACHER_LOSSES:
+        raise ValueError(f"loss must be one of {', '.join(TEACHER_LOSSES)}, got {loss!r}")
+    total = q.new_zeros(())
+    if loss in ("action", "both"):
+        total = total + torch.nn.functional.cross_entropy(q.masked_fill(~masks, -1e9), actions)
+    if loss in ("values", "both"):
+        known = masks & torch.isfinite(values)
+        rows = known.any(dim=1)
+        if bool(rows.any()):
+            count = known.sum(dim=1, keepdim=True).clamp(min=1)
+            q_known = torch.where(known, q, torch.zeros_like(q))
+            v_known = torch.where(known, values, torch.zeros_like(values))
+            q_centred = q_known - q_known.sum(dim=1, keepdim=True) / count
+            v_centred = (v_known - v_known.sum(dim=1, keepdim=True) / count) / spread
+            error = torch.where(known, q_centred - v_centred, torch.zeros_like(q))
+            total = total + (error ** 2).sum() / known.sum()
+        elif loss == "values":  # no values to regress on: the teacher's action
+            total = total + torch.nn.functional.cross_entropy(q.masked_fill(~masks, -1e9), actions)
+    return total
+
+
+class Fitter:
+    """The Q-network's optimiser over the label pool."""
+
+    def __init__(self, q_net, device, seed: int, loss: str):
+        import torch
+
+        self.q_net, self.device, self.loss = q_net, device, loss
+        self.optimizer = torch.optim.Adam(q_net.parameters(), lr=TEACHER_LEARNING_RATE)
+        self.rng = np.random.default_rng(seed)
+        self.spread: float | None = None
+        self.updates = 0
+
+    def fit(self, pool: Labels, updates: int, stop: Callable[[], bool] = lambda: False) -> float:
+        """``updates`` minibatches drawn from the pool (fewer if ``stop()`` turns true: it is asked
+        every 100); the mean loss."""
+        import torch
+
+        if not pool.rows or not updates:
+            return float("nan")
+        if self.spread is None:
+            self.spread = value_spread(pool)
+        self.q_net.train()
+        losses = []
+        for k in range(int(updates)):
+            if k % 100 == 99 and stop():
+                break
+            index = self.rng.integers(0, pool.rows, size=TEACHER_BATCH)
+            obs = torch.as_tensor(pool.observations[index], device=self.device).float()
+            q = self.q_net(obs)
+            loss = teacher_loss(q, torch.as_tensor(pool.actions[index], device=self.device),
+                                torch.as_tensor(pool.masks[index], device=self.device),
+                                torch.as_tensor(pool.values[index], device=self.device), self.loss, self.spread)
+            self.optimizer.zero_grad()
+            loss.backward()
+            self.optimizer.step()
+            losses.append(float(loss.detach()))
+            self.updates += 1
+        self.q_net.eval()
+        return float(np.mean(losses))
+
+    def agreement(self, labels: Labels) -> float:
+        """The share of ``labels`` whose teacher action is the network's greedy one."""
+        import torch
+
+        if not labels.rows:
+            return float("nan")
+        agree = 0
+        with torch.no_grad():
+            for start in range(0, labels.rows, 4096):
+                obs = torch.as_tensor(labels.observations[start:start + 4096], device=self.device).float()
+                q = self.q_net(obs).masked_fill(~torch.as_tensor(labels.masks[start:start + 4096], device=self.device), -1e9)
+                agree += int((q.argmax(dim=1).cpu().numpy() == labels.actions[start:start + 4096]).sum())
+        return agree / labels.rows
+
+
+__all__ = ["Collector", "Fitter", "LabelTask", "Labels", "default_workers", "label_games", "round_tasks",
+           "teacher_loss", "value_spread"]
+
+
+# --- the rounds ---------------------------------------------------------------------------------
+
+def learn_from_teacher(config: TrainConfig, model, state, env_kwargs: dict, evaluate: Callable[[], dict] | None,
+                       checkpoint: Callable[[], None] | None, log: Callable[[str], None]) -> dict:
+    """Fit ``model``'s Q-network to ``config.teacher`` over ``config.teacher_rounds`` rounds (see the
+    module's docstring), from the round after ``state.teacher_round`` (a resumed run's: its
+    earlier labels are not kept, and collection goes on with the network as it was saved).
+
+    ``state`` is the run's :class:`~atlatl_marl.learn.run_loop.RunState` (its clock and deadline,
+    the rounds done; each round's evaluation is appended to its evaluations); ``evaluate()`` plays
+    the current network; ``checkpoint()`` saves the run after a round. Returns the phase's
+    summary for ``model.json``."""
+    from atlatl_marl.learn.model_file import inference_state_dict, model_config
+    from atlatl_marl.learn.run_loop import elapsed
+
+    start_round = state.teacher_round
+    q_net = model.q_net
+    network = model_config(config, model)
+    obs_shape, n_actions = tuple(model.observation_space.shape), int(model.action_space.n)
+    per_round = split_evenly(config.teacher_labels, config.teacher_rounds)
+    fitter = Fitter(q_net, model.device, config.seed + ROUND_SEED_STRIDE * start_round, config.teacher_loss)
+    collector = Collector(config.teacher_workers)
+    pool = Labels.empty(obs_shape, n_actions)
+    labelled = 0
+    label_seconds = 0.0  # time waited for labels plus the time collecting overlapped with fitting
+    fitted_once = start_round > 0
+
+    def weights():
+        if not fitted_once:
+            return None, None  # the teacher plays until the network has been fitted once
+        return network, {k: v.detach().cpu().numpy() for k, v in inference_state_dict(model).items()}
+
+    def submit(r: int):
+        net_cfg, net_weights = weights()
+        return collector.submit(round_tasks(config, env_kwargs, r, per_round[r], net_cfg, net_weights)), \
+            time.perf_counter()
+
+    rounds_done = start_round
+    try:
+        pending, submitted = submit(start_round)
+        for r in range(start_round, config.teacher_rounds):
+            labels = pending()
+            label_seconds += time.perf_counter() - submitted
+            labelled += labels.rows
+            agreement = fitter.agreement(labels) if fitted_once else float("nan")
+            pool = pool.joined(labels, config.teacher_pool)
+            if r + 1 < config.teacher_rounds and not state.out_of_time():
+                pending, submitted = submit(r + 1)
+            loss = fitter.fit(pool, config.teacher_updates, state.out_of_time)
+            fitted_once = True
+            rounds_done = state.teacher_round = r + 1
+            line = (f"teacher round {r + 1}/{config.teacher_rounds}: {labelled:,} labels, pool {pool.rows:,}, "
+                    f"loss {loss:.3f}")
+            if agreement == agreement:
+                line += f", agreement on new labels {agreement:.2f}"
+            result = None
+            if evaluate is not None:
+                result = {**evaluate(), "round": r + 1, "labels": labelled, "phase": "teacher",
+                          "elapsed": round(state.wall_seconds(), 1)}
+                state.evaluations.append(result)
+                line += f", score {result['mean']:+.1f} +- {result['sem']:.1f} ({result['games']} games)"
+            log(f"{line}, {elapsed(state.wall_seconds())}")
+            if checkpoint is not None:
+                checkpoint()
+            if state.out_of_time():
+                state.stopped_at_time_limit = True
+                break
+    finally:
+        collector.close()
+    model.q_net_target.load_state_dict(q_net.state_dict())
+    return {"teacher": config.teacher, "rounds": rounds_done, "labels": labelled, "updates": fitter.updates,
+            "loss": config.teacher_loss, "pool": pool.rows, "workers": config.teacher_workers,
+            "value_spread": fitter.spread,
+            "labels_per_second": round(labelled / label_seconds, 1) if label_seconds > 0 else None}

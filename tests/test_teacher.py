@@ -1,0 +1,176 @@
+"""Learning from a teacher: labels, their independence of the workers, the fit's loss, a run."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+import pytest
+import torch
+
+from atlatl_marl.errors import UsageError
+from atlatl_marl.learn.checkpoints import METADATA_FILE
+from atlatl_marl.learn.config import TrainConfig
+from atlatl_marl.learn.model_file import inference_state_dict, model_config
+from atlatl_marl.learn.teacher import (Collector, Labels, LabelTask, label_games, round_tasks, teacher_loss,
+                                       value_spread)
+from atlatl_marl.learn.train import build_model, make_training_env, train
+from atlatl_marl.play import ScenarioSource, pit
+
+ENV = dict(size=3, learner="blue", opponent="pass-agg", observation="local", reward="paper", interface="paper")
+QUICK = dict(preset="search", size=3, teacher="flat-mc:rollouts=2", teacher_labels=240, teacher_rounds=2,
+             teacher_updates=10, teacher_workers=0, eval_games=6, progress=False, tensorboard=False, threads=1)
+
+
+def test_the_teacher_labels_each_decision_with_a_choice_with_its_action_and_values():
+    labels = label_games(LabelTask(ENV, "flat-mc:rollouts=2", 120, 5, None, None))
+    assert labels.rows == 120 and labels.observations.dtype == np.float16
+    assert np.all(labels.masks.sum(axis=1) > 1)  # decisions without a choice are not labelled
+    assert np.all(labels.masks[np.arange(120), labels.actions])
+    legal_values = np.isfinite(labels.values)
+    assert np.array_equal(legal_values, labels.masks)  # flat-mc values every legal action, nothing else
+    chosen = labels.values[np.arange(120), labels.actions]
+    assert np.all(chosen == np.nanmax(labels.values, axis=1))  # and plays the best of them
+    plain = label_games(LabelTask(ENV, "pass-agg", 50, 5, None, None))
+    assert np.all(np.isnan(plain.values)) and np.all(plain.masks[np.arange(50), plain.actions])
+
+
+def test_after_the_first_fit_the_learner_plays_the_labelled_games(monkeypatch):
+    """The same seed, the teacher's or a network's decisions: the first position is the same,
+    the games then part, and every labelled decision was played by the network's greedy choice
+    (here: always skip)."""
+    import atlatl_marl.learn.teacher as teacher_module
+
+    config = TrainConfig(out="x", **QUICK)
+    model = build_model(config, make_training_env(config, 0), "cpu")
+    with torch.no_grad():
+        last = [m for m in model.q_net.modules() if isinstance(m, torch.nn.Linear)][-1]
+        last.weight.zero_()
+        last.bias.copy_(torch.tensor([5.0, 0, 0, 0, 0, 0, 0]))  # skip, whatever the position
+    weights = {k: v.numpy() for k, v in inference_state_dict(model).items()}
+    played = []
+    real_greedy = teacher_module._greedy
+
+    def greedy(net, obs, mask):
+        played.append(real_greedy(net, obs, mask))
+        return played[-1]
+
+    monkeypatch.setattr(teacher_module, "_greedy", greedy)
+    teacher_played = label_games(LabelTask(ENV, "pass-agg", 60, 9, None, None))
+    assert not played
+    learner_played = label_games(LabelTask(ENV, "pass-agg", 60, 9, model_config(config, model), weights))
+    assert played == [0] * 60  # one greedy decision per label, the network's skip
+    assert np.array_equal(teacher_played.observations[0], learner_played.observations[0])
+    assert not np.array_equal(teacher_played.observations, learner_played.observations)
+    assert np.any(learner_played.actions != 0)  # the labels are still the teacher's
+
+
+@pytest.mark.slow
+def test_the_labels_are_the_same_whatever_the_worker_count():
+    config = TrainConfig(out="x", **{**QUICK, "teacher_labels": 400})
+    tasks = round_tasks(config, ENV, 1, 400, None, None)
+    assert len(tasks) > 2 and sum(t.labels for t in tasks) == 400 and len({t.seed for t in tasks}) == len(tasks)
+    alone = Collector(0).submit(tasks)()
+    pool = Collector(2)
+    try:
+        together = pool.submit(tasks)()
+    finally:
+        pool.close()
+    assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(alone, together))
+
+
+def test_mixed_sizes_share_each_round_evenly():
+    config = TrainConfig(out="x", **{**QUICK, "sizes": (3, 4, 5), "teacher_labels": 900})
+    tasks = round_tasks(config, ENV, 0, 900, None, None)
+    per_size = {}
+    for task in tasks:
+        per_size[task.env_kwargs["size"]] = per_size.get(task.env_kwargs["size"], 0) + task.labels
+    assert per_size == {3: 300, 4: 300, 5: 300}
+
+
+def _batch(q, actions, masks, values):
+    return (torch.tensor(q, dtype=torch.float32), torch.tensor(actions), torch.tensor(masks),
+            torch.tensor(values, dtype=torch.float32))
+
+
+NAN = float("nan")
+
+
+@pytest.mark.parametrize("loss,q,expected", [
+    # values: the legal outputs centred, against the values centred and over the spread (2)
+    ("values", [[1.0, 3.0, 0.0]], 0.0),  # centred (-1, 1) = centred (4, 8) / 2
+    ("values", [[0.0, 0.0, 0.0]], 1.0),  # each off by 1
+    ("values", [[3.0, 1.0, 9.0]], 4.0),  # wrong way round by 2 each; the illegal output does not count
+    ("action", [[0.0, 0.0, 0.0]], float(np.log(2))),  # two legal actions, even odds
+    ("both", [[1.0, 3.0, 0.0]], float(np.log(1 + np.exp(-2.0)))),  # values exact, cross-entropy left
+])
+def test_the_fit_loss_table(loss, q, expected):
+    batch = _batch(q, [1], [[True, True, False]], [[4.0, 8.0, NAN]])
+    assert float(teacher_loss(*batch, loss, spread=2.0)) == pytest.approx(expected, rel=1e-5)
+
+
+def test_states_without_values_are_fitted_to_the_action():
+    batch = _batch([[0.0, 0.0, 0.0]], [0], [[True, True, False]], [[NAN, NAN, NAN]])
+    assert float(teacher_loss(*batch, "values", spread=1.0)) == pytest.approx(np.log(2))
+    assert float(teacher_loss(*batch, "both", spread=1.0)) == pytest.approx(np.log(2))
+
+
+def test_the_value_spread_is_that_of_centred_values():
+    labels = Labels(np.zeros((2, 1), np.float16), np.array([[True, True], [True, True]]), np.zeros(2, np.int64),
+                    np.array([[0.0, 2.0], [10.0, 14.0]], np.float32))
+    assert value_spread(labels) == pytest.approx(np.std([-1.0, 1.0, -2.0, 2.0]))
+    assert value_spread(labels._replace(values=np.full((2, 2), np.nan, np.float32))) == 1.0
+
+
+def test_a_teacher_run_writes_a_model_that_plays_and_says_what_it_does(tmp_path, capsys):
+    result = train(TrainConfig(out=str(tmp_path / "run"), **QUICK))
+    err = capsys.readouterr().err
+    assert "atlatl train:" in err and "teacher flat-mc:rollouts=2" in err
+    assert "teacher round 1/2" in err and "teacher round 2/2" in err and "score" in err
+    meta = json.load(open(os.path.join(result.out, METADATA_FILE)))
+    assert meta["steps"] == 0 and meta["teacher"]["rounds"] == 2 and meta["teacher"]["labels"] == 240
+    assert meta["teacher"]["updates"] == 20 and meta["teacher"]["labels_per_second"] > 0
+    assert [e["round"] for e in meta["evaluations"]] == [1, 2] and meta["final_evaluation"]["round"] == 2
+    scores = pit("model:" + result.model_path, "pass-agg", ScenarioSource(size=3), games=4, seed=0).scores
+    assert np.all(np.isfinite(scores))
+
+
+def test_a_killed_teacher_run_resumes_after_its_last_round(tmp_path, monkeypatch):
+    import atlatl_marl.learn.teacher as teacher_module
+
+    out = str(tmp_path / "run")
+    config = TrainConfig(out=out, **{**QUICK, "teacher_rounds": 3, "teacher_labels": 180})
+    real = teacher_module.Fitter.fit
+    calls = []
+
+    def dies_in_the_third_fit(self, *args, **kwargs):
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(teacher_module.Fitter, "fit", dies_in_the_third_fit)
+    with pytest.raises(KeyboardInterrupt):
+        train(config)
+    monkeypatch.setattr(teacher_module.Fitter, "fit", real)
+    meta = train(config, resume=True).metadata
+    assert meta["resumes"] == 1 and [e["round"] for e in meta["evaluations"]] == [1, 2, 3]
+    assert meta["teacher"]["labels"] == 60  # only the third round was collected again
+
+
+@pytest.mark.parametrize("settings,says", [
+    (dict(teacher="none"), "steps=0 trains nothing without a teacher"),
+    (dict(algo="maskable-ppo"), "teacher fits a DQN's Q-network"),
+    (dict(teacher_labels=0), "teacher_labels above 0"),
+])
+def test_teacher_settings_that_cannot_work_are_one_line(settings, says):
+    with pytest.raises(UsageError, match=says) as info:
+        TrainConfig(out="x", **{**QUICK, **settings})
+    assert "\n" not in str(info.value)
+
+
+def test_an_unknown_teacher_is_one_line(tmp_path):
+    with pytest.raises(UsageError, match="unknown policy") as info:
+        train(TrainConfig(out=str(tmp_path / "r"), **{**QUICK, "teacher": "grandmaster"}))
+    assert "\n" not in str(info.value)
