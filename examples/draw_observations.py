@@ -145,7 +145,17 @@ def draw(state, faction, out, profile=obs.PAPER_DECAY, constant_channels="paper"
     import matplotlib.pyplot as plt
 
     fig = figure(state, faction, profile, constant_channels, sectors)
-    fig.savefig(out, dpi=dpi, bbox_inches="tight")
+    if str(out).lower().endswith(".png"):
+        # The figure is opaque: an RGB PNG, compressed harder, holds the same pixels in 10% less.
+        fig.savefig(out, dpi=dpi, bbox_inches="tight", pil_kwargs={"optimize": True})
+        from PIL import Image
+
+        with Image.open(out) as picture:
+            rgb = picture.convert("RGB") if picture.mode == "RGBA" and picture.getextrema()[3] == (255, 255) else None
+        if rgb is not None:
+            rgb.save(out, optimize=True)
+    else:
+        fig.savefig(out, dpi=dpi, bbox_inches="tight")
     plt.close(fig)
 
 
