@@ -38,8 +38,12 @@ import numpy as np
 
 from atlatl_marl.engine.compile import kernel
 from atlatl_marl.engine.game import GameState
-from atlatl_marl.engine.rules import (BLUE, CLOCK_FACTION, CLOCK_ON_MOVE, DID_ILLEGAL, SKIP, URBAN, advance,
-                                      apply_decision, draw_integer, legal_action_mask, unit_action_mask)
+from atlatl_marl.engine.rules import (BLUE, CLOCK_FACTION, CLOCK_ON_MOVE, CLOCK_PHASES, DID_FIRE, DID_ILLEGAL,
+                                      DID_MOVE, FIRE_RANGE, IMPASSABLE, MOVE_COST, MOVEMENT_POINTS, NUM_ACTIONS_RING1, SKIP,
+                                      URBAN, advance, apply_decision, draw_integer, end_phase, legal_action_mask,
+                                      resolve_decision, unit_action_mask)
+from atlatl_marl.engine.random_stream import (STREAM_HAS_UINT32, STREAM_INC_HIGH, STREAM_INC_LOW, STREAM_SIZE,
+                                              STREAM_STATE_HIGH, STREAM_STATE_LOW, STREAM_UINT32, as_stream)
 from atlatl_marl.engine.state import copy_dynamic
 
 from .base import SeededPolicy
@@ -115,6 +119,253 @@ def apply_faction_action(code, static, dynamic, scratch):
     return apply_decision(code - unit * num_actions, static, dynamic, scratch)[0] != DID_ILLEGAL
 
 
+# -- the faction's actions from bitboards ----------------------------------------------------------
+#
+# A uniform faction-level rollout draws among every legal action of the faction on move at every
+# decision. ``faction_actions`` finds them by building every unit's action mask from the map;
+# with the six-neighbour actions the same masks follow from a few bits a hex, kept up to date as
+# units move and fall:
+#
+# * ``near[f, h]``, the position's part: bit ``k`` is set when action hex ``k`` of hex ``h`` holds
+#   an effective unit of faction ``f`` (``k`` over the six neighbours, or over all 18 action hexes
+#   where some unit's fire reaches two hexes);
+# * the game's tables (``RolloutTables``): ``move_ok[t, h]`` bit ``k`` (``k`` < 6) when a unit of
+#   type ``t`` may enter the neighbour in direction ``k`` (its cost fits the movement points),
+#   ``fire_ok[t, h]`` bit ``k`` when action hex ``k`` lies within that type's fire range, and
+#   ``back[h, k]``, the index under which action hex ``k`` of ``h`` sees ``h``.
+#
+# A unit of faction ``f`` and type ``t`` on ``h`` then has the actions ``k + 1`` for the bits
+# ``k`` < 6 of ``(move_ok & ~(near[0] | near[1])) | (fire_ok & near[1 - f])``, and a move or
+# fire target (the rules' ``has_target``) when those bits or ``fire_ok & near[1 - f]`` (fire two
+# hexes away) are not empty. The actions come out in ``faction_actions``'s order and number, so
+# a rollout draws the same actions with the same generator.
+
+class RolloutTables(NamedTuple):
+    """A game's tables for the bitboard rollout (see above)."""
+
+    move_ok: np.ndarray  # int64 (unit types, hexes)
+    fire_ok: np.ndarray  # int64 (unit types, hexes)
+    back: np.ndarray  # int64 (hexes, 18)
+    reach: np.ndarray  # int64 (1,): how many action hexes ``near`` keeps (6 when no unit fires further)
+
+
+def rollout_tables(game) -> tuple[RolloutTables, bool]:
+    """The bitboard rollout's tables of ``game`` and whether they apply: not with the 19-action
+    space (moves two hexes away need the movement search), nor on a map whose action hexes do
+    not see each other both ways; the searches then enumerate ``faction_actions`` afresh."""
+    static = game.static
+    hexes = static.terrain.shape[0]
+    tables = RolloutTables(np.zeros((4, hexes), np.int64), np.zeros((4, hexes), np.int64),
+                           np.full((hexes, static.action_hexes.shape[1]), -1, np.int64), np.zeros(1, np.int64))
+    usable = static.num_actions == NUM_ACTIONS_RING1 and bool(_fill_tables(static, tables))
+    return tables, usable
+
+
+@kernel(allocates=False)
+def _fill_tables(static, tables):
+    action_hexes, terrain, distance = static.action_hexes, static.terrain, static.distance
+    for h in range(action_hexes.shape[0]):
+        for k in range(action_hexes.shape[1]):
+            there = action_hexes[h, k]
+            if there < 0:
+                continue
+            for j in range(action_hexes.shape[1]):
+                if action_hexes[there, j] == h:
+                    tables.back[h, k] = j
+                    break
+            if tables.back[h, k] < 0:
+                return False
+            for t in range(MOVE_COST.shape[0]):
+                if k < NUM_ACTIONS_RING1 - 1:
+                    cost = MOVE_COST[t, terrain[there]]
+                    if cost != IMPASSABLE and cost <= MOVEMENT_POINTS:
+                        tables.move_ok[t, h] |= 1 << k
+                if distance[h, there] <= FIRE_RANGE[t]:
+                    tables.fire_ok[t, h] |= 1 << k
+    reach = NUM_ACTIONS_RING1 - 1
+    for u in range(static.unit_type.shape[0]):
+        for h in range(action_hexes.shape[0]):
+            if tables.fire_ok[static.unit_type[u], h] >> reach:
+                reach = action_hexes.shape[1]
+    tables.reach[0] = reach
+    return True
+
+
+@kernel(allocates=False)
+def start_near(static, dynamic, tables, near):
+    """Fill ``near`` (int64, 2 x hexes) for the position ``dynamic``."""
+    near[:] = 0
+    for u in range(static.unit_faction.shape[0]):
+        if dynamic.unit_alive[u]:
+            _mark(dynamic.unit_hex[u], static.unit_faction[u], True, static, tables, near)
+
+
+@kernel(allocates=False)
+def _mark(h, faction, present, static, tables, near):
+    """A unit of ``faction`` arrives on hex ``h`` (``present``) or leaves it."""
+    action_hexes = static.action_hexes
+    row = near[faction]
+    for k in range(tables.reach[0]):
+        there = action_hexes[h, k]
+        if there >= 0:
+            bit = 1 << tables.back[h, k]
+            if present:
+                row[there] |= bit
+            else:
+                row[there] &= ~bit
+
+
+@kernel(allocates=False)
+def _actions_bits(u, static, dynamic, tables, near):
+    """Unit ``u``'s actions as bits (bit ``k``: action ``k + 1``), plus bit 6 when it has a
+    target but no action (fire two hexes away); 0 when it has no target. The unit must be on
+    the map."""
+    h = dynamic.unit_hex[u]
+    t = static.unit_type[u]
+    enemies = near[1 - static.unit_faction[u], h]
+    fire = tables.fire_ok[t, h] & enemies
+    acts = ((tables.move_ok[t, h] & ~(near[0, h] | near[1, h])) | fire) & 63
+    if acts == 0 and fire != 0:
+        return 64
+    return acts
+
+
+@kernel(allocates=False)
+def _advance_near(static, dynamic, tables, near):
+    """The rules' ``advance``, a unit's targets read from the bitboards."""
+    unit_faction = static.unit_faction
+    unit_alive, unit_done, unit_skipped, clock = dynamic.unit_alive, dynamic.unit_done, dynamic.unit_skipped, \
+        dynamic.clock
+    while clock[CLOCK_PHASES] < static.max_phases:
+        faction = clock[CLOCK_FACTION]
+        for u in range(unit_faction.shape[0]):
+            if unit_alive[u] and not unit_done[u] and not unit_skipped[u] and unit_faction[u] == faction \
+                    and _actions_bits(u, static, dynamic, tables, near) != 0:
+                clock[CLOCK_ON_MOVE] = u
+                return
+        end_phase(static, dynamic)
+    clock[CLOCK_ON_MOVE] = -1
+
+
+@kernel(allocates=False)
+def _count_bits(bits):
+    n = 0
+    bits &= 63
+    while bits:
+        bits &= bits - 1
+        n += 1
+    return n
+
+
+@kernel(allocates=False)
+def draw_with_near(static, dynamic, rng, tables, near):
+    """A uniform draw among ``faction_actions`` (the same count, the same order), from the
+    bitboards: the faction-level code drawn, or -1 when the game is over."""
+    clock = dynamic.clock
+    on_move = clock[CLOCK_ON_MOVE]
+    if on_move < 0:
+        return -1
+    faction = clock[CLOCK_FACTION]
+    unit_faction, unit_alive, unit_done, unit_skipped = static.unit_faction, dynamic.unit_alive, dynamic.unit_done, \
+        dynamic.unit_skipped
+    units = unit_faction.shape[0]
+    n = 1
+    for u in range(on_move, units):
+        if unit_alive[u] and not unit_skipped[u] and not unit_done[u] and unit_faction[u] == faction:
+            n += _count_bits(_actions_bits(u, static, dynamic, tables, near))
+    pick = draw_integer(rng, 0, n)
+    if pick == 0:
+        return PASS
+    pick -= 1
+    for u in range(on_move, units):
+        if not unit_alive[u] or unit_skipped[u] or unit_done[u] or unit_faction[u] != faction:
+            continue
+        bits = _actions_bits(u, static, dynamic, tables, near) & 63
+        m = _count_bits(bits)
+        if pick >= m:
+            pick -= m
+            continue
+        a = 1
+        while True:
+            if bits & 1:
+                if pick == 0:
+                    return u * static.num_actions + a
+                pick -= 1
+            bits >>= 1
+            a += 1
+    return PASS  # not reached
+
+
+@kernel(allocates=False)
+def codes_with_near(static, dynamic, tables, near, codes):
+    """``faction_actions`` from the bitboards: the same codes in the same order."""
+    on_move = dynamic.clock[CLOCK_ON_MOVE]
+    if on_move < 0:
+        return 0
+    codes[0] = PASS
+    n = 1
+    num_actions = static.num_actions
+    faction = dynamic.clock[CLOCK_FACTION]
+    unit_faction, unit_alive, unit_done, unit_skipped = static.unit_faction, dynamic.unit_alive, dynamic.unit_done, \
+        dynamic.unit_skipped
+    for u in range(on_move, unit_faction.shape[0]):
+        if not unit_alive[u] or unit_skipped[u] or unit_done[u] or unit_faction[u] != faction:
+            continue
+        bits = _actions_bits(u, static, dynamic, tables, near) & 63
+        a = 1
+        while bits:
+            if bits & 1:
+                codes[n] = u * num_actions + a
+                n += 1
+            bits >>= 1
+            a += 1
+    return n
+
+
+@kernel(allocates=False)
+def apply_with_near(code, static, dynamic, tables, near, scratch):
+    """``apply_faction_action`` of a legal ``code``, keeping ``near`` up to date.
+
+    The chosen unit can act and every unit of its faction before it is skipped or cannot, so it
+    is the one ``advance`` would put on move; after its decision the next unit on move is found
+    from the bitboards.
+    """
+    clock = dynamic.clock
+    on_move = clock[CLOCK_ON_MOVE]
+    faction = clock[CLOCK_FACTION]
+    unit_faction, unit_skipped = static.unit_faction, dynamic.unit_skipped
+    if code == PASS:
+        for v in range(on_move, unit_faction.shape[0]):
+            if unit_faction[v] == faction:
+                unit_skipped[v] = True
+        _advance_near(static, dynamic, tables, near)
+        return
+    num_actions = static.num_actions
+    unit = code // num_actions
+    for v in range(on_move, unit):
+        if unit_faction[v] == faction:
+            unit_skipped[v] = True
+    clock[CLOCK_ON_MOVE] = unit
+    did, target, _, killed, here, there = resolve_decision(code - unit * num_actions, static, dynamic, scratch)
+    if did == DID_MOVE:
+        _mark(here, faction, False, static, tables, near)
+        _mark(there, faction, True, static, tables, near)
+    elif did == DID_FIRE and killed:
+        _mark(there, unit_faction[target], False, static, tables, near)
+    _advance_near(static, dynamic, tables, near)
+
+
+@kernel(allocates=False)
+def uniform_play_out(static, dynamic, rng, tables, near, scratch):
+    """Play ``dynamic`` (whose ``near`` is up to date) to the end with uniformly random
+    faction-level actions on both sides; blue's score."""
+    while True:
+        code = draw_with_near(static, dynamic, rng, tables, near)
+        if code < 0:
+            return dynamic.score[0]
+        apply_with_near(code, static, dynamic, tables, near, scratch)
+
+
 @kernel(allocates=False)
 def play_out(rollout, static, dynamic, rng, codes, memory, mask, scratch):
     """Play ``dynamic`` to the end with the rollout policy ``rollout`` on both sides; blue's score."""
@@ -162,6 +413,14 @@ def flat_mc_decision(static, root, work, rng, rollouts, rollout, candidates, val
             best = mean
             best_action = candidates[k]
     return best_action, n * rollouts
+
+
+@kernel(allocates=False)
+def flat_mc_decision_on_stream(static, root, work, stream, rollouts, rollout, candidates, values, codes, memory, mask,
+                               scratch):
+    """``flat_mc_decision`` drawing from the generator state ``stream`` (see ``GeneratorStream``)."""
+    return flat_mc_decision(static, root, work, as_stream(stream), rollouts, rollout, candidates, values, codes,
+                            memory, mask, scratch)
 
 
 # -- UCT ------------------------------------------------------------------------------------------
@@ -214,9 +473,12 @@ def _new_node(tree, parent, action, side, legal):
 
 
 @kernel(allocates=False)
-def uct_start(static, root, tree, codes, mask, scratch):
-    """Empty the tree down to its root, the position ``root``."""
+def uct_start(static, root, tree, codes, mask, scratch, tables, fast, near_root):
+    """Empty the tree down to its root, the position ``root`` (with ``fast``, the bitboards'
+    tables apply: ``near_root`` is filled for it)."""
     tree.size[0] = 0
+    if fast:
+        start_near(static, root, tables, near_root)
     _new_node(tree, -1, PASS, 1.0, faction_actions(static, root, codes, mask, scratch))
 
 
@@ -231,9 +493,24 @@ def _is_child_action(tree, node, code):
 
 
 @kernel(allocates=False)
-def _expand(static, work, rng, tree, node, codes, mask, scratch):
+def _faction_codes(static, dynamic, codes, mask, scratch, tables, fast, near):
+    if fast:
+        return codes_with_near(static, dynamic, tables, near, codes)
+    return faction_actions(static, dynamic, codes, mask, scratch)
+
+
+@kernel(allocates=False)
+def _apply(code, static, dynamic, scratch, tables, fast, near):
+    if fast:
+        apply_with_near(code, static, dynamic, tables, near, scratch)
+    else:
+        apply_faction_action(code, static, dynamic, scratch)
+
+
+@kernel(allocates=False)
+def _expand(static, work, rng, tree, node, codes, mask, scratch, tables, fast, near):
     """Add one of ``node``'s untried actions, drawn uniformly, and move ``work`` there."""
-    n = faction_actions(static, work, codes, mask, scratch)
+    n = _faction_codes(static, work, codes, mask, scratch, tables, fast, near)
     pick = draw_integer(rng, 0, n - tree.children[node])
     code = PASS
     for k in range(n):
@@ -243,8 +520,8 @@ def _expand(static, work, rng, tree, node, codes, mask, scratch):
                 break
             pick -= 1
     side = 1.0 if work.clock[CLOCK_FACTION] == BLUE else -1.0
-    apply_faction_action(code, static, work, scratch)
-    return _new_node(tree, node, code, side, faction_actions(static, work, codes, mask, scratch))
+    _apply(code, static, work, scratch, tables, fast, near)
+    return _new_node(tree, node, code, side, _faction_codes(static, work, codes, mask, scratch, tables, fast, near))
 
 
 @kernel(allocates=False)
@@ -265,25 +542,44 @@ def _best_child(tree, node, c):
 
 
 @kernel(allocates=False)
-def uct_iterations(static, root, work, rng, tree, iterations, c, rollout, codes, memory, mask, scratch):
-    """Run ``iterations`` more select / expand / roll out / back up passes; returns rollouts run."""
+def uct_iterations(static, root, work, rng, tree, iterations, c, rollout, codes, memory, mask, scratch, tables, fast,
+                   near_root, near):
+    """Run ``iterations`` more select / expand / roll out / back up passes; returns rollouts run.
+
+    With ``fast`` the positions' bitboards (``near``, from ``near_root``) find the faction's
+    actions, which are the same as ``faction_actions`` finds, in the same order."""
     capacity = tree.parent.shape[0]
     for _ in range(iterations):
         copy_dynamic(work, root)
+        if fast:
+            for f in range(2):
+                for h in range(near.shape[1]):
+                    near[f, h] = near_root[f, h]
         node = 0
         while work.clock[CLOCK_ON_MOVE] >= 0:
             if tree.children[node] < tree.legal[node]:
                 if tree.size[0] < capacity:
-                    node = _expand(static, work, rng, tree, node, codes, mask, scratch)
+                    node = _expand(static, work, rng, tree, node, codes, mask, scratch, tables, fast, near)
                 break
             node = _best_child(tree, node, c)
-            apply_faction_action(tree.action[node], static, work, scratch)
-        score = play_out(rollout, static, work, rng, codes, memory, mask, scratch)
+            _apply(tree.action[node], static, work, scratch, tables, fast, near)
+        if fast and rollout == UNIFORM_ROLLOUT:
+            score = uniform_play_out(static, work, rng, tables, near, scratch)
+        else:
+            score = play_out(rollout, static, work, rng, codes, memory, mask, scratch)
         while node >= 0:
             tree.visits[node] += 1
             tree.total[node] += tree.side[node] * score
             node = tree.parent[node]
     return iterations
+
+
+@kernel(allocates=False)
+def uct_iterations_on_stream(static, root, work, stream, tree, iterations, c, rollout, codes, memory, mask, scratch,
+                             tables, fast, near_root, near):
+    """``uct_iterations`` drawing from the generator state ``stream`` (see ``GeneratorStream``)."""
+    return uct_iterations(static, root, work, as_stream(stream), tree, iterations, c, rollout, codes, memory, mask,
+                          scratch, tables, fast, near_root, near)
 
 
 @kernel(allocates=False)
@@ -326,6 +622,42 @@ def merit_constant(game) -> float:
 
 # -- the policies ---------------------------------------------------------------------------------
 
+_MASK64 = (1 << 64) - 1
+
+
+class GeneratorStream:
+    """A numpy generator's PCG64 state lent to a kernel as the engine's bit-exact game stream
+    (``atlatl_marl.engine.random_stream``), whose draws cost a fraction of numba's
+    ``Generator.integers`` and are the same numbers: ``take`` copies the generator's state into
+    ``state``, the kernel draws, ``give_back`` sets the generator where the kernel left it, so
+    the generator goes on exactly as if the kernel had drawn from it. Only for PCG64 generators
+    (``usable``); the kernels draw from the generator itself otherwise."""
+
+    def __init__(self):
+        self.state = np.zeros(STREAM_SIZE, np.uint64)
+
+    @staticmethod
+    def usable(rng) -> bool:
+        return type(rng.bit_generator) is np.random.PCG64
+
+    def take(self, rng) -> np.ndarray:
+        d = rng.bit_generator.state
+        state, inc = int(d["state"]["state"]), int(d["state"]["inc"])
+        s = self.state
+        s[STREAM_STATE_HIGH], s[STREAM_STATE_LOW] = state >> 64, state & _MASK64
+        s[STREAM_INC_HIGH], s[STREAM_INC_LOW] = inc >> 64, inc & _MASK64
+        s[STREAM_HAS_UINT32], s[STREAM_UINT32] = int(d["has_uint32"]), int(d["uinteger"])
+        return s
+
+    def give_back(self, rng) -> None:
+        s = [int(x) for x in self.state]
+        rng.bit_generator.state = {
+            "bit_generator": "PCG64",
+            "state": {"state": (s[STREAM_STATE_HIGH] << 64) | s[STREAM_STATE_LOW],
+                      "inc": (s[STREAM_INC_HIGH] << 64) | s[STREAM_INC_LOW]},
+            "has_uint32": s[STREAM_HAS_UINT32], "uinteger": s[STREAM_UINT32]}
+
+
 class _Workspace:
     """Work arrays for one game's shapes: a position to play out in and the kernels' buffers."""
 
@@ -339,6 +671,10 @@ class _Workspace:
         self.mask = np.empty(game.num_actions, np.int8)
         self.memory = np.full((2, 2), -1, np.int64)
         self.scratch = np.empty((2, game.grid.size), np.int64)
+        self.tables, self.fast = rollout_tables(game)
+        self.stream = GeneratorStream()
+        self.near_root = np.zeros((2, game.grid.size), np.int64)
+        self.near = np.zeros((2, game.grid.size), np.int64)
 
 
 def _check_rollout(rollout: str) -> int:
@@ -390,9 +726,16 @@ class FlatMonteCarlo(SearchPolicy):
         """The decision and each action's mean play-out score for the faction on move (-inf:
         illegal), the array being the policy's own, overwritten by the next decision."""
         space = self._workspace(state)
-        action, played = flat_mc_decision(state.game.static, state.dynamic, space.work, self.rng, self.rollouts,
-                                          self.rollout, space.candidates, space.values, space.codes, space.memory,
-                                          space.mask, space.scratch)
+        rest = (self.rollouts, self.rollout, space.candidates, space.values, space.codes, space.memory, space.mask,
+                space.scratch)
+        if GeneratorStream.usable(self.rng):
+            try:
+                action, played = flat_mc_decision_on_stream(state.game.static, state.dynamic, space.work,
+                                                            space.stream.take(self.rng), *rest)
+            finally:
+                space.stream.give_back(self.rng)
+        else:
+            action, played = flat_mc_decision(state.game.static, state.dynamic, space.work, self.rng, *rest)
         self.searches += 1
         self.rollouts_run += int(played)
         return int(action), space.values
@@ -442,22 +785,29 @@ class UCTSearch(SearchPolicy):
         space = self._workspace(state)
         static, root, tree = state.game.static, state.dynamic, self.tree
         c = self.merit(state)
-        uct_start(static, root, tree, space.codes, space.mask, space.scratch)
-        args = (static, root, space.work, self.rng, tree)
-        rest = (c, self.rollout, space.codes, space.memory, space.mask, space.scratch)
-        if self.ms is None:
-            self.rollouts_run += uct_iterations(*args, self.rollouts, *rest)
-        else:
-            deadline = time.perf_counter() + self.ms / 1000.0
-            chunk = 8
-            while True:
-                started = time.perf_counter()
-                self.rollouts_run += uct_iterations(*args, chunk, *rest)
-                now = time.perf_counter()
-                if now >= deadline:
-                    break
-                per_iteration = (now - started) / chunk
-                chunk = int(max(1, min(chunk * 4, (deadline - now) / max(per_iteration, 1e-9) / 2)))
+        uct_start(static, root, tree, space.codes, space.mask, space.scratch, space.tables, space.fast, space.near_root)
+        on_stream = GeneratorStream.usable(self.rng)
+        iterate = uct_iterations_on_stream if on_stream else uct_iterations
+        args = (static, root, space.work, space.stream.take(self.rng) if on_stream else self.rng, tree)
+        rest = (c, self.rollout, space.codes, space.memory, space.mask, space.scratch, space.tables, space.fast,
+                space.near_root, space.near)
+        try:
+            if self.ms is None:
+                self.rollouts_run += iterate(*args, self.rollouts, *rest)
+            else:
+                deadline = time.perf_counter() + self.ms / 1000.0
+                chunk = 8
+                while True:
+                    started = time.perf_counter()
+                    self.rollouts_run += iterate(*args, chunk, *rest)
+                    now = time.perf_counter()
+                    if now >= deadline:
+                        break
+                    per_iteration = (now - started) / chunk
+                    chunk = int(max(1, min(chunk * 4, (deadline - now) / max(per_iteration, 1e-9) / 2)))
+        finally:
+            if on_stream:
+                space.stream.give_back(self.rng)
         self.searches += 1
         side = 1.0 if state.faction_on_move == BLUE else -1.0
         return [int(a) for a in self._line[:best_line(tree, side, self._line)]]

@@ -15,11 +15,13 @@ from hypothesis import strategies as st
 
 from atlatl_marl.engine import rules
 from atlatl_marl.engine.game import Game
-from atlatl_marl.engine.scenario import ScenarioError, load_scenario
+from atlatl_marl.engine.scenario import ScenarioError, generate, load_scenario
 from atlatl_marl.play import ScenarioSource, pit, play_game
 from conftest import SCENARIO_DIRS, make_scenario
 from policies import describe_policies, entries, make_policy, parse_spec
-from policies.search import (PASS, UCTSearch, apply_faction_action, faction_actions, merit_constant)
+from policies.search import (PASS, FlatMonteCarlo, UCTSearch, apply_faction_action, apply_with_near,
+                             codes_with_near, faction_actions, flat_mc_decision, merit_constant, new_tree,
+                             rollout_tables, start_near, uct_iterations, uct_start)
 from test_properties import mixed_scenarios, random_scenarios
 
 NEW_POLICIES = ["passive", "shootback", "flat-mc:rollouts=2", "flat-mc:rollouts=2,rollout=random",
@@ -123,6 +125,78 @@ def test_faction_actions_are_atlatls_legal_actions_and_apply_through_the_unit_on
             assert event.kind in ("move", "fire") and event.faction == faction
             assert all(np.array_equal(a, b) for a, b in zip(state.dynamic, after.dynamic))
         state = after
+
+
+@settings(max_examples=40, deadline=None)
+@given(scenario=st.one_of(random_scenarios, mixed_scenarios(), st.sampled_from(SAMPLES)), seed=st.integers(0, 2**32 - 1))
+def test_the_bitboards_give_faction_actions_and_apply_them_as_the_rules_do(scenario, seed):
+    """The uniform rollout's bitboards, kept up to date move by move, give ``faction_actions``'s
+    codes in its order, and applying a code through them leaves the rules' position."""
+    game = Game(scenario)
+    tables, usable = rollout_tables(game)
+    assert usable == (game.num_actions == rules.NUM_ACTIONS_RING1)
+    if not usable:
+        return
+    state = game.new_initial_state()
+    static, rng = game.static, np.random.default_rng(seed)
+    codes, other = (np.empty(game.num_units * game.num_actions + 1, np.int64) for _ in range(2))
+    mask, scratch = np.empty(game.num_actions, np.int8), np.empty((2, game.grid.size), np.int64)
+    near, fresh = np.zeros((2, game.grid.size), np.int64), np.zeros((2, game.grid.size), np.int64)
+    start_near(static, state.dynamic, tables, near)
+    while not state.is_terminal():
+        start_near(static, state.dynamic, tables, fresh)
+        assert np.array_equal(near, fresh)
+        n = faction_actions(static, state.dynamic, codes, mask, scratch)
+        assert codes_with_near(static, state.dynamic, tables, near, other) == n
+        assert np.array_equal(codes[:n], other[:n])
+        code = int(codes[rng.integers(n)])
+        after = state.clone()
+        assert apply_faction_action(code, static, state.dynamic, scratch)
+        apply_with_near(code, static, after.dynamic, tables, near, scratch)
+        assert all(np.array_equal(a, b) for a, b in zip(state.dynamic, after.dynamic))
+    assert codes_with_near(static, state.dynamic, tables, near, other) == 0
+
+
+@pytest.mark.parametrize("rollout", ["random", "pass-agg"])
+@pytest.mark.parametrize("scenario", [make_scenario(["...", "..."], [("inf", "blue", 0, 0), ("inf", "blue", 1, 1),
+                                                                     ("inf", "red", 2, 0)], max_phases=6)]
+                         + [generate(size, 7) for size in (3, 5)] + SAMPLES[:3], ids=lambda s: s.name or "board")
+def test_the_tree_is_the_same_with_bitboards_and_the_stream_as_without(scenario, rollout):
+    """The fast path (bitboards, the engine's stream standing in for the generator) grows the
+    very tree the plain path does (``faction_actions`` afresh, the generator itself) and leaves
+    the generator where the plain path leaves it."""
+    game = Game(scenario)
+    state = game.new_initial_state()
+    fast = UCTSearch(rollouts=200, rollout=rollout, seed=5)
+    fast.search(state)
+    plain = UCTSearch(rollouts=200, rollout=rollout, seed=5)
+    space = plain._workspace(state)
+    tree = new_tree(201)
+    uct_start(game.static, state.dynamic, tree, space.codes, space.mask, space.scratch, space.tables, False,
+              space.near_root)
+    uct_iterations(game.static, state.dynamic, space.work, plain.rng, tree, 200, plain.merit(state), plain.rollout,
+                   space.codes, space.memory, space.mask, space.scratch, space.tables, False, space.near_root,
+                   space.near)
+    size = int(tree.size[0])
+    assert size == int(fast.tree.size[0])
+    assert all(np.array_equal(a[:size], b[:size]) for a, b in zip(tree[:-1], fast.tree[:-1]))
+    assert plain.rng.bit_generator.state == fast.rng.bit_generator.state
+
+
+@pytest.mark.parametrize("rollout", ["pass-agg", "random"])
+def test_flat_mc_on_the_stream_decides_and_draws_as_from_the_generator(rollout):
+    state = Game(generate(4, 2)).new_initial_state()
+    policy = FlatMonteCarlo(rollouts=3, rollout=rollout, seed=9)
+    rng = np.random.default_rng(9)
+    space = policy._workspace(state)
+    for _ in range(5):
+        values = np.empty(state.game.num_actions)
+        plain = flat_mc_decision(state.game.static, state.dynamic, space.work, rng, 3, policy.rollout,
+                                 space.candidates, values, space.codes, space.memory, space.mask, space.scratch)
+        action, fast_values = policy.act_with_values(state)
+        assert int(plain[0]) == action and np.array_equal(values, fast_values)
+        assert rng.bit_generator.state == policy.rng.bit_generator.state
+        state.apply_action(action)
 
 
 def one_shot_scenario():

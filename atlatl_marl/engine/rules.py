@@ -342,6 +342,21 @@ def apply_decision(action, static, dynamic, scratch):
     Returns ``(did, target, damage_scored, killed, from_hex, to_hex)``; ``did`` is
     ``DID_ILLEGAL`` (and nothing changes) when the action is not legal.
     """
+    result = resolve_decision(action, static, dynamic, scratch)
+    if result[0] != DID_ILLEGAL:
+        advance(static, dynamic)
+    return result
+
+
+@kernel(allocates=False)
+def resolve_decision(action, static, dynamic, scratch):
+    """``apply_decision`` up to, not including, finding the next unit on move (``advance``).
+
+    The unit on move skips, moves or fires and the flags change as ``apply_decision`` says; the
+    clock still names the unit that decided. The search calls it to find the next unit on move
+    from the action masks it keeps up to date (``policies.search``), which is ``advance`` in fewer
+    steps.
+    """
     terrain, unit_type, unit_faction = static.terrain, static.unit_type, static.unit_faction
     unit_strength, unit_hex, unit_alive = dynamic.unit_strength, dynamic.unit_hex, dynamic.unit_alive
     action_hexes, occupant = static.action_hexes, dynamic.occupant
@@ -351,7 +366,6 @@ def apply_decision(action, static, dynamic, scratch):
     here = unit_hex[u]
     if action == SKIP:
         dynamic.unit_skipped[u] = True
-        advance(static, dynamic)
         return DID_SKIP, -1, 0.0, False, -1, -1
     if action < 0 or action >= static.num_actions:
         return DID_ILLEGAL, -1, 0.0, False, here, -1
@@ -402,7 +416,6 @@ def apply_decision(action, static, dynamic, scratch):
     for v in range(unit_faction.shape[0]):  # the faction acted: its skipped units are asked again
         if unit_faction[v] == unit_faction[u]:
             unit_skipped[v] = False
-    advance(static, dynamic)
     return did, target if did == DID_FIRE else -1, scored, killed, here, there
 
 
