@@ -75,7 +75,7 @@ def test_a_second_train_on_one_folder_is_refused(held_run, resume):
 
     run_file = os.path.join(held_run, RUN_FILE)
     if resume:
-        write_run_config(TrainConfig(out=held_run, size=3, obs="local", n_envs=4, steps=400))
+        write_run_config(TrainConfig(preset="lockstep", out=held_run, size=3, obs="local", n_envs=4, steps=400))
     before = open(run_file).read() if resume else None
     args = ["train", "--resume", "--out", held_run, "--threads", "1", "--no-progress"] if resume else \
         RESUMABLE + ["--out", held_run]
@@ -89,12 +89,12 @@ def test_a_fresh_run_checks_for_a_run_under_its_lock(tmp_path):
     from atlatl_marl.learn.config import TrainConfig
     from atlatl_marl.learn.train import train
 
-    config = TrainConfig(out=str(tmp_path / "run"), size=3, obs="local", n_envs=4, steps=400, seed=1)
+    config = TrainConfig(preset="lockstep", out=str(tmp_path / "run"), size=3, obs="local", n_envs=4, steps=400, seed=1)
     os.makedirs(config.out)
     write_run_config(config)
     before = open(os.path.join(config.out, RUN_FILE)).read()
     with pytest.raises(UsageError, match="already holds a run"):
-        train(TrainConfig(out=config.out, size=3, obs="local", n_envs=4, steps=400, seed=2))
+        train(TrainConfig(preset="lockstep", out=config.out, size=3, obs="local", n_envs=4, steps=400, seed=2))
     assert open(os.path.join(config.out, RUN_FILE)).read() == before
 
 
@@ -104,7 +104,7 @@ def test_a_run_refused_before_it_began_leaves_no_folder(tmp_path):
 
     out = tmp_path / "never"
     with pytest.raises(AtlatlError):
-        train(TrainConfig(out=str(out), size=3, obs="local", n_envs=4, steps=400, opponent="alien"))
+        train(TrainConfig(preset="lockstep", out=str(out), size=3, obs="local", n_envs=4, steps=400, opponent="alien"))
     assert not out.exists()
 
 
@@ -128,7 +128,7 @@ def test_run_files_that_are_not_regular_files_are_one_line(tmp_path, which, kind
 
     out = str(tmp_path / "run")
     os.makedirs(os.path.join(out, CHECKPOINT_DIR))
-    write_run_config(TrainConfig(out=out, size=3, obs="local", n_envs=4, steps=400))
+    write_run_config(TrainConfig(preset="lockstep", out=out, size=3, obs="local", n_envs=4, steps=400))
     _special(os.path.join(out, which), kind)
     line = error_line(run_cli(["train", "--resume", "--out", out, "--threads", "1", "--no-progress"],
                               timeout=60, memory_gb=3))
@@ -286,7 +286,7 @@ def test_a_full_disk_during_training_is_one_line(tmp_path, monkeypatch):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), path)
 
     monkeypatch.setattr(checkpoints, "atomic_write", full)
-    config = TrainConfig(out=str(tmp_path / "run"), size=3, obs="local", n_envs=4, steps=400, learning_starts=50,
+    config = TrainConfig(preset="lockstep", out=str(tmp_path / "run"), size=3, obs="local", n_envs=4, steps=400, learning_starts=50,
                          checkpoint_every=200, eval_every=0, eval_games=0, tensorboard=False, progress=False, threads=1)
     with pytest.raises(UsageError) as info:
         train(config)

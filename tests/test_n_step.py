@@ -114,7 +114,7 @@ def test_n_step_reaches_both_dqns_buffers_and_the_run_files(tmp_path):
     from atlatl_marl.learn.train import build_model, make_training_env, train
 
     for algo in ("masked-dqn", "dqn"):
-        config = TrainConfig(out=str(tmp_path / algo), obs="local", size=3, n_envs=4, steps=400, learning_starts=50,
+        config = TrainConfig(preset="lockstep", out=str(tmp_path / algo), obs="local", size=3, n_envs=4, steps=400, learning_starts=50,
                              algo=algo, n_step=3, eval_every=0, eval_games=0, checkpoint_every=0, progress=False,
                              tensorboard=False, threads=1)
         model = build_model(config, make_training_env(config, seed=0), "cpu")

@@ -228,7 +228,7 @@ def test_train_options_are_the_config_fields():
     assert (defaults.size, defaults.scenario) == (3, None)
     config = TrainConfig(**_train_options(["--scenario", "x.scn", "--lr", "0.001", "--envs", "2", "--buffer", "50",
                                            "--target-update", "7", "--final-eps", "0.2", "--frame-stack", "3",
-                                           "--no-tensorboard", "--no-progress", "--algo", "masked-dqn"]))
+                                           "--no-tensorboard", "--no-progress", "--algo", "masked-dqn", "--preset", "lockstep"]))
     assert (config.size, config.scenario) == (None, "x.scn")
     assert (config.learning_rate, config.n_envs, config.buffer_size, config.target_update_interval) == (0.001, 2, 50, 7)
     assert (config.exploration_final_eps, config.frame_stack, config.algo) == (0.2, 3, "masked-dqn")
@@ -239,7 +239,7 @@ def test_train_config_checks_its_fields():
     with pytest.raises(UsageError, match="algo"):
         TrainConfig(out="x", algo="ppo")
     with pytest.raises(UsageError, match="steps must be at least 0"):
-        TrainConfig(out="x", steps=-1)
+        TrainConfig(preset="lockstep", out="x", steps=-1)
     with pytest.raises(UsageError, match="steps=0 trains nothing without a teacher"):
         TrainConfig(out="x", preset="lockstep", steps=0)
 
@@ -355,9 +355,12 @@ def test_presets_fill_only_what_is_left_out():
     from atlatl_marl.learn.config import PRESETS
 
     default = TrainConfig(out="x")
-    assert default.preset == "lockstep"
-    assert all(getattr(default, k) == v for k, v in PRESETS["lockstep"].items() if k != "buffer_size")
-    assert default.buffer_size == min(PRESETS["lockstep"]["buffer_size"], default.steps) == 200_000  # capped
+    assert default.preset == "search" and default.has_teacher and default.steps == 0
+    assert all(getattr(default, k) == v for k, v in PRESETS["search"].items() if k != "buffer_size")
+    lockstep = TrainConfig(out="x", preset="lockstep")
+    assert all(getattr(lockstep, k) == v for k, v in PRESETS["lockstep"].items() if k != "buffer_size")
+    assert lockstep.buffer_size == min(PRESETS["lockstep"]["buffer_size"], lockstep.steps) == 200_000  # capped
+    assert not lockstep.has_teacher and lockstep.interface == "paper"
     paper = TrainConfig(out="x", preset="paper", train_freq=1)
     assert (paper.algo, paper.net, paper.n_envs, paper.train_freq, paper.gradient_steps) == ("dqn", "paper", 1, 1, 1)
     assert paper.learning_starts == 10_000 and paper.exploration_fraction == 1.0
@@ -406,7 +409,7 @@ def test_lockstep_training_run(tmp_path):
     plays as model:PATH."""
     from atlatl_marl.envs.vector import AtlatlVecEnv
 
-    config = TrainConfig(out=str(tmp_path / "lockstep"), obs="local", size=3, n_envs=8, steps=800,
+    config = TrainConfig(preset="lockstep", out=str(tmp_path / "lockstep"), obs="local", size=3, n_envs=8, steps=800,
                          learning_starts=100, eval_every=400, eval_games=10, checkpoint_every=0, progress=False,
                          tensorboard=False, threads=1)
     env = make_training_env(config, seed=0)
@@ -422,15 +425,16 @@ def test_lockstep_training_run(tmp_path):
 
 
 def test_lockstep_falls_back_where_it_cannot_play(tmp_path):
-    stacked = TrainConfig(out="x", obs="local", size=3, n_envs=2, frame_stack=2)
+    stacked = TrainConfig(out="x", preset="lockstep", obs="local", size=3, n_envs=2, frame_stack=2)
     env = make_training_env(stacked, seed=0)
     assert type(env).__name__ == "DummyVecEnv"
     with pytest.raises(UsageError, match="lockstep"):
-        make_training_env(TrainConfig(out="x", size=3, vec_env="lockstep", opponent="dqn:model.pt"), seed=0)
+        make_training_env(TrainConfig(out="x", preset="lockstep", size=3, vec_env="lockstep", opponent="dqn:model.pt"),
+                          seed=0)
 
 
 def test_a_time_limit_stops_training_and_keeps_the_model(tmp_path):
-    config = TrainConfig(out=str(tmp_path / "timed"), obs="local", size=3, n_envs=4, steps=10**6, learning_starts=10,
+    config = TrainConfig(preset="lockstep", out=str(tmp_path / "timed"), obs="local", size=3, n_envs=4, steps=10**6, learning_starts=10,
                          max_minutes=0.02, eval_every=0, eval_games=0, checkpoint_every=0, progress=False,
                          tensorboard=False, threads=1)
     meta = train(config).metadata
@@ -442,7 +446,7 @@ def test_a_time_limit_stops_training_and_keeps_the_model(tmp_path):
 def test_a_resumed_run_has_only_the_time_its_first_part_left(tmp_path, monkeypatch):
     """--max-minutes bounds the run's whole wall time: resumed from a checkpoint saved after
     (as if) an hour, a one-minute run stops at once instead of training another minute."""
-    config = TrainConfig(out=str(tmp_path / "resumed"), obs="local", size=3, n_envs=4, steps=4000, learning_starts=10,
+    config = TrainConfig(preset="lockstep", out=str(tmp_path / "resumed"), obs="local", size=3, n_envs=4, steps=4000, learning_starts=10,
                          max_minutes=1.0, eval_every=0, eval_games=0, checkpoint_every=400, progress=False,
                          tensorboard=False, threads=1)
     train(dataclasses.replace(config, steps=800))  # leaves a checkpoint at 800 steps
@@ -458,7 +462,7 @@ def test_a_resumed_run_has_only_the_time_its_first_part_left(tmp_path, monkeypat
 def test_a_warm_start_imitates_pass_agg_before_training(tmp_path):
     """The Q-network first learns to rank Pass-Agg's decisions first (a random one agrees on
     about a third of them); the warm start's time counts in the run's wall time."""
-    config = TrainConfig(out=str(tmp_path / "warm"), obs="local", size=3, n_envs=4, steps=300, learning_starts=50,
+    config = TrainConfig(preset="lockstep", out=str(tmp_path / "warm"), obs="local", size=3, n_envs=4, steps=300, learning_starts=50,
                          demonstrations=2000, imitation_updates=300, eval_every=0, eval_games=0, checkpoint_every=0,
                          progress=False, tensorboard=False, threads=1)
     meta = train(config).metadata
@@ -466,7 +470,7 @@ def test_a_warm_start_imitates_pass_agg_before_training(tmp_path):
     assert meta["wall_seconds"] >= meta["warm_start"]["seconds"]
     assert meta["warm_start"]["target"] == "ranking"
     with pytest.raises(UsageError, match="warm-starts DQN"):
-        train(TrainConfig(out=str(tmp_path / "ppo"), obs="local", size=3, algo="maskable-ppo", n_envs=4, steps=512,
+        train(TrainConfig(preset="lockstep", out=str(tmp_path / "ppo"), obs="local", size=3, algo="maskable-ppo", n_envs=4, steps=512,
                           ppo_n_steps=64, demonstrations=100, eval_every=0, eval_games=0, checkpoint_every=0,
                           progress=False, tensorboard=False, threads=1))
 
@@ -494,7 +498,7 @@ def test_the_returns_warm_start_ranks_pass_agg_first_on_the_returns_scale():
     from atlatl_marl.learn.train import build_model, make_training_env
     from atlatl_marl.learn.warm_start import collect_demonstrations, imitate
 
-    config = TrainConfig(out="unused", obs="local", size=3, n_envs=2, steps=1000, threads=1)
+    config = TrainConfig(preset="lockstep", out="unused", obs="local", size=3, n_envs=2, steps=1000, threads=1)
     observations, actions, masks, returns = collect_demonstrations(config, 1500, seed=5)
     assert returns.shape == (1500,) and returns.min() > 0  # the paper's reward is never negative
     fitted = {}
@@ -531,7 +535,7 @@ def test_one_local_model_trains_across_sizes(tmp_path):
     the model is saved as any other (it plays any size)."""
     from atlatl_marl.learn.warm_start import collect_demonstrations
 
-    config = TrainConfig(out=str(tmp_path / "mixed"), obs="local", size=5, sizes=[5, 3], n_envs=4, steps=400,
+    config = TrainConfig(preset="lockstep", out=str(tmp_path / "mixed"), obs="local", size=5, sizes=[5, 3], n_envs=4, steps=400,
                          learning_starts=100, demonstrations=60, imitation_updates=5, eval_every=0, eval_games=0,
                          checkpoint_every=0, progress=False, tensorboard=False, threads=1)
     assert config.sizes == (3, 5)
@@ -563,7 +567,7 @@ def test_a_kept_warm_start_loss_holds_pass_aggs_ranking_through_training(tmp_pat
                   eval_every=0, eval_games=0, progress=False, tensorboard=False, threads=1, learning_rate=5e-3)
     agreement = {}
     for weight in (0.0, 1.0):
-        config = TrainConfig(out=str(tmp_path / f"w{weight}"), steps=3000, checkpoint_every=1500,
+        config = TrainConfig(preset="lockstep", out=str(tmp_path / f"w{weight}"), steps=3000, checkpoint_every=1500,
                              imitation_weight=weight, **common)
         train(config)
         obs, actions, masks, _ = collect_demonstrations(config, 1500, seed=99)  # other games than the fit's
@@ -586,7 +590,7 @@ def test_a_kept_warm_start_loss_holds_pass_aggs_ranking_through_training(tmp_pat
     with pytest.raises(UsageError, match="imitation_weight"):
         TrainConfig(out="unused", imitation_weight=1.0)
     with pytest.raises(UsageError, match="imitation_weight"):
-        TrainConfig(out="unused", demonstrations=10, imitation_decay_steps=100)
+        TrainConfig(preset="lockstep", out="unused", demonstrations=10, imitation_decay_steps=100)
 
 
 @pytest.mark.parametrize("weight, decay_steps, steps, expected", [
@@ -613,7 +617,7 @@ def test_a_decayed_kept_loss_stops_drawing_demonstrations(tmp_path, monkeypatch)
         return real(*args, **kwargs)
 
     monkeypatch.setattr(masked_dqn, "large_margin_loss", counted)
-    config = TrainConfig(out=str(tmp_path / "decay"), obs="local", size=3, n_envs=4, steps=2000, learning_starts=50,
+    config = TrainConfig(preset="lockstep", out=str(tmp_path / "decay"), obs="local", size=3, n_envs=4, steps=2000, learning_starts=50,
                          train_freq=4, gradient_steps=1, demonstrations=200, imitation_updates=10,
                          imitation_weight=1.0, imitation_decay_steps=600, eval_every=0, eval_games=0,
                          checkpoint_every=0, progress=False, tensorboard=False, threads=1)

@@ -35,15 +35,15 @@ PRESETS = {
     "search": dict(algo="masked-dqn", net="small", steps=0, n_envs=64, vec_env="auto", buffer_size=300_000,
                    learning_starts=5_000, exploration_fraction=0.2, train_freq=1, gradient_steps=4, ppo_n_steps=128,
                    checkpoint_every=100_000, eval_every=50_000, teacher="flat-mc:rollouts=32",
-                   teacher_labels=240_000, teacher_rounds=12, teacher_updates=2_000),
+                   teacher_labels=240_000, teacher_rounds=12, teacher_updates=2_000, interface="free"),
     "lockstep": dict(algo="masked-dqn", net="small", steps=200_000, n_envs=64, vec_env="auto",
                      buffer_size=300_000, learning_starts=5_000, exploration_fraction=0.2, train_freq=1,
                      gradient_steps=4, ppo_n_steps=128, checkpoint_every=100_000, eval_every=50_000, teacher="none",
-                     teacher_labels=0, teacher_rounds=1, teacher_updates=0),
+                     teacher_labels=0, teacher_rounds=1, teacher_updates=0, interface="paper"),
     "paper": dict(algo="dqn", net="paper", steps=100_000, n_envs=1, vec_env="dummy", buffer_size=1_000_000,
                   learning_starts=10_000, exploration_fraction=1.0, train_freq=4, gradient_steps=1,
                   ppo_n_steps=2048, checkpoint_every=10_000, eval_every=10_000, teacher="none", teacher_labels=0,
-                  teacher_rounds=1, teacher_updates=0),
+                  teacher_rounds=1, teacher_updates=0, interface="paper"),
 }
 #: The teacher setting that means none.
 NO_TEACHER = "none"
@@ -234,11 +234,12 @@ class TrainConfig:
                                        "(the local observation and the lockstep env; the games are split evenly "
                                        "among the sizes, and evaluations play --size)")
     scenario: str | None = setting(default=None, group="scenario", help="one Atlatl .scn scenario file")
-    preset: str = setting("--preset", default="lockstep", choices=tuple(PRESETS),
+    preset: str = setting("--preset", default="search", choices=tuple(PRESETS),
                           sweep=True,
-                          help="where the settings left out come from: lockstep (masked DQN over 64 "
-                               "lockstep envs, one update per 16 steps) or paper (the paper's DQN, "
-                               "unchanged); each such option lists both presets' values")
+                          help="where the settings left out come from: search (learn from a flat "
+                               "Monte-Carlo search's labels, expert iteration, no DQN after), lockstep "
+                               "(masked DQN over 64 lockstep envs, one update per 16 steps) or paper (the "
+                               "paper's DQN, unchanged); each such option lists every preset's value")
     obs: str = setting("--obs", default="local", choices=("local", "global"), help="observation")
     net: str = setting("--net", preset=True, choices=("paper", "small"), help="network")
     algo: str = setting("--algo", preset=True, choices=ALGOS,
@@ -251,8 +252,10 @@ class TrainConfig:
     opponent: str = setting("--opponent", default="pass-agg", help="opponent policy name")
     reward: str = setting("--reward", default="paper", choices=("paper", "atlatl", "raw"),
                           help="paper's engineered reward, Atlatl's variant, or the raw score delta")
-    interface: str = setting("--interface", default="paper", choices=("paper", "free"),
-                             help="paper: each unit once per phase in unit order; free: every rules decision")
+    interface: str = setting("--interface", preset=True, choices=("paper", "free"),
+                             help="paper: each unit once per phase in unit order (a skip is final for the "
+                                  "phase); free: every rules decision (a skipped unit is asked again after "
+                                  "another acts, as the searches plan)")
     frame_stack: int = setting("--frame-stack", default=1, metavar="K", minimum=1, maximum=MAX_FRAME_STACK,
                                help="stack the last K observations (SuperSuit) on the channel axis")
     n_envs: int = setting("--envs", preset=True, minimum=1, maximum=MAX_ENVS, hyperparameter=True,

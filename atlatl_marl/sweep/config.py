@@ -61,6 +61,8 @@ class SweepConfig:
                             help="levels, e.g. 3-12 or 3,5,8")
     models: tuple = setting("--models", default=DEFAULT_MODELS, parse=parse_models,
                             help=f"comma list of {', '.join(MODELS)}")
+    preset: str = derived(TrainConfig, "preset", default="lockstep",
+                          help="where the training settings left out come from (see atlatl train --help)")
     train_steps: int = derived(TrainConfig, "steps", "--train-steps", default=20_000,
                                help="DQN steps per trained model")
     eval_games: int = setting("--eval-games", default=1000, minimum=2, help="games per evaluation cell")
