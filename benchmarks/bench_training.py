@@ -138,7 +138,8 @@ def bench_any(args) -> int:
                             "tensorboard": False, "progress": False, "eval_every": 0, "checkpoint_every": 0})
     per_call = config.n_envs * (config.ppo_n_steps if config.algo == "maskable-ppo" else config.train_freq)
     warmup = max(args.warmup, 2 * per_call)
-    config = replace(config, steps=warmup + args.measure, learning_starts=min(config.learning_starts, warmup // 2),
+    # the updates of DQN are what is timed here: a preset's teacher is left out
+    config = replace(config, teacher="none", steps=warmup + args.measure, learning_starts=min(config.learning_starts, warmup // 2),
                      exploration_initial_eps=MEASURE_EPS, exploration_final_eps=MEASURE_EPS)
     r = measure(config, warmup, args.measure)
     where = f"L={config.size}" if config.scenario is None else config.scenario

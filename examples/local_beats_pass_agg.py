@@ -1,6 +1,6 @@
 """The paper's headline on a CPU: a Local model against Pass-Agg at L = 3, 4 and 5, several seeds.
 
-Each (level, seed) is one `atlatl train` run with the default (lockstep) preset: masked DQN over
+Each (level, seed) is one `atlatl train --preset lockstep` run: masked DQN over
 64 lockstep games, the small network, the local observation, blue against Pass-Agg. A finished
 run is reused (its saved settings must be the ones asked for) and a killed run resumes from its
 checkpoint, so the script can be stopped and started again. Every model then plays `--games`
@@ -59,7 +59,7 @@ def run_dir(args, level, seed):
 
 def train_command(args, level, seed):
     """The `atlatl train` command of one run."""
-    return [sys.executable, "-m", "atlatl_marl", "train", "--size", str(level), "--obs", "local",
+    return [sys.executable, "-m", "atlatl_marl", "train", "--preset", "lockstep", "--size", str(level), "--obs", "local",
             "--steps", str(args.steps), "--seed", str(seed), "--out", run_dir(args, level, seed),
             "--eval-every", "50000", "--eval-games", "300", "--checkpoint-every", str(args.checkpoint_every),
             "--no-progress", "--threads", "1"] + (["--max-minutes", str(args.max_minutes)] if args.max_minutes else []) \

@@ -13,7 +13,7 @@ from atlatl_marl.cli import main, missing_extra_message
 from atlatl_marl.engine import compile as compile_module
 from atlatl_marl.learn.checkpoints import RUN_FILE
 
-TRAIN = ["train", "--size", "3", "--obs", "local", "--envs", "4", "--steps", "300", "--learning-starts", "50",
+TRAIN = ["train", "--preset", "lockstep", "--size", "3", "--obs", "local", "--envs", "4", "--steps", "300", "--learning-starts", "50",
          "--checkpoint-every", "0", "--eval-every", "0", "--eval-games", "0", "--no-tensorboard", "--threads", "1"]
 
 

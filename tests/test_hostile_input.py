@@ -721,7 +721,7 @@ def test_fuzzed_model_configs_load_or_get_one_line(tmp_path, tiny_weights, data)
 
 # --- damaged runs, conflicting options, folders that are files: one line each --------------------
 
-RESUMABLE = ["train", "--size", "3", "--obs", "local", "--envs", "4", "--steps", "400", "--learning-starts", "50",
+RESUMABLE = ["train", "--preset", "lockstep", "--size", "3", "--obs", "local", "--envs", "4", "--steps", "400", "--learning-starts", "50",
              "--checkpoint-every", "200", "--eval-every", "0", "--eval-games", "0", "--no-tensorboard",
              "--no-progress", "--threads", "1"]
 
@@ -812,7 +812,7 @@ def test_resume_works_on_the_folder_given(tmp_path):
     from atlatl_marl.cli import main
 
     original, copy = str(tmp_path / "original"), str(tmp_path / "copy")
-    options = ["train", "--size", "3", "--obs", "local", "--envs", "4", "--steps", "400", "--learning-starts", "50",
+    options = ["train", "--preset", "lockstep", "--size", "3", "--obs", "local", "--envs", "4", "--steps", "400", "--learning-starts", "50",
                "--checkpoint-every", "100", "--eval-every", "0", "--eval-games", "0", "--no-tensorboard",
                "--no-progress", "--threads", "1"]
     assert main(options + ["--out", original]) == 0
@@ -951,7 +951,7 @@ def test_a_killed_sweep_takes_its_workers_with_it_and_holds_its_folder(tmp_path)
 LONG_COMMANDS = {
     "pit": ["pit", "--size", "12", "--games", "10000000", "--no-progress"],
     "pit, 2 workers": ["pit", "--size", "12", "--games", "10000000", "--workers", "2", "--no-progress"],
-    "train": ["train", "--size", "5", "--obs", "local", "--steps", "10000000", "--envs", "8", "--no-progress",
+    "train": ["train", "--preset", "lockstep", "--size", "5", "--obs", "local", "--steps", "10000000", "--envs", "8", "--no-progress",
               "--no-tensorboard", "--threads", "1", "--eval-every", "0", "--eval-games", "0"],
 }
 
@@ -1102,7 +1102,7 @@ def test_a_sweep_without_its_plot_extra_stops_before_any_training(monkeypatch, t
 
 
 @pytest.mark.parametrize("argv", [
-    ["train", "--size", "3", "--steps", "400", "--learning-starts", "50", "--envs", "4", "--out", "/proc/atlatl-x"],
+    ["train", "--preset", "lockstep", "--size", "3", "--steps", "400", "--learning-starts", "50", "--envs", "4", "--out", "/proc/atlatl-x"],
     ["sweep", "--levels", "3", "--models", "rule-based", "--out", "/proc/atlatl-y"],
 ])
 def test_a_folder_that_cannot_be_made_is_one_line(argv, capsys):

@@ -176,7 +176,7 @@ def test_resume_after_sigkill(tmp_path):
     out = str(tmp_path / "killed")
     cli = "import sys; from atlatl_marl.cli import main; sys.exit(main())"  # the `atlatl` command
     base = [sys.executable, "-c", cli, "train", "--out", out, "--threads", "1", "--no-progress"]
-    args = base + ["--size", "3", "--obs", "global", "--net", "small", "--steps", "1280",
+    args = base + ["--preset", "lockstep", "--size", "3", "--obs", "global", "--net", "small", "--steps", "1280",
                    "--learning-starts", "50", "--checkpoint-every", "200", "--eval-every", "0",
                    "--eval-games", "0", "--no-tensorboard"]
     # the first run holds still once its first checkpoint is saved, so that it is surely alive
@@ -257,7 +257,7 @@ def test_library_errors_name_settings_and_the_command_line_names_flags(tmp_path,
     assert main(["train", "--imitation-weight", "1", "--out", str(tmp_path / "r")]) == 2
     err = capsys.readouterr().err
     assert "--imitation-weight keeps" in err and "--demonstrations and --algo masked-dqn" in err
-    assert main(["train", "--steps", "100", "--out", str(tmp_path / "r2"), "--no-tensorboard"]) == 2
+    assert main(["train", "--preset", "lockstep", "--steps", "100", "--out", str(tmp_path / "r2"), "--no-tensorboard"]) == 2
     assert "--steps 100 leaves no gradient update" in capsys.readouterr().err
     assert main(["sweep", "--out", str(tmp_path / "s"), "--levels", "3", "--models", "local", "--train-steps", "100",
                  "--eval-games", "2", "--no-progress", "--demonstrations", "10", "--imitation-decay-steps", "5"]) == 2
