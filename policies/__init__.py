@@ -19,7 +19,7 @@ from __future__ import annotations
 import importlib
 
 from .registry import (Option, PolicyEntry, compiled_policy_names, describe_policies, entries, is_model_name,
-                       make_policy, parse_spec, policy_names, register)
+                       lockstep_opponent, make_policy, parse_spec, policy_names, register)
 
 #: Classes importable from here, each from its module on first use (``from policies import PassAgg``).
 _LAZY = {"Policy": "base", "SeededPolicy": "base", "PassAgg": "pass_agg", "RandomActor": "random_actor",
@@ -34,4 +34,4 @@ def __getattr__(name: str):
 
 
 __all__ = ["Option", "PolicyEntry", "compiled_policy_names", "describe_policies", "entries", "is_model_name",
-           "make_policy", "parse_spec", "policy_names", "register", *_LAZY]
+           "lockstep_opponent", "make_policy", "parse_spec", "policy_names", "register", *_LAZY]

@@ -176,6 +176,21 @@ def compiled_policy_names() -> tuple[str, ...]:
     return tuple(e.name for e in _ENTRIES.values() if e.fast_kind is not None)
 
 
+def lockstep_opponent(spec) -> bool:
+    """Whether a compiled loop (the lockstep vector env) can play the policy ``spec`` names as
+    its opponent: a built-in by name, or a valid ``flat-mc`` spec (its kernel is lent its work
+    arrays, ``policies.search.OpponentRoom``)."""
+    if not isinstance(spec, str):
+        return False
+    if spec in compiled_policy_names():
+        return True
+    try:
+        entry, _ = parse_spec(spec)
+    except ValueError:
+        return False
+    return entry.name == "flat-mc"
+
+
 def is_model_name(spec: str) -> bool:
     """Whether ``spec`` names a policy that answers in batches (a trained model)."""
     name, sep, _ = str(spec).partition(":")

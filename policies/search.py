@@ -44,7 +44,7 @@ from atlatl_marl.engine.rules import (BLUE, CLOCK_FACTION, CLOCK_ON_MOVE, CLOCK_
                                       resolve_decision, unit_action_mask)
 from atlatl_marl.engine.random_stream import (STREAM_HAS_UINT32, STREAM_INC_HIGH, STREAM_INC_LOW, STREAM_SIZE,
                                               STREAM_STATE_HIGH, STREAM_STATE_LOW, STREAM_UINT32, as_stream)
-from atlatl_marl.engine.state import copy_dynamic
+from atlatl_marl.engine.state import GameDynamic, copy_dynamic, new_dynamic
 
 from .base import SeededPolicy
 from .builtin import play_loop
@@ -423,6 +423,34 @@ def flat_mc_decision_on_stream(static, root, work, stream, rollouts, rollout, ca
                             memory, mask, scratch)
 
 
+# -- a search as a compiled loop's opponent ------------------------------------------------------
+
+class OpponentRoom(NamedTuple):
+    """A search lent to a compiled loop as its opponent (the lockstep vector env,
+    ``atlatl_marl.envs.learner.play_until_learner``): its settings and its work arrays, sized for
+    the loop's largest game; the generator is the loop's, one a game."""
+
+    rollouts: int
+    rollout: int  # the rollout kind (policies.kinds)
+    work: GameDynamic  # the largest game's shapes; a game uses its first units
+    candidates: np.ndarray  # int64 (num_actions,)
+    values: np.ndarray  # float64 (num_actions,)
+    codes: np.ndarray  # int64 (max units * num_actions + 1,)
+    memory: np.ndarray  # int64 (2, 2)
+
+
+@kernel(allocates=False)
+def opponent_decision(static, dynamic, rng, room, mask, scratch):
+    """The lent search's decision about the unit on move: what its policy's ``act`` decides from
+    the same position with the same generator."""
+    n = dynamic.unit_strength.shape[0]
+    w = room.work
+    work = GameDynamic(w.unit_strength[:n], w.unit_hex[:n], w.unit_alive[:n], w.unit_done[:n], w.unit_skipped[:n],
+                       w.occupant, w.city_owner, w.clock, w.score)
+    return flat_mc_decision(static, dynamic, work, rng, room.rollouts, room.rollout, room.candidates, room.values,
+                            room.codes, room.memory, mask, scratch)[0]
+
+
 # -- UCT ------------------------------------------------------------------------------------------
 
 class SearchTree(NamedTuple):
@@ -722,6 +750,13 @@ class FlatMonteCarlo(SearchPolicy):
     def act(self, state: GameState) -> int:
         return self.act_with_values(state)[0]
 
+    def opponent_room(self, max_units: int, hexes: int, num_actions: int) -> OpponentRoom:
+        """This policy as a compiled loop's opponent, for games of at most ``max_units`` units on
+        ``hexes`` hexes (``opponent_decision``)."""
+        return OpponentRoom(self.rollouts, self.rollout, new_dynamic(max_units, hexes),
+                            np.empty(num_actions, np.int64), np.empty(num_actions, np.float64),
+                            np.empty(max_units * num_actions + 1, np.int64), np.full((2, 2), -1, np.int64))
+
     def act_with_values(self, state: GameState) -> tuple[int, np.ndarray]:
         """The decision and each action's mean play-out score for the faction on move (-inf:
         illegal), the array being the policy's own, overwritten by the next decision."""
@@ -835,5 +870,5 @@ class UCTSearch(SearchPolicy):
         return SKIP
 
 
-__all__ = ["FlatMonteCarlo", "UCTSearch", "PASS", "faction_actions", "apply_faction_action",
+__all__ = ["FlatMonteCarlo", "UCTSearch", "OpponentRoom", "opponent_decision", "PASS", "faction_actions", "apply_faction_action",
            "merit_constant", "new_tree", "uct_start", "uct_iterations", "best_line", "flat_mc_decision"]

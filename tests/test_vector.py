@@ -166,6 +166,27 @@ def test_lockstep_env_plays_the_wrappers_games(kwargs):
     assert assert_same_games(kwargs) > 0  # some games finished and were reset
 
 
+SEARCH_OPPONENTS = [
+    dict(size=4, observation="global", opponent="flat-mc:rollouts=2"),
+    dict(size=3, observation="local", learner="red", opponent="flat-mc:rollouts=2,rollout=random"),
+    dict(size=5, observation="local", opponent="flat-mc:rollouts=1,rollout=random-uniform", interface="free"),
+]
+
+
+@needs_sb3
+@pytest.mark.parametrize("kwargs", SEARCH_OPPONENTS, ids=lambda k: "-".join(f"{v}" for v in k.values()))
+def test_lockstep_env_with_a_search_opponent_plays_the_wrappers_games(kwargs):
+    """flat-mc decides inside the lockstep kernel, lent its work arrays, as its policy object
+    decides in the single-agent env: the same games from the same seeds."""
+    assert assert_same_games(kwargs, steps=80) > 0
+
+
+@needs_sb3
+def test_lockstep_env_with_a_search_opponent_on_a_scenario_file(samples):
+    assert_same_games(dict(scenario=samples_path(samples, "mobile-defense.scn"), observation="local",
+                           opponent="flat-mc:rollouts=1"), steps=60)
+
+
 @needs_sb3
 @pytest.mark.parametrize("name,observation", [("mobile-defense.scn", "local"), ("harder.scn", "global")])
 def test_lockstep_env_on_a_scenario_file(samples, name, observation):

@@ -8,7 +8,8 @@ each of its games inside one compiled loop, so both play, skip and reward alike 
   the unit, using up its turn);
 * :func:`play_until_learner`: the opponent's decisions and the learner's automatic skips until
   the learner has a fresh decision; it stops early, handing the move back to the caller, when
-  the opponent is a Python policy (:data:`EXTERNAL_OPPONENT`);
+  the opponent is a Python policy (:data:`EXTERNAL_OPPONENT`); a search opponent
+  (:data:`SEARCH_OPPONENT`) decides through the room it is lent (``policies.search``);
 * :func:`step_reward` and :func:`transition_reward`: the reward of one learner step.
 
 The settings the kernels read are one :class:`LearnerRules` tuple.
@@ -23,6 +24,7 @@ from atlatl_marl.engine.random_stream import as_stream
 from atlatl_marl.engine.rules import (BLUE, CLOCK_FACTION, CLOCK_ON_MOVE, SKIP, apply_decision, faction_strength,
                                       legal_action_mask)
 from policies.builtin import policy_decision
+from policies.search import opponent_decision
 from policies.turns import had_turn, mark_turn
 
 #: The paper's terminal bonus, added on the game's final transition.
@@ -37,6 +39,10 @@ SEED_BOUND = 2**63 - 1
 #: The opponent code of a policy the kernels cannot call (any Python policy object): the caller
 #: plays its decisions, each time :func:`play_until_learner` stops with the opponent on move.
 EXTERNAL_OPPONENT = -1
+#: The opponent code of a search (``flat-mc``) played inside the kernels: its settings and work
+#: arrays come as the ``search`` argument of :func:`play_until_learner`
+#: (``policies.search.OpponentRoom``), which is None for every other opponent.
+SEARCH_OPPONENT = -2
 
 
 class LearnerRules(NamedTuple):
@@ -44,7 +50,7 @@ class LearnerRules(NamedTuple):
 
     learner: int  # rules.BLUE or rules.RED
     paper_interface: bool  # the learner decides each unit once a phase
-    opponent: int  # the opponent's fast_kind (policies.builtin), or EXTERNAL_OPPONENT
+    opponent: int  # the opponent's fast_kind (policies.builtin), EXTERNAL_OPPONENT or SEARCH_OPPONENT
     reward: int  # REWARD_PAPER, REWARD_ATLATL or REWARD_RAW
 
 
@@ -60,20 +66,27 @@ def learner_action(action, static, dynamic, learner_memory, mask, scratch):
 
 
 @kernel(allocates=False)
-def play_until_learner(static, dynamic, rules, opp_stream, opp_memory, learner_memory, mask, scratch):
-    """Play the opponent's decisions (``rules.opponent``'s kernel, drawing from the generator
-    whose state is ``opp_stream``) and the learner's automatic skips of units it has decided
-    this phase (paper interface), until the learner has a fresh decision or the game is over
-    (False), or until an external opponent is on move (True: the caller plays its decision and
-    calls again)."""
+def play_until_learner(static, dynamic, rules, opp_stream, opp_memory, learner_memory, mask, scratch, search):
+    """Play the opponent's decisions (``rules.opponent``'s kernel, or the search lent as
+    ``search``, drawing from the generator whose state is ``opp_stream``) and the learner's
+    automatic skips of units it has decided this phase (paper interface), until the learner has
+    a fresh decision or the game is over (False), or until an external opponent is on move
+    (True: the caller plays its decision and calls again).
+
+    ``search`` is None unless the opponent is a search: numba then compiles this kernel without
+    the search's code (it prunes the branch on a None argument), as it was before searches
+    could be lent."""
     clock = dynamic.clock
     learner = rules.learner
     while clock[CLOCK_ON_MOVE] >= 0:
         if clock[CLOCK_FACTION] != learner:
             if rules.opponent == EXTERNAL_OPPONENT:
                 return True
-            action = policy_decision(rules.opponent, static, dynamic, as_stream(opp_stream), opp_memory, mask,
-                                     scratch)
+            if search is not None:
+                action = opponent_decision(static, dynamic, as_stream(opp_stream), search, mask, scratch)
+            else:
+                action = policy_decision(rules.opponent, static, dynamic, as_stream(opp_stream), opp_memory, mask,
+                                         scratch)
             apply_decision(action, static, dynamic, scratch)
         elif rules.paper_interface and had_turn(dynamic, learner_memory):
             apply_decision(SKIP, static, dynamic, scratch)
@@ -106,5 +119,5 @@ def step_reward(static, dynamic, rules, score_before, start_strength):
     return reward, delta
 
 
-__all__ = ["EXTERNAL_OPPONENT", "LearnerRules", "MAX_RESET_DRAWS", "SEED_BOUND", "REWARDS", "TERMINAL_BONUS", "learner_action", "play_until_learner",
+__all__ = ["EXTERNAL_OPPONENT", "SEARCH_OPPONENT", "LearnerRules", "MAX_RESET_DRAWS", "SEED_BOUND", "REWARDS", "TERMINAL_BONUS", "learner_action", "play_until_learner",
            "step_reward", "transition_reward"]

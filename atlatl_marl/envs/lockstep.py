@@ -176,11 +176,12 @@ def observe(static, dynamic, settings, frames, planes, out, scratch):
 
 
 @kernel
-def reset_game(k, batch, env_state, settings, mask, scratch, work):
+def reset_game(k, batch, env_state, settings, mask, scratch, work, search):
     """The single-agent env's ``reset`` for game ``k``: a board (drawn from the env's stream, or
     the fixed scenario), the opponent's seed drawn next, then the opponent's play up to the
     learner's first decision; boards on which the learner never decides are redrawn. Returns
-    False when no board gave the learner a decision."""
+    False when no board gave the learner a decision. ``search``: the search opponent's room
+    (``policies.search.OpponentRoom``), or None for a built-in opponent."""
     size = settings.size
     rules = settings.rules
     env_rng = as_stream(env_state.env_stream[k])
@@ -204,7 +205,7 @@ def reset_game(k, batch, env_state, settings, mask, scratch, work):
         env_state.learner_memory[k, :] = NO_TURN
         env_state.start_strength[k] = faction_strength(rules.learner, static, dynamic)
         play_until_learner(static, dynamic, rules, env_state.opp_stream[k], env_state.opp_memory[k],
-                           env_state.learner_memory[k], mask, scratch)
+                           env_state.learner_memory[k], mask, scratch, search)
         if dynamic.clock[CLOCK_ON_MOVE] >= 0:
             return True
         if size == 0:
@@ -213,22 +214,23 @@ def reset_game(k, batch, env_state, settings, mask, scratch, work):
 
 
 @kernel
-def vec_reset(indices, batch, env_state, settings, frames, buffers):
-    """Reset the games ``indices`` and observe them."""
+def vec_reset(indices, batch, env_state, settings, frames, buffers, search):
+    """Reset the games ``indices`` and observe them (``search``: see :func:`reset_game`)."""
     mask = np.empty(batch.static.num_actions, np.int8)
     scratch = np.empty((2, batch.dynamic.occupant.shape[1]), np.int64)
     work = np.empty((3, batch.dynamic.occupant.shape[1]), np.int64)
     for i in range(indices.shape[0]):
         k = indices[i]
-        buffers.ok[k] = reset_game(k, batch, env_state, settings, mask, scratch, work)
+        buffers.ok[k] = reset_game(k, batch, env_state, settings, mask, scratch, work, search)
         static, dynamic = game_views(k, batch)
         observe(static, dynamic, settings, frames, buffers.planes[k], buffers.folded[k], scratch)
 
 
 @kernel
-def vec_step(actions, batch, env_state, settings, frames, buffers):
+def vec_step(actions, batch, env_state, settings, frames, buffers, search):
     """One learner decision in every game (the single-agent env's step); finished games are
-    observed into the terminal buffers, reset and observed again (SB3's auto-reset)."""
+    observed into the terminal buffers, reset and observed again (SB3's auto-reset).
+    ``search``: see :func:`reset_game`."""
     mask = np.empty(batch.static.num_actions, np.int8)
     scratch = np.empty((2, batch.dynamic.occupant.shape[1]), np.int64)
     work = np.empty((3, batch.dynamic.occupant.shape[1]), np.int64)
@@ -240,7 +242,7 @@ def vec_step(actions, batch, env_state, settings, frames, buffers):
         score_before = dynamic.score[0]
         illegal = learner_action(actions[k], static, dynamic, learner_memory, mask, scratch)
         play_until_learner(static, dynamic, rules, env_state.opp_stream[k], env_state.opp_memory[k], learner_memory,
-                           mask, scratch)
+                           mask, scratch, search)
         reward, delta = step_reward(static, dynamic, rules, score_before, env_state.start_strength[k])
         buffers.rewards[k] = reward
         buffers.deltas[k] = delta
@@ -251,7 +253,7 @@ def vec_step(actions, batch, env_state, settings, frames, buffers):
         if done:
             observe(static, dynamic, settings, frames, buffers.terminal_planes[k], buffers.terminal_folded[k],
                     scratch)
-            buffers.ok[k] = reset_game(k, batch, env_state, settings, mask, scratch, work)
+            buffers.ok[k] = reset_game(k, batch, env_state, settings, mask, scratch, work, search)
             static, dynamic = game_views(k, batch)
         observe(static, dynamic, settings, frames, buffers.planes[k], buffers.folded[k], scratch)
 

@@ -211,7 +211,7 @@ class SingleAgentEnv(gymnasium.Env):
         state = self.game_state
         static, dynamic = state.game.static, state.dynamic
         while state.run(play_until_learner, static, dynamic, self._rules, self._no_stream, self._no_memory,
-                        self._turns.memory, self._mask, self._scratch):
+                        self._turns.memory, self._mask, self._scratch, None):
             state.apply_action(self.opponent.act(state))
 
 

@@ -1,8 +1,9 @@
 """Many games of the single-agent wrapper stepped in lockstep, inside compiled kernels.
 
 :class:`AtlatlVecEnv` is a Stable-Baselines3 ``VecEnv`` of ``n_envs`` games of
-:class:`atlatl_marl.envs.single_agent.SingleAgentEnv` against a built-in opponent (``pass-agg``, ``random``,
-``random-uniform``). One ``step`` takes the N learner actions and returns the N next
+:class:`atlatl_marl.envs.single_agent.SingleAgentEnv` against an opponent that runs in the compiled
+loops: a built-in (``pass-agg``, ``random``, ``random-uniform``, ``passive``, ``shootback``) or
+flat Monte Carlo (``flat-mc:...``, its kernel lent its work arrays). One ``step`` takes the N learner actions and returns the N next
 observations stacked (``(N, 18, H, W)`` global or ``(N, 18, 7, 7)`` local, float32), rewards,
 dones and infos; :meth:`AtlatlVecEnv.masks` gives the N legal-action masks as one int8 array, so
 a batched policy (DQN evaluation, PPO with several envs) does one forward pass for all games.
@@ -37,11 +38,12 @@ from atlatl_marl.engine.random_stream import entropy_words, stream_seed
 from atlatl_marl.engine.rules import CLEAR, FACTIONS, NEUTRAL
 from atlatl_marl.engine.scenario import Scenario, paper_scoring
 from atlatl_marl.envs.common import DEFAULT_OBSERVATION, observation_box
-from atlatl_marl.envs.learner import REWARDS, LearnerRules
+from atlatl_marl.envs.learner import REWARDS, SEARCH_OPPONENT, LearnerRules
 from atlatl_marl.envs.lockstep import (OBSERVATION_CODES, OUT_DONE, OUT_ILLEGAL, Batch, BatchDynamic, BatchStatic,
                                        Frames, Geometry, VecSettings, new_env_state, new_step_buffers, vec_masks,
                                        vec_reset, vec_step)
 from atlatl_marl.envs.single_agent import INTERFACES, SingleAgentEnv
+from policies.registry import echo, lockstep_opponent
 
 try:  # SB3 is an optional dependency (the ``learn`` extra)
     from stable_baselines3.common.vec_env import VecEnv as _VecEnvBase
@@ -104,7 +106,8 @@ class _CompiledGamesVecEnv(_VecEnvBase):
 
 class AtlatlVecEnv(_CompiledGamesVecEnv):
     """``n_envs`` lockstep games of :class:`~atlatl_marl.envs.single_agent.SingleAgentEnv` (same arguments;
-    ``opponent`` must be a built-in policy name) as one Stable-Baselines3 ``VecEnv``.
+    ``opponent`` must be a built-in policy name or a ``flat-mc`` spec) as one Stable-Baselines3
+    ``VecEnv``.
 
     ``seed`` seeds env ``k`` with ``seed + k`` at the first reset (like ``VecEnv.seed``);
     without it each env draws fresh entropy. ``step`` returns ``(obs, rewards, dones, infos)``;
@@ -126,17 +129,18 @@ class AtlatlVecEnv(_CompiledGamesVecEnv):
         if observation not in OBSERVATION_CODES:
             raise ValueError(f"the vector env builds the observations {sorted(OBSERVATION_CODES)}, not "
                              f"{observation!r}; use atlatl_marl.envs.make_vec_env for others")
-        if not isinstance(opponent, str) or ":" in opponent:
-            raise ValueError("the vector env's opponent must be a built-in policy name "
-                             "(pass-agg, random, random-uniform); use atlatl_marl.envs.make_vec_env for others")
+        if not isinstance(opponent, str) or not lockstep_opponent(opponent):
+            raise ValueError(f"the vector env's opponent must be a built-in policy or flat-mc, not {echo(opponent)}; "
+                             "use atlatl_marl.envs.make_vec_env for others")
         # The wrapper checks every argument and defines the spaces: one template env.
         template = SingleAgentEnv(size=size, scenario=scenario, learner=learner, opponent=opponent,
                                   observation=observation, reward=reward, interface=interface,
                                   num_actions=num_actions)
         kind = getattr(template.opponent, "fast_kind", None)
-        if kind is None:
-            raise ValueError(f"opponent {opponent!r} is not a built-in policy; the vector env plays "
-                             "pass-agg, random or random-uniform (use atlatl_marl.envs.make_vec_env for others)")
+        lend = getattr(template.opponent, "opponent_room", None)  # a search played in the kernels
+        if kind is None and lend is None:
+            raise ValueError(f"opponent {echo(opponent)} does not run in the compiled loops "
+                             "(use atlatl_marl.envs.make_vec_env for it)")
         super().__init__(n_envs, template.observation_space, template.action_space)
         self.template = template
         self.opponent_name = opponent
@@ -159,7 +163,10 @@ class AtlatlVecEnv(_CompiledGamesVecEnv):
         grid = grid_of(width, height)
         hexes = grid.size
         self.width, self.height = width, height
-        rules = LearnerRules(int(self.learner), interface == INTERFACES[0], int(kind), REWARDS.index(reward))
+        rules = LearnerRules(int(self.learner), interface == INTERFACES[0],
+                             int(kind) if kind is not None else SEARCH_OPPONENT, REWARDS.index(reward))
+        # the search opponent's settings and work arrays; None compiles the kernels without it
+        self._search = None if kind is not None else lend(max_units, hexes, self.num_actions)
         self._settings = VecSettings(rules, size=0 if fixed is not None else int(template.size),
                                      observation=OBSERVATION_CODES[observation], width=int(width), height=int(height))
         n = n_envs
@@ -253,7 +260,7 @@ class AtlatlVecEnv(_CompiledGamesVecEnv):
     def reset(self):
         self._seed_streams()
         self._run(vec_reset, np.arange(self.num_envs), self._batch, self._env_state, self._settings, self._frames,
-                  self._buffers)
+                  self._buffers, self._search)
         self._check_ok()
         self.reset_infos = [self._info(k) for k in range(self.num_envs)]
         return self._observations(self._buffers.planes, self._buffers.folded)
@@ -267,7 +274,8 @@ class AtlatlVecEnv(_CompiledGamesVecEnv):
         if not self._seeded.all():
             raise RuntimeError("step() before reset(): call reset() first")
         out = self._buffers
-        self._run(vec_step, self._actions, self._batch, self._env_state, self._settings, self._frames, out)
+        self._run(vec_step, self._actions, self._batch, self._env_state, self._settings, self._frames, out,
+                  self._search)
         self._actions = None
         self._check_ok()
         dones = out.flags[:, OUT_DONE].copy()
