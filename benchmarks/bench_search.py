@@ -13,7 +13,9 @@ With ``--atlatl DIR`` (a checkout of the public Atlatl engine; its modules need 
 ``websockets`` in this Python), each board is also written as an Atlatl ``.scn`` and Atlatl's
 ``uct_search`` runs from its first position with the same budget and merit constant, timed with
 ``time.process_time`` as Atlatl's mcts AI times itself; the ratio of the two rollout rates is
-printed, measured in this one run.
+printed, measured in this one run. The machine's load average (1 minute) before and after the
+run is printed and written beside the figures: the clocks are process time, but a loaded
+machine still slows both engines.
 
     python benchmarks/bench_search.py --levels 3 5 8 12 --rollouts 1000 --boards 3
     python benchmarks/bench_search.py --levels 5 --rollouts 1000 --boards 3 --atlatl ATLATL_DIR --json out.json
@@ -102,6 +104,7 @@ def main(argv=None) -> int:
         from atlatl_reference import Atlatl
 
         atlatl = Atlatl(args.atlatl)
+    load_before = os.getloadavg()[0]
     warm = Game(generate(3, 0)).new_initial_state()  # compile before any clock starts
     our_uct(warm, 10)
     decisions_per_s(generate(3, 0), "flat-mc:rollouts=1")
@@ -142,10 +145,13 @@ def main(argv=None) -> int:
             print(f"{level:>3} {cell('uct_rollouts_per_s', ',.0f'):>15} {cell('uct_decisions_per_s', ',.1f'):>16} "
                   f"{cell('flat_mc_rollouts_per_s', ',.0f'):>19} {cell('flat_mc_decisions_per_s', ',.1f'):>20} "
                   f"{cell('atlatl_rollouts_per_s', ',.1f'):>18} {cell('ratio', ',.0f'):>8}", flush=True)
+    load_after = os.getloadavg()[0]
+    print(f"load average (1 min): {load_before:.2f} before, {load_after:.2f} after; {os.cpu_count()} CPUs")
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"rows": rows, "flat_rollouts": args.flat_rollouts, "game_rollouts": args.game_rollouts}, f,
-                      indent=1)
+            json.dump({"rows": rows, "flat_rollouts": args.flat_rollouts, "game_rollouts": args.game_rollouts,
+                       "load_average_before": load_before, "load_average_after": load_after,
+                       "cpus": os.cpu_count()}, f, indent=1)
     return 0
 
 
