@@ -71,13 +71,13 @@ def test_the_labels_are_the_same_whatever_the_worker_count():
     config = TrainConfig(out="x", **{**QUICK, "teacher_labels": 400})
     tasks = round_tasks(config, ENV, 1, 400, None, None)
     assert len(tasks) > 2 and sum(t.labels for t in tasks) == 400 and len({t.seed for t in tasks}) == len(tasks)
-    alone = Collector(0).submit(tasks)()
+    alone, _ = Collector(0).submit(tasks)()
     pool = Collector(2)
     try:
-        together = pool.submit(tasks)()
+        together, seconds = pool.submit(tasks)()
     finally:
         pool.close()
-    assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(alone, together))
+    assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(alone, together)) and seconds > 0
 
 
 def test_mixed_sizes_share_each_round_evenly():

@@ -28,11 +28,14 @@ def default_out(config: TrainConfig) -> str:
 
 #: The config class the options come from (errors name its settings by their flags).
 CONFIG = TrainConfig
-HELP = "train a learner (masked DQN, the paper's DQN, MaskablePPO) against a policy"
+HELP = "train a learner (from a search teacher, masked DQN, the paper's DQN, MaskablePPO) against a policy"
 DESCRIPTION = ("Train a learner against an opponent policy (Pass-Agg by default). The preset gives "
-               "the settings left out: lockstep (default) trains masked DQN over 64 games stepped "
+               "the settings left out: search (default) fits the small network to a flat Monte-Carlo "
+               "search's decisions and values, in rounds where the learner plays and the search "
+               "labels (expert iteration); lockstep trains masked DQN over 64 games stepped "
                "in one compiled call, one update per 16 decisions, the small network; paper is the "
-               "paper's DQN exactly. Writes DIR/model.pt "
+               "paper's DQN exactly. Progress goes to stderr: a start line, a line per evaluation. "
+               "Writes DIR/model.pt "
                "(play it with --blue model:DIR/model.pt), DIR/model.json, TensorBoard logs and "
                "checkpoints; --resume continues a killed run from its last checkpoint.")
 
@@ -85,8 +88,15 @@ def run(args) -> int:
             raise UsageError(f"{config.out} already holds a run: use --resume, or another --out")
     result = train(config, resume=args.resume)
     meta = result.metadata
-    print(f"trained {meta['algo']} ({meta['net']} net, {meta['obs']} obs) for {meta['steps']} steps "
-          f"in {meta['wall_seconds']:.0f} s ({meta['steps_per_second']} steps/s)")
+    teacher = meta.get("teacher")
+    if teacher:
+        print(f"learned from {teacher['teacher']} ({meta['net']} net, {meta['obs']} obs): {teacher['labels']:,} labels "
+              f"({teacher['labels_per_second']} labels/s) in {teacher['rounds']} rounds, {teacher['updates']:,} "
+              f"minibatches")
+    if meta["steps"] or not teacher:
+        print(f"trained {meta['algo']} ({meta['net']} net, {meta['obs']} obs) for {meta['steps']} steps "
+              f"({meta['steps_per_second']} steps/s)")
+    print(f"  wall time {meta['wall_seconds']:.0f} s")
     if meta["final_evaluation"]:
         ev = meta["final_evaluation"]
         print(f"  evaluation: mean score {ev['mean']:+.2f} (standard error {ev['sem']:.2f}) over {ev['games']} games "

@@ -22,7 +22,6 @@ as teacher over one round is the warm start of :mod:`atlatl_marl.learn.warm_star
 
 from __future__ import annotations
 
-import os
 import time
 from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass
@@ -161,11 +160,12 @@ class Collector:
         self.pool = None if workers == 0 else ProcessPoolExecutor(
             workers, mp_context=multiprocessing.get_context("spawn"), initializer=_worker_setup)
 
-    def submit(self, tasks: list[LabelTask]) -> Callable[[], Labels]:
-        """Start the tasks; the returned function waits for them and joins their labels in order."""
+    def submit(self, tasks: list[LabelTask]) -> Callable[[], tuple[Labels, float]]:
+        """Start the tasks; the returned function waits for them and gives their labels, joined in
+        order, and the seconds the workers spent on them (all of them together)."""
         if self.pool is None:  # in this process, when called
-            return lambda: _join([label_games(t) for t in tasks])
-        futures: list[Future] = [self.pool.submit(label_games, t) for t in tasks]
+            return lambda: _join([timed_label_games(t) for t in tasks])
+        futures: list[Future] = [self.pool.submit(timed_label_games, t) for t in tasks]
         return lambda: _join([f.result() for f in futures])
 
     def close(self) -> None:
@@ -173,8 +173,15 @@ class Collector:
             self.pool.shutdown(wait=False, cancel_futures=True)
 
 
-def _join(parts: list[Labels]) -> Labels:
-    return Labels(*(np.concatenate(arrays) for arrays in zip(*parts)))
+def timed_label_games(task: LabelTask) -> tuple[Labels, float]:
+    """:func:`label_games` and the seconds it took."""
+    started = time.perf_counter()
+    labels = label_games(task)
+    return labels, time.perf_counter() - started
+
+
+def _join(parts: list[tuple[Labels, float]]) -> tuple[Labels, float]:
+    return Labels(*(np.concatenate(arrays) for arrays in zip(*(p[0] for p in parts)))), sum(p[1] for p in parts)
 
 
 def split_evenly(total: int, parts: int) -> list[int]:
@@ -193,11 +200,6 @@ def round_tasks(config: TrainConfig, env_kwargs: dict, round_index: int, labels:
         if n:
             tasks.append(LabelTask(kwargs, config.teacher, n, base + ROUND_SEED_STRIDE * i, network, weights))
     return tasks
-
-
-def default_workers() -> int:
-    """Collection processes: all the CPUs but the one that trains, at least one."""
-    return max(1, (os.cpu_count() or 1) - 1)
 
 
 # --- the fit ------------------------------------------------------------------------------------
@@ -251,6 +253,7 @@ class Fitter:
         self.rng = np.random.default_rng(seed)
         self.spread: float | None = None
         self.updates = 0
+        self.seconds = 0.0
 
     def fit(self, pool: Labels, updates: int, stop: Callable[[], bool] = lambda: False) -> float:
         """``updates`` minibatches drawn from the pool (fewer if ``stop()`` turns true: it is asked
@@ -261,6 +264,7 @@ class Fitter:
             return float("nan")
         if self.spread is None:
             self.spread = value_spread(pool)
+        started = time.perf_counter()
         self.q_net.train()
         losses = []
         for k in range(int(updates)):
@@ -278,6 +282,7 @@ class Fitter:
             losses.append(float(loss.detach()))
             self.updates += 1
         self.q_net.eval()
+        self.seconds += time.perf_counter() - started
         return float(np.mean(losses))
 
     def agreement(self, labels: Labels) -> float:
@@ -293,10 +298,6 @@ class Fitter:
                 q = self.q_net(obs).masked_fill(~torch.as_tensor(labels.masks[start:start + 4096], device=self.device), -1e9)
                 agree += int((q.argmax(dim=1).cpu().numpy() == labels.actions[start:start + 4096]).sum())
         return agree / labels.rows
-
-
-__all__ = ["Collector", "Fitter", "LabelTask", "Labels", "default_workers", "label_games", "round_tasks",
-           "teacher_loss", "value_spread"]
 
 
 # --- the rounds ---------------------------------------------------------------------------------
@@ -323,7 +324,7 @@ def learn_from_teacher(config: TrainConfig, model, state, env_kwargs: dict, eval
     collector = Collector(config.teacher_workers)
     pool = Labels.empty(obs_shape, n_actions)
     labelled = 0
-    label_seconds = 0.0  # time waited for labels plus the time collecting overlapped with fitting
+    label_seconds = 0.0  # the workers' time collecting, all of them together
     fitted_once = start_round > 0
 
     def weights():
@@ -333,20 +334,19 @@ def learn_from_teacher(config: TrainConfig, model, state, env_kwargs: dict, eval
 
     def submit(r: int):
         net_cfg, net_weights = weights()
-        return collector.submit(round_tasks(config, env_kwargs, r, per_round[r], net_cfg, net_weights)), \
-            time.perf_counter()
+        return collector.submit(round_tasks(config, env_kwargs, r, per_round[r], net_cfg, net_weights))
 
     rounds_done = start_round
     try:
-        pending, submitted = submit(start_round)
+        pending = submit(start_round)
         for r in range(start_round, config.teacher_rounds):
-            labels = pending()
-            label_seconds += time.perf_counter() - submitted
+            labels, seconds = pending()
+            label_seconds += seconds
             labelled += labels.rows
             agreement = fitter.agreement(labels) if fitted_once else float("nan")
             pool = pool.joined(labels, config.teacher_pool)
             if r + 1 < config.teacher_rounds and not state.out_of_time():
-                pending, submitted = submit(r + 1)
+                pending = submit(r + 1)
             loss = fitter.fit(pool, config.teacher_updates, state.out_of_time)
             fitted_once = True
             rounds_done = state.teacher_round = r + 1
@@ -372,4 +372,9 @@ def learn_from_teacher(config: TrainConfig, model, state, env_kwargs: dict, eval
     return {"teacher": config.teacher, "rounds": rounds_done, "labels": labelled, "updates": fitter.updates,
             "loss": config.teacher_loss, "pool": pool.rows, "workers": config.teacher_workers,
             "value_spread": fitter.spread,
-            "labels_per_second": round(labelled / label_seconds, 1) if label_seconds > 0 else None}
+            "labels_per_second": round(labelled / label_seconds, 1) if label_seconds > 0 else None,
+            "label_worker_seconds": round(label_seconds, 1), "fit_seconds": round(fitter.seconds, 1)}
+
+
+__all__ = ["Collector", "Fitter", "LabelTask", "Labels", "label_games", "learn_from_teacher", "round_tasks",
+           "teacher_loss", "value_spread"]
