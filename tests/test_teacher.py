@@ -52,9 +52,10 @@ def test_after_the_first_fit_the_learner_plays_the_labelled_games(monkeypatch):
     played = []
     real_greedy = teacher_module._greedy
 
-    def greedy(net, obs, mask):
-        played.append(real_greedy(net, obs, mask))
-        return played[-1]
+    def greedy(net, obs, masks):
+        chosen = real_greedy(net, obs, masks)
+        played.extend(chosen.tolist())
+        return chosen
 
     monkeypatch.setattr(teacher_module, "_greedy", greedy)
     teacher_played = label_games(LabelTask(ENV, "pass-agg", 60, 9, None, None))

@@ -35,7 +35,7 @@ PRESETS = {
     "search": dict(algo="masked-dqn", net="small", steps=0, n_envs=64, vec_env="auto", buffer_size=300_000,
                    learning_starts=5_000, exploration_fraction=0.2, train_freq=1, gradient_steps=4, ppo_n_steps=128,
                    checkpoint_every=100_000, eval_every=50_000, teacher="flat-mc:rollouts=32",
-                   teacher_labels=160_000, teacher_rounds=8, teacher_updates=1_000, interface="free"),
+                   teacher_labels=96_000, teacher_rounds=6, teacher_updates=800, interface="free"),
     "lockstep": dict(algo="masked-dqn", net="small", steps=200_000, n_envs=64, vec_env="auto",
                      buffer_size=300_000, learning_starts=5_000, exploration_fraction=0.2, train_freq=1,
                      gradient_steps=4, ppo_n_steps=128, checkpoint_every=100_000, eval_every=50_000, teacher="none",

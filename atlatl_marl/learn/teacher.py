@@ -31,6 +31,8 @@ import numpy as np
 
 from atlatl_marl.learn.config import TEACHER_LOSSES, TrainConfig
 
+#: Games a collection task plays side by side (their network decisions in one forward pass).
+GAMES_AT_ONCE = 16
 #: Label chunks per round, each seeded apart, spread over the workers.
 CHUNKS_PER_ROUND = 8
 #: Seeds of the collection games: the run's seed plus this, plus a stride per round and chunk.
@@ -88,12 +90,14 @@ def _teacher_decision(teacher, state):
 def label_games(task: LabelTask) -> Labels:
     """Play the learner's env from ``task.seed`` until ``task.labels`` decisions with a choice are
     labelled by the teacher; the decisions played are the learner network's greedy ones, or the
-    teacher's when there is no network yet."""
+    teacher's when there is no network yet.
+
+    :data:`GAMES_AT_ONCE` games are played side by side (game ``g`` seeded ``task.seed + g``), so
+    the network decides for all of them in one forward pass: one position at a time, its forward
+    pass cost as much as the teacher's search at L = 3."""
     from atlatl_marl.envs.single_agent import SingleAgentEnv
     from policies import make_policy
 
-    env = SingleAgentEnv(**task.env_kwargs)
-    teacher = make_policy(task.teacher, seed=task.seed)
     net = None
     if task.network is not None:
         import torch
@@ -103,41 +107,55 @@ def label_games(task: LabelTask) -> Labels:
         net = build_network(task.network)
         net.load_state_dict({k: torch.as_tensor(v) for k, v in task.weights.items()})
         net.eval()
-    n_actions = env.action_space.n
-    observations = np.empty((task.labels, *env.observation_space.shape), np.float16)
+    envs = [SingleAgentEnv(**task.env_kwargs) for _ in range(GAMES_AT_ONCE)]
+    teachers = [make_policy(task.teacher, seed=task.seed + g) for g in range(GAMES_AT_ONCE)]
+    n_actions = envs[0].action_space.n
+    observations = np.empty((task.labels, *envs[0].observation_space.shape), np.float16)
     masks = np.empty((task.labels, n_actions), bool)
     actions = np.empty(task.labels, np.int64)
     values = np.full((task.labels, n_actions), np.nan, np.float32)
-    games = 0
-    obs, info = env.reset(seed=task.seed)
-    teacher.reset(task.seed)
+    current = []  # (observation, info) of each side-by-side game
+    for g, (env, teacher) in enumerate(zip(envs, teachers)):
+        current.append(env.reset(seed=task.seed + g))
+        teacher.reset(task.seed + g)
+    games = GAMES_AT_ONCE  # games started
     k = 0
     while k < task.labels:
-        mask = info["action_mask"]
-        state = env.game_state
-        if mask.sum() == 1:  # no choice: nothing to learn, nothing to ask
-            played = int(np.argmax(mask))
-        else:
-            action, teacher_values = _teacher_decision(teacher, state)
+        played = np.empty(GAMES_AT_ONCE, np.int64)
+        asked = []  # games whose decision is the network's
+        for g, (env, teacher) in enumerate(zip(envs, teachers)):
+            obs, info = current[g]
+            mask = info["action_mask"]
+            if mask.sum() == 1 or k >= task.labels:  # no choice: nothing to learn, nothing to ask
+                played[g] = int(np.argmax(mask))
+                continue
+            action, teacher_values = _teacher_decision(teacher, env.game_state)
             observations[k], masks[k], actions[k] = obs, mask, action
             if teacher_values is not None:
                 values[k] = teacher_values
             k += 1
-            played = action if net is None else _greedy(net, obs, mask)
-        obs, _, terminated, truncated, info = env.step(played)
-        if terminated or truncated:
-            games += 1
-            obs, info = env.reset(seed=task.seed + games)
-            teacher.reset(task.seed + games)
+            played[g] = action
+            asked.append(g)
+        if net is not None and asked:
+            played[asked] = _greedy(net, np.stack([current[g][0] for g in asked]),
+                                    np.stack([current[g][1]["action_mask"] for g in asked]))
+        for g, (env, teacher) in enumerate(zip(envs, teachers)):
+            obs, _, terminated, truncated, info = env.step(int(played[g]))
+            if terminated or truncated:
+                obs, info = env.reset(seed=task.seed + games)
+                teacher.reset(task.seed + games)
+                games += 1
+            current[g] = (obs, info)
     return Labels(observations, masks, actions, values)
 
 
-def _greedy(net, obs, mask) -> int:
+def _greedy(net, obs, masks) -> np.ndarray:
+    """The network's legal argmax for a batch of observations."""
     import torch
 
     with torch.no_grad():
-        q = net(torch.as_tensor(obs, dtype=torch.float32).unsqueeze(0))[0].numpy()
-    return int(np.argmax(np.where(mask, q, -np.inf)))
+        q = net(torch.as_tensor(obs, dtype=torch.float32)).numpy()
+    return np.argmax(np.where(masks, q, -np.inf), axis=1)
 
 
 def _worker_setup() -> None:
