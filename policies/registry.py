@@ -178,17 +178,17 @@ def compiled_policy_names() -> tuple[str, ...]:
 
 def lockstep_opponent(spec) -> bool:
     """Whether a compiled loop (the lockstep vector env) can play the policy ``spec`` names as
-    its opponent: a built-in by name, or a valid ``flat-mc`` spec (its kernel is lent its work
-    arrays, ``policies.search.OpponentRoom``)."""
+    its opponent: a built-in by name, or a valid ``flat-mc`` spec or ``mcts`` spec with a rollout
+    budget (their kernels are lent their work arrays, ``policies.search.OpponentRoom``)."""
     if not isinstance(spec, str):
         return False
     if spec in compiled_policy_names():
         return True
     try:
-        entry, _ = parse_spec(spec)
+        entry, values = parse_spec(spec)
     except ValueError:
         return False
-    return entry.name == "flat-mc"
+    return entry.name == "flat-mc" or (entry.name == "mcts" and values.get("ms") is None)
 
 
 def is_model_name(spec: str) -> bool:

@@ -39,9 +39,9 @@ import numpy as np
 from atlatl_marl.engine.compile import kernel
 from atlatl_marl.engine.game import GameState
 from atlatl_marl.engine.rules import (BLUE, CLOCK_FACTION, CLOCK_ON_MOVE, CLOCK_PHASES, DID_FIRE, DID_ILLEGAL,
-                                      DID_MOVE, FIRE_RANGE, IMPASSABLE, MOVE_COST, MOVEMENT_POINTS, NUM_ACTIONS_RING1, SKIP,
-                                      URBAN, advance, apply_decision, draw_integer, end_phase, legal_action_mask,
-                                      resolve_decision, unit_action_mask)
+                                      DID_MOVE, FIRE_RANGE, IMPASSABLE, MOVE_COST, MOVEMENT_POINTS, NUM_ACTIONS_RING1,
+                                      NUM_ACTIONS_RING2, SKIP, URBAN, advance, apply_decision, draw_integer, end_phase,
+                                      legal_action_mask, resolve_decision, unit_action_mask)
 from atlatl_marl.engine.random_stream import (STREAM_HAS_UINT32, STREAM_INC_HIGH, STREAM_INC_LOW, STREAM_SIZE,
                                               STREAM_STATE_HIGH, STREAM_STATE_LOW, STREAM_UINT32, as_stream)
 from atlatl_marl.engine.state import GameDynamic, copy_dynamic, new_dynamic
@@ -53,6 +53,8 @@ from .registry import DEFAULT_NODES, MAX_MS, MAX_NODES, MAX_ROLLOUTS
 
 #: The faction-level pass; unit ``u``'s action ``a`` is coded ``u * num_actions + a`` (a >= 1).
 PASS = 0
+#: The longest line a UCT search plays from its tree.
+LINE_ROOM = 4096
 
 
 # -- faction-level actions ------------------------------------------------------------------------
@@ -423,34 +425,6 @@ def flat_mc_decision_on_stream(static, root, work, stream, rollouts, rollout, ca
                             memory, mask, scratch)
 
 
-# -- a search as a compiled loop's opponent ------------------------------------------------------
-
-class OpponentRoom(NamedTuple):
-    """A search lent to a compiled loop as its opponent (the lockstep vector env,
-    ``atlatl_marl.envs.learner.play_until_learner``): its settings and its work arrays, sized for
-    the loop's largest game; the generator is the loop's, one a game."""
-
-    rollouts: int
-    rollout: int  # the rollout kind (policies.kinds)
-    work: GameDynamic  # the largest game's shapes; a game uses its first units
-    candidates: np.ndarray  # int64 (num_actions,)
-    values: np.ndarray  # float64 (num_actions,)
-    codes: np.ndarray  # int64 (max units * num_actions + 1,)
-    memory: np.ndarray  # int64 (2, 2)
-
-
-@kernel(allocates=False)
-def opponent_decision(static, dynamic, rng, room, mask, scratch):
-    """The lent search's decision about the unit on move: what its policy's ``act`` decides from
-    the same position with the same generator."""
-    n = dynamic.unit_strength.shape[0]
-    w = room.work
-    work = GameDynamic(w.unit_strength[:n], w.unit_hex[:n], w.unit_alive[:n], w.unit_done[:n], w.unit_skipped[:n],
-                       w.occupant, w.city_owner, w.clock, w.score)
-    return flat_mc_decision(static, dynamic, work, rng, room.rollouts, room.rollout, room.candidates, room.values,
-                            room.codes, room.memory, mask, scratch)[0]
-
-
 # -- UCT ------------------------------------------------------------------------------------------
 
 class SearchTree(NamedTuple):
@@ -648,6 +622,150 @@ def merit_constant(game) -> float:
     return (highest - lowest) / math.sqrt(2)
 
 
+# -- a search as a compiled loop's opponent ------------------------------------------------------
+
+FLAT_MC_ROOM, MCTS_ROOM = 0, 1
+
+
+class OpponentRoom(NamedTuple):
+    """A search lent to a compiled loop as its opponent (the lockstep vector env,
+    ``atlatl_marl.envs.learner.play_until_learner``): its settings, its work arrays sized for the
+    loop's largest game, and what UCT keeps of each game between its decisions (its planned
+    line, Atlatl's merit constant). The generator is the loop's, one a game; ``current`` names
+    the game being played (``opponent_game``), ``opponent_start`` readies a game's row."""
+
+    kind: int  # FLAT_MC_ROOM or MCTS_ROOM
+    rollouts: int
+    rollout: int  # the rollout kind (policies.kinds)
+    c: float  # UCT's constant; NaN: each game's merit constant
+    work: GameDynamic  # the largest game's shapes; a game uses its first units
+    candidates: np.ndarray  # int64 (num_actions,)
+    values: np.ndarray  # float64 (num_actions,)
+    codes: np.ndarray  # int64 (max units * num_actions + 1,)
+    memory: np.ndarray  # int64 (2, 2)
+    tree: SearchTree
+    line: np.ndarray  # int64: best_line's room, as long as UCTSearch's
+    tables: RolloutTables  # the bitboards' tables, filled for each search's board
+    near_root: np.ndarray  # int64 (2, hexes)
+    near: np.ndarray  # int64 (2, hexes)
+    plan: np.ndarray  # int64 (games, max units + 2): each game's planned line (see UCTSearch.act)
+    plan_head: np.ndarray  # int64 (games,): the next entry to play
+    plan_len: np.ndarray  # int64 (games,)
+    plan_key: np.ndarray  # int64 (games, 2): (phases complete, faction) the line was planned for
+    merit: np.ndarray  # float64 (games,)
+    current: np.ndarray  # int64 (1,)
+
+
+def new_opponent_room(kind: int, rollouts: int, rollout: int, c: float, tree_nodes: int, max_units: int, hexes: int,
+                      num_actions: int, games: int) -> OpponentRoom:
+    tables = RolloutTables(np.zeros((4, hexes), np.int64), np.zeros((4, hexes), np.int64),
+                           np.full((hexes, NUM_ACTIONS_RING2 - 1), -1, np.int64), np.zeros(1, np.int64))
+    return OpponentRoom(kind, rollouts, rollout, c, new_dynamic(max_units, hexes), np.empty(num_actions, np.int64),
+                        np.empty(num_actions, np.float64), np.empty(max_units * num_actions + 1, np.int64),
+                        np.full((2, 2), -1, np.int64), new_tree(tree_nodes), np.empty(LINE_ROOM, np.int64), tables,
+                        np.zeros((2, hexes), np.int64), np.zeros((2, hexes), np.int64),
+                        np.zeros((games, max_units + 2), np.int64), np.zeros(games, np.int64),
+                        np.zeros(games, np.int64), np.full((games, 2), -1, np.int64), np.zeros(games),
+                        np.zeros(1, np.int64))
+
+
+@kernel(allocates=False)
+def opponent_game(room, k):
+    """The room serves game ``k`` until told otherwise."""
+    room.current[0] = k
+
+
+@kernel(allocates=False)
+def opponent_start(room, k, static, dynamic, city_score):
+    """Game ``k`` starts from ``dynamic`` (its first position; ``city_score``, the scenario's,
+    before it is shared among the cities): no line planned, and Atlatl's merit constant as
+    ``merit_constant`` computes it from the starting strengths."""
+    room.plan_head[k] = 0
+    room.plan_len[k] = 0
+    room.plan_key[k, 0] = -1
+    room.plan_key[k, 1] = -1
+    blue = 0.0
+    red = 0.0
+    for u in range(static.unit_faction.shape[0]):
+        if static.unit_faction[u] == BLUE:
+            blue += dynamic.unit_strength[u]
+        else:
+            red += dynamic.unit_strength[u]
+    cities = city_score * static.max_phases if static.city_hexes.shape[0] > 0 else 0.0
+    room.merit[k] = ((red + cities) - (static.loss_penalty * blue - cities)) / math.sqrt(2)
+
+
+@kernel(allocates=False)
+def _room_search(static, root, work, rng, room, k, mask, scratch):
+    """``UCTSearch.search`` of game ``k``'s position ``root``: the line into the game's plan."""
+    tables = room.tables
+    tables.move_ok[:] = 0
+    tables.fire_ok[:] = 0
+    tables.back[:] = -1
+    fast = static.num_actions == NUM_ACTIONS_RING1 and _fill_tables(static, tables)
+    c = room.merit[k] if math.isnan(room.c) else room.c
+    uct_start(static, root, room.tree, room.codes, mask, scratch, tables, fast, room.near_root)
+    uct_iterations(static, root, work, rng, room.tree, room.rollouts, c, room.rollout, room.codes, room.memory, mask,
+                   scratch, tables, fast, room.near_root, room.near)
+    side = 1.0 if root.clock[CLOCK_FACTION] == BLUE else -1.0
+    n = best_line(room.tree, side, room.line)
+    # a faction plays at most one action a unit before its phase (the line's key) is over, so
+    # the entries past its units are never read: the plan keeps only those
+    kept = min(n, room.plan.shape[1])
+    for i in range(kept):
+        room.plan[k, i] = room.line[i]
+    room.plan_head[k] = 0
+    room.plan_len[k] = kept
+    return n
+
+
+@kernel(allocates=False)
+def _room_mcts_decision(static, dynamic, work, rng, room, mask, scratch):
+    """``UCTSearch.act`` for the room's current game."""
+    k = room.current[0]
+    clock = dynamic.clock
+    if room.plan_key[k, 0] != clock[CLOCK_PHASES] or room.plan_key[k, 1] != clock[CLOCK_FACTION]:
+        room.plan_key[k, 0] = clock[CLOCK_PHASES]
+        room.plan_key[k, 1] = clock[CLOCK_FACTION]
+        room.plan_head[k] = 0
+        room.plan_len[k] = 0
+    num_actions = static.num_actions
+    for _ in range(2):
+        if room.plan_head[k] >= room.plan_len[k]:
+            if _room_search(static, dynamic, work, rng, room, k, mask, scratch) == 0:
+                return SKIP
+        code = room.plan[k, room.plan_head[k]]
+        if code == PASS:
+            return SKIP
+        unit = code // num_actions
+        action = code - unit * num_actions
+        on_move = clock[CLOCK_ON_MOVE]
+        if on_move < unit:
+            return SKIP
+        if on_move == unit:
+            legal_action_mask(static, dynamic, mask, scratch)
+            if mask[action]:
+                room.plan_head[k] += 1
+                return action
+        room.plan_head[k] = 0  # out of step with the game: search again
+        room.plan_len[k] = 0
+    return SKIP
+
+
+@kernel(allocates=False)
+def opponent_decision(static, dynamic, rng, room, mask, scratch):
+    """The lent search's decision about the unit on move of the room's current game: what its
+    policy's ``act`` decides from the same position with the same generator."""
+    n = dynamic.unit_strength.shape[0]
+    w = room.work
+    work = GameDynamic(w.unit_strength[:n], w.unit_hex[:n], w.unit_alive[:n], w.unit_done[:n], w.unit_skipped[:n],
+                       w.occupant, w.city_owner, w.clock, w.score)
+    if room.kind == FLAT_MC_ROOM:
+        return flat_mc_decision(static, dynamic, work, rng, room.rollouts, room.rollout, room.candidates,
+                                room.values, room.codes, room.memory, mask, scratch)[0]
+    return _room_mcts_decision(static, dynamic, work, rng, room, mask, scratch)
+
+
 # -- the policies ---------------------------------------------------------------------------------
 
 _MASK64 = (1 << 64) - 1
@@ -750,12 +868,11 @@ class FlatMonteCarlo(SearchPolicy):
     def act(self, state: GameState) -> int:
         return self.act_with_values(state)[0]
 
-    def opponent_room(self, max_units: int, hexes: int, num_actions: int) -> OpponentRoom:
-        """This policy as a compiled loop's opponent, for games of at most ``max_units`` units on
-        ``hexes`` hexes (``opponent_decision``)."""
-        return OpponentRoom(self.rollouts, self.rollout, new_dynamic(max_units, hexes),
-                            np.empty(num_actions, np.int64), np.empty(num_actions, np.float64),
-                            np.empty(max_units * num_actions + 1, np.int64), np.full((2, 2), -1, np.int64))
+    def opponent_room(self, max_units: int, hexes: int, num_actions: int, games: int) -> OpponentRoom:
+        """This policy as a compiled loop's opponent, for ``games`` games of at most
+        ``max_units`` units on ``hexes`` hexes (``opponent_decision``)."""
+        return new_opponent_room(FLAT_MC_ROOM, self.rollouts, self.rollout, math.nan, 1, max_units, hexes,
+                                 num_actions, games)
 
     def act_with_values(self, state: GameState) -> tuple[int, np.ndarray]:
         """The decision and each action's mean play-out score for the faction on move (-inf:
@@ -798,7 +915,7 @@ class UCTSearch(SearchPolicy):
         self.name = f"mcts:{budget},rollout={rollout}" + ("" if c is None else f",c={self.c:g}")
         capacity = self.nodes if self.ms is not None else min(self.nodes, self.rollouts + 1)
         self.tree = new_tree(capacity)
-        self._line = np.empty(4096, np.int64)
+        self._line = np.empty(LINE_ROOM, np.int64)
         self._plan: list[int] = []
         self._plan_key = None
         self._constants: dict[int, float] = {}
@@ -806,6 +923,14 @@ class UCTSearch(SearchPolicy):
     def reset(self, seed=None) -> None:
         super().reset(seed)
         self._plan, self._plan_key = [], None
+
+    def opponent_room(self, max_units: int, hexes: int, num_actions: int, games: int) -> OpponentRoom:
+        """This policy as a compiled loop's opponent (``opponent_decision``), for ``games`` games
+        of at most ``max_units`` units on ``hexes`` hexes; with a rollout budget only."""
+        if self.ms is not None:
+            raise ValueError("a compiled loop plays mcts with a rollout budget (rollouts=), not ms=")
+        return new_opponent_room(MCTS_ROOM, self.rollouts, self.rollout, math.nan if self.c is None else self.c,
+                                 self.tree.parent.shape[0], max_units, hexes, num_actions, games)
 
     def merit(self, state: GameState) -> float:
         if self.c is not None:

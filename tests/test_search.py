@@ -401,8 +401,8 @@ def test_the_envs_take_the_new_policies_as_their_opponent(opponent):
         mask = env.action_masks()
         obs, reward, terminated, truncated, _ = env.step(int(np.flatnonzero(mask)[-1]))
         done = terminated or truncated
-    # the built-ins and flat-mc run inside the lockstep vector env's kernel; mcts in the per-game envs
-    assert lockstep_supports(opponent) == (opponent in ("passive", "shootback", "flat-mc:rollouts=2"))
+    # every one of them runs inside the lockstep vector env's kernel
+    assert lockstep_supports(opponent) and not lockstep_supports("mcts:ms=5")  # a time budget is not repeatable
     vec = make_vec_env(2, seed=0, size=3, opponent=opponent)
     vec.reset()
     vec.step(np.zeros(2, dtype=np.int64))

@@ -170,21 +170,26 @@ SEARCH_OPPONENTS = [
     dict(size=4, observation="global", opponent="flat-mc:rollouts=2"),
     dict(size=3, observation="local", learner="red", opponent="flat-mc:rollouts=2,rollout=random"),
     dict(size=5, observation="local", opponent="flat-mc:rollouts=1,rollout=random-uniform", interface="free"),
+    dict(size=4, observation="global", opponent="mcts:rollouts=20"),
+    dict(size=3, observation="local", learner="red", opponent="mcts:rollouts=12,rollout=pass-agg,c=30"),
+    dict(size=5, observation="local", opponent="mcts:rollouts=30,nodes=8", interface="free"),
 ]
 
 
 @needs_sb3
 @pytest.mark.parametrize("kwargs", SEARCH_OPPONENTS, ids=lambda k: "-".join(f"{v}" for v in k.values()))
 def test_lockstep_env_with_a_search_opponent_plays_the_wrappers_games(kwargs):
-    """flat-mc decides inside the lockstep kernel, lent its work arrays, as its policy object
-    decides in the single-agent env: the same games from the same seeds."""
+    """flat-mc and mcts decide inside the lockstep kernel, lent their work arrays, as their
+    policy objects decide in the single-agent env: the same games from the same seeds."""
     assert assert_same_games(kwargs, steps=80) > 0
 
 
 @needs_sb3
-def test_lockstep_env_with_a_search_opponent_on_a_scenario_file(samples):
-    assert_same_games(dict(scenario=samples_path(samples, "mobile-defense.scn"), observation="local",
-                           opponent="flat-mc:rollouts=1"), steps=60)
+@pytest.mark.parametrize("name,opponent", [("mobile-defense.scn", "flat-mc:rollouts=1"),
+                                           ("mobile-defense.scn", "mcts:rollouts=10"),
+                                           ("3v3-3x3c.scn", "mcts:rollouts=25")])
+def test_lockstep_env_with_a_search_opponent_on_a_scenario_file(samples, name, opponent):
+    assert_same_games(dict(scenario=samples_path(samples, name), observation="local", opponent=opponent), steps=60)
 
 
 @needs_sb3
@@ -323,6 +328,7 @@ def test_mixed_sizes_refuse_what_they_cannot_play(kwargs, message):
 @needs_sb3
 @pytest.mark.parametrize("kwargs,message", [
     (dict(size=4, opponent="dqn:nothing.pt"), "built-in"),
+    (dict(size=4, opponent="mcts:ms=5"), "built-in"),
     (dict(size=4, observation="nope"), "observation"),
     (dict(size=4, interface="nope"), "interface"),
 ])

@@ -9,7 +9,7 @@ each of its games inside one compiled loop, so both play, skip and reward alike 
 * :func:`play_until_learner`: the opponent's decisions and the learner's automatic skips until
   the learner has a fresh decision; it stops early, handing the move back to the caller, when
   the opponent is a Python policy (:data:`EXTERNAL_OPPONENT`); a search opponent
-  (:data:`SEARCH_OPPONENT`) decides through the room it is lent (``policies.search``);
+  (:data:`SEARCH_OPPONENT`) decides through the room it is lent (``policies.search.OpponentRoom``);
 * :func:`step_reward` and :func:`transition_reward`: the reward of one learner step.
 
 The settings the kernels read are one :class:`LearnerRules` tuple.
@@ -39,7 +39,7 @@ SEED_BOUND = 2**63 - 1
 #: The opponent code of a policy the kernels cannot call (any Python policy object): the caller
 #: plays its decisions, each time :func:`play_until_learner` stops with the opponent on move.
 EXTERNAL_OPPONENT = -1
-#: The opponent code of a search (``flat-mc``) played inside the kernels: its settings and work
+#: The opponent code of a search (``flat-mc``, ``mcts``) played inside the kernels: its settings and work
 #: arrays come as the ``search`` argument of :func:`play_until_learner`
 #: (``policies.search.OpponentRoom``), which is None for every other opponent.
 SEARCH_OPPONENT = -2

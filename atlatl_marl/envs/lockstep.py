@@ -30,6 +30,7 @@ from atlatl_marl.engine.scenario import draw_generated
 from atlatl_marl.engine.state import (GameDynamic, GameStatic, copy_dynamic, game_static, generated_board,
                                       start_dynamic)
 from atlatl_marl.envs.learner import MAX_RESET_DRAWS, SEED_BOUND, LearnerRules, learner_action, play_until_learner, step_reward
+from policies.search import opponent_game, opponent_start
 from policies.turns import NO_TURN
 
 #: Observation names the lockstep env builds, and their codes in the kernels.
@@ -204,6 +205,9 @@ def reset_game(k, batch, env_state, settings, mask, scratch, work, search):
         env_state.opp_memory[k, :] = NO_TURN
         env_state.learner_memory[k, :] = NO_TURN
         env_state.start_strength[k] = faction_strength(rules.learner, static, dynamic)
+        if search is not None:
+            opponent_start(search, k, static, dynamic, batch.static.city_score)
+            opponent_game(search, k)
         play_until_learner(static, dynamic, rules, env_state.opp_stream[k], env_state.opp_memory[k],
                            env_state.learner_memory[k], mask, scratch, search)
         if dynamic.clock[CLOCK_ON_MOVE] >= 0:
@@ -241,6 +245,8 @@ def vec_step(actions, batch, env_state, settings, frames, buffers, search):
         learner_memory = env_state.learner_memory[k]
         score_before = dynamic.score[0]
         illegal = learner_action(actions[k], static, dynamic, learner_memory, mask, scratch)
+        if search is not None:
+            opponent_game(search, k)
         play_until_learner(static, dynamic, rules, env_state.opp_stream[k], env_state.opp_memory[k], learner_memory,
                            mask, scratch, search)
         reward, delta = step_reward(static, dynamic, rules, score_before, env_state.start_strength[k])

@@ -3,7 +3,7 @@
 :class:`AtlatlVecEnv` is a Stable-Baselines3 ``VecEnv`` of ``n_envs`` games of
 :class:`atlatl_marl.envs.single_agent.SingleAgentEnv` against an opponent that runs in the compiled
 loops: a built-in (``pass-agg``, ``random``, ``random-uniform``, ``passive``, ``shootback``) or
-flat Monte Carlo (``flat-mc:...``, its kernel lent its work arrays). One ``step`` takes the N learner actions and returns the N next
+a search (``flat-mc:...``, ``mcts:rollouts=N,...``, its kernel lent its work arrays). One ``step`` takes the N learner actions and returns the N next
 observations stacked (``(N, 18, H, W)`` global or ``(N, 18, 7, 7)`` local, float32), rewards,
 dones and infos; :meth:`AtlatlVecEnv.masks` gives the N legal-action masks as one int8 array, so
 a batched policy (DQN evaluation, PPO with several envs) does one forward pass for all games.
@@ -106,8 +106,8 @@ class _CompiledGamesVecEnv(_VecEnvBase):
 
 class AtlatlVecEnv(_CompiledGamesVecEnv):
     """``n_envs`` lockstep games of :class:`~atlatl_marl.envs.single_agent.SingleAgentEnv` (same arguments;
-    ``opponent`` must be a built-in policy name or a ``flat-mc`` spec) as one Stable-Baselines3
-    ``VecEnv``.
+    ``opponent`` must be a built-in policy name, a ``flat-mc`` spec or an ``mcts`` spec with a
+    rollout budget) as one Stable-Baselines3 ``VecEnv``.
 
     ``seed`` seeds env ``k`` with ``seed + k`` at the first reset (like ``VecEnv.seed``);
     without it each env draws fresh entropy. ``step`` returns ``(obs, rewards, dones, infos)``;
@@ -130,8 +130,8 @@ class AtlatlVecEnv(_CompiledGamesVecEnv):
             raise ValueError(f"the vector env builds the observations {sorted(OBSERVATION_CODES)}, not "
                              f"{observation!r}; use atlatl_marl.envs.make_vec_env for others")
         if not isinstance(opponent, str) or not lockstep_opponent(opponent):
-            raise ValueError(f"the vector env's opponent must be a built-in policy or flat-mc, not {echo(opponent)}; "
-                             "use atlatl_marl.envs.make_vec_env for others")
+            raise ValueError(f"the vector env's opponent must be a built-in policy, flat-mc or mcts without "
+                             f"ms=, not {echo(opponent)}; use atlatl_marl.envs.make_vec_env for others")
         # The wrapper checks every argument and defines the spaces: one template env.
         template = SingleAgentEnv(size=size, scenario=scenario, learner=learner, opponent=opponent,
                                   observation=observation, reward=reward, interface=interface,
@@ -166,7 +166,7 @@ class AtlatlVecEnv(_CompiledGamesVecEnv):
         rules = LearnerRules(int(self.learner), interface == INTERFACES[0],
                              int(kind) if kind is not None else SEARCH_OPPONENT, REWARDS.index(reward))
         # the search opponent's settings and work arrays; None compiles the kernels without it
-        self._search = None if kind is not None else lend(max_units, hexes, self.num_actions)
+        self._search = None if kind is not None else lend(max_units, hexes, self.num_actions, n_envs)
         self._settings = VecSettings(rules, size=0 if fixed is not None else int(template.size),
                                      observation=OBSERVATION_CODES[observation], width=int(width), height=int(height))
         n = n_envs
