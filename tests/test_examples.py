@@ -35,6 +35,7 @@ def test_maskable_ppo_through_a_pettingzoo_base_wrapper():
                      lines[-1])
 
 
+@pytest.mark.slow  # a whole process; test_replay.py::test_gif_example runs the example's main() in the quick subset
 def test_record_gif_says_what_it_wrote(tmp_path):
     pytest.importorskip("PIL")
     gif, record = tmp_path / "game.gif", tmp_path / "game.json"
@@ -46,13 +47,17 @@ def test_record_gif_says_what_it_wrote(tmp_path):
     assert gif.stat().st_size > 0 and record.stat().st_size > 0
 
 
+@pytest.mark.slow  # a whole process; the figure itself is checked in the quick subset, in-process, below
 def test_draw_observations_says_what_it_wrote(tmp_path):
     pytest.importorskip("matplotlib")
+    from PIL import Image
+
     picture = tmp_path / "obs.png"
     out = run_example("draw_observations.py", "--size", "4", "--out", str(picture))
     assert out.strip() == (f"wrote {picture}: the board (generated-L4, 4 x 4) beside its global (18 x 4 x 4) and local "
                            "(18 x 7 x 7) observations, from blue's side")
-    assert picture.stat().st_size > 0
+    with Image.open(picture) as image:
+        assert image.mode == "RGB"  # opaque: no alpha channel to store
 
 
 def test_the_observation_figure_has_its_colour_bars_and_a_key():

@@ -66,7 +66,9 @@ def held_run(tmp_path):
     holder.wait()
 
 
-@pytest.mark.parametrize("resume", [False, True], ids=["train", "train --resume"])
+# A whole process each; a fresh train's check is also test_a_fresh_run_checks_for_a_run_under_its_lock
+# (in-process), so the quick subset runs only the --resume case here.
+@pytest.mark.parametrize("resume", [pytest.param(False, marks=pytest.mark.slow), True], ids=["train", "train --resume"])
 def test_a_second_train_on_one_folder_is_refused(held_run, resume):
     """Two trains on one --out both passed the check; one died, run.json said seed 1 and the model
     seed 2's; two --resume both exited 0, overwriting each other."""
@@ -119,8 +121,14 @@ def _special(path: str, kind: str) -> None:
         os.symlink("/dev/zero", path)
 
 
-@pytest.mark.parametrize("kind", ["fifo", "/dev/zero"])
-@pytest.mark.parametrize("which", [RUN_FILE, os.path.join(CHECKPOINT_DIR, LATEST_FILE)])
+# Each case is a whole process: the quick subset keeps one a file and one a kind (a FIFO for
+# run.json, /dev/zero for the checkpoint pointer), the slow runs the other two.
+@pytest.mark.parametrize("which,kind", [
+    (RUN_FILE, "fifo"),
+    pytest.param(RUN_FILE, "/dev/zero", marks=pytest.mark.slow),
+    pytest.param(os.path.join(CHECKPOINT_DIR, LATEST_FILE), "fifo", marks=pytest.mark.slow),
+    (os.path.join(CHECKPOINT_DIR, LATEST_FILE), "/dev/zero"),
+], ids=["run.json-fifo", "run.json-/dev/zero", "checkpoints/latest.json-fifo", "checkpoints/latest.json-/dev/zero"])
 def test_run_files_that_are_not_regular_files_are_one_line(tmp_path, which, kind):
     """--resume blocked for ever on a FIFO, and read /dev/zero until memory ran out."""
     from atlatl_marl.learn.checkpoints import write_run_config
@@ -223,6 +231,7 @@ def test_size_ranges_are_bounded_before_they_are_built():
     assert parse_sizes("3-5") == (3, 4, 5)
 
 
+@pytest.mark.slow  # whole processes (with a memory limit); the parser itself is checked just above
 @pytest.mark.parametrize("args", [["sweep", "--levels", "3-100000000", "--out", "unused"],
                                   ["train", "--mixed-sizes", "3-100000000", "--out", "unused"]],
                          ids=["sweep --levels", "train --mixed-sizes"])
@@ -286,8 +295,9 @@ def test_a_full_disk_during_training_is_one_line(tmp_path, monkeypatch):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), path)
 
     monkeypatch.setattr(checkpoints, "atomic_write", full)
+    # the first checkpoint, at step 60 (a few updates in), is the write that fails
     config = TrainConfig(preset="lockstep", out=str(tmp_path / "run"), size=3, obs="local", n_envs=4, steps=400, learning_starts=50,
-                         checkpoint_every=200, eval_every=0, eval_games=0, tensorboard=False, progress=False, threads=1)
+                         checkpoint_every=60, eval_every=0, eval_games=0, tensorboard=False, progress=False, threads=1)
     with pytest.raises(UsageError) as info:
         train(config)
     assert "No space left on device" in one_line(info.value) and "--resume" in str(info.value)

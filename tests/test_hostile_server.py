@@ -253,6 +253,7 @@ def test_a_records_folder_that_cannot_be_written_is_refused_at_start(tmp_path):
     assert "cannot save games in" in one_line(info.value)
 
 
+@pytest.mark.slow  # a whole process; the check itself: test_a_records_folder_that_cannot_be_written_is_refused_at_start
 def test_atlatl_play_refuses_an_unwritable_records_folder_in_one_line(tmp_path):
     import subprocess
     import sys
