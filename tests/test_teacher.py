@@ -125,7 +125,7 @@ def test_the_value_spread_is_that_of_centred_values():
 
 
 def test_a_teacher_run_writes_a_model_that_plays_and_says_what_it_does(tmp_path, capsys):
-    result = train(TrainConfig(out=str(tmp_path / "run"), **QUICK))
+    result = train(TrainConfig(out=str(tmp_path / "run"), **{**QUICK, "tensorboard": True}))
     err = capsys.readouterr().err
     assert "atlatl train:" in err and "teacher flat-mc:rollouts=2" in err
     assert "teacher round 1/2" in err and "teacher round 2/2" in err and "score" in err
@@ -135,6 +135,11 @@ def test_a_teacher_run_writes_a_model_that_plays_and_says_what_it_does(tmp_path,
     assert [e["round"] for e in meta["evaluations"]] == [1, 2] and meta["final_evaluation"]["round"] == 2
     scores = pit("model:" + result.model_path, "pass-agg", ScenarioSource(size=3), games=4, seed=0).scores
     assert np.all(np.isfinite(scores))
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    events = EventAccumulator(os.path.join(result.out, "tb", "TEACHER")).Reload()
+    assert [e.step for e in events.Scalars("eval/mean_score")] == [120, 240]  # labels so far, a point a round
+    assert [e.value for e in events.Scalars("eval/mean_score")] == pytest.approx([e["mean"] for e in meta["evaluations"]])
 
 
 def test_a_killed_teacher_run_resumes_after_its_last_round(tmp_path, monkeypatch):

@@ -321,15 +321,16 @@ class Fitter:
 # --- the rounds ---------------------------------------------------------------------------------
 
 def learn_from_teacher(config: TrainConfig, model, state, env_kwargs: dict, evaluate: Callable[[], dict] | None,
-                       checkpoint: Callable[[], None] | None, log: Callable[[str], None]) -> dict:
+                       checkpoint: Callable[[], None] | None, log: Callable[[str], None],
+                       record: Callable[[int, dict], None] | None = None) -> dict:
     """Fit ``model``'s Q-network to ``config.teacher`` over ``config.teacher_rounds`` rounds (see the
     module's docstring), from the round after ``state.teacher_round`` (a resumed run's: its
     earlier labels are not kept, and collection goes on with the network as it was saved).
 
     ``state`` is the run's :class:`~atlatl_marl.learn.run_loop.RunState` (its clock and deadline,
     the rounds done; each round's evaluation is appended to its evaluations); ``evaluate()`` plays
-    the current network; ``checkpoint()`` saves the run after a round. Returns the phase's
-    summary for ``model.json``."""
+    the current network; ``checkpoint()`` saves the run after a round; ``record(labels, scalars)``
+    keeps each round's figures (TensorBoard). Returns the phase's summary for ``model.json``."""
     from atlatl_marl.learn.model_file import inference_state_dict, model_config
     from atlatl_marl.learn.run_loop import elapsed
 
@@ -379,6 +380,13 @@ def learn_from_teacher(config: TrainConfig, model, state, env_kwargs: dict, eval
                 state.evaluations.append(result)
                 line += f", score {result['mean']:+.1f} +- {result['sem']:.1f} ({result['games']} games)"
             log(f"{line}, {elapsed(state.wall_seconds())}")
+            if record is not None:
+                scalars = {"teacher/loss": loss, "teacher/pool": pool.rows}
+                if agreement == agreement:
+                    scalars["teacher/agreement"] = agreement
+                if result is not None:
+                    scalars.update({"eval/mean_score": result["mean"], "eval/sem": result["sem"]})
+                record(labelled, scalars)
             if checkpoint is not None:
                 checkpoint()
             if state.out_of_time():

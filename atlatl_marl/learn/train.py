@@ -31,6 +31,8 @@ from atlatl_marl.learn.config import PPO_EPOCHS, SettingError, TrainConfig
 EVAL_SEED_OFFSET = 10_000
 #: Demonstration games are drawn from this seed offset plus the run's seed.
 DEMONSTRATION_SEED_OFFSET = 20_000
+#: The TensorBoard run of the teacher's rounds (its x axis: labels collected), beside SB3's.
+TEACHER_LOG = "TEACHER"
 #: With --imitation-weight, each update's demonstration batch is the replay batch's size over this.
 DEMONSTRATION_BATCH_SHARE = 4
 
@@ -270,9 +272,25 @@ def _train_run(config: TrainConfig, checkpointer: Checkpointer, latest: dict | N
     if config.has_teacher and state.teacher_round < config.teacher_rounds and not state.out_of_time():
         from atlatl_marl.learn.teacher import learn_from_teacher
 
-        teacher = learn_from_teacher(config, model, state, env_kwargs(config),
-                                     (lambda: evaluation(model)) if config.eval_games else None,
-                                     lambda: checkpointer.save(model, state.saved()), log)
+        writer = None
+        if config.tensorboard:
+            from torch.utils.tensorboard import SummaryWriter
+
+            writer = SummaryWriter(os.path.join(config.out, TENSORBOARD_DIR, TEACHER_LOG))
+
+        def record(labels: int, scalars: dict) -> None:
+            for name, value in scalars.items():
+                writer.add_scalar(name, value, labels)
+            writer.flush()
+
+        try:
+            teacher = learn_from_teacher(config, model, state, env_kwargs(config),
+                                         (lambda: evaluation(model)) if config.eval_games else None,
+                                         lambda: checkpointer.save(model, state.saved()), log,
+                                         record if writer is not None else None)
+        finally:
+            if writer is not None:
+                writer.close()
     remaining = config.steps - int(model.num_timesteps)
     if remaining > 0 and not state.out_of_time():
         tb_name = config.algo.upper().replace("-", "_")
