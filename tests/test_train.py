@@ -624,3 +624,18 @@ def test_a_decayed_kept_loss_stops_drawing_demonstrations(tmp_path, monkeypatch)
     train(config)
     # an update every 4 x 4 steps of the four games: about 34 from 50 to 600, the ~87 after it have none
     assert 28 <= len(calls) <= 40, len(calls)
+
+
+def test_a_run_tells_stderr_its_start_and_each_evaluation_off_a_terminal(tmp_path, capsys):
+    """Redirected to a file, a run still says what it starts and each evaluation (steps, score,
+    elapsed): the lines are plain, not a progress bar's."""
+    config = TrainConfig(preset="lockstep", out=str(tmp_path / "told"), obs="local", size=3, n_envs=4, steps=400,
+                         learning_starts=50, eval_every=200, eval_games=4, checkpoint_every=0, progress=True,
+                         tensorboard=False, threads=1)
+    train(config)
+    err = capsys.readouterr().err.splitlines()
+    assert err[0].startswith("warning: this run makes only")  # a short run says so first
+    assert err[1].startswith("atlatl train: blue local learner against pass-agg, L = 3, preset lockstep")
+    evaluations = [line for line in err if line.startswith("step ")]
+    assert len(evaluations) >= 2 and all("/400: score " in line and "games), " in line for line in evaluations)
+    assert not any("\r" in line for line in err)  # no bar off a terminal
