@@ -180,3 +180,23 @@ def test_an_unknown_teacher_is_one_line(tmp_path):
     with pytest.raises(UsageError, match="unknown policy") as info:
         train(TrainConfig(out=str(tmp_path / "r"), **{**QUICK, "teacher": "grandmaster"}))
     assert "\n" not in str(info.value)
+
+
+def test_a_red_learner_learns_from_the_teacher_too(tmp_path):
+    """The env is two-sided: the teacher labels red's decisions when the learner is red, and
+    flat-mc's values are for the faction on move."""
+    labels = label_games(LabelTask({**ENV, "learner": "red"}, "flat-mc:rollouts=2", 60, 3, None, None))
+    assert np.all(labels.values[np.arange(60), labels.actions] == np.nanmax(labels.values, axis=1))
+    meta = train(TrainConfig(out=str(tmp_path / "red"), **{**QUICK, "learner": "red"})).metadata
+    assert meta["learner"] == "red" and meta["teacher"]["labels"] == 240
+    assert np.isfinite(meta["final_evaluation"]["mean"])
+
+
+def test_pass_agg_for_one_round_then_dqn_is_the_warm_start(tmp_path):
+    config = TrainConfig(out=str(tmp_path / "warm"), **{**QUICK, "teacher": "pass-agg", "teacher_rounds": 1,
+                                                         "steps": 300, "n_envs": 4, "learning_starts": 50,
+                                                         "eval_every": 0, "checkpoint_every": 0})
+    meta = train(config).metadata
+    assert meta["teacher"]["rounds"] == 1 and meta["teacher"]["value_spread"] == 1.0  # Pass-Agg gives no values
+    assert meta["steps"] == 300 and meta["gradient_updates"] > 0
+    assert [e.get("phase") for e in meta["evaluations"]] == ["teacher", None]  # the fit's, then DQN's last
