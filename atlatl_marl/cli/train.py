@@ -102,6 +102,9 @@ def run(args) -> int:
         print(f"  evaluation: mean score {ev['mean']:+.2f} (standard error {ev['sem']:.2f}) over {ev['games']} games "
               f"against {meta['opponent']}")
     if meta.get("stopped_at_time_limit"):
-        print(f"  stopped at the --max-minutes limit, {meta['steps']} of {config.steps} steps")
+        if teacher and teacher["rounds"] < config.teacher_rounds:
+            print(f"  stopped at the --max-minutes limit, {teacher['rounds']} of {config.teacher_rounds} teacher rounds")
+        else:
+            print(f"  stopped at the --max-minutes limit, {meta['steps']} of {config.steps} steps")
     print(f"  model: {result.model_path}  (play it: atlatl pit --blue model:{result.model_path} ...)")
     return 0
