@@ -200,3 +200,52 @@ def test_pass_agg_for_one_round_then_dqn_is_the_warm_start(tmp_path):
     assert meta["teacher"]["rounds"] == 1 and meta["teacher"]["value_spread"] == 1.0  # Pass-Agg gives no values
     assert meta["steps"] == 300 and meta["gradient_updates"] > 0
     assert [e.get("phase") for e in meta["evaluations"]] == ["teacher", None]  # the fit's, then DQN's last
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as f:
+                    if int(f.read().rsplit(")", 1)[1].split()[1]) == pid:
+                        out.append(int(entry))
+            except (OSError, ValueError, IndexError):
+                pass
+    return out
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as f:
+            return f.read().decode(errors="replace")
+    except OSError:
+        return ""
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="reads /proc")
+def test_a_killed_runs_collection_workers_exit_too(tmp_path):
+    """SIGKILL gives the run no chance to stop its pool: each worker sees its parent gone and exits."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    cli = "import sys; from atlatl_marl.cli import main; sys.exit(main())"
+    proc = subprocess.Popen([sys.executable, "-c", cli, "train", "--size", "3", "--teacher", "flat-mc:rollouts=2",
+                             "--teacher-labels", "10000000", "--teacher-rounds", "2", "--teacher-workers", "1",
+                             "--eval-games", "0", "--no-tensorboard", "--threads", "1", "--out", str(tmp_path / "r")],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    workers: list[int] = []
+    deadline = time.monotonic() + 600  # a bound for a stuck start, not a timing assert
+    while not workers and proc.poll() is None and time.monotonic() < deadline:
+        workers = [c for c in _children(proc.pid) if "spawn_main" in _cmdline(c)]
+        time.sleep(0.2)
+    assert workers and proc.poll() is None
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    deadline = time.monotonic() + 120
+    while any(_cmdline(w) for w in workers) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not any("spawn_main" in _cmdline(w) for w in workers)

@@ -22,6 +22,7 @@ as teacher over one round is the warm start of :mod:`atlatl_marl.learn.warm_star
 
 from __future__ import annotations
 
+import os
 import time
 from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass
@@ -31,6 +32,8 @@ import numpy as np
 
 from atlatl_marl.learn.config import TEACHER_LOSSES, TrainConfig
 
+#: How often a collection worker checks that the run's process is still there.
+PARENT_POLL_SECONDS = 1.0
 #: Games a collection task plays side by side (their network decisions in one forward pass).
 GAMES_AT_ONCE = 16
 #: Label chunks per round, each seeded apart, spread over the workers.
@@ -158,8 +161,17 @@ def _greedy(net, obs, masks) -> np.ndarray:
     return np.argmax(np.where(masks, q, -np.inf), axis=1)
 
 
-def _worker_setup() -> None:
-    """Each collection worker: one torch thread (the cores are the workers')."""
+def _worker_setup(parent: int) -> None:
+    """Each collection worker: one torch thread (the cores are the workers'), and an exit of its
+    own once the run's process is gone (killed, SIGKILL included, the pool cannot stop it)."""
+    import threading
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(PARENT_POLL_SECONDS)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
     try:
         import torch
 
@@ -176,7 +188,8 @@ class Collector:
 
         self.workers = workers
         self.pool = None if workers == 0 else ProcessPoolExecutor(
-            workers, mp_context=multiprocessing.get_context("spawn"), initializer=_worker_setup)
+            workers, mp_context=multiprocessing.get_context("spawn"), initializer=_worker_setup,
+            initargs=(os.getpid(),))
 
     def submit(self, tasks: list[LabelTask]) -> Callable[[], tuple[Labels, float]]:
         """Start the tasks; the returned function waits for them and gives their labels, joined in
