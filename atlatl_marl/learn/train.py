@@ -295,7 +295,9 @@ def _train_run(config: TrainConfig, checkpointer: Checkpointer, latest: dict | N
             if writer is not None:
                 writer.close()
     remaining = config.steps - int(model.num_timesteps)
-    if remaining > 0 and not state.out_of_time():
+    if remaining > 0 and state.out_of_time():
+        state.stopped_at_time_limit = True  # the time was used up before DQN's first step
+    elif remaining > 0:
         tb_name = config.algo.upper().replace("-", "_")
         model.learn(total_timesteps=remaining, callback=TrainingCallback(config, checkpointer, state, evaluation),
                     reset_num_timesteps=latest is None, tb_log_name=tb_name)
