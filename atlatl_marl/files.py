@@ -15,6 +15,7 @@ never a torn one, and two writers never share a temporary file.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -283,6 +284,15 @@ def read_json_file(path: str | os.PathLike, max_bytes: int, kind: str, error: ty
     """
     name = display_name(path)
     return parse_json(read_bytes(path, max_bytes, error), name, kind, error)
+
+
+def file_digest(path: str | os.PathLike) -> str:
+    """The file's SHA-256, read in 1 MiB blocks (model files are megabytes)."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 def atomic_write(path: str | os.PathLike, write: Callable[[IO[bytes]], None]) -> None:

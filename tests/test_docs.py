@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import glob
-import hashlib
 import os
 import re
 
 import pytest
 
+from atlatl_marl.files import file_digest
 from conftest import REPO
 
 #: The Markdown files of the project (its README, the docs, their result pages).
@@ -40,14 +40,6 @@ def test_every_file_a_doc_cites_is_in_the_tree(doc):
     assert not missing, f"{os.path.relpath(doc, REPO)} cites files that are not in the tree: {missing}"
 
 
-def _sha256(path: str) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 def test_the_committed_models_are_those_of_the_manifest():
     """Every model file under docs/ is listed in docs/results/MODELS.sha256 with its checksum,
     and every listed file is there (check one by hand: ``sha256sum -c docs/results/MODELS.sha256``
@@ -58,5 +50,5 @@ def test_the_committed_models_are_those_of_the_manifest():
         listed[path] = digest
     present = {os.path.relpath(p, REPO) for p in glob.glob(os.path.join(REPO, "docs", "**", "*.pt"), recursive=True)}
     assert set(listed) == present, (sorted(set(listed) - present), sorted(present - set(listed)))
-    wrong = [path for path, digest in listed.items() if _sha256(os.path.join(REPO, path)) != digest]
+    wrong = [path for path, digest in listed.items() if file_digest(os.path.join(REPO, path)) != digest]
     assert not wrong, f"files that differ from their checksums: {wrong}"

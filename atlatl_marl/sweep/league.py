@@ -29,7 +29,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from atlatl_marl.errors import UsageError
-from atlatl_marl.files import atomic_write, atomic_write_json, atomic_write_text
+from atlatl_marl.files import atomic_write, atomic_write_json, atomic_write_text, file_digest
 from atlatl_marl.sweep.backends import BACKENDS, folder_lock, run_tasks
 
 LOCK_FILE = ".league.lock"
@@ -107,8 +107,6 @@ def _model_digest(spec: str) -> str | None:
 
     if not is_model_name(spec):
         return None
-    from atlatl_marl.sweep.run import file_digest
-
     path = spec.partition(":")[2]
     return file_digest(path) if os.path.isfile(path) else None
 

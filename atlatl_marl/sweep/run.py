@@ -11,7 +11,6 @@ refused, or recomputed with ``force``. One sweep at a time works in a folder (a 
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import os
@@ -23,7 +22,7 @@ from dataclasses import asdict, fields
 import numpy as np
 
 from atlatl_marl.errors import UsageError
-from atlatl_marl.files import atomic_write, shown
+from atlatl_marl.files import atomic_write, file_digest, shown
 from atlatl_marl.learn.checkpoints import METADATA_FILE, MODEL_FILE, RUN_FILE
 from atlatl_marl.learn.config import SettingError, field_default
 from atlatl_marl.sweep.backends import folder_lock, run_tasks
@@ -106,14 +105,6 @@ def _cell_summary(path: str) -> dict:
 
 
 # --- which cells may be reused ---------------------------------------------------------------------
-
-def file_digest(path: str) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
 
 def expected_eval_meta(config: SweepConfig, model: str, level: int) -> dict:
     """What an evaluation cell of this sweep records about how it was made."""
