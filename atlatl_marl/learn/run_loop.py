@@ -80,6 +80,11 @@ class RunState:
         self.deadline = None if max_minutes is None else started + 60.0 * max_minutes - self.wall_before
 
 
+def log(line: str) -> None:
+    """A line of the run's story on stderr (flushed, so a log file shows it as it happens)."""
+    print(line, file=sys.stderr, flush=True)
+
+
 def elapsed(seconds: float) -> str:
     """``12m05s``: a run's wall time in its log lines."""
     return f"{int(seconds // 60)}m{int(seconds % 60):02d}s"
@@ -178,8 +183,8 @@ class TrainingCallback(BaseCallback):
             state.next_eval = now + config.eval_every
             self.logger.record("eval/mean_score", result["mean"])
             self.logger.record("eval/sem", result["sem"])
-            print(f"step {now:,}/{config.steps:,}: score {result['mean']:+.1f} +- {result['sem']:.1f} "
-                  f"({result['games']} games), {elapsed(state.wall_seconds())}", file=sys.stderr, flush=True)
+            log(f"step {now:,}/{config.steps:,}: score {result['mean']:+.1f} +- {result['sem']:.1f} "
+                f"({result['games']} games), {elapsed(state.wall_seconds())}")
         if config.checkpoint_every and now >= state.next_checkpoint:
             state.next_checkpoint = now + config.checkpoint_every
             self.checkpointer.save(self.model, state.saved())
@@ -189,4 +194,4 @@ class TrainingCallback(BaseCallback):
             self.bar.close()
 
 
-__all__ = ["RunState", "TrainingCallback", "elapsed", "release_free_memory", "versions"]
+__all__ = ["RunState", "TrainingCallback", "elapsed", "log", "release_free_memory", "versions"]

@@ -215,13 +215,10 @@ def _join(parts: list[tuple[Labels, float]]) -> tuple[Labels, float]:
     return Labels(*(np.concatenate(arrays) for arrays in zip(*(p[0] for p in parts)))), sum(p[1] for p in parts)
 
 
-def split_evenly(total: int, parts: int) -> list[int]:
-    return [total // parts + (1 if i < total % parts else 0) for i in range(parts)]
-
-
 def round_tasks(config: TrainConfig, env_kwargs: dict, round_index: int, labels: int, network, weights) -> list[LabelTask]:
     """The chunks of one round of collection (their seeds depend only on the run and round); with
     mixed sizes, the chunks take the sizes in turn, as many labels of each."""
+    from atlatl_marl.envs.vector import split_evenly
     sizes = tuple(config.sizes or ())
     chunks = -(-CHUNKS_PER_ROUND // len(sizes)) * len(sizes) if sizes else CHUNKS_PER_ROUND
     base = config.seed + LABEL_SEED_OFFSET + ROUND_SEED_STRIDE * chunks * round_index
@@ -238,11 +235,10 @@ def round_tasks(config: TrainConfig, env_kwargs: dict, round_index: int, labels:
 def value_spread(labels: Labels) -> float:
     """The standard deviation of the teacher's values centred on each state's mean over its legal
     actions: the regression's unit (1.0 when the teacher gives no values)."""
-    centred = labels.values - np.nanmean(np.where(labels.masks, labels.values, np.nan), axis=1, keepdims=True) \
-        if labels.rows and np.isfinite(labels.values).any() else None
-    if centred is None:
+    valued = labels.values[np.isfinite(labels.values).any(axis=1)]  # NaN: illegal, or no value given
+    if not len(valued):
         return 1.0
-    return max(float(np.nanstd(centred)), MIN_VALUE_SPREAD)
+    return max(float(np.nanstd(valued - np.nanmean(valued, axis=1, keepdims=True))), MIN_VALUE_SPREAD)
 
 
 def teacher_loss(q, actions, masks, values, loss: str, spread: float):
@@ -344,6 +340,7 @@ def learn_from_teacher(config: TrainConfig, model, state, env_kwargs: dict, eval
     the rounds done; each round's evaluation is appended to its evaluations); ``evaluate()`` plays
     the current network; ``checkpoint()`` saves the run after a round; ``record(labels, scalars)``
     keeps each round's figures (TensorBoard). Returns the phase's summary for ``model.json``."""
+    from atlatl_marl.envs.vector import split_evenly
     from atlatl_marl.learn.model_file import inference_state_dict, model_config
     from atlatl_marl.learn.run_loop import elapsed
 

@@ -185,11 +185,6 @@ def evaluate(config: TrainConfig, model, games: int, seed: int) -> dict:
 
 # --- the run --------------------------------------------------------------------------------------
 
-def log(line: str) -> None:
-    """A line of the run's story on stderr (flushed, so a log file shows it as it happens)."""
-    print(line, file=sys.stderr, flush=True)
-
-
 def describe_run(config: TrainConfig) -> str:
     """One line of what a run will do."""
     where = f"scenario {config.scenario}" if config.scenario else (
@@ -249,7 +244,7 @@ def _train_run(config: TrainConfig, checkpointer: Checkpointer, latest: dict | N
     """The body of :func:`train`, once the run folder is set up: the env, the model, the warm
     start, the run's :class:`~atlatl_marl.learn.run_loop.RunState`, SB3's loop, the model file."""
     from atlatl_marl.learn.model_file import export_model
-    from atlatl_marl.learn.run_loop import RunState, TrainingCallback, versions
+    from atlatl_marl.learn.run_loop import RunState, TrainingCallback, log, versions
 
     # the env's stream starts afresh on resume: seed it away from the games already played
     env_seed = config.seed + (latest["step"] if latest else 0)
