@@ -219,6 +219,7 @@ def round_tasks(config: TrainConfig, env_kwargs: dict, round_index: int, labels:
     """The chunks of one round of collection (their seeds depend only on the run and round); with
     mixed sizes, the chunks take the sizes in turn, as many labels of each."""
     from atlatl_marl.envs.vector import split_evenly
+
     sizes = tuple(config.sizes or ())
     chunks = -(-CHUNKS_PER_ROUND // len(sizes)) * len(sizes) if sizes else CHUNKS_PER_ROUND
     base = config.seed + LABEL_SEED_OFFSET + ROUND_SEED_STRIDE * chunks * round_index
@@ -365,23 +366,22 @@ def learn_from_teacher(config: TrainConfig, model, state, env_kwargs: dict, eval
         net_cfg, net_weights = weights()
         return collector.submit(round_tasks(config, env_kwargs, r, per_round[r], net_cfg, net_weights))
 
-    rounds_done = start_round
     try:
         pending = submit(start_round)
         for r in range(start_round, config.teacher_rounds):
             labels, seconds = pending()
             label_seconds += seconds
             labelled += labels.rows
-            agreement = fitter.agreement(labels) if fitted_once else float("nan")
+            agreement = fitter.agreement(labels) if fitted_once else None
             pool = pool.joined(labels, config.teacher_pool)
             if r + 1 < config.teacher_rounds and not state.out_of_time():
                 pending = submit(r + 1)
             loss = fitter.fit(pool, config.teacher_updates, state.out_of_time)
             fitted_once = True
-            rounds_done = state.teacher_round = r + 1
+            state.teacher_round = r + 1
             line = (f"teacher round {r + 1}/{config.teacher_rounds}: {labelled:,} labels, pool {pool.rows:,}, "
                     f"loss {loss:.3f}")
-            if agreement == agreement:
+            if agreement is not None:
                 line += f", agreement on new labels {agreement:.2f}"
             result = None
             if evaluate is not None:
@@ -392,7 +392,7 @@ def learn_from_teacher(config: TrainConfig, model, state, env_kwargs: dict, eval
             log(f"{line}, {elapsed(state.wall_seconds())}")
             if record is not None:
                 scalars = {"teacher/loss": loss, "teacher/pool": pool.rows}
-                if agreement == agreement:
+                if agreement is not None:
                     scalars["teacher/agreement"] = agreement
                 if result is not None:
                     scalars.update({"eval/mean_score": result["mean"], "eval/sem": result["sem"]})
@@ -405,7 +405,7 @@ def learn_from_teacher(config: TrainConfig, model, state, env_kwargs: dict, eval
     finally:
         collector.close()
     model.q_net_target.load_state_dict(q_net.state_dict())
-    return {"teacher": config.teacher, "rounds": rounds_done, "labels": labelled, "updates": fitter.updates,
+    return {"teacher": config.teacher, "rounds": state.teacher_round, "labels": labelled, "updates": fitter.updates,
             "loss": config.teacher_loss, "pool": pool.rows, "workers": config.teacher_workers,
             "value_spread": fitter.spread,
             "labels_per_second": round(labelled / label_seconds, 1) if label_seconds > 0 else None,
