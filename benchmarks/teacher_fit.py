@@ -48,7 +48,8 @@ def main() -> None:
     p.add_argument("--size", type=int, default=3)
     p.add_argument("--teacher", default="flat-mc:rollouts=32")
     p.add_argument("--labels", type=int, default=60_000)
-    p.add_argument("--losses", default="action,both", help="comma list of action, values, both")
+    p.add_argument("--losses", default="action,both,soft", help="comma list of action, values, both, soft")
+    p.add_argument("--temperature", type=float, default=0.3, help="the soft loss's, in units of the value spread")
     p.add_argument("--updates", type=int, default=3000)
     p.add_argument("--interface", default="free", choices=("paper", "free"))
     p.add_argument("--teacher-games", type=int, default=300, help="games of the teacher in the env (0: skip)")
@@ -74,7 +75,7 @@ def main() -> None:
     sample = Labels(*(a[:5000] for a in labels))
     for loss in args.losses.split(","):
         model = build_model(config, make_training_env(config, 0), "cpu")
-        fitter = Fitter(model.q_net, "cpu", 0, loss)
+        fitter = Fitter(model.q_net, "cpu", 0, loss, args.temperature)
         for _ in range(4):
             fitter.fit(labels, args.updates // 4)
             result = evaluate(config, model, args.eval_games, 10_000)

@@ -105,6 +105,9 @@ NAN = float("nan")
     ("values", [[3.0, 1.0, 9.0]], 4.0),  # wrong way round by 2 each; the illegal output does not count
     ("action", [[0.0, 0.0, 0.0]], float(np.log(2))),  # two legal actions, even odds
     ("both", [[1.0, 3.0, 0.0]], float(np.log(1 + np.exp(-2.0)))),  # values exact, cross-entropy left
+    # soft: the target is softmax(values / spread) over the legal actions, (e^2, e^4) / (e^2 + e^4)
+    ("soft", [[0.0, 0.0, 0.0]], float(np.log(2))),  # even odds against any target
+    ("soft", [[2.0, 4.0, -5.0]], float(np.log(1 + np.exp(-2.0)) + 2 / (1 + np.exp(2.0)))),  # the target's entropy
 ])
 def test_the_fit_loss_table(loss, q, expected):
     batch = _batch(q, [1], [[True, True, False]], [[4.0, 8.0, NAN]])
@@ -115,6 +118,24 @@ def test_states_without_values_are_fitted_to_the_action():
     batch = _batch([[0.0, 0.0, 0.0]], [0], [[True, True, False]], [[NAN, NAN, NAN]])
     assert float(teacher_loss(*batch, "values", spread=1.0)) == pytest.approx(np.log(2))
     assert float(teacher_loss(*batch, "both", spread=1.0)) == pytest.approx(np.log(2))
+    assert float(teacher_loss(*batch, "soft", spread=1.0)) == pytest.approx(np.log(2))
+
+
+@pytest.mark.parametrize("values,temperature,best", [
+    ([5.0, 5.0, NAN], 1.0, None),  # a tie: the target is even, whichever action the teacher named
+    ([0.0, 50.0, NAN], 0.01, 1),  # a cold softmax: all on the better action, not the named one
+    ([50.0, 0.0, NAN], 0.01, 0),
+])
+def test_the_soft_loss_follows_the_values_not_the_named_action(values, temperature, best):
+    named = 0  # the teacher's first best action, as flat-mc names it on a tie
+    for q, action in (([3.0, 0.0, 9.0], 0), ([0.0, 3.0, 9.0], 1)):  # the illegal output does not count
+        loss = float(teacher_loss(*_batch([q], [named], [[True, True, False]], [values]), "soft", spread=1.0,
+                                  temperature=temperature))
+        if best is None:
+            assert loss == pytest.approx(np.log(1 + np.exp(-3.0)) + 1.5, rel=1e-5)  # half on each
+        else:  # cross-entropy onto a one-hot target: low when q prefers it
+            expected = np.log(1 + np.exp(-3.0)) if action == best else 3.0 + np.log(1 + np.exp(-3.0))
+            assert loss == pytest.approx(expected, rel=1e-4)
 
 
 def test_the_value_spread_is_that_of_centred_values():

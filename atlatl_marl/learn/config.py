@@ -113,7 +113,7 @@ MAX_SEED = 2**31 - 1
 #: How a warm start fits the Q-network to the demonstrations (see learn/warm_start.py).
 IMITATION_TARGETS = ("ranking", "returns")
 #: How learning from a teacher fits the network (see learn/teacher.py).
-TEACHER_LOSSES = ("action", "values", "both")
+TEACHER_LOSSES = ("action", "values", "both", "soft")
 
 
 def setting(*flags: str, default=MISSING, default_factory=MISSING, help: str | None = None,
@@ -310,7 +310,12 @@ class TrainConfig:
                                    help="minibatches fitted to the labels in each round")
     teacher_loss: str = setting("--teacher-loss", default="both", choices=TEACHER_LOSSES, hyperparameter=True,
                                 help="fit the teacher's action (cross-entropy), its per-action values where it has "
-                                     "them (flat-mc: regression of centred values), or both")
+                                     "them (flat-mc: regression of centred values), both, or soft: cross-entropy "
+                                     "onto the softmax of its values, so near-ties count as ties")
+    teacher_temperature: float = setting("--teacher-temperature", default=0.3, minimum=0.001, maximum=1000.0,
+                                         hyperparameter=True,
+                                         help="soft loss: the softmax's temperature, in units of the spread of "
+                                              "the teacher's centred values")
     teacher_pool: int = setting("--teacher-pool", default=400_000, minimum=1, maximum=MAX_TEACHER_POOL,
                                 hyperparameter=True, help="labels kept to fit on (the newest)")
     teacher_workers: int = setting("--teacher-workers", default_factory=lambda: max(1, (os.cpu_count() or 1) - 1),

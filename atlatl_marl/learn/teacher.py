@@ -242,16 +242,30 @@ def value_spread(labels: Labels) -> float:
     return max(float(np.nanstd(valued - np.nanmean(valued, axis=1, keepdims=True))), MIN_VALUE_SPREAD)
 
 
-def teacher_loss(q, actions, masks, values, loss: str, spread: float):
+def teacher_loss(q, actions, masks, values, loss: str, spread: float, temperature: float = 1.0):
     """The fit's loss on one minibatch of Q-network outputs ``q``: ``action`` is cross-entropy onto
     the teacher's action among the legal ones; ``values`` regresses each legal output, centred
     on the state's mean, onto the teacher's centred value (in units of ``spread``); ``both`` adds
-    them. States without values contribute cross-entropy only."""
+    them; ``soft`` is cross-entropy onto the softmax of the teacher's values at ``temperature``
+    times ``spread``. States without values contribute cross-entropy onto the action only.
+
+    Why ``soft``: at L = 5 a quarter of flat-mc's labels are exact ties and most others are
+    within a few points, where the teacher's argmax is its first best action or noise; fitting
+    that argmax spends the network on tie-breaks, while the softmax asks only for the order
+    the values give, and asks it hardest where the gap is large."""
     import torch
 
     if loss not in TEACHER_LOSSES:
         raise ValueError(f"loss must be one of {', '.join(TEACHER_LOSSES)}, got {loss!r}")
     total = q.new_zeros(())
+    if loss == "soft":
+        known = masks & torch.isfinite(values)
+        valued = known.any(dim=1, keepdim=True)
+        scaled = torch.where(known, values / (temperature * spread), torch.full_like(q, -1e9))
+        one_hot = torch.nn.functional.one_hot(actions, q.shape[1]).to(q.dtype)
+        target = torch.where(valued, torch.softmax(scaled, dim=1), one_hot)
+        log_p = torch.log_softmax(q.masked_fill(~masks, -1e9), dim=1)
+        return -(target * log_p).sum(dim=1).mean()
     if loss in ("action", "both"):
         total = total + torch.nn.functional.cross_entropy(q.masked_fill(~masks, -1e9), actions)
     if loss in ("values", "both"):
@@ -273,10 +287,10 @@ def teacher_loss(q, actions, masks, values, loss: str, spread: float):
 class Fitter:
     """The Q-network's optimiser over the label pool."""
 
-    def __init__(self, q_net, device, seed: int, loss: str):
+    def __init__(self, q_net, device, seed: int, loss: str, temperature: float = 1.0):
         import torch
 
-        self.q_net, self.device, self.loss = q_net, device, loss
+        self.q_net, self.device, self.loss, self.temperature = q_net, device, loss, temperature
         self.optimizer = torch.optim.Adam(q_net.parameters(), lr=TEACHER_LEARNING_RATE)
         self.rng = np.random.default_rng(seed)
         self.spread: float | None = None
@@ -303,7 +317,8 @@ class Fitter:
             q = self.q_net(obs)
             loss = teacher_loss(q, torch.as_tensor(pool.actions[index], device=self.device),
                                 torch.as_tensor(pool.masks[index], device=self.device),
-                                torch.as_tensor(pool.values[index], device=self.device), self.loss, self.spread)
+                                torch.as_tensor(pool.values[index], device=self.device), self.loss, self.spread,
+                                self.temperature)
             self.optimizer.zero_grad()
             loss.backward()
             self.optimizer.step()
@@ -350,7 +365,8 @@ def learn_from_teacher(config: TrainConfig, model, state, env_kwargs: dict, eval
     network = model_config(config, model)
     obs_shape, n_actions = tuple(model.observation_space.shape), int(model.action_space.n)
     per_round = split_evenly(config.teacher_labels, config.teacher_rounds)
-    fitter = Fitter(q_net, model.device, config.seed + ROUND_SEED_STRIDE * start_round, config.teacher_loss)
+    fitter = Fitter(q_net, model.device, config.seed + ROUND_SEED_STRIDE * start_round, config.teacher_loss,
+                     config.teacher_temperature)
     collector = Collector(config.teacher_workers)
     pool = Labels.empty(obs_shape, n_actions)
     labelled = 0
