@@ -13,7 +13,7 @@ from atlatl_marl.errors import UsageError
 from atlatl_marl.learn.checkpoints import METADATA_FILE
 from atlatl_marl.learn.config import TrainConfig
 from atlatl_marl.learn.model_file import inference_state_dict, model_config
-from atlatl_marl.learn.teacher import (Collector, Labels, LabelTask, label_games, round_tasks, teacher_loss,
+from atlatl_marl.learn.teacher import (Collector, Fitter, Labels, LabelTask, label_games, round_tasks, teacher_loss,
                                        value_spread)
 from atlatl_marl.learn.train import build_model, make_training_env, train
 from atlatl_marl.play import ScenarioSource, pit
@@ -138,6 +138,20 @@ def test_the_soft_loss_follows_the_values_not_the_named_action(values, temperatu
             assert loss == pytest.approx(expected, rel=1e-4)
 
 
+def test_agreement_and_regret_of_the_networks_choices():
+    net = torch.nn.Linear(3, 3)
+    with torch.no_grad():  # the network's outputs are the observation itself
+        net.weight.copy_(torch.eye(3))
+        net.bias.zero_()
+    fitter = Fitter(net, "cpu", 0, "soft")
+    labels = Labels(np.eye(3, dtype=np.float16), np.array([[True, True, False], [True, True, False], [True] * 3]),
+                    np.array([1, 0, 2]), np.array([[4.0, 8.0, NAN], [1.0, 1.0, NAN], [NAN] * 3], np.float32))
+    # chosen: 0 (the teacher named 1, worth 4 more), 1 (a tie: no regret), 2 (no values: not counted)
+    assert fitter.agreement(labels) == pytest.approx(1 / 3)
+    assert fitter.regret(labels) == pytest.approx(2.0)
+    assert fitter.regret(labels._replace(values=np.full((3, 3), np.nan, np.float32))) is None
+
+
 def test_the_value_spread_is_that_of_centred_values():
     labels = Labels(np.zeros((2, 1), np.float16), np.array([[True, True], [True, True]]), np.zeros(2, np.int64),
                     np.array([[0.0, 2.0], [10.0, 14.0]], np.float32))
@@ -161,6 +175,7 @@ def test_a_teacher_run_writes_a_model_that_plays_and_says_what_it_does(tmp_path,
     events = EventAccumulator(os.path.join(result.out, "tb", "TEACHER")).Reload()
     assert [e.step for e in events.Scalars("eval/mean_score")] == [120, 240]  # labels so far, a point a round
     assert [e.value for e in events.Scalars("eval/mean_score")] == pytest.approx([e["mean"] for e in meta["evaluations"]])
+    assert "regret" in err and len(events.Scalars("teacher/regret")) == 1  # from the second round's new labels
 
 
 def test_a_killed_teacher_run_resumes_after_its_last_round(tmp_path, monkeypatch):

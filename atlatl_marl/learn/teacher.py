@@ -328,19 +328,35 @@ class Fitter:
         self.seconds += time.perf_counter() - started
         return float(np.mean(losses))
 
-    def agreement(self, labels: Labels) -> float:
-        """The share of ``labels`` whose teacher action is the network's greedy one."""
+    def greedy(self, labels: Labels) -> np.ndarray:
+        """The network's legal argmax for each of ``labels``' observations."""
         import torch
 
-        if not labels.rows:
-            return float("nan")
-        agree = 0
+        chosen = np.empty(labels.rows, np.int64)
         with torch.no_grad():
             for start in range(0, labels.rows, 4096):
                 obs = torch.as_tensor(labels.observations[start:start + 4096], device=self.device).float()
-                q = self.q_net(obs).masked_fill(~torch.as_tensor(labels.masks[start:start + 4096], device=self.device), -1e9)
-                agree += int((q.argmax(dim=1).cpu().numpy() == labels.actions[start:start + 4096]).sum())
-        return agree / labels.rows
+                masks = torch.as_tensor(labels.masks[start:start + 4096], device=self.device)
+                chosen[start:start + 4096] = self.q_net(obs).masked_fill(~masks, -1e9).argmax(dim=1).cpu().numpy()
+        return chosen
+
+    def agreement(self, labels: Labels) -> float:
+        """The share of ``labels`` whose teacher action is the network's greedy one."""
+        if not labels.rows:
+            return float("nan")
+        return float(np.mean(self.greedy(labels) == labels.actions))
+
+    def regret(self, labels: Labels) -> float | None:
+        """The teacher's value of its best action less that of the network's greedy one, in its
+        points, over the labels that have values (None: none have): what the network's choices
+        cost by the teacher's reckoning. Unlike the agreement it does not count a tie broken
+        the other way, or a near-tie, as a miss."""
+        valued = np.isfinite(labels.values).any(axis=1)
+        if not valued.any():
+            return None
+        values = labels.values[valued]
+        chosen = self.greedy(Labels(*(a[valued] for a in labels)))
+        return float(np.mean(np.nanmax(values, axis=1) - values[np.arange(len(chosen)), chosen]))
 
 
 # --- the rounds ---------------------------------------------------------------------------------
@@ -389,6 +405,7 @@ def learn_from_teacher(config: TrainConfig, model, state, env_kwargs: dict, eval
             label_seconds += seconds
             labelled += labels.rows
             agreement = fitter.agreement(labels) if fitted_once else None
+            regret = fitter.regret(labels) if fitted_once else None
             pool = pool.joined(labels, config.teacher_pool)
             if r + 1 < config.teacher_rounds and not state.out_of_time():
                 pending = submit(r + 1)
@@ -399,6 +416,8 @@ def learn_from_teacher(config: TrainConfig, model, state, env_kwargs: dict, eval
                     f"loss {loss:.3f}")
             if agreement is not None:
                 line += f", agreement on new labels {agreement:.2f}"
+            if regret is not None:
+                line += f", regret {regret:.1f}"
             result = None
             if evaluate is not None:
                 result = {**evaluate(), "round": r + 1, "labels": labelled, "phase": "teacher",
@@ -410,6 +429,8 @@ def learn_from_teacher(config: TrainConfig, model, state, env_kwargs: dict, eval
                 scalars = {"teacher/loss": loss, "teacher/pool": pool.rows}
                 if agreement is not None:
                     scalars["teacher/agreement"] = agreement
+                if regret is not None:
+                    scalars["teacher/regret"] = regret
                 if result is not None:
                     scalars.update({"eval/mean_score": result["mean"], "eval/sem": result["sem"]})
                 record(labelled, scalars)
