@@ -308,7 +308,7 @@ class TrainConfig:
                                   help="collect-label-fit rounds; the teacher plays the first, the learner the others")
     teacher_updates: int = setting("--teacher-updates", preset=True, minimum=0, maximum=MAX_STEPS, hyperparameter=True,
                                    help="minibatches fitted to the labels in each round")
-    teacher_loss: str = setting("--teacher-loss", default="both", choices=TEACHER_LOSSES, hyperparameter=True,
+    teacher_loss: str = setting("--teacher-loss", default="soft", choices=TEACHER_LOSSES, hyperparameter=True,
                                 help="fit the teacher's action (cross-entropy), its per-action values where it has "
                                      "them (flat-mc: regression of centred values), both, or soft: cross-entropy "
                                      "onto the softmax of its values, so near-ties count as ties")
