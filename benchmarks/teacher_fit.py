@@ -1,14 +1,17 @@
 """How well the network fits a teacher offline: its labels once, then each loss, evaluated as it goes.
 
     python benchmarks/teacher_fit.py --size 3 --teacher flat-mc:rollouts=32 --labels 60000 \\
-        --losses action,both --updates 3000 --interface free
+        --losses both,soft --updates 2000 --interface free
 
 First it plays ``--teacher-games`` games of the learner's env with the teacher deciding (its own
 score there, under the interface asked for), then collects ``--labels`` teacher-played labels
 (as the first round of ``atlatl train --preset search`` does), then fits a fresh small network
 with each loss for ``--updates`` minibatches, printing, four times on the way, the share of
-labels where the network agrees with the teacher and its score against Pass-Agg on
-``--eval-games`` evaluation games. Figures in docs/learning.md came from this script.
+labels where the network agrees with the teacher (on labels it was fitted to, on the last
+``--held-out`` labels, which it was not, and on those of them where the teacher's two best values
+are more than 100 points apart), its regret by the teacher's values on the held-out labels, and
+its score against Pass-Agg on ``--eval-games`` evaluation games. Figures in docs/learning.md came
+from this script.
 """
 
 from __future__ import annotations
@@ -37,6 +40,17 @@ def teacher_in_env(size: int, teacher: str, interface: str, games: int) -> tuple
     return float(np.mean(scores)), float(np.std(scores) / np.sqrt(games))
 
 
+#: A gap between the teacher's two best values this wide (points) makes a decision that matters.
+WIDE_GAP = 100
+
+
+def top_gap(values: np.ndarray) -> np.ndarray:
+    """Each row's best value less its second best (NaN: illegal or unknown; no second: 0)."""
+    ranked = -np.sort(-np.where(np.isfinite(values), values, -np.inf), axis=1)
+    gap = ranked[:, 0] - ranked[:, 1]
+    return np.where(np.isfinite(gap), gap, 0.0)
+
+
 def main() -> None:
     import torch
 
@@ -55,6 +69,7 @@ def main() -> None:
     p.add_argument("--teacher-games", type=int, default=300, help="games of the teacher in the env (0: skip)")
     p.add_argument("--eval-games", type=int, default=400)
     p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--held-out", type=int, default=5000, help="the last N labels are not fitted, only measured")
     args = p.parse_args()
     torch.set_num_threads(1)
     if args.teacher_games:
@@ -72,17 +87,25 @@ def main() -> None:
     finally:
         collector.close()
     print(f"{labels.rows:,} labels in {time.perf_counter() - started:.0f} s", flush=True)
+    held = Labels(*(a[labels.rows - args.held_out:] for a in labels))
+    labels = Labels(*(a[:labels.rows - args.held_out] for a in labels))
     sample = Labels(*(a[:5000] for a in labels))
+    gap = top_gap(held.values)
+    wide = Labels(*(a[gap > WIDE_GAP] for a in held))
+    print(f"held-out labels: {held.rows:,}; the teacher's two best values tie exactly on {np.mean(gap == 0):.0%}, "
+          f"median gap {np.median(gap):.1f} points, {wide.rows:,} ({wide.rows / max(held.rows, 1):.0%}) wider than "
+          f"{WIDE_GAP}", flush=True)
     for loss in args.losses.split(","):
         model = build_model(config, make_training_env(config, 0), "cpu")
         fitter = Fitter(model.q_net, "cpu", 0, loss, args.temperature)
         for _ in range(4):
             fitter.fit(labels, args.updates // 4)
             result = evaluate(config, model, args.eval_games, 10_000)
-            print(f"{loss}: {fitter.updates} minibatches, agreement {fitter.agreement(sample):.3f}, score "
-                  f"{result['mean']:+.1f} +- {result['sem']:.1f} ({args.eval_games} games), fit {fitter.seconds:.0f} s",
-                  flush=True)
-
+            regret = fitter.regret(held)
+            print(f"{loss}: {fitter.updates} minibatches, agreement {fitter.agreement(sample):.3f} fitted, "
+                  f"{fitter.agreement(held):.3f} held out, {fitter.agreement(wide):.3f} where the gap is wide; "
+                  f"regret {regret if regret is None else round(regret, 1)}; score {result['mean']:+.1f} +- "
+                  f"{result['sem']:.1f} ({args.eval_games} games), fit {fitter.seconds:.0f} s", flush=True)
 
 if __name__ == "__main__":
     main()

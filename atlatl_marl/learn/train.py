@@ -252,9 +252,9 @@ def _train_run(config: TrainConfig, checkpointer: Checkpointer, latest: dict | N
     model = build_model(config, env, device)
     started = time.perf_counter()  # the warm start is part of the run's wall time and --max-minutes
     log(f"atlatl train: {describe_run(config)}; writing {config.out}")
-    if config.preset == "search" and config.has_teacher and (config.scenario or max(config.sizes or (config.size,)) >= 5):
-        log("note: the search preset is measured above Pass-Agg at L = 3 and 4 only; at L = 5 a 45-minute run "
-            "scored +71.7 against Pass-Agg's +125.9, below DQN's (--preset lockstep, docs/learning.md)")
+    if config.preset == "search" and config.has_teacher and (config.scenario or max(config.sizes or (config.size,)) >= 6):
+        log("note: the search preset is measured at L = 3, 4 and 5 only (docs/learning.md); on larger boards and "
+            "scenario files the teacher's labels cost more and nothing is measured yet")
     warm_start = warm_start_model(config, model) if latest is None and config.demonstrations else None
     if latest is not None:
         keep_demonstrations(config, model)
