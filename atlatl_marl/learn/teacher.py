@@ -152,12 +152,12 @@ def label_games(task: LabelTask) -> Labels:
     return Labels(observations, masks, actions, values)
 
 
-def _greedy(net, obs, masks) -> np.ndarray:
+def _greedy(net, obs, masks, device="cpu") -> np.ndarray:
     """The network's legal argmax for a batch of observations."""
     import torch
 
     with torch.no_grad():
-        q = net(torch.as_tensor(obs, dtype=torch.float32)).numpy()
+        q = net(torch.as_tensor(obs, dtype=torch.float32, device=device)).cpu().numpy()
     return np.argmax(np.where(masks, q, -np.inf), axis=1)
 
 
@@ -330,14 +330,10 @@ class Fitter:
 
     def greedy(self, labels: Labels) -> np.ndarray:
         """The network's legal argmax for each of ``labels``' observations."""
-        import torch
-
         chosen = np.empty(labels.rows, np.int64)
-        with torch.no_grad():
-            for start in range(0, labels.rows, 4096):
-                obs = torch.as_tensor(labels.observations[start:start + 4096], device=self.device).float()
-                masks = torch.as_tensor(labels.masks[start:start + 4096], device=self.device)
-                chosen[start:start + 4096] = self.q_net(obs).masked_fill(~masks, -1e9).argmax(dim=1).cpu().numpy()
+        for start in range(0, labels.rows, 4096):
+            part = slice(start, start + 4096)
+            chosen[part] = _greedy(self.q_net, labels.observations[part], labels.masks[part], self.device)
         return chosen
 
     def agreement(self, labels: Labels) -> float:
