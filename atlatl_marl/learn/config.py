@@ -312,7 +312,7 @@ class TrainConfig:
                                 help="fit the teacher's action (cross-entropy), its per-action values where it has "
                                      "them (flat-mc: regression of centred values), both, or soft: cross-entropy "
                                      "onto the softmax of its values, so near-ties count as ties")
-    teacher_temperature: float = setting("--teacher-temperature", default=0.3, minimum=0.001, maximum=1000.0,
+    teacher_temperature: float = setting("--teacher-temperature", default=0.3, minimum=0.001, maximum=1000.0, metavar="T",
                                          hyperparameter=True,
                                          help="soft loss: the softmax's temperature, in units of the spread of "
                                               "the teacher's centred values")
