@@ -39,6 +39,21 @@ def make_scenario(rows, units, max_phases=10, city_score=24.0, loss_penalty=-1.0
                     initial_city_owner, name="test")
 
 
+def child_pids(pid: int) -> list[int]:
+    """Live processes whose parent is ``pid`` (from /proc; zombies left out)."""
+    out = []
+    for name in os.listdir("/proc"):
+        if name.isdigit():
+            try:
+                with open(f"/proc/{name}/stat") as f:
+                    fields = f.read().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid and fields[0] != "Z":
+                out.append(int(name))
+    return out
+
+
 def hex_of(scenario: Scenario, col: int, row: int) -> int:
     return row * scenario.width + col
 

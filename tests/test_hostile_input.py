@@ -38,7 +38,7 @@ from atlatl_marl.replay import atlatl_log
 from atlatl_marl.replay.record import ReplayError, dumps_record, load_record, replay_record, save_record
 from atlatl_marl.replay.recording import record_game
 from atlatl_marl.learn.checkpoints import CHECKPOINT_DIR, LATEST_FILE, METADATA_FILE, MODEL_FILE, RUN_FILE
-from conftest import make_scenario
+from conftest import child_pids, make_scenario
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 SCENARIOS = os.path.join(HERE, "data", "scenarios")
@@ -895,21 +895,6 @@ def test_an_existing_file_as_out_is_one_line(tmp_path, capsys):
     assert "is a file, not a folder" in capsys.readouterr().err
 
 
-def _children(pid: int) -> list[int]:
-    """Processes whose parent is ``pid`` (from /proc)."""
-    out = []
-    for name in os.listdir("/proc"):
-        if name.isdigit():
-            try:
-                with open(f"/proc/{name}/stat") as f:
-                    fields = f.read().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            if int(fields[1]) == pid and fields[0] != "Z":
-                out.append(int(name))
-    return out
-
-
 def _alive(pid: int) -> bool:
     try:
         with open(f"/proc/{pid}/stat") as f:
@@ -929,7 +914,7 @@ def test_a_killed_sweep_takes_its_workers_with_it_and_holds_its_folder(tmp_path)
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and len(glob.glob(os.path.join(out, "models", "*", "run.json"))) < 2:
             time.sleep(0.2)
-        workers = _children(proc.pid)
+        workers = child_pids(proc.pid)
         assert len(workers) >= 2, "the sweep's workers did not start"
         from atlatl_marl.cli import main
 
@@ -960,7 +945,7 @@ def _cpu_seconds(pid: int) -> float:
     """CPU seconds (user and system) that process ``pid`` and its live children have used (from
     /proc): how far into its work a process is, whatever the machine's load."""
     total = 0.0
-    for p in [pid, *_children(pid)]:
+    for p in [pid, *child_pids(pid)]:
         try:
             with open(f"/proc/{p}/stat") as f:
                 fields = f.read().rsplit(")", 1)[1].split()

@@ -17,6 +17,7 @@ from atlatl_marl.learn.teacher import (Collector, Fitter, Labels, LabelTask, lab
                                        value_spread)
 from atlatl_marl.learn.train import build_model, make_training_env, train
 from atlatl_marl.play import ScenarioSource, pit
+from conftest import child_pids
 
 ENV = dict(size=3, learner="blue", opponent="pass-agg", observation="local", reward="paper", interface="paper")
 QUICK = dict(preset="search", size=3, teacher="flat-mc:rollouts=2", teacher_labels=240, teacher_rounds=2,
@@ -238,19 +239,6 @@ def test_pass_agg_for_one_round_then_dqn_is_the_warm_start(tmp_path):
     assert [e.get("phase") for e in meta["evaluations"]] == ["teacher", None]  # the fit's, then DQN's last
 
 
-def _children(pid: int) -> list[int]:
-    out = []
-    for entry in os.listdir("/proc"):
-        if entry.isdigit():
-            try:
-                with open(f"/proc/{entry}/stat") as f:
-                    if int(f.read().rsplit(")", 1)[1].split()[1]) == pid:
-                        out.append(int(entry))
-            except (OSError, ValueError, IndexError):
-                pass
-    return out
-
-
 def _cmdline(pid: int) -> str:
     try:
         with open(f"/proc/{pid}/cmdline", "rb") as f:
@@ -276,7 +264,7 @@ def test_a_killed_runs_collection_workers_exit_too(tmp_path):
     workers: list[int] = []
     deadline = time.monotonic() + 600  # a bound for a stuck start, not a timing assert
     while not workers and proc.poll() is None and time.monotonic() < deadline:
-        workers = [c for c in _children(proc.pid) if "spawn_main" in _cmdline(c)]
+        workers = [c for c in child_pids(proc.pid) if "spawn_main" in _cmdline(c)]
         time.sleep(0.2)
     assert workers and proc.poll() is None
     proc.send_signal(signal.SIGKILL)
