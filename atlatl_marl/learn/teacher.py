@@ -249,15 +249,14 @@ def teacher_loss(q, actions, masks, values, loss: str, spread: float, temperatur
     them; ``soft`` is cross-entropy onto the softmax of the teacher's values at ``temperature``
     times ``spread``. States without values contribute cross-entropy onto the action only.
 
-    Why ``soft``: at L = 5 a quarter of flat-mc's labels are exact ties and most others are
-    within a few points, where the teacher's argmax is its first best action or noise; fitting
-    that argmax spends the network on tie-breaks, while the softmax asks only for the order
-    the values give, and asks it hardest where the gap is large."""
+    Why ``soft``: at L = 5, 43% of flat-mc's labels (5,000 held out) are exact ties, where its
+    argmax is its first best action, and the median gap between its two best values is 2 points;
+    fitting that argmax spends the network on tie-breaks, while the softmax asks only for the
+    order the values give, and asks it hardest where the gap is large."""
     import torch
 
     if loss not in TEACHER_LOSSES:
         raise ValueError(f"loss must be one of {', '.join(TEACHER_LOSSES)}, got {loss!r}")
-    total = q.new_zeros(())
     if loss == "soft":
         known = masks & torch.isfinite(values)
         valued = known.any(dim=1, keepdim=True)
@@ -266,6 +265,7 @@ def teacher_loss(q, actions, masks, values, loss: str, spread: float, temperatur
         target = torch.where(valued, torch.softmax(scaled, dim=1), one_hot)
         log_p = torch.log_softmax(q.masked_fill(~masks, -1e9), dim=1)
         return -(target * log_p).sum(dim=1).mean()
+    total = q.new_zeros(())
     if loss in ("action", "both"):
         total = total + torch.nn.functional.cross_entropy(q.masked_fill(~masks, -1e9), actions)
     if loss in ("values", "both"):
