@@ -101,9 +101,11 @@ def main() -> None:
         for _ in range(4):
             fitter.fit(labels, args.updates // 4)
             result = evaluate(config, model, args.eval_games, 10_000)
-            regret = fitter.regret(held)
+            chosen = fitter.greedy(held)
+            regret = fitter.regret(held, chosen)
             print(f"{loss}: {fitter.updates} minibatches, agreement {fitter.agreement(sample):.3f} fitted, "
-                  f"{fitter.agreement(held):.3f} held out, {fitter.agreement(wide):.3f} where the gap is wide; "
+                  f"{fitter.agreement(held, chosen):.3f} held out, "
+                  f"{fitter.agreement(wide, chosen[gap > WIDE_GAP]):.3f} where the gap is wide; "
                   f"regret {regret if regret is None else round(regret, 1)}; score {result['mean']:+.1f} +- "
                   f"{result['sem']:.1f} ({args.eval_games} games), fit {fitter.seconds:.0f} s", flush=True)
 

@@ -151,6 +151,9 @@ def test_agreement_and_regret_of_the_networks_choices():
     assert fitter.agreement(labels) == pytest.approx(1 / 3)
     assert fitter.regret(labels) == pytest.approx(2.0)
     assert fitter.regret(labels._replace(values=np.full((3, 3), np.nan, np.float32))) is None
+    chosen = fitter.greedy(labels)  # given the choices, the same figures
+    assert fitter.agreement(labels, chosen) == pytest.approx(1 / 3) and fitter.regret(labels, chosen) == pytest.approx(2.0)
+    assert fitter.regret(labels, np.array([1, 1, 0])) == pytest.approx(0.0)  # the best and the tie: no regret
 
 
 def test_the_value_spread_is_that_of_centred_values():

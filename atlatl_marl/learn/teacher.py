@@ -336,22 +336,24 @@ class Fitter:
             chosen[part] = _greedy(self.q_net, labels.observations[part], labels.masks[part], self.device)
         return chosen
 
-    def agreement(self, labels: Labels) -> float:
-        """The share of ``labels`` whose teacher action is the network's greedy one."""
+    def agreement(self, labels: Labels, chosen: np.ndarray | None = None) -> float:
+        """The share of ``labels`` whose teacher action is the network's greedy one (``chosen``:
+        that greedy choice, when the caller has it already)."""
         if not labels.rows:
             return float("nan")
-        return float(np.mean(self.greedy(labels) == labels.actions))
+        chosen = self.greedy(labels) if chosen is None else chosen
+        return float(np.mean(chosen == labels.actions))
 
-    def regret(self, labels: Labels) -> float | None:
-        """The teacher's value of its best action less that of the network's greedy one, in its
-        points, over the labels that have values (None: none have): what the network's choices
-        cost by the teacher's reckoning. Unlike the agreement it does not count a tie broken
-        the other way, or a near-tie, as a miss."""
+    def regret(self, labels: Labels, chosen: np.ndarray | None = None) -> float | None:
+        """The teacher's value of its best action less that of the network's greedy one (or of
+        ``chosen``), in its points, over the labels that have values (None: none have): what the
+        network's choices cost by the teacher's reckoning. Unlike the agreement it does not count
+        a tie broken the other way, or a near-tie, as a miss."""
         valued = np.isfinite(labels.values).any(axis=1)
         if not valued.any():
             return None
         values = labels.values[valued]
-        chosen = self.greedy(Labels(*(a[valued] for a in labels)))
+        chosen = self.greedy(Labels(*(a[valued] for a in labels))) if chosen is None else chosen[valued]
         return float(np.mean(np.nanmax(values, axis=1) - values[np.arange(len(chosen)), chosen]))
 
 
@@ -400,8 +402,10 @@ def learn_from_teacher(config: TrainConfig, model, state, env_kwargs: dict, eval
             labels, seconds = pending()
             label_seconds += seconds
             labelled += labels.rows
-            agreement = fitter.agreement(labels) if fitted_once else None
-            regret = fitter.regret(labels) if fitted_once else None
+            agreement = regret = None
+            if fitted_once:  # one forward pass over the new labels serves both
+                chosen = fitter.greedy(labels)
+                agreement, regret = fitter.agreement(labels, chosen), fitter.regret(labels, chosen)
             pool = pool.joined(labels, config.teacher_pool)
             if r + 1 < config.teacher_rounds and not state.out_of_time():
                 pending = submit(r + 1)
