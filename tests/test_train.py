@@ -285,6 +285,32 @@ def test_train_help_lists_each_presets_values(capsys):
     assert "the preset's" not in text and "PRESETS" not in text
 
 
+@pytest.mark.parametrize("where, labels, rounds", [
+    (dict(size=3), 96_000, 6),
+    (dict(size=4), 480_000, 30),
+    (dict(size=5), 480_000, 30),
+    (dict(size=6), 96_000, 6),
+    (dict(size=5, sizes=(4, 5)), 480_000, 30),
+    (dict(size=5, sizes=(3, 4, 5)), 96_000, 6),  # every size must be within the range
+    (dict(size=5, teacher_labels=1000), 1000, 30),  # what is given is kept
+    (dict(size=None, scenario="x.scn"), 96_000, 6),
+])
+def test_the_search_preset_makes_more_rounds_at_l4_and_l5(where, labels, rounds):
+    config = TrainConfig(out="x", **where)
+    assert (config.teacher_labels, config.teacher_rounds) == (labels, rounds)
+    assert TrainConfig(out="x", preset="lockstep", **{k: v for k, v in where.items() if k != "teacher_labels"}).teacher_labels == 0
+
+
+def test_train_help_shows_where_a_preset_value_changes_with_the_board(capsys):
+    from atlatl_marl.cli import main
+
+    with pytest.raises(SystemExit):
+        main(["train", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "(default: search: 96000, 480000 at L = 4-5; lockstep: 0; paper: 0)" in text
+    assert "(default: search: 6, 30 at L = 4-5; lockstep: 1; paper: 1)" in text
+
+
 def test_sweep_help_shows_defaults_as_they_are_typed(capsys):
     from atlatl_marl.cli import main
 

@@ -131,10 +131,18 @@ def shown_default(value) -> str:
 
 
 def _preset_values(name: str) -> str:
-    """``lockstep: 200000; paper: 100000``: what each preset gives the setting ``name``."""
-    from atlatl_marl.learn.config import PRESETS
+    """``lockstep: 200000; paper: 100000``: what each preset gives the setting ``name``, with
+    the boards where that changes (``search: 6, 30 at L = 4-5``)."""
+    from atlatl_marl.learn.config import PRESETS, PRESETS_BY_SIDE
 
-    return "; ".join(f"{preset}: {shown_default(values[name])}" for preset, values in PRESETS.items())
+    def shown(preset: str, values: dict) -> str:
+        text = f"{preset}: {shown_default(values[name])}"
+        for low, high, changes in PRESETS_BY_SIDE.get(preset, ()):
+            if name in changes:
+                text += f", {shown_default(changes[name])} at L = {low}-{high}"
+        return text
+
+    return "; ".join(shown(preset, values) for preset, values in PRESETS.items())
 
 
 def flag_names(cls) -> dict:

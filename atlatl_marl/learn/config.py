@@ -45,6 +45,13 @@ PRESETS = {
                   ppo_n_steps=2048, checkpoint_every=10_000, eval_every=10_000, teacher="none", teacher_labels=0,
                   teacher_rounds=1, teacher_updates=0, interface="paper"),
 }
+#: A preset's values that change with the board, as (smallest side, largest side, values): they
+#: replace the preset's own on generated boards of those sides (every size of a mixed run within
+#: them). The search preset's 6 rounds of 96,000 labels are measured at L = 3; at L = 4 and 5 the
+#: best measured are 30 rounds of 480,000, 22-26 minutes a run (docs/learning.md).
+PRESETS_BY_SIDE = {
+    "search": ((4, 5, dict(teacher_labels=480_000, teacher_rounds=30)),),
+}
 #: The teacher setting that means none.
 NO_TEACHER = "none"
 #: Most labels a run collects, rounds it makes and labels it keeps: a pool of 2M local
@@ -54,6 +61,17 @@ MAX_TEACHER_ROUNDS = 10_000
 MAX_TEACHER_POOL = 2_000_000
 #: Most torch threads chosen by default.
 MAX_DEFAULT_THREADS = 4
+
+
+def preset_values(preset: str, sides=None) -> dict:
+    """The settings ``preset`` gives a run on generated boards of the sides ``sides`` (an
+    iterable of ints; None: a scenario file), :data:`PRESETS_BY_SIDE` included."""
+    values = dict(PRESETS[preset])
+    sides = tuple(sides or ())
+    for low, high, changes in PRESETS_BY_SIDE.get(preset, ()):
+        if sides and all(low <= side <= high for side in sides):
+            values.update(changes)
+    return values
 
 
 def _as_field(name: str, value=MISSING) -> str:
@@ -133,7 +151,7 @@ def setting(*flags: str, default=MISSING, default_factory=MISSING, help: str | N
     A boolean field is a switch (``--no-x`` for one that defaults to True). ``hyperparameter``:
     listed among the run's hyperparameters. ``invocation``: a setting of this invocation, not of
     the run (``--resume`` takes it from the command line, not from the saved run). ``preset``:
-    left out (None), the preset's value (:data:`PRESETS`); the field's type is the value's after
+    left out (None), the preset's value (:data:`PRESETS`, :data:`PRESETS_BY_SIDE`); the field's type is the value's after
     that. ``sweep``: ``atlatl sweep`` takes it too, and passes it on to every training cell.
     """
     if preset:
@@ -351,7 +369,7 @@ class TrainConfig:
     def __post_init__(self):
         if self.preset not in PRESETS:
             raise SettingError(lambda n: f"{n('preset')} must be one of {', '.join(PRESETS)}, got {self.preset!r}")
-        for name, value in PRESETS[self.preset].items():
+        for name, value in preset_values(self.preset, self._sides()).items():
             if getattr(self, name) is None:
                 setattr(self, name, value)
         require_one_source(self.size, self.scenario)
@@ -385,6 +403,16 @@ class TrainConfig:
         check_settings(self)
         # a buffer larger than the run never fills: the run allocates, and records, no more than it uses
         self.buffer_size = max(1, min(self.buffer_size, self.steps))
+
+    def _sides(self) -> tuple | None:
+        """The generated boards' sides, for the preset (None: a scenario file, or sizes the checks
+        below refuse)."""
+        if self.scenario is not None:
+            return None
+        try:
+            return tuple(int(side) for side in (self.sizes if self.sizes is not None else (self.size,)))
+        except (TypeError, ValueError):
+            return None
 
     @property
     def has_teacher(self) -> bool:
