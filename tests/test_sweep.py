@@ -172,7 +172,9 @@ def test_training_settings_come_from_train_config():
                        "learning_starts": "learning_starts", "max_minutes": "max_minutes",
                        "demonstrations": "demonstrations", "exploration_initial_eps": "exploration_initial_eps",
                        "imitation": "imitation", "imitation_weight": "imitation_weight",
-                       "imitation_decay_steps": "imitation_decay_steps", "n_step": "n_step"}
+                       "imitation_decay_steps": "imitation_decay_steps", "n_step": "n_step",
+                       **{name: name for name in ("teacher", "teacher_labels", "teacher_rounds", "teacher_updates",
+                                                  "teacher_loss", "teacher_temperature", "teacher_pool")}}
     sweep_fields = {f.name: f for f in fields(SweepConfig)}
     assert sweep_fields["train_steps"].metadata["minimum"] == train_fields["steps"].metadata["minimum"]
     assert sweep_fields["net"].metadata["choices"] == train_fields["net"].metadata["choices"]
@@ -180,7 +182,14 @@ def test_training_settings_come_from_train_config():
     settings = config.train_settings()
     assert settings == {"preset": "lockstep", "steps": 5000, "net": "paper", "algo": "masked-dqn", "eval_batch": 256,
                         "learning_starts": 500, "demonstrations": 0, "exploration_initial_eps": 1.0,
-                        "imitation": "ranking", "imitation_weight": 0.0, "imitation_decay_steps": 0, "n_step": 1}
+                        "imitation": "ranking", "imitation_weight": 0.0, "imitation_decay_steps": 0, "n_step": 1,
+                        "teacher_loss": "soft", "teacher_temperature": 0.3, "teacher_pool": 400_000}
+    search = SweepConfig(out="o", preset="search", train_steps=0, teacher="flat-mc:rollouts=8", teacher_labels=2000)
+    from atlatl_marl.sweep.run import train_config
+    assert (train_config(search, "local", 6).teacher, train_config(search, "local", 6).teacher_labels) == (
+        "flat-mc:rollouts=8", 2000)
+    by_side = train_config(SweepConfig(out="o", preset="search", train_steps=0), "local", 5)
+    assert (by_side.teacher_labels, by_side.teacher_rounds, by_side.steps) == (480_000, 30, 0)
     warm = SweepConfig(out="o", train_steps=5000, max_minutes=2.5, demonstrations=300, exploration_initial_eps=0.1)
     assert {k: warm.train_settings()[k] for k in ("max_minutes", "demonstrations", "exploration_initial_eps")} == {
         "max_minutes": 2.5, "demonstrations": 300, "exploration_initial_eps": 0.1}
@@ -206,3 +215,10 @@ def test_the_report_says_how_the_models_were_trained(tmp_path):
     assert warm.endswith("steps reached: 127,424 to 1,000,000") and "steps reached" not in paper
     assert "-step returns" not in warm
     assert ", 3-step returns;" in _training_description(SweepConfig(out=str(tmp_path), train_steps=1000, n_step=3), [])
+    search = _training_description(SweepConfig(out=str(tmp_path), preset="search", train_steps=0, levels=(3, 4, 5, 6)), [])
+    assert ("learned from `flat-mc:rollouts=32` first with the soft loss (96,000 labels in 6 rounds a model at "
+            "L = 3, 6; 480,000 labels in 30 rounds a model at L = 4, 5), 0 DQN steps after;") in search
+    eight = _training_description(SweepConfig(out=str(tmp_path), preset="search", train_steps=0, levels=(6, 7),
+                                              teacher="flat-mc:rollouts=8", teacher_labels=1000), [])
+    assert "`flat-mc:rollouts=8` first with the soft loss (1,000 labels in 6 rounds a model)" in eight
+    assert "learned from" not in warm and "learning starts" not in search

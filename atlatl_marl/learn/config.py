@@ -315,26 +315,26 @@ class TrainConfig:
                                          hyperparameter=True,
                                          help="lower the kept loss's weight linearly to zero over this many "
                                               "steps (0: keep it fixed)")
-    teacher: str = setting("--teacher", preset=True, metavar="SPEC", hyperparameter=True,
+    teacher: str = setting("--teacher", preset=True, sweep=True, metavar="SPEC", hyperparameter=True,
                            help="first learn from this policy's decisions, rounds of collect-label-fit "
                                 "(expert iteration): any policy spec, e.g. flat-mc:rollouts=32, pass-agg, "
                                 "model:PATH; none: no teacher (see learn/teacher.py)")
-    teacher_labels: int = setting("--teacher-labels", preset=True, minimum=0, maximum=MAX_TEACHER_LABELS,
+    teacher_labels: int = setting("--teacher-labels", preset=True, sweep=True, minimum=0, maximum=MAX_TEACHER_LABELS,
                                   hyperparameter=True, help="decisions the teacher labels over all rounds")
-    teacher_rounds: int = setting("--teacher-rounds", preset=True, minimum=1, maximum=MAX_TEACHER_ROUNDS,
+    teacher_rounds: int = setting("--teacher-rounds", preset=True, sweep=True, minimum=1, maximum=MAX_TEACHER_ROUNDS,
                                   hyperparameter=True,
                                   help="collect-label-fit rounds; the teacher plays the first, the learner the others")
-    teacher_updates: int = setting("--teacher-updates", preset=True, minimum=0, maximum=MAX_STEPS, hyperparameter=True,
+    teacher_updates: int = setting("--teacher-updates", preset=True, sweep=True, minimum=0, maximum=MAX_STEPS, hyperparameter=True,
                                    help="minibatches fitted to the labels in each round")
-    teacher_loss: str = setting("--teacher-loss", default="soft", choices=TEACHER_LOSSES, hyperparameter=True,
+    teacher_loss: str = setting("--teacher-loss", sweep=True, default="soft", choices=TEACHER_LOSSES, hyperparameter=True,
                                 help="fit the teacher's action (cross-entropy), its per-action values where it has "
                                      "them (flat-mc: regression of centred values), both, or soft: cross-entropy "
                                      "onto the softmax of its values, so near-ties count as ties")
-    teacher_temperature: float = setting("--teacher-temperature", default=0.3, minimum=0.001, maximum=1000.0, metavar="T",
+    teacher_temperature: float = setting("--teacher-temperature", sweep=True, default=0.3, minimum=0.001, maximum=1000.0, metavar="T",
                                          hyperparameter=True,
                                          help="soft loss: the softmax's temperature, in units of the spread of "
                                               "the teacher's centred values")
-    teacher_pool: int = setting("--teacher-pool", default=400_000, minimum=1, maximum=MAX_TEACHER_POOL,
+    teacher_pool: int = setting("--teacher-pool", sweep=True, default=400_000, minimum=1, maximum=MAX_TEACHER_POOL,
                                 hyperparameter=True, help="labels kept to fit on (the newest)")
     teacher_workers: int = setting("--teacher-workers", default_factory=lambda: max(1, (os.cpu_count() or 1) - 1),
                                    minimum=0, maximum=256, invocation=True,
