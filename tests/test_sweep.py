@@ -183,7 +183,7 @@ def test_training_settings_come_from_train_config():
     assert settings == {"preset": "lockstep", "steps": 5000, "net": "paper", "algo": "masked-dqn", "eval_batch": 256,
                         "learning_starts": 500, "demonstrations": 0, "exploration_initial_eps": 1.0,
                         "imitation": "ranking", "imitation_weight": 0.0, "imitation_decay_steps": 0, "n_step": 1,
-                        "teacher_loss": "soft", "teacher_temperature": 0.3, "teacher_pool": 400_000}
+                        "teacher_loss": "soft", "teacher_temperature": 0.3}
     search = SweepConfig(out="o", preset="search", train_steps=0, teacher="flat-mc:rollouts=8", teacher_labels=2000)
     from atlatl_marl.sweep.run import train_config
     assert (train_config(search, "local", 6).teacher, train_config(search, "local", 6).teacher_labels) == (
@@ -216,9 +216,10 @@ def test_the_report_says_how_the_models_were_trained(tmp_path):
     assert "-step returns" not in warm
     assert ", 3-step returns;" in _training_description(SweepConfig(out=str(tmp_path), train_steps=1000, n_step=3), [])
     search = _training_description(SweepConfig(out=str(tmp_path), preset="search", train_steps=0, levels=(3, 4, 5, 6)), [])
-    assert ("learned from `flat-mc:rollouts=32` first with the soft loss (96,000 labels in 6 rounds a model at "
-            "L = 3, 6; 480,000 labels in 30 rounds a model at L = 4, 5), 0 DQN steps after;") in search
-    eight = _training_description(SweepConfig(out=str(tmp_path), preset="search", train_steps=0, levels=(6, 7),
-                                              teacher="flat-mc:rollouts=8", teacher_labels=1000), [])
-    assert "`flat-mc:rollouts=8` first with the soft loss (1,000 labels in 6 rounds a model)" in eight
+    assert ("learned from a teacher first with the soft loss (`flat-mc:rollouts=32`, 96,000 labels in 6 rounds a "
+            "model at L = 3; `flat-mc:rollouts=32`, 480,000 labels in 30 rounds a model at L = 4, 5; "
+            "`flat-mc:rollouts=8`, 840,000 labels in 12 rounds a model at L = 6), 0 DQN steps after;") in search
+    mine = _training_description(SweepConfig(out=str(tmp_path), preset="search", train_steps=0, levels=(3, 7),
+                                             teacher="mcts:rollouts=30", teacher_labels=1000, teacher_rounds=2), [])
+    assert "soft loss (`mcts:rollouts=30`, 1,000 labels in 2 rounds a model), 0 DQN" in mine
     assert "learned from" not in warm and "learning starts" not in search

@@ -280,7 +280,8 @@ def test_train_help_lists_each_presets_values(capsys):
     for option, values in (("--steps STEPS", "search: 0; lockstep: 200000; paper: 100000"),
                            ("--buffer BUFFER", "search: 300000; lockstep: 300000; paper: 1000000"),
                            ("--envs ENVS", "search: 64; lockstep: 64; paper: 1"),
-                           ("--teacher SPEC", "search: flat-mc:rollouts=32; lockstep: none; paper: none")):
+                           ("--teacher SPEC", "search: flat-mc:rollouts=32, flat-mc:rollouts=8 at L = 6-12; lockstep: none; "
+                                             "paper: none")):
         assert f"{option} " in text and f"(default: {values})" in text, option
     assert "the preset's" not in text and "PRESETS" not in text
 
@@ -289,16 +290,36 @@ def test_train_help_lists_each_presets_values(capsys):
     (dict(size=3), 96_000, 6),
     (dict(size=4), 480_000, 30),
     (dict(size=5), 480_000, 30),
-    (dict(size=6), 96_000, 6),
+    (dict(size=6), 840_000, 12),
     (dict(size=5, sizes=(4, 5)), 480_000, 30),
     (dict(size=5, sizes=(3, 4, 5)), 96_000, 6),  # every size must be within the range
     (dict(size=5, teacher_labels=1000), 1000, 30),  # what is given is kept
     (dict(size=None, scenario="x.scn"), 96_000, 6),
 ])
-def test_the_search_preset_makes_more_rounds_at_l4_and_l5(where, labels, rounds):
+def test_the_search_preset_makes_more_rounds_from_l4(where, labels, rounds):
     config = TrainConfig(out="x", **where)
     assert (config.teacher_labels, config.teacher_rounds) == (labels, rounds)
     assert TrainConfig(out="x", preset="lockstep", **{k: v for k, v in where.items() if k != "teacher_labels"}).teacher_labels == 0
+
+
+@pytest.mark.parametrize("where, said", [
+    (dict(size=3), None), (dict(size=5), None), (dict(size=9, sizes=(6, 7, 8, 9, 10, 11, 12)), None),
+    (dict(size=9), "not on these sizes alone"), (dict(size=7, sizes=(6, 7)), "not on these sizes alone"),
+    (dict(size=None, scenario="x.scn"), "not on scenario files"), (dict(size=14), "up to L = 12"),
+    (dict(size=9, preset="lockstep"), None),
+])
+def test_a_search_run_is_told_where_its_settings_were_measured(where, said):
+    from atlatl_marl.learn.train import search_note
+
+    note = search_note(TrainConfig(out="x", **where))
+    assert note is None if said is None else said in note
+
+
+def test_the_search_preset_at_l6_to_12_is_the_mixed_run_measured():
+    config = TrainConfig(out="x", size=9, sizes=tuple(range(6, 13)))
+    assert (config.teacher, config.teacher_labels, config.teacher_rounds, config.teacher_updates, config.teacher_pool) == (
+        "flat-mc:rollouts=8", 840_000, 12, 2000, 900_000)
+    assert TrainConfig(out="x", size=5, sizes=(5, 6)).teacher == "flat-mc:rollouts=32"  # 5 and 6 in no one range
 
 
 def test_train_help_shows_where_a_preset_value_changes_with_the_board(capsys):
@@ -307,8 +328,8 @@ def test_train_help_shows_where_a_preset_value_changes_with_the_board(capsys):
     with pytest.raises(SystemExit):
         main(["train", "--help"])
     text = " ".join(capsys.readouterr().out.split())
-    assert "(default: search: 96000, 480000 at L = 4-5; lockstep: 0; paper: 0)" in text
-    assert "(default: search: 6, 30 at L = 4-5; lockstep: 1; paper: 1)" in text
+    assert "(default: search: 96000, 480000 at L = 4-5, 840000 at L = 6-12; lockstep: 0; paper: 0)" in text
+    assert "(default: search: 6, 30 at L = 4-5, 12 at L = 6-12; lockstep: 1; paper: 1)" in text
 
 
 def test_sweep_help_shows_defaults_as_they_are_typed(capsys):

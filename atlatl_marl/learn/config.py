@@ -35,22 +35,26 @@ PRESETS = {
     "search": dict(algo="masked-dqn", net="small", steps=0, n_envs=64, vec_env="auto", buffer_size=300_000,
                    learning_starts=5_000, exploration_fraction=0.2, train_freq=1, gradient_steps=4, ppo_n_steps=128,
                    checkpoint_every=100_000, eval_every=50_000, teacher="flat-mc:rollouts=32",
-                   teacher_labels=96_000, teacher_rounds=6, teacher_updates=800, interface="free"),
+                   teacher_labels=96_000, teacher_rounds=6, teacher_updates=800, teacher_pool=400_000, interface="free"),
     "lockstep": dict(algo="masked-dqn", net="small", steps=200_000, n_envs=64, vec_env="auto",
                      buffer_size=300_000, learning_starts=5_000, exploration_fraction=0.2, train_freq=1,
                      gradient_steps=4, ppo_n_steps=128, checkpoint_every=100_000, eval_every=50_000, teacher="none",
-                     teacher_labels=0, teacher_rounds=1, teacher_updates=0, interface="paper"),
+                     teacher_labels=0, teacher_rounds=1, teacher_updates=0, teacher_pool=400_000, interface="paper"),
     "paper": dict(algo="dqn", net="paper", steps=100_000, n_envs=1, vec_env="dummy", buffer_size=1_000_000,
                   learning_starts=10_000, exploration_fraction=1.0, train_freq=4, gradient_steps=1,
                   ppo_n_steps=2048, checkpoint_every=10_000, eval_every=10_000, teacher="none", teacher_labels=0,
-                  teacher_rounds=1, teacher_updates=0, interface="paper"),
+                  teacher_rounds=1, teacher_updates=0, teacher_pool=400_000, interface="paper"),
 }
 #: A preset's values that change with the board, as (smallest side, largest side, values): they
 #: replace the preset's own on generated boards of those sides (every size of a mixed run within
 #: them). The search preset's 6 rounds of 96,000 labels are measured at L = 3; at L = 4 and 5 the
-#: best measured are 30 rounds of 480,000, 22-26 minutes a run (docs/learning.md).
+#: best measured are 30 rounds of 480,000, 20-26 minutes a run; at L = 6..12, one model on all
+#: seven sizes from 12 rounds of 70,000 labels of a cheaper search, 29 minutes (docs/learning.md;
+#: smaller first rounds there fitted a few thousand labels a size, overfitted, and fell apart).
 PRESETS_BY_SIDE = {
-    "search": ((4, 5, dict(teacher_labels=480_000, teacher_rounds=30)),),
+    "search": ((4, 5, dict(teacher_labels=480_000, teacher_rounds=30)),
+               (6, 12, dict(teacher="flat-mc:rollouts=8", teacher_labels=840_000, teacher_rounds=12,
+                            teacher_updates=2000, teacher_pool=900_000))),
 }
 #: The teacher setting that means none.
 NO_TEACHER = "none"
@@ -334,7 +338,7 @@ class TrainConfig:
                                          hyperparameter=True,
                                          help="soft loss: the softmax's temperature, in units of the spread of "
                                               "the teacher's centred values")
-    teacher_pool: int = setting("--teacher-pool", sweep=True, default=400_000, minimum=1, maximum=MAX_TEACHER_POOL,
+    teacher_pool: int = setting("--teacher-pool", preset=True, sweep=True, minimum=1, maximum=MAX_TEACHER_POOL,
                                 hyperparameter=True, help="labels kept to fit on (the newest)")
     teacher_workers: int = setting("--teacher-workers", default_factory=lambda: max(1, (os.cpu_count() or 1) - 1),
                                    minimum=0, maximum=256, invocation=True,

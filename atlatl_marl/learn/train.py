@@ -59,6 +59,21 @@ def env_kwargs(config: TrainConfig) -> dict:
     return kw
 
 
+def search_note(config: TrainConfig) -> str | None:
+    """What a search-preset run should know of where its settings were measured (None: there)."""
+    if config.preset != "search" or not config.has_teacher:
+        return None
+    if config.scenario is not None:
+        return "the search preset is measured on generated boards only (docs/learning.md), not on scenario files"
+    sizes = tuple(config.sizes or (config.size,))
+    if max(sizes) > 12:
+        return "the search preset is measured up to L = 12 (docs/learning.md)"
+    if min(sizes) >= 6 and sizes != tuple(range(6, 13)):
+        return ("at L = 6..12 the search preset is measured as one model on all seven sizes "
+                "(--mixed-sizes 6-12, docs/learning.md), not on these sizes alone")
+    return None
+
+
 def make_training_env(config: TrainConfig, seed: int):
     """The run's ``n_envs`` games as an SB3 VecEnv (game k seeded ``seed + k``): the lockstep
     vector env where ``config.vec_env`` allows and the games permit, else SB3's DummyVecEnv."""
@@ -252,9 +267,9 @@ def _train_run(config: TrainConfig, checkpointer: Checkpointer, latest: dict | N
     model = build_model(config, env, device)
     started = time.perf_counter()  # the warm start is part of the run's wall time and --max-minutes
     log(f"atlatl train: {describe_run(config)}; writing {config.out}")
-    if config.preset == "search" and config.has_teacher and (config.scenario or max(config.sizes or (config.size,)) >= 6):
-        log("note: the search preset is measured at L = 3, 4 and 5 only (docs/learning.md); on larger boards and "
-            "scenario files the teacher's labels cost more and nothing is measured yet")
+    note = search_note(config)
+    if note:
+        log(f"note: {note}")
     warm_start = warm_start_model(config, model) if latest is None and config.demonstrations else None
     if latest is not None:
         keep_demonstrations(config, model)

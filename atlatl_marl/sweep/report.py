@@ -167,16 +167,17 @@ def _trained_metadata(config: SweepConfig) -> list[dict]:
 
 
 def _teacher_rounds(config: SweepConfig) -> str:
-    """``96,000 labels in 6 rounds at L = 3; 480,000 in 30 at L = 4, 5``: the teacher's labels
-    and rounds by level (a preset may give them by board side)."""
+    """```flat-mc:rollouts=32`, 96,000 labels in 6 rounds a model at L = 3; ...``: the teacher,
+    its labels and rounds by level (a preset may give them by board side)."""
     from atlatl_marl.learn.config import TrainConfig
 
     by_setting: dict[tuple, list[int]] = {}
     for level in config.levels:
         trained = TrainConfig(**config.train_settings(), out="unused", size=level)
-        by_setting.setdefault((trained.teacher_labels, trained.teacher_rounds), []).append(level)
-    parts = [f"{labels:,} labels in {rounds} rounds a model" + (f" at L = {', '.join(map(str, levels))}" if len(by_setting) > 1 else "")
-             for (labels, rounds), levels in by_setting.items()]
+        by_setting.setdefault((trained.teacher, trained.teacher_labels, trained.teacher_rounds), []).append(level)
+    parts = [f"`{teacher}`, {labels:,} labels in {rounds} rounds a model"
+             + (f" at L = {', '.join(map(str, levels))}" if len(by_setting) > 1 else "")
+             for (teacher, labels, rounds), levels in by_setting.items()]
     return "; ".join(parts)
 
 
@@ -189,7 +190,7 @@ def _training_description(config: SweepConfig, trained_metadata: list[dict]) -> 
     trained = TrainConfig(**config.train_settings(), out="unused", size=min(config.levels))
     line = f"- trained models: {trained.algo} ({trained.preset} preset), {trained.net} network, "
     if trained.has_teacher:
-        line += f"learned from `{trained.teacher}` first with the {trained.teacher_loss} loss ({_teacher_rounds(config)}), "
+        line += f"learned from a teacher first with the {trained.teacher_loss} loss ({_teacher_rounds(config)}), "
     line += f"{config.train_steps:,} {'DQN steps after' if trained.has_teacher else 'steps each'}"
     if config.max_minutes:
         line += f" or {config.max_minutes:g} minutes, whichever came first"
