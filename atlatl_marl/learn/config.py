@@ -51,9 +51,11 @@ PRESETS = {
 #: best measured are 30 rounds of 480,000, 20-26 minutes a run; at L = 6..12, one model on all
 #: seven sizes from 12 rounds of 70,000 labels of a cheaper search, 29 minutes (docs/learning.md;
 #: smaller first rounds there fitted a few thousand labels a size, overfitted, and fell apart).
+#: The sides the search preset's last settings were measured on, as one model on all of them.
+SEARCH_MIXED_SIDES = (6, 12)
 PRESETS_BY_SIDE = {
     "search": ((4, 5, dict(teacher_labels=480_000, teacher_rounds=30)),
-               (6, 12, dict(teacher="flat-mc:rollouts=8", teacher_labels=840_000, teacher_rounds=12,
+               (*SEARCH_MIXED_SIDES, dict(teacher="flat-mc:rollouts=8", teacher_labels=840_000, teacher_rounds=12,
                             teacher_updates=2000, teacher_pool=900_000))),
 }
 #: The teacher setting that means none.

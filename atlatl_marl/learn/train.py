@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from atlatl_marl.errors import UsageError
 from atlatl_marl.learn.checkpoints import (MODEL_FILE, RUN_FILE, TENSORBOARD_DIR, Checkpointer, holding_run_folder,
                                            write_metadata, write_run_config)
-from atlatl_marl.learn.config import PPO_EPOCHS, SettingError, TrainConfig
+from atlatl_marl.learn.config import PPO_EPOCHS, SEARCH_MIXED_SIDES, SettingError, TrainConfig
 
 #: Evaluation games are drawn from this seed offset plus the run's seed (never trained on).
 EVAL_SEED_OFFSET = 10_000
@@ -65,12 +65,13 @@ def search_note(config: TrainConfig) -> str | None:
         return None
     if config.scenario is not None:
         return "the search preset is measured on generated boards only (docs/learning.md), not on scenario files"
+    low, high = SEARCH_MIXED_SIDES
     sizes = tuple(config.sizes or (config.size,))
-    if max(sizes) > 12:
-        return "the search preset is measured up to L = 12 (docs/learning.md)"
-    if min(sizes) >= 6 and sizes != tuple(range(6, 13)):
-        return ("at L = 6..12 the search preset is measured as one model on all seven sizes "
-                "(--mixed-sizes 6-12, docs/learning.md), not on these sizes alone")
+    if max(sizes) > high:
+        return f"the search preset is measured up to L = {high} (docs/learning.md)"
+    if min(sizes) >= low and sizes != tuple(range(low, high + 1)):
+        return (f"at L = {low}..{high} the search preset is measured as one model on all of them "
+                f"(--mixed-sizes {low}-{high}, docs/learning.md), not on these sizes alone")
     return None
 
 
