@@ -45,18 +45,18 @@ PRESETS = {
                   ppo_n_steps=2048, checkpoint_every=10_000, eval_every=10_000, teacher="none", teacher_labels=0,
                   teacher_rounds=1, teacher_updates=0, teacher_pool=400_000, interface="paper"),
 }
+#: The sides the search preset's last settings were measured on, as one model on all of them.
+SEARCH_MIXED_SIDES = (6, 12)
 #: A preset's values that change with the board, as (smallest side, largest side, values): they
 #: replace the preset's own on generated boards of those sides (every size of a mixed run within
 #: them). The search preset's 6 rounds of 96,000 labels are measured at L = 3; at L = 4 and 5 the
 #: best measured are 30 rounds of 480,000, 20-26 minutes a run; at L = 6..12, one model on all
 #: seven sizes from 12 rounds of 70,000 labels of a cheaper search, 29 minutes (docs/learning.md;
 #: smaller first rounds there fitted a few thousand labels a size, overfitted, and fell apart).
-#: The sides the search preset's last settings were measured on, as one model on all of them.
-SEARCH_MIXED_SIDES = (6, 12)
 PRESETS_BY_SIDE = {
     "search": ((4, 5, dict(teacher_labels=480_000, teacher_rounds=30)),
                (*SEARCH_MIXED_SIDES, dict(teacher="flat-mc:rollouts=8", teacher_labels=840_000, teacher_rounds=12,
-                            teacher_updates=2000, teacher_pool=900_000))),
+                                          teacher_updates=2000, teacher_pool=900_000))),
 }
 #: The teacher setting that means none.
 NO_TEACHER = "none"
@@ -375,7 +375,7 @@ class TrainConfig:
     def __post_init__(self):
         if self.preset not in PRESETS:
             raise SettingError(lambda n: f"{n('preset')} must be one of {', '.join(PRESETS)}, got {self.preset!r}")
-        for name, value in preset_values(self.preset, self._sides()).items():
+        for name, value in preset_values(self.preset, self.board_sides()).items():
             if getattr(self, name) is None:
                 setattr(self, name, value)
         require_one_source(self.size, self.scenario)
@@ -410,9 +410,9 @@ class TrainConfig:
         # a buffer larger than the run never fills: the run allocates, and records, no more than it uses
         self.buffer_size = max(1, min(self.buffer_size, self.steps))
 
-    def _sides(self) -> tuple | None:
-        """The generated boards' sides, for the preset (None: a scenario file, or sizes the checks
-        below refuse)."""
+    def board_sides(self) -> tuple | None:
+        """The generated boards' sides (None: a scenario file; before the checks of
+        ``__post_init__``, also sizes they refuse)."""
         if self.scenario is not None:
             return None
         try:

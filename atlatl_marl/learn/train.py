@@ -63,10 +63,10 @@ def search_note(config: TrainConfig) -> str | None:
     """What a search-preset run should know of where its settings were measured (None: there)."""
     if config.preset != "search" or not config.has_teacher:
         return None
-    if config.scenario is not None:
+    sizes = config.board_sides()
+    if sizes is None:
         return "the search preset is measured on generated boards only (docs/learning.md), not on scenario files"
     low, high = SEARCH_MIXED_SIDES
-    sizes = tuple(config.sizes or (config.size,))
     if max(sizes) > high:
         return f"the search preset is measured up to L = {high} (docs/learning.md)"
     if min(sizes) >= low and sizes != tuple(range(low, high + 1)):
