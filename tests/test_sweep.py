@@ -174,7 +174,8 @@ def test_training_settings_come_from_train_config():
                        "imitation": "imitation", "imitation_weight": "imitation_weight",
                        "imitation_decay_steps": "imitation_decay_steps", "n_step": "n_step",
                        **{name: name for name in ("teacher", "teacher_labels", "teacher_rounds", "teacher_updates",
-                                                  "teacher_loss", "teacher_temperature", "teacher_pool")}}
+                                                  "teacher_loss", "teacher_temperature", "teacher_pool",
+                                                  "teacher_workers")}}
     sweep_fields = {f.name: f for f in fields(SweepConfig)}
     assert sweep_fields["train_steps"].metadata["minimum"] == train_fields["steps"].metadata["minimum"]
     assert sweep_fields["net"].metadata["choices"] == train_fields["net"].metadata["choices"]
@@ -223,3 +224,106 @@ def test_the_report_says_how_the_models_were_trained(tmp_path):
                                              teacher="mcts:rollouts=30", teacher_labels=1000, teacher_rounds=2), [])
     assert "soft loss (`mcts:rollouts=30`, 1,000 labels in 2 rounds a model), 0 DQN" in mine
     assert "learned from" not in warm and "learning starts" not in search
+
+
+# --- one mixed-size local model, and models another sweep trained -----------------------------------
+
+def test_local_mixed_is_one_training_cell_for_its_levels():
+    from atlatl_marl.sweep import SweepConfig, model_dir, train_cells
+    from atlatl_marl.sweep.run import train_config
+
+    config = _sweep_options(["--out", "o", "--levels", "3-12", "--local-mixed", "6-12", "--preset", "search",
+                             "--train-steps", "0"])
+    assert config.local_mixed == (6, 7, 8, 9, 10, 11, 12)
+    assert train_cells(config)[:4] == [("local", 3), ("local", 4), ("local", 5), ("local", 9)]
+    assert [cell for cell in train_cells(config) if cell[0] == "global"] == [("global", lv) for lv in range(3, 13)]
+    assert {model_dir(config, "local", lv) for lv in range(6, 13)} == {os.path.join("o", "models", "local-L6-12")}
+    assert model_dir(config, "local", 5) == os.path.join("o", "models", "local-L5")
+    assert model_dir(config, "global", 7) == os.path.join("o", "models", "global-L7")
+    mixed = train_config(config, "local", 12)  # any of its levels names the one cell
+    assert (mixed.sizes, mixed.size, mixed.seed, mixed.obs) == ((6, 7, 8, 9, 10, 11, 12), 9, 9000, "local")
+    assert (mixed.teacher, mixed.teacher_labels, mixed.teacher_rounds) == ("flat-mc:rollouts=8", 840_000, 12)
+    assert train_config(config, "local", 4).sizes is None
+    odd = SweepConfig(out="o", levels=(3, 5, 8, 10), local_mixed=(5, 8, 10))
+    assert model_dir(odd, "local", 8) == os.path.join("o", "models", "local-L5_8_10")
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(local_mixed=(6,)), "two or more of the levels"),
+    (dict(levels=(3, 4, 5), local_mixed=(5, 6)), "two or more of the levels"),
+    (dict(models=("global", "random"), local_mixed=(3, 4)), "needs the local model"),
+    (dict(models=("local", "random"), models_from=("global=elsewhere",)), "not among --models local,random"),
+    (dict(local_mixed=(3, 4), models_from=("local=elsewhere",)), "cannot also come from --models-from"),
+])
+def test_bad_mixed_or_borrowed_models_are_refused(kwargs, message):
+    from atlatl_marl.errors import UsageError
+    from atlatl_marl.sweep import SweepConfig
+
+    with pytest.raises(UsageError, match=message):
+        SweepConfig(out="o", **kwargs)
+
+
+@pytest.mark.parametrize("text", ["global", "global=", "random=runs/x", "local-shared=runs/x", ","])
+def test_models_from_needs_a_trained_model_and_a_folder(text):
+    from atlatl_marl.sweep.config import parse_models_from
+
+    with pytest.raises(ValueError, match="MODEL=DIR"):
+        parse_models_from(text)
+
+
+def test_borrowed_models_are_not_trained_and_must_all_be_there(tmp_path):
+    from atlatl_marl.errors import UsageError
+    from atlatl_marl.sweep import SweepConfig, model_dir, train_cells
+    from atlatl_marl.sweep.run import check_borrowed, check_cells
+
+    earlier = tmp_path / "earlier"
+    config = _sweep_options(["--out", str(tmp_path / "new"), "--levels", "3,4", "--models-from", f"global={earlier}"])
+    assert config.borrowed() == {"global": str(earlier)}
+    assert train_cells(config) == [("local", 3), ("local", 4)]
+    assert model_dir(config, "global", 4) == os.path.join(str(earlier), "models", "global-L4")
+    with pytest.raises(UsageError, match="no sweep.json there"):
+        check_borrowed(config)
+    (earlier / "models" / "global-L3").mkdir(parents=True)
+    (earlier / "models" / "global-L3" / "model.pt").write_bytes(b"x")
+    (earlier / "sweep.json").write_text("{}")
+    with pytest.raises(UsageError, match="no trained global model at L = 4"):
+        check_borrowed(config)
+    (earlier / "models" / "global-L4").mkdir()
+    (earlier / "models" / "global-L4" / "model.pt").write_bytes(b"x")
+    check_borrowed(config)
+    (earlier / "models" / "global-L4" / "run.json").write_text('{"steps": 1}')  # other settings: not this sweep's
+    check_cells(config, force=True)  # nothing of the other sweep is removed
+    assert (earlier / "models" / "global-L4" / "run.json").exists()
+    assert SweepConfig(out="o").borrowed() == {}
+
+
+@pytest.mark.slow
+def test_a_sweep_evaluates_borrowed_models_and_one_mixed_model(straight, tmp_path):
+    """The tiny sweep's local models lent to a second sweep, which trains nothing and scores them
+    as the first did; a third sweep trains one local model on both levels."""
+    import hashlib
+    import json
+
+    out_a, _ = straight
+    out_b = tmp_path / "borrowing"
+    proc = _sweep(out_b, "--models-from", f"local={out_a}")
+    assert proc.returncode == 0, proc.stderr
+    assert not os.path.exists(out_b / "models")  # nothing trained here
+    a, b = _scores(out_a), _scores(out_b)
+    assert a.keys() == b.keys() and all(np.array_equal(a[name], b[name]) for name in a)
+    with np.load(out_b / "scores" / "local-L4.npz") as data:
+        meta = json.loads(str(data["meta"]))
+    lent = open(os.path.join(out_a, "models", "local-L4", "model.pt"), "rb").read()
+    assert meta["model_sha256"] == hashlib.sha256(lent).hexdigest()
+    report = open(out_b / "report.md").read()
+    assert f"- local: the models of the sweep in `{out_a}`, evaluated here, not trained" in report
+    assert "that sweep ran `atlatl sweep --out" in report and "--train-steps 200" in report
+
+    out_c = tmp_path / "mixed"
+    proc = _sweep(out_c, "--local-mixed", "3,4")
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(os.listdir(out_c / "models")) == ["local-L3-4"]
+    with open(out_c / "models" / "local-L3-4" / "model.json") as f:
+        assert json.load(f)["mixed_sizes"] == [3, 4]
+    assert len(_scores(out_c)) == 6
+    assert "- local at L = 3-4: one model trained on all these sizes at once" in open(out_c / "report.md").read()

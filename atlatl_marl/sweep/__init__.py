@@ -7,7 +7,10 @@ evaluated on the same boards (game ``i`` of the level's evaluation seed), never 
 
 Models:
 
-* ``local``, ``global``: a DQN per level, trained ``--train-steps`` steps.
+* ``local``, ``global``: a model per level, trained as ``--preset`` and the training options say
+  (a teacher's labels, then ``--train-steps`` DQN steps). ``--local-mixed 6-12`` makes local one
+  model trained on all those levels at once; ``--models-from global=DIR`` takes the models an
+  earlier sweep in ``DIR`` trained (its ``sweep.json`` says how) and only evaluates them.
 * ``rule-based``: Pass-Agg against Pass-Agg.
 * ``random``: Atlatl's random actor against Pass-Agg (``--random-policy`` picks the other reading).
 * ``local-shared`` (beyond the paper): one local-observation DQN trained once, at
@@ -23,6 +26,7 @@ from the cell files at the end of every run.
 Layout of ``--out DIR``::
 
     models/MODEL-L{level}/      training runs (model.pt, model.json, checkpoints)
+    models/local-L{a}-{b}/      the one mixed-size local model of --local-mixed a-b
     scores/MODEL-L{level}.npz   per-game scores of an evaluation cell, with its metadata
     table1.md/.csv, table2.md/.csv, hsd.md/.csv, fig7.png, fig8.png, report.md, sweep.json
 

@@ -35,10 +35,25 @@ MODELS = ("local", "global", "rule-based", "random", "local-shared")
 DEFAULT_MODELS = ("local", "global", "rule-based", "random")
 #: The observation each trained model learns with.
 TRAINED = {"local": "local", "global": "global", "local-shared": "local"}
+#: The trained models another sweep's folder can lend (``--models-from``): one model per level.
+BORROWABLE = ("local", "global")
 PAPER_LEVELS = list(range(3, 13))
 EVAL_SEED_BASE = 500_000
 #: Each trained model of a level gets its own training seed.
 TRAIN_SEED_OFFSET = {"local": 0, "global": 7, "local-shared": 13}  # evaluation games never overlap the training runs' seeds
+
+
+def parse_models_from(text: str) -> tuple:
+    """``"global=runs/sweep-old"``: ``("global=runs/sweep-old",)``, each a trained model and the
+    sweep folder its models come from."""
+    pairs = tuple(p.strip() for p in text.split(",") if p.strip())
+    for pair in pairs:
+        model, _, folder = pair.partition("=")
+        if model not in BORROWABLE or not folder:
+            raise ValueError(f"expected MODEL=DIR with MODEL one of {', '.join(BORROWABLE)}, got {pair!r}")
+    if not pairs:
+        raise ValueError("expected MODEL=DIR")
+    return pairs
 
 
 def parse_models(text: str) -> tuple:
@@ -78,6 +93,13 @@ class SweepConfig:
     random_policy: str = setting("--random-policy", default="random", choices=("random", "random-uniform"),
                                  help="which random actor the random model is")
     shared_size: int = setting("--shared-size", default=5, minimum=3, help="training level of local-shared")
+    local_mixed: tuple | None = setting("--local-mixed", default=None, parse=parse_sizes, metavar="LEVELS",
+                                        help="levels at which local is one model trained on all of them at once "
+                                             "(mixed sizes, e.g. 6-12) rather than one model per level")
+    models_from: tuple | None = setting("--models-from", default=None, parse=parse_models_from, metavar="MODEL=DIR",
+                                        help="take a trained model's models from an earlier sweep's folder, e.g. "
+                                             "global=runs/sweep-old: evaluated here, not trained (its sweep.json "
+                                             "says how they were trained)")
     backend: str = setting("--backend", default="local", choices=("local", "ray"),
                            help="local processes, or Ray tasks (optional extra)")
     ray_address: str | None = setting("--ray-address", default=None,
@@ -87,6 +109,8 @@ class SweepConfig:
     # training settings the sweep decides itself
     #: None: the paper's 10k random steps scaled down with the budget (see learning_starts_for)
     learning_starts: int | None = derived(TrainConfig, "learning_starts", flags=(), default=None)
+    #: None: TrainConfig's default (all cores but one); an invocation setting, so not in the cell check
+    teacher_workers: int | None = derived(TrainConfig, "teacher_workers", default=None)
 
     def __post_init__(self):
         self.levels, self.models = tuple(self.levels), tuple(self.models)
@@ -95,7 +119,24 @@ class SweepConfig:
             raise UsageError(f"unknown model(s) {bad}; choose from {', '.join(MODELS)}")
         if not self.levels or min(self.levels) < 3:
             raise UsageError(f"levels start at 3, got {list(self.levels)}")
+        if self.local_mixed is not None:
+            self.local_mixed = tuple(self.local_mixed)
+            outside = sorted(set(self.local_mixed) - set(self.levels))
+            if "local" not in self.models or len(self.local_mixed) < 2 or outside:
+                raise UsageError(f"--local-mixed needs the local model and two or more of the levels "
+                                 f"{list(self.levels)}, got {list(self.local_mixed)}")
+        if self.models_from is not None:
+            self.models_from = tuple(self.models_from)
+            for model in self.borrowed():
+                if model not in self.models:
+                    raise UsageError(f"--models-from names {model}, which is not among --models {','.join(self.models)}")
+            if "local" in self.borrowed() and self.local_mixed:
+                raise UsageError("--local-mixed trains local here; it cannot also come from --models-from")
         check_settings(self)
+
+    def borrowed(self) -> dict:
+        """``{model: folder}``: the models another sweep trained (``--models-from``)."""
+        return dict(pair.partition("=")[::2] for pair in self.models_from or ())
 
     def games_for(self, model: str) -> int:
         if model in TRAINED and self.trained_eval_games is not None:
@@ -119,9 +160,29 @@ class SweepConfig:
 
 # --- cells ----------------------------------------------------------------------------------------
 
+def mixed_name(levels) -> str:
+    """``6-12`` for the levels 6..12, ``6_8_10`` for others: how a mixed model's folder names them."""
+    levels = sorted(levels)
+    if levels == list(range(levels[0], levels[-1] + 1)):
+        return f"{levels[0]}-{levels[-1]}"
+    return "_".join(map(str, levels))
+
+
+def mixed_level(config: SweepConfig) -> int:
+    """The level that stands for the one mixed-size local model among the cells (the middle one:
+    the size its training run is given, as ``atlatl train --size 9 --mixed-sizes 6-12``)."""
+    levels = sorted(config.local_mixed)
+    return levels[len(levels) // 2]
+
+
 def model_dir(config: SweepConfig, model: str, level: int) -> str:
+    borrowed = config.borrowed()
+    if model in borrowed:
+        return os.path.join(borrowed[model], "models", f"{model}-L{level}")
     if model == "local-shared":
         return os.path.join(config.out, "models", f"local-shared-L{config.shared_size}")
+    if model == "local" and config.local_mixed and level in config.local_mixed:
+        return os.path.join(config.out, "models", f"local-L{mixed_name(config.local_mixed)}")
     return os.path.join(config.out, "models", f"{model}-L{level}")
 
 
@@ -134,13 +195,32 @@ def eval_seed(config: SweepConfig, level: int) -> int:
 
 
 def train_cells(config: SweepConfig) -> list[tuple[str, int]]:
+    """The (model, level) of every model this sweep trains; the mixed-size local model is one
+    cell, at :func:`mixed_level`."""
     cells = []
     for model in config.models:
+        if model in config.borrowed():
+            continue
         if model == "local-shared":
             cells.append((model, config.shared_size))
+        elif model == "local" and config.local_mixed:
+            cells.extend((model, level) for level in config.levels if level not in config.local_mixed)
+            cells.append((model, mixed_level(config)))
         elif model in TRAINED:
             cells.extend((model, level) for level in config.levels)
     return cells
+
+
+def train_config(config: SweepConfig, model: str, level: int) -> TrainConfig:
+    """The :class:`~atlatl_marl.learn.config.TrainConfig` of one training cell."""
+    settings = config.train_settings()
+    sizes = None
+    if model == "local" and config.local_mixed and level in config.local_mixed:
+        sizes, level = tuple(config.local_mixed), mixed_level(config)
+    return TrainConfig(**settings, out=model_dir(config, model, level), obs=TRAINED[model], size=level, sizes=sizes,
+                       seed=config.seed + 1000 * level + TRAIN_SEED_OFFSET[model],
+                       checkpoint_every=max(1000, settings["steps"] // 5), eval_every=0, eval_games=0,
+                       threads=1, progress=False, tensorboard=False)
 
 
 def eval_cells(config: SweepConfig) -> list[tuple[str, int]]:

@@ -14,7 +14,8 @@ import numpy as np
 
 from atlatl_marl.files import atomic_write, atomic_write_json, atomic_write_text
 from atlatl_marl.learn.checkpoints import METADATA_FILE
-from atlatl_marl.sweep.config import EVAL_SEED_BASE, PAPER_LEVELS, SweepConfig, model_dir, scores_path, train_cells
+from atlatl_marl.sweep.config import (EVAL_SEED_BASE, TRAINED, PAPER_LEVELS, SweepConfig, mixed_level, mixed_name, model_dir,
+                                      scores_path, train_cells, train_config)
 
 #: The paper's Table 1 (means) and Table 2 (standard errors), 100,000 games a cell.
 PAPER_TABLE1 = {
@@ -155,10 +156,10 @@ def write_outputs(config: SweepConfig, cells: dict, wall: float) -> None:
     atomic_write_text(os.path.join(out, "report.md"), _report(config, cells, hsd, crossover, wall, t1_md, t2_md))
 
 
-def _trained_metadata(config: SweepConfig) -> list[dict]:
-    """The ``model.json`` of every trained model of the sweep found in its folder."""
+def _trained_metadata(config: SweepConfig, cells=None) -> list[dict]:
+    """The ``model.json`` of every model the sweep trained (or of ``cells``) found in its folder."""
     found = []
-    for model, level in train_cells(config):
+    for model, level in train_cells(config) if cells is None else cells:
         path = os.path.join(model_dir(config, model, level), METADATA_FILE)
         if os.path.exists(path):
             with open(path) as f:
@@ -173,11 +174,17 @@ def _teacher_rounds(config: SweepConfig) -> str:
 
     by_setting: dict[tuple, list[int]] = {}
     for level in config.levels:
+        if config.local_mixed and level in config.local_mixed:
+            continue
         trained = TrainConfig(**config.train_settings(), out="unused", size=level)
         by_setting.setdefault((trained.teacher, trained.teacher_labels, trained.teacher_rounds), []).append(level)
     parts = [f"`{teacher}`, {labels:,} labels in {rounds} rounds a model"
-             + (f" at L = {', '.join(map(str, levels))}" if len(by_setting) > 1 else "")
+             + (f" at L = {', '.join(map(str, levels))}" if len(by_setting) > 1 or config.local_mixed else "")
              for (teacher, labels, rounds), levels in by_setting.items()]
+    if config.local_mixed:
+        mixed = train_config(config, "local", mixed_level(config))
+        parts.append(f"`{mixed.teacher}`, {mixed.teacher_labels:,} labels in {mixed.teacher_rounds} rounds for "
+                     f"the one local model of L = {mixed_name(config.local_mixed)}")
     return "; ".join(parts)
 
 
@@ -188,7 +195,9 @@ def _training_description(config: SweepConfig, trained_metadata: list[dict]) -> 
     from atlatl_marl.learn.config import TrainConfig
 
     trained = TrainConfig(**config.train_settings(), out="unused", size=min(config.levels))
-    line = f"- trained models: {trained.algo} ({trained.preset} preset), {trained.net} network, "
+    here = [model for model in config.models if model in TRAINED and model not in config.borrowed()]
+    line = (f"- trained models ({', '.join(here)}): " if config.borrowed() else "- trained models: ")
+    line += f"{trained.algo} ({trained.preset} preset), {trained.net} network, "
     if trained.has_teacher:
         line += f"learned from a teacher first with the {trained.teacher_loss} loss ({_teacher_rounds(config)}), "
     line += f"{config.train_steps:,} {'DQN steps after' if trained.has_teacher else 'steps each'}"
@@ -210,7 +219,33 @@ def _training_description(config: SweepConfig, trained_metadata: list[dict]) -> 
     steps = [int(meta["steps"]) for meta in trained_metadata if "steps" in meta]
     if steps:
         line += f"; steps reached: {min(steps):,} to {max(steps):,}"
+    if config.local_mixed:
+        line += (f"\n- local at L = {mixed_name(config.local_mixed)}: one model trained on all these sizes at once "
+                 f"(`atlatl train --size {mixed_level(config)} --mixed-sizes {mixed_name(config.local_mixed)}`), "
+                 "evaluated at each; one model per level elsewhere")
     return line
+
+
+def _borrowed_description(config: SweepConfig) -> list[str]:
+    """A line for each model ``--models-from`` lends: where it comes from and how that sweep
+    trained it (from its ``sweep.json``)."""
+    lines = []
+    for model, folder in config.borrowed().items():
+        cells = [(model, level) for level in config.levels]
+        meta = _trained_metadata(config, cells)
+        seconds = sum(float(m.get("wall_seconds") or 0.0) for m in meta)
+        line = f"- {model}: the models of the sweep in `{folder}`, evaluated here, not trained ({seconds:.0f} s of training there)"
+        try:
+            with open(os.path.join(folder, "sweep.json")) as f:
+                saved = json.load(f)["config"]
+            known = {f.name for f in fields(SweepConfig)}
+            earlier = SweepConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in saved.items() if k in known})
+            how = _training_description(earlier, meta).split("\n")[0].split(": ", 1)[1]
+            line += f"; that sweep ran `{command_line(earlier)}` and trained them as: {how}"
+        except (OSError, ValueError, KeyError, TypeError, IndexError):
+            line += "; its sweep.json does not read as a sweep's settings"
+        lines.append(line)
+    return lines
 
 
 def _report(config, cells, hsd, crossover, wall, t1_md, t2_md) -> str:
@@ -229,6 +264,7 @@ def _report(config, cells, hsd, crossover, wall, t1_md, t2_md) -> str:
         + f"; boards of level L drawn from "
         f"seed {config.seed + EVAL_SEED_BASE} + L (the same boards for every model)",
         _training_description(config, trained),
+        *_borrowed_description(config),
         f"- random model: `{config.random_policy}`",
         f"- atlatl-marl {__version__}, Python {platform.python_version()}, numpy {np.__version__}",
         f"- compute in the cells: training {training_seconds:.0f} s (sum of the trained models' wall "

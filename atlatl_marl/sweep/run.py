@@ -26,24 +26,13 @@ from atlatl_marl.files import atomic_write, file_digest, shown
 from atlatl_marl.learn.checkpoints import METADATA_FILE, MODEL_FILE, RUN_FILE
 from atlatl_marl.learn.config import SettingError, field_default
 from atlatl_marl.sweep.backends import folder_lock, run_tasks
-from atlatl_marl.sweep.config import (TRAIN_SEED_OFFSET, TRAINED, SweepConfig, eval_cells, eval_seed, model_dir,
-                                      scores_path, train_cells)
+from atlatl_marl.sweep.config import (TRAINED, SweepConfig, eval_cells, eval_seed, model_dir, scores_path,
+                                      train_cells, train_config)
 from atlatl_marl.sweep.report import write_outputs
 
 
 #: The lock file that keeps a second sweep out of a folder while one runs there.
 LOCK_FILE = ".sweep.lock"
-
-
-def train_config(config: SweepConfig, model: str, level: int):
-    """The :class:`~atlatl_marl.learn.config.TrainConfig` of one training cell."""
-    from atlatl_marl.learn.config import TrainConfig
-
-    settings = config.train_settings()
-    return TrainConfig(**settings, out=model_dir(config, model, level), obs=TRAINED[model], size=level,
-                       seed=config.seed + 1000 * level + TRAIN_SEED_OFFSET[model],
-                       checkpoint_every=max(1000, settings["steps"] // 5), eval_every=0, eval_games=0,
-                       threads=1, progress=False, tensorboard=False)
 
 
 def run_train_cell(config: SweepConfig, model: str, level: int) -> dict:
@@ -159,6 +148,20 @@ def stale_eval_cell(config: SweepConfig, model: str, level: int) -> list[str]:
     return _differences(saved if isinstance(saved, dict) else {}, expected_eval_meta(config, model, level))
 
 
+def check_borrowed(config: SweepConfig) -> None:
+    """UsageError unless every model ``--models-from`` lends is there, at every level, with the
+    ``sweep.json`` of the sweep that trained it."""
+    for model, folder in config.borrowed().items():
+        record = os.path.join(folder, "sweep.json")
+        if not os.path.isfile(record):
+            raise UsageError(f"--models-from {model}={folder}: no sweep.json there (not a sweep's folder?)")
+        missing = [level for level in config.levels
+                   if not os.path.isfile(os.path.join(model_dir(config, model, level), MODEL_FILE))]
+        if missing:
+            raise UsageError(f"--models-from {model}={folder}: no trained {model} model at "
+                             f"L = {', '.join(map(str, missing))} ({model_dir(config, model, missing[0])})")
+
+
 def check_cells(config: SweepConfig, force: bool = False) -> None:
     """Refuse (UsageError) a folder holding cells made with other settings, or, with ``force``,
     remove them so that they are computed again."""
@@ -203,6 +206,7 @@ def run_sweep(config: SweepConfig, progress: bool | None = None, force: bool = F
         os.makedirs(os.path.join(config.out, "scores"), exist_ok=True)
     except OSError as exc:
         raise UsageError(f"cannot make the sweep folder {config.out}: {exc.strerror or exc}") from None
+    check_borrowed(config)
     with folder_lock(config.out, LOCK_FILE, "sweep"):
         check_cells(config, force)
         return _run_cells(config, progress)
