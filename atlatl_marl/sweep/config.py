@@ -110,7 +110,10 @@ class SweepConfig:
     #: None: the paper's 10k random steps scaled down with the budget (see learning_starts_for)
     learning_starts: int | None = derived(TrainConfig, "learning_starts", flags=(), default=None)
     #: None: TrainConfig's default (all cores but one); an invocation setting, so not in the cell check
-    teacher_workers: int | None = derived(TrainConfig, "teacher_workers", default=None)
+    teacher_workers: int | None = derived(TrainConfig, "teacher_workers", default=None,
+                                          help="processes of each training cell that collect the teacher's labels "
+                                               "while its network fits (default: all cores but one; the labels do "
+                                               "not depend on it)")
 
     def __post_init__(self):
         self.levels, self.models = tuple(self.levels), tuple(self.models)
