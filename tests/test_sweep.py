@@ -327,3 +327,24 @@ def test_a_sweep_evaluates_borrowed_models_and_one_mixed_model(straight, tmp_pat
         assert json.load(f)["mixed_sizes"] == [3, 4]
     assert len(_scores(out_c)) == 6
     assert "- local at L = 3-4: one model trained on all these sizes at once" in open(out_c / "report.md").read()
+
+
+@pytest.mark.parametrize("argv", [["--preset", "search", "--train-steps", "0"], ["--train-steps", "300"],
+                                  ["--preset", "search", "--train-steps", "0", "--local-mixed", "3,4"]])
+def test_a_training_cell_made_with_these_settings_is_this_sweeps(tmp_path, argv):
+    """Its run.json as training writes it reads back as the same cell (with --train-steps 0 the
+    buffer's cap made every search cell look foreign, so a resumed sweep refused them)."""
+    import json
+    from dataclasses import asdict
+
+    from atlatl_marl.sweep import train_cells
+    from atlatl_marl.sweep.run import stale_train_cell, train_config
+
+    config = _sweep_options(["--out", str(tmp_path), "--levels", "3,4", *argv])
+    for model, level in train_cells(config):
+        folder = tmp_path / "models" / os.path.basename(train_config(config, model, level).out)
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / "run.json").write_text(json.dumps(asdict(train_config(config, model, level))))
+        assert stale_train_cell(config, model, level) == [], (model, level)
+    other = _sweep_options(["--out", str(tmp_path), "--levels", "3,4", *argv, "--seed", "1"])
+    assert any(stale_train_cell(other, m, lv) for m, lv in train_cells(other))

@@ -131,7 +131,8 @@ def stale_train_cell(config: SweepConfig, model: str, level: int) -> list[str]:
     # a setting added after the cell was trained was then at its default
     saved = {**{f.name: field_default(type(wanted), f.name) for f in fields(wanted) if f.name not in saved}, **saved}
     if isinstance(saved.get("buffer_size"), int) and isinstance(saved.get("steps"), int):
-        saved["buffer_size"] = min(saved["buffer_size"], saved["steps"])  # as TrainConfig caps it (older cells did not)
+        # as TrainConfig caps it (older cells did not)
+        saved["buffer_size"] = max(1, min(saved["buffer_size"], saved["steps"]))
     return _differences(saved, expected)
 
 
