@@ -348,3 +348,38 @@ def test_a_training_cell_made_with_these_settings_is_this_sweeps(tmp_path, argv)
         assert stale_train_cell(config, model, level) == [], (model, level)
     other = _sweep_options(["--out", str(tmp_path), "--levels", "3,4", *argv, "--seed", "1"])
     assert any(stale_train_cell(other, m, lv) for m, lv in train_cells(other))
+
+
+@pytest.mark.slow
+def test_cells_learning_from_a_teacher_run_two_at_a_time(tmp_path):
+    """--workers 2 with cells that start collection workers of their own (the pool's processes
+    were daemonic, and a daemonic process may have no children: every such cell failed)."""
+    out = tmp_path / "two"
+    cmd = [sys.executable, "-m", "atlatl_marl", "sweep", "--out", str(out), "--levels", "3,4", "--models", "local",
+           "--preset", "search", "--train-steps", "0", "--teacher", "flat-mc:rollouts=2", "--teacher-labels", "300",
+           "--teacher-rounds", "1", "--teacher-updates", "10", "--teacher-workers", "1", "--workers", "2",
+           "--eval-games", "10", "--no-progress"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=dict(os.environ, PYTHONPATH=REPO), timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    import json
+
+    for level in (3, 4):
+        with open(out / "models" / f"local-L{level}" / "model.json") as f:
+            teacher = json.load(f)["teacher"]
+        assert (teacher["labels"], teacher["workers"]) == (300, 1), teacher
+    assert len(_scores(out)) == 2
+
+
+def test_leaving_local_cells_early_ends_the_running_ones():
+    """Closing the cells' generator (an error, Ctrl-C) ends a running cell rather than waiting
+    the ten minutes it would take."""
+    import threading
+
+    from atlatl_marl.sweep.backends import run_tasks
+
+    cells = run_tasks(time.sleep, [0, 600], workers=2)
+    assert next(cells) is None
+    closing = threading.Thread(target=cells.close)
+    closing.start()
+    closing.join(timeout=120)
+    assert not closing.is_alive()

@@ -5,6 +5,7 @@ keeps a second run of the same experiment out of its folder. The sweep and the l
 from __future__ import annotations
 
 import os
+import sys
 import threading
 import time
 from contextlib import contextmanager
@@ -75,8 +76,31 @@ def run_tasks(fn, tasks, backend: str = "local", workers: int = 1, ray_address: 
         for t in tasks:
             yield fn(t)
     else:
-        import multiprocessing as mp
+        yield from _local_processes(fn, tasks, workers)
 
-        with mp.get_context("spawn").Pool(workers, maxtasksperchild=1, initializer=_end_with_parent,
-                                          initargs=(os.getpid(),)) as pool:
-            yield from pool.imap_unordered(fn, tasks)
+
+def _local_processes(fn, tasks, workers: int):
+    """``fn(task)`` on ``workers`` spawned processes, a fresh one a task where Python allows it.
+
+    Not ``multiprocessing.Pool``: its workers are daemonic, and a daemonic process may not start
+    processes of its own, as a cell learning from a teacher does (its collection workers). On an
+    early exit (an error, Ctrl-C) the running cells are ended, not waited for."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    fresh = {"max_tasks_per_child": 1} if sys.version_info >= (3, 11) else {}
+    pool = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_end_with_parent,
+                               initargs=(os.getpid(),), **fresh)
+    finished = False
+    try:
+        futures = [pool.submit(fn, t) for t in tasks]
+        for future in as_completed(futures):
+            yield future.result()
+        finished = True
+    finally:
+        if not finished:
+            processes = list((getattr(pool, "_processes", None) or {}).values())
+            pool.shutdown(wait=False, cancel_futures=True)
+            for process in processes:
+                process.terminate()
+        pool.shutdown(wait=True)
