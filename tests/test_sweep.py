@@ -246,6 +246,10 @@ def test_local_mixed_is_one_training_cell_for_its_levels():
     assert train_config(config, "local", 4).sizes is None
     odd = SweepConfig(out="o", levels=(3, 5, 8, 10), local_mixed=(5, 8, 10))
     assert model_dir(odd, "local", 8) == os.path.join("o", "models", "local-L5_8_10")
+    from atlatl_marl.sweep.report import _training_description
+
+    assert "- local at L = 5, 8, 10: one model" in _training_description(odd, [])
+    assert "`atlatl train --size 8 --mixed-sizes 5,8,10`" in _training_description(odd, [])
 
 
 @pytest.mark.parametrize("kwargs, message", [

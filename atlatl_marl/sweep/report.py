@@ -220,8 +220,8 @@ def _training_description(config: SweepConfig, trained_metadata: list[dict]) -> 
     if steps:
         line += f"; steps reached: {min(steps):,} to {max(steps):,}"
     if config.local_mixed:
-        line += (f"\n- local at L = {mixed_name(config.local_mixed)}: one model trained on all these sizes at once "
-                 f"(`atlatl train --size {mixed_level(config)} --mixed-sizes {mixed_name(config.local_mixed)}`), "
+        line += (f"\n- local at L = {mixed_name(config.local_mixed).replace('_', ', ')}: one model trained on all these sizes at once "
+                 f"(`atlatl train --size {mixed_level(config)} --mixed-sizes {mixed_name(config.local_mixed).replace('_', ',')}`), "
                  "evaluated at each; one model per level elsewhere")
     return line
 
