@@ -58,6 +58,12 @@ PRESETS_BY_SIDE = {
                (*SEARCH_MIXED_SIDES, dict(teacher="flat-mc:rollouts=8", teacher_labels=840_000, teacher_rounds=12,
                                           teacher_updates=2000, teacher_pool=900_000))),
 }
+def run_buffer(buffer_size: int, steps: int) -> int:
+    """The replay buffer a run of ``steps`` allocates and records: no larger than the run, since a
+    larger one never fills, and at least one row."""
+    return max(1, min(buffer_size, steps))
+
+
 #: The teacher setting that means none.
 NO_TEACHER = "none"
 #: Most labels a run collects, rounds it makes and labels it keeps: a pool of 2M local
@@ -407,8 +413,7 @@ class TrainConfig:
                                          f"{n('algo', 'masked-dqn')} or dqn, {n('frame_stack', 1)} and "
                                          f"{n('teacher_labels')} above 0")
         check_settings(self)
-        # a buffer larger than the run never fills: the run allocates, and records, no more than it uses
-        self.buffer_size = max(1, min(self.buffer_size, self.steps))
+        self.buffer_size = run_buffer(self.buffer_size, self.steps)
 
     def board_sides(self) -> tuple | None:
         """The generated boards' sides (None: a scenario file; before the checks of

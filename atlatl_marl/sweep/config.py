@@ -37,6 +37,8 @@ DEFAULT_MODELS = ("local", "global", "rule-based", "random")
 TRAINED = {"local": "local", "global": "global", "local-shared": "local"}
 #: The trained models another sweep's folder can lend (``--models-from``): one model per level.
 BORROWABLE = ("local", "global")
+#: The file of a sweep's folder that records its settings and every cell's summary.
+SUMMARY_FILE = "sweep.json"
 PAPER_LEVELS = list(range(3, 13))
 EVAL_SEED_BASE = 500_000
 #: Each trained model of a level gets its own training seed.
@@ -137,6 +139,10 @@ class SweepConfig:
                 raise UsageError("--local-mixed trains local here; it cannot also come from --models-from")
         check_settings(self)
 
+    def is_mixed(self, model: str, level: int) -> bool:
+        """Whether ``model`` at ``level`` is the one mixed-size local model (``--local-mixed``)."""
+        return model == "local" and bool(self.local_mixed) and level in self.local_mixed
+
     def borrowed(self) -> dict:
         """``{model: folder}``: the models another sweep trained (``--models-from``)."""
         return dict(pair.partition("=")[::2] for pair in self.models_from or ())
@@ -163,12 +169,13 @@ class SweepConfig:
 
 # --- cells ----------------------------------------------------------------------------------------
 
-def mixed_name(levels) -> str:
-    """``6-12`` for the levels 6..12, ``6_8_10`` for others: how a mixed model's folder names them."""
+def mixed_name(levels, separator: str = "_") -> str:
+    """``6-12`` for the levels 6..12, else the levels joined by ``separator`` (``6_8_10``, how a
+    mixed model's folder names them; ``,`` for a command line)."""
     levels = sorted(levels)
     if levels == list(range(levels[0], levels[-1] + 1)):
         return f"{levels[0]}-{levels[-1]}"
-    return "_".join(map(str, levels))
+    return separator.join(map(str, levels))
 
 
 def mixed_level(config: SweepConfig) -> int:
@@ -184,7 +191,7 @@ def model_dir(config: SweepConfig, model: str, level: int) -> str:
         return os.path.join(borrowed[model], "models", f"{model}-L{level}")
     if model == "local-shared":
         return os.path.join(config.out, "models", f"local-shared-L{config.shared_size}")
-    if model == "local" and config.local_mixed and level in config.local_mixed:
+    if config.is_mixed(model, level):
         return os.path.join(config.out, "models", f"local-L{mixed_name(config.local_mixed)}")
     return os.path.join(config.out, "models", f"{model}-L{level}")
 
@@ -218,7 +225,7 @@ def train_config(config: SweepConfig, model: str, level: int) -> TrainConfig:
     """The :class:`~atlatl_marl.learn.config.TrainConfig` of one training cell."""
     settings = config.train_settings()
     sizes = None
-    if model == "local" and config.local_mixed and level in config.local_mixed:
+    if config.is_mixed(model, level):
         sizes, level = tuple(config.local_mixed), mixed_level(config)
     return TrainConfig(**settings, out=model_dir(config, model, level), obs=TRAINED[model], size=level, sizes=sizes,
                        seed=config.seed + 1000 * level + TRAIN_SEED_OFFSET[model],

@@ -14,8 +14,8 @@ import numpy as np
 
 from atlatl_marl.files import atomic_write, atomic_write_json, atomic_write_text
 from atlatl_marl.learn.checkpoints import METADATA_FILE
-from atlatl_marl.sweep.config import (EVAL_SEED_BASE, TRAINED, PAPER_LEVELS, SweepConfig, mixed_level, mixed_name, model_dir,
-                                      scores_path, train_cells, train_config)
+from atlatl_marl.sweep.config import (EVAL_SEED_BASE, PAPER_LEVELS, SUMMARY_FILE, TRAINED, SweepConfig, mixed_level,
+                                      mixed_name, model_dir, scores_path, train_cells, train_config)
 
 #: The paper's Table 1 (means) and Table 2 (standard errors), 100,000 games a cell.
 PAPER_TABLE1 = {
@@ -152,7 +152,7 @@ def write_outputs(config: SweepConfig, cells: dict, wall: float) -> None:
     crossover = crossover_level(config, cells)
     summary = {"config": asdict(config), "cells": {f"{m}-L{lv}": c for (m, lv), c in cells.items()},
                "crossover_rule_based_over_local": crossover, "wall_seconds_this_run": wall}
-    atomic_write_json(os.path.join(out, "sweep.json"), summary, indent=1)
+    atomic_write_json(os.path.join(out, SUMMARY_FILE), summary, indent=1)
     atomic_write_text(os.path.join(out, "report.md"), _report(config, cells, hsd, crossover, wall, t1_md, t2_md))
 
 
@@ -170,13 +170,11 @@ def _trained_metadata(config: SweepConfig, cells=None) -> list[dict]:
 def _teacher_rounds(config: SweepConfig) -> str:
     """```flat-mc:rollouts=32`, 96,000 labels in 6 rounds a model at L = 3; ...``: the teacher,
     its labels and rounds by level (a preset may give them by board side)."""
-    from atlatl_marl.learn.config import TrainConfig
-
     by_setting: dict[tuple, list[int]] = {}
     for level in config.levels:
-        if config.local_mixed and level in config.local_mixed:
+        if config.is_mixed("local", level):
             continue
-        trained = TrainConfig(**config.train_settings(), out="unused", size=level)
+        trained = train_config(config, "local", level)
         by_setting.setdefault((trained.teacher, trained.teacher_labels, trained.teacher_rounds), []).append(level)
     parts = [f"`{teacher}`, {labels:,} labels in {rounds} rounds a model"
              + (f" at L = {', '.join(map(str, levels))}" if len(by_setting) > 1 or config.local_mixed else "")
@@ -220,8 +218,8 @@ def _training_description(config: SweepConfig, trained_metadata: list[dict]) -> 
     if steps:
         line += f"; steps reached: {min(steps):,} to {max(steps):,}"
     if config.local_mixed:
-        line += (f"\n- local at L = {mixed_name(config.local_mixed).replace('_', ', ')}: one model trained on all these sizes at once "
-                 f"(`atlatl train --size {mixed_level(config)} --mixed-sizes {mixed_name(config.local_mixed).replace('_', ',')}`), "
+        line += (f"\n- local at L = {mixed_name(config.local_mixed, ', ')}: one model trained on all these sizes at once "
+                 f"(`atlatl train --size {mixed_level(config)} --mixed-sizes {mixed_name(config.local_mixed, ',')}`), "
                  "evaluated at each; one model per level elsewhere")
     return line
 
@@ -236,7 +234,7 @@ def _borrowed_description(config: SweepConfig) -> list[str]:
         seconds = sum(float(m.get("wall_seconds") or 0.0) for m in meta)
         line = f"- {model}: the models of the sweep in `{folder}`, evaluated here, not trained ({seconds:.0f} s of training there)"
         try:
-            with open(os.path.join(folder, "sweep.json")) as f:
+            with open(os.path.join(folder, SUMMARY_FILE)) as f:
                 saved = json.load(f)["config"]
             known = {f.name for f in fields(SweepConfig)}
             earlier = SweepConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in saved.items() if k in known})

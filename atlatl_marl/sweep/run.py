@@ -24,9 +24,9 @@ import numpy as np
 from atlatl_marl.errors import UsageError
 from atlatl_marl.files import atomic_write, file_digest, shown
 from atlatl_marl.learn.checkpoints import METADATA_FILE, MODEL_FILE, RUN_FILE
-from atlatl_marl.learn.config import SettingError, field_default
+from atlatl_marl.learn.config import SettingError, field_default, run_buffer
 from atlatl_marl.sweep.backends import folder_lock, run_tasks
-from atlatl_marl.sweep.config import (TRAINED, SweepConfig, eval_cells, eval_seed, model_dir, scores_path,
+from atlatl_marl.sweep.config import (SUMMARY_FILE, TRAINED, SweepConfig, eval_cells, eval_seed, model_dir, scores_path,
                                       train_cells, train_config)
 from atlatl_marl.sweep.report import write_outputs
 
@@ -131,8 +131,7 @@ def stale_train_cell(config: SweepConfig, model: str, level: int) -> list[str]:
     # a setting added after the cell was trained was then at its default
     saved = {**{f.name: field_default(type(wanted), f.name) for f in fields(wanted) if f.name not in saved}, **saved}
     if isinstance(saved.get("buffer_size"), int) and isinstance(saved.get("steps"), int):
-        # as TrainConfig caps it (older cells did not)
-        saved["buffer_size"] = max(1, min(saved["buffer_size"], saved["steps"]))
+        saved["buffer_size"] = run_buffer(saved["buffer_size"], saved["steps"])  # as TrainConfig caps it (older cells did not)
     return _differences(saved, expected)
 
 
@@ -153,9 +152,8 @@ def check_borrowed(config: SweepConfig) -> None:
     """UsageError unless every model ``--models-from`` lends is there, at every level, with the
     ``sweep.json`` of the sweep that trained it."""
     for model, folder in config.borrowed().items():
-        record = os.path.join(folder, "sweep.json")
-        if not os.path.isfile(record):
-            raise UsageError(f"--models-from {model}={folder}: no sweep.json there (not a sweep's folder?)")
+        if not os.path.isfile(os.path.join(folder, SUMMARY_FILE)):
+            raise UsageError(f"--models-from {model}={folder}: no {SUMMARY_FILE} there (not a sweep's folder?)")
         missing = [level for level in config.levels
                    if not os.path.isfile(os.path.join(model_dir(config, model, level), MODEL_FILE))]
         if missing:
