@@ -174,7 +174,7 @@ def test_training_settings_come_from_train_config():
                        "imitation": "imitation", "imitation_weight": "imitation_weight",
                        "imitation_decay_steps": "imitation_decay_steps", "n_step": "n_step",
                        **{name: name for name in ("teacher", "teacher_labels", "teacher_rounds", "teacher_updates",
-                                                  "teacher_loss", "teacher_temperature", "teacher_pool",
+                                                  "teacher_loss", "teacher_temperature", "teacher_pool", "teacher_average",
                                                   "teacher_workers")}}
     sweep_fields = {f.name: f for f in fields(SweepConfig)}
     assert sweep_fields["train_steps"].metadata["minimum"] == train_fields["steps"].metadata["minimum"]
@@ -184,7 +184,7 @@ def test_training_settings_come_from_train_config():
     assert settings == {"preset": "lockstep", "steps": 5000, "net": "paper", "algo": "masked-dqn", "eval_batch": 256,
                         "learning_starts": 500, "demonstrations": 0, "exploration_initial_eps": 1.0,
                         "imitation": "ranking", "imitation_weight": 0.0, "imitation_decay_steps": 0, "n_step": 1,
-                        "teacher_loss": "soft", "teacher_temperature": 0.3}
+                        "teacher_loss": "soft", "teacher_temperature": 0.3, "teacher_average": 0}
     search = SweepConfig(out="o", preset="search", train_steps=0, teacher="flat-mc:rollouts=8", teacher_labels=2000)
     from atlatl_marl.sweep.run import train_config
     assert (train_config(search, "local", 6).teacher, train_config(search, "local", 6).teacher_labels) == (

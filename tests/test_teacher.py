@@ -13,8 +13,8 @@ from atlatl_marl.errors import UsageError
 from atlatl_marl.learn.checkpoints import METADATA_FILE
 from atlatl_marl.learn.config import TrainConfig
 from atlatl_marl.learn.model_file import inference_state_dict, model_config
-from atlatl_marl.learn.teacher import (Collector, Fitter, Labels, LabelTask, label_games, round_tasks, teacher_loss,
-                                       value_spread)
+from atlatl_marl.learn.teacher import (Collector, Fitter, Labels, LabelTask, average_into, averaged_rounds, label_games,
+                                       round_tasks, teacher_loss, value_spread)
 from atlatl_marl.learn.train import build_model, make_training_env, train
 from atlatl_marl.play import ScenarioSource, pit
 from conftest import child_pids
@@ -205,7 +205,54 @@ def test_a_killed_teacher_run_resumes_after_its_last_round(tmp_path, monkeypatch
     assert meta["teacher"]["labels"] == 60  # only the third round was collected again
 
 
+def test_the_running_mean_of_networks_is_the_mean_of_their_weights():
+    nets = [torch.nn.Linear(3, 2) for _ in range(3)]
+    average = torch.nn.Linear(3, 2)
+    for count, net in enumerate(nets, 1):
+        average_into(average, net, count)
+    assert torch.allclose(average.weight, torch.stack([n.weight for n in nets]).mean(0), atol=1e-6)
+    assert torch.allclose(average.bias, torch.stack([n.bias for n in nets]).mean(0), atol=1e-6)
+
+
+@pytest.mark.parametrize("average,done,rounds", [(0, 5, 0), (2, 3, 0), (2, 4, 1), (2, 5, 2), (5, 5, 5), (5, 1, 1)])
+def test_the_averaged_rounds_are_the_last_ones(average, done, rounds):
+    config = TrainConfig(out="x", **{**QUICK, "teacher_rounds": 5, "teacher_average": average})
+    assert averaged_rounds(config, done) == rounds
+
+
+def test_a_run_averaging_its_last_rounds_ends_with_their_mean(tmp_path, monkeypatch):
+    """The model is the mean of the networks after rounds 2 and 3 (recorded as each fit ends),
+    the last evaluation is of that mean, and collection played the network itself."""
+    import atlatl_marl.learn.teacher as teacher_module
+
+    fitted = []
+    real = teacher_module.Fitter.fit
+
+    def keeps_each_fit(self, *args, **kwargs):
+        loss = real(self, *args, **kwargs)
+        fitted.append({k: v.clone() for k, v in self.q_net.state_dict().items()})
+        return loss
+
+    monkeypatch.setattr(teacher_module.Fitter, "fit", keeps_each_fit)
+    config = TrainConfig(out=str(tmp_path / "avg"), **{**QUICK, "teacher_rounds": 3, "teacher_labels": 180,
+                                                      "teacher_average": 2})
+    result = train(config)
+    meta = result.metadata
+    assert meta["teacher"]["averaged_rounds"] == 2 and len(fitted) == 3
+    saved = torch.load(result.model_path, weights_only=True)
+    weights = saved.get("state_dict", saved)
+    for name, tensor in fitted[-1].items():
+        if tensor.is_floating_point() and name in weights:
+            mean = (fitted[1][name] + fitted[2][name]) / 2
+            assert torch.allclose(weights[name].float(), mean, atol=1e-6), name
+            assert not torch.allclose(mean, fitted[2][name])  # the mean is not the last network
+    assert meta["final_evaluation"] == meta["evaluations"][-1]
+    assert [e["round"] for e in meta["evaluations"]] == [1, 2, 3]
+
+
 @pytest.mark.parametrize("settings,says", [
+    (dict(teacher_average=3), "teacher_average averages the teacher's last rounds"),
+    (dict(teacher="none", steps=100, teacher_average=1), "teacher_average averages the teacher's last rounds"),
     (dict(teacher="none"), "steps=0 trains nothing without a teacher"),
     (dict(algo="maskable-ppo"), "teacher fits a DQN's Q-network"),
     (dict(teacher_labels=0), "teacher_labels above 0"),

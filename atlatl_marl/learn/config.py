@@ -348,6 +348,10 @@ class TrainConfig:
                                               "the teacher's centred values")
     teacher_pool: int = setting("--teacher-pool", preset=True, sweep=True, minimum=1, maximum=MAX_TEACHER_POOL,
                                 hyperparameter=True, help="labels kept to fit on (the newest)")
+    teacher_average: int = setting("--teacher-average", sweep=True, default=0, minimum=0, maximum=MAX_TEACHER_ROUNDS,
+                                   metavar="ROUNDS", hyperparameter=True,
+                                   help="end with the mean of the network's weights after each of the last ROUNDS "
+                                        "rounds (0: the last round's own); collection plays the network itself")
     teacher_workers: int = setting("--teacher-workers", default_factory=lambda: max(1, (os.cpu_count() or 1) - 1),
                                    minimum=0, maximum=256, invocation=True,
                                    help="processes that collect labels while the network fits (0: in this "
@@ -413,6 +417,9 @@ class TrainConfig:
                                          f"{n('algo', 'masked-dqn')} or dqn, {n('frame_stack', 1)} and "
                                          f"{n('teacher_labels')} above 0")
         check_settings(self)
+        if self.teacher_average > (self.teacher_rounds if self.has_teacher else 0):
+            raise SettingError(lambda n: f"{n('teacher_average')} averages the teacher's last rounds: it needs a "
+                                         f"{n('teacher')} and at most {n('teacher_rounds')} rounds")
         self.buffer_size = run_buffer(self.buffer_size, self.steps)
 
     def board_sides(self) -> tuple | None:

@@ -359,6 +359,26 @@ class Fitter:
 
 # --- the rounds ---------------------------------------------------------------------------------
 
+def average_into(average, net, count: int) -> None:
+    """Make ``average``'s weights the running mean of ``count`` networks, ``net``'s the newest:
+    ``average += (net - average) / count`` (``count`` 1: a copy of ``net``)."""
+    import torch
+
+    with torch.no_grad():
+        newest = net.state_dict()
+        for name, kept in average.state_dict().items():
+            if kept.is_floating_point():
+                kept.add_(newest[name] - kept, alpha=1.0 / count)
+            else:
+                kept.copy_(newest[name])
+
+
+def averaged_rounds(config: TrainConfig, rounds_done: int) -> int:
+    """How many rounds' weights the network is the mean of, once ``rounds_done`` rounds are done
+    (0: averaging is off, or has not begun)."""
+    return max(0, min(config.teacher_average, rounds_done - (config.teacher_rounds - config.teacher_average)))
+
+
 def learn_from_teacher(config: TrainConfig, model, state, env_kwargs: dict, evaluate: Callable[[], dict] | None,
                        checkpoint: Callable[[], None] | None, log: Callable[[str], None],
                        record: Callable[[int, dict], None] | None = None) -> dict:
@@ -369,7 +389,14 @@ def learn_from_teacher(config: TrainConfig, model, state, env_kwargs: dict, eval
     ``state`` is the run's :class:`~atlatl_marl.learn.run_loop.RunState` (its clock and deadline,
     the rounds done; each round's evaluation is appended to its evaluations); ``evaluate()`` plays
     the current network; ``checkpoint()`` saves the run after a round; ``record(labels, scalars)``
-    keeps each round's figures (TensorBoard). Returns the phase's summary for ``model.json``."""
+    keeps each round's figures (TensorBoard). Returns the phase's summary for ``model.json``.
+
+    With ``config.teacher_average`` = K, the network the phase ends with is the mean of its
+    weights after each of the last K rounds (stochastic weight averaging, Izmailov et al. 2018):
+    one round's fit moves the greedy policy by more than the noise of a 200-game evaluation, and
+    the mean of the late rounds is one of them less the wander. The running mean lives in the
+    target network, which learning from labels does not use and every checkpoint keeps, so a
+    resumed run goes on with it; the last round's evaluation and checkpoint are of the mean."""
     from atlatl_marl.envs.vector import split_evenly
     from atlatl_marl.learn.model_file import inference_state_dict, model_config
     from atlatl_marl.learn.run_loop import elapsed
@@ -386,6 +413,7 @@ def learn_from_teacher(config: TrainConfig, model, state, env_kwargs: dict, eval
     labelled = 0
     label_seconds = 0.0  # the workers' time collecting, all of them together
     fitted_once = start_round > 0
+    averaged_after = config.teacher_rounds - config.teacher_average  # the rounds after this one are averaged
 
     def weights():
         if not fitted_once:
@@ -412,12 +440,19 @@ def learn_from_teacher(config: TrainConfig, model, state, env_kwargs: dict, eval
             loss = fitter.fit(pool, config.teacher_updates, state.out_of_time)
             fitted_once = True
             state.teacher_round = r + 1
+            if config.teacher_average and state.teacher_round > averaged_after:
+                average_into(model.q_net_target, q_net, state.teacher_round - averaged_after)
+            last_round = state.teacher_round == config.teacher_rounds
+            if last_round and config.teacher_average:
+                q_net.load_state_dict(model.q_net_target.state_dict())
             line = (f"teacher round {r + 1}/{config.teacher_rounds}: {labelled:,} labels, pool {pool.rows:,}, "
                     f"loss {loss:.3f}")
             if agreement is not None:
                 line += f", agreement on new labels {agreement:.2f}"
             if regret is not None:
                 line += f", regret {regret:.1f}"
+            if last_round and config.teacher_average:
+                line += f", the mean of the last {averaged_rounds(config, state.teacher_round)} rounds' weights"
             result = None
             if evaluate is not None:
                 result = {**evaluate(), "round": r + 1, "labels": labelled, "phase": "teacher",
@@ -436,18 +471,27 @@ def learn_from_teacher(config: TrainConfig, model, state, env_kwargs: dict, eval
                 record(labelled, scalars)
             if checkpoint is not None:
                 checkpoint()
-            if state.out_of_time():
+            if state.out_of_time() and not last_round:
                 state.stopped_at_time_limit = True
                 break
     finally:
         collector.close()
+    if state.stopped_at_time_limit and averaged_rounds(config, state.teacher_round):
+        # the checkpoint keeps the network and its mean apart, for --resume; the model is the mean
+        q_net.load_state_dict(model.q_net_target.state_dict())
+        log(f"teacher: stopped at the time limit; the model is the mean of the last "
+            f"{averaged_rounds(config, state.teacher_round)} rounds' weights")
+        if evaluate is not None:
+            state.evaluations.append({**evaluate(), "round": state.teacher_round, "labels": labelled,
+                                      "phase": "teacher-average", "elapsed": round(state.wall_seconds(), 1)})
     model.q_net_target.load_state_dict(q_net.state_dict())
     return {"teacher": config.teacher, "rounds": state.teacher_round, "labels": labelled, "updates": fitter.updates,
             "loss": config.teacher_loss, "pool": pool.rows, "workers": config.teacher_workers,
+            "averaged_rounds": averaged_rounds(config, state.teacher_round),
             "value_spread": fitter.spread,
             "labels_per_second": round(labelled / label_seconds, 1) if label_seconds > 0 else None,
             "label_worker_seconds": round(label_seconds, 1), "fit_seconds": round(fitter.seconds, 1)}
 
 
-__all__ = ["Collector", "Fitter", "LabelTask", "Labels", "label_games", "learn_from_teacher", "round_tasks",
+__all__ = ["Collector", "Fitter", "LabelTask", "Labels", "average_into", "averaged_rounds", "label_games", "learn_from_teacher", "round_tasks",
            "teacher_loss", "value_spread"]

@@ -207,7 +207,8 @@ def describe_run(config: TrainConfig) -> str:
         f"L = {','.join(map(str, config.sizes))}" if config.sizes else f"L = {config.size}")
     parts = [f"{config.learner} {config.obs} learner against {config.opponent}, {where}, preset {config.preset}"]
     if config.has_teacher:
-        parts.append(f"teacher {config.teacher}: {config.teacher_labels:,} labels in {config.teacher_rounds} rounds")
+        parts.append(f"teacher {config.teacher}: {config.teacher_labels:,} labels in {config.teacher_rounds} rounds"
+                     + (f", the last {config.teacher_average} averaged" if config.teacher_average else ""))
     if config.steps:
         parts.append(f"{config.algo} {config.steps:,} steps")
     if config.max_minutes:
