@@ -223,7 +223,10 @@ def test_the_report_says_how_the_models_were_trained(tmp_path):
     mine = _training_description(SweepConfig(out=str(tmp_path), preset="search", train_steps=0, levels=(3, 7),
                                              teacher="mcts:rollouts=30", teacher_labels=1000, teacher_rounds=2), [])
     assert "soft loss (`mcts:rollouts=30`, 1,000 labels in 2 rounds a model), 0 DQN" in mine
-    assert "learned from" not in warm and "learning starts" not in search
+    assert "learned from" not in warm and "learning starts" not in search and "mean of" not in search
+    averaged = _training_description(SweepConfig(out=str(tmp_path), preset="search", train_steps=0, levels=(4, 5),
+                                                 teacher_average=10), [])
+    assert "30 rounds a model), each model the mean of its last 10 rounds' weights, 0 DQN steps after" in averaged
 
 
 # --- one mixed-size local model, and models another sweep trained -----------------------------------

@@ -198,6 +198,8 @@ def _training_description(config: SweepConfig, trained_metadata: list[dict]) -> 
     line += f"{trained.algo} ({trained.preset} preset), {trained.net} network, "
     if trained.has_teacher:
         line += f"learned from a teacher first with the {trained.teacher_loss} loss ({_teacher_rounds(config)}), "
+        if trained.teacher_average:
+            line += f"each model the mean of its last {trained.teacher_average} rounds' weights, "
     line += f"{config.train_steps:,} {'DQN steps after' if trained.has_teacher else 'steps each'}"
     if config.max_minutes:
         line += f" or {config.max_minutes:g} minutes, whichever came first"
