@@ -246,8 +246,34 @@ def test_a_run_averaging_its_last_rounds_ends_with_their_mean(tmp_path, monkeypa
             mean = (fitted[1][name] + fitted[2][name]) / 2
             assert torch.allclose(weights[name].float(), mean, atol=1e-6), name
             assert not torch.allclose(mean, fitted[2][name])  # the mean is not the last network
+    last = torch.load(os.path.join(config.out, "last-round.pt"), weights_only=True)["state_dict"]
+    assert all(torch.equal(last[name], tensor) for name, tensor in fitted[-1].items())  # the network itself
     assert meta["final_evaluation"] == meta["evaluations"][-1]
     assert [e["round"] for e in meta["evaluations"]] == [1, 2, 3]
+
+
+def test_a_run_stopped_at_its_time_limit_ends_with_the_mean_so_far(tmp_path, monkeypatch):
+    """Stopped after round 3 of 4, averaging the last 3: the model is the mean of rounds 2 and 3,
+    evaluated once more, and the checkpoint keeps the network itself for --resume."""
+    from atlatl_marl.learn.checkpoints import CHECKPOINT_DIR
+    from atlatl_marl.learn.run_loop import RunState
+
+    monkeypatch.setattr(RunState, "out_of_time", lambda self: self.teacher_round >= 3)
+    config = TrainConfig(out=str(tmp_path / "stop"), **{**QUICK, "teacher_rounds": 4, "teacher_labels": 240,
+                                                        "teacher_average": 3})
+    result = train(config)
+    meta = result.metadata
+    assert meta["stopped_at_time_limit"] and meta["teacher"]["rounds"] == 3
+    assert meta["teacher"]["averaged_rounds"] == 2
+    assert [e.get("phase") for e in meta["evaluations"]] == ["teacher"] * 3 + ["teacher-average"]
+    assert meta["final_evaluation"] == meta["evaluations"][-1]
+    model = torch.load(result.model_path, weights_only=True)["state_dict"]
+    last = torch.load(os.path.join(config.out, "last-round.pt"), weights_only=True)["state_dict"]
+    assert not all(torch.equal(model[name], last[name]) for name in model)
+    checkpoint = [f for f in os.listdir(os.path.join(config.out, CHECKPOINT_DIR)) if f.endswith(".pt")]
+    saved = torch.load(os.path.join(config.out, CHECKPOINT_DIR, checkpoint[0]), weights_only=False)
+    online = {k.removeprefix("q_net."): v for k, v in saved["policy"].items() if k.startswith("q_net.")}
+    assert all(torch.equal(online[name], last[name]) for name in last)  # not the mean
 
 
 @pytest.mark.parametrize("settings,says", [

@@ -5,6 +5,7 @@ A run directory holds::
     run.json            the run's configuration (``--resume`` reads it back)
     model.pt            the trained policy: weights only (``dqn:DIR/model.pt`` plays it)
     model.json          how it was trained: observation, board, network, steps, versions, evaluations
+    last-round.pt       with --teacher-average: the last round's own network, beside model.pt's mean
     tb/                 TensorBoard logs (score, evaluation, loss, exploration)
     checkpoints/        latest.json, the latest checkpoint and the replay buffer in chunks
     .run.lock           held (``flock``) by the one process training in the folder
@@ -34,6 +35,7 @@ from atlatl_marl.learn.config import TrainConfig
 RUN_FILE = "run.json"
 MODEL_FILE = "model.pt"
 METADATA_FILE = "model.json"
+LAST_ROUND_MODEL_FILE = "last-round.pt"
 CHECKPOINT_DIR = "checkpoints"
 LATEST_FILE = "latest.json"
 TENSORBOARD_DIR = "tb"

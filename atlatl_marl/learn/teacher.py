@@ -396,9 +396,11 @@ def learn_from_teacher(config: TrainConfig, model, state, env_kwargs: dict, eval
     one round's fit moves the greedy policy by more than the noise of a 200-game evaluation, and
     the mean of the late rounds is one of them less the wander. The running mean lives in the
     target network, which learning from labels does not use and every checkpoint keeps, so a
-    resumed run goes on with it; the last round's evaluation and checkpoint are of the mean."""
+    resumed run goes on with it; the last round's evaluation and checkpoint are of the mean, and
+    the last round's own network is kept as ``last-round.pt`` beside the model."""
     from atlatl_marl.envs.vector import split_evenly
-    from atlatl_marl.learn.model_file import inference_state_dict, model_config
+    from atlatl_marl.learn.checkpoints import LAST_ROUND_MODEL_FILE
+    from atlatl_marl.learn.model_file import inference_state_dict, model_config, save_model
     from atlatl_marl.learn.run_loop import elapsed
 
     start_round = state.teacher_round
@@ -419,6 +421,12 @@ def learn_from_teacher(config: TrainConfig, model, state, env_kwargs: dict, eval
         if not fitted_once:
             return None, None  # the teacher plays until the network has been fitted once
         return network, {k: v.detach().cpu().numpy() for k, v in inference_state_dict(model).items()}
+
+    def end_with_mean():
+        """The network becomes the mean; its own last weights are kept beside the model, so the
+        two can be compared on the same games."""
+        save_model(os.path.join(config.out, LAST_ROUND_MODEL_FILE), inference_state_dict(model), network)
+        q_net.load_state_dict(model.q_net_target.state_dict())
 
     def submit(r: int):
         net_cfg, net_weights = weights()
@@ -444,7 +452,7 @@ def learn_from_teacher(config: TrainConfig, model, state, env_kwargs: dict, eval
                 average_into(model.q_net_target, q_net, state.teacher_round - averaged_after)
             last_round = state.teacher_round == config.teacher_rounds
             if last_round and config.teacher_average:
-                q_net.load_state_dict(model.q_net_target.state_dict())
+                end_with_mean()
             line = (f"teacher round {r + 1}/{config.teacher_rounds}: {labelled:,} labels, pool {pool.rows:,}, "
                     f"loss {loss:.3f}")
             if agreement is not None:
@@ -478,7 +486,7 @@ def learn_from_teacher(config: TrainConfig, model, state, env_kwargs: dict, eval
         collector.close()
     if state.stopped_at_time_limit and averaged_rounds(config, state.teacher_round):
         # the checkpoint keeps the network and its mean apart, for --resume; the model is the mean
-        q_net.load_state_dict(model.q_net_target.state_dict())
+        end_with_mean()
         log(f"teacher: stopped at the time limit; the model is the mean of the last "
             f"{averaged_rounds(config, state.teacher_round)} rounds' weights")
         if evaluate is not None:
