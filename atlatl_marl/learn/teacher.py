@@ -501,5 +501,5 @@ def learn_from_teacher(config: TrainConfig, model, state, env_kwargs: dict, eval
             "label_worker_seconds": round(label_seconds, 1), "fit_seconds": round(fitter.seconds, 1)}
 
 
-__all__ = ["Collector", "Fitter", "LabelTask", "Labels", "average_into", "averaged_rounds", "label_games", "learn_from_teacher", "round_tasks",
-           "teacher_loss", "value_spread"]
+__all__ = ["Collector", "Fitter", "LabelTask", "Labels", "average_into", "averaged_rounds", "label_games",
+           "learn_from_teacher", "round_tasks", "teacher_loss", "value_spread"]
