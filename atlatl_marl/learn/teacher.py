@@ -415,7 +415,6 @@ def learn_from_teacher(config: TrainConfig, model, state, env_kwargs: dict, eval
     labelled = 0
     label_seconds = 0.0  # the workers' time collecting, all of them together
     fitted_once = start_round > 0
-    averaged_after = config.teacher_rounds - config.teacher_average  # the rounds after this one are averaged
 
     def weights():
         if not fitted_once:
@@ -448,10 +447,11 @@ def learn_from_teacher(config: TrainConfig, model, state, env_kwargs: dict, eval
             loss = fitter.fit(pool, config.teacher_updates, state.out_of_time)
             fitted_once = True
             state.teacher_round = r + 1
-            if config.teacher_average and state.teacher_round > averaged_after:
-                average_into(model.q_net_target, q_net, state.teacher_round - averaged_after)
+            averaged = averaged_rounds(config, state.teacher_round)
+            if averaged:
+                average_into(model.q_net_target, q_net, averaged)
             last_round = state.teacher_round == config.teacher_rounds
-            if last_round and config.teacher_average:
+            if last_round and averaged:
                 end_with_mean()
             line = (f"teacher round {r + 1}/{config.teacher_rounds}: {labelled:,} labels, pool {pool.rows:,}, "
                     f"loss {loss:.3f}")
@@ -459,8 +459,8 @@ def learn_from_teacher(config: TrainConfig, model, state, env_kwargs: dict, eval
                 line += f", agreement on new labels {agreement:.2f}"
             if regret is not None:
                 line += f", regret {regret:.1f}"
-            if last_round and config.teacher_average:
-                line += f", the mean of the last {averaged_rounds(config, state.teacher_round)} rounds' weights"
+            if last_round and averaged:
+                line += f", the mean of the last {averaged} rounds' weights"
             result = None
             if evaluate is not None:
                 result = {**evaluate(), "round": r + 1, "labels": labelled, "phase": "teacher",
@@ -484,18 +484,18 @@ def learn_from_teacher(config: TrainConfig, model, state, env_kwargs: dict, eval
                 break
     finally:
         collector.close()
-    if state.stopped_at_time_limit and averaged_rounds(config, state.teacher_round):
+    averaged = averaged_rounds(config, state.teacher_round)
+    if state.stopped_at_time_limit and averaged:
         # the checkpoint keeps the network and its mean apart, for --resume; the model is the mean
         end_with_mean()
-        log(f"teacher: stopped at the time limit; the model is the mean of the last "
-            f"{averaged_rounds(config, state.teacher_round)} rounds' weights")
+        log(f"teacher: stopped at the time limit; the model is the mean of the last {averaged} rounds' weights")
         if evaluate is not None:
             state.evaluations.append({**evaluate(), "round": state.teacher_round, "labels": labelled,
                                       "phase": "teacher-average", "elapsed": round(state.wall_seconds(), 1)})
     model.q_net_target.load_state_dict(q_net.state_dict())
     return {"teacher": config.teacher, "rounds": state.teacher_round, "labels": labelled, "updates": fitter.updates,
             "loss": config.teacher_loss, "pool": pool.rows, "workers": config.teacher_workers,
-            "averaged_rounds": averaged_rounds(config, state.teacher_round),
+            "averaged_rounds": averaged,
             "value_spread": fitter.spread,
             "labels_per_second": round(labelled / label_seconds, 1) if label_seconds > 0 else None,
             "label_worker_seconds": round(label_seconds, 1), "fit_seconds": round(fitter.seconds, 1)}
