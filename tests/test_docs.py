@@ -52,3 +52,64 @@ def test_the_committed_models_are_those_of_the_manifest():
     assert set(listed) == present, (sorted(set(listed) - present), sorted(present - set(listed)))
     wrong = [path for path, digest in listed.items() if file_digest(os.path.join(REPO, path)) != digest]
     assert not wrong, f"files that differ from their checksums: {wrong}"
+
+
+#: The committed file of the best model and the strongest player at each level.
+BEST = os.path.join(REPO, "docs", "results", "best.json")
+
+
+def _best_levels():
+    import json
+
+    with open(BEST, encoding="utf-8") as f:
+        return json.load(f)["levels"]
+
+
+def test_best_json_figures_are_those_of_the_evaluation_files_it_names():
+    """Each score in docs/results/best.json is the evaluation file's own mean, SEM, games and
+    seed; each student's model is a committed file, and its minutes are its run's wall time."""
+    import json
+
+    for level, entry in _best_levels().items():
+        for role in ("student", "strongest", "pass_agg"):
+            figure = entry[role]
+            with open(os.path.join(REPO, figure["eval"]), encoding="utf-8") as f:
+                measured = json.load(f)
+            assert measured["scenario"] == f"L={level}" and measured["red"] == "pass-agg", (level, role)
+            assert (figure["games"], figure["seed"]) == (measured["games"], measured["seed"]), (level, role)
+            assert figure["score"] == round(measured["mean"], 1) and figure["sem"] == round(measured["sem"], 1)
+        assert entry["pass_agg"]["seed"] == entry["student"]["seed"]
+        assert entry["pass_agg"]["games"] == entry["student"]["games"]
+        model = entry["student"]["model"]
+        assert os.path.isfile(os.path.join(REPO, model)), model
+        with open(os.path.join(REPO, os.path.dirname(model), "model.json"), encoding="utf-8") as f:
+            wall = json.load(f)["wall_seconds"]
+        assert entry["student"]["train_minutes"] == round(wall / 60, 1)
+        with open(os.path.join(REPO, entry["strongest"]["eval"]), encoding="utf-8") as f:
+            assert json.load(f)["blue"] == entry["strongest"]["spec"]
+
+
+def test_the_readme_results_table_is_best_json():
+    """Every row of the README's results table is best.json's figures for that level, with the
+    paper's Local from the sweep report's copy of the paper's Table 1."""
+    from atlatl_marl.sweep.report import PAPER_TABLE1
+
+    with open(os.path.join(REPO, "README.md"), encoding="utf-8") as f:
+        readme = f.read()
+    section = readme.split("## Results", 1)[1].split("\n## ", 1)[0]
+    rows = re.findall(r"^\| (\d+) \| ([+-][\d.]+) \| ([+-][\d.]+) \| ([+-][\d.]+) \| `([^`]+)` ([+-][\d.]+) "
+                      r"\(([\d,]+)\) \| \[`([^`]+)`\]", section, re.M)
+    levels = _best_levels()
+    assert sorted(int(r[0]) for r in rows) == sorted(int(level) for level in levels)
+    for level, student, pass_agg, paper, spec, strongest, games, folder in rows:
+        entry = levels[level]
+        assert float(student) == entry["student"]["score"] and float(pass_agg) == entry["pass_agg"]["score"]
+        assert float(paper) == PAPER_TABLE1["local"][int(level) - 3]
+        assert (spec, float(strongest)) == (entry["strongest"]["spec"], entry["strongest"]["score"])
+        assert int(games.replace(",", "")) == entry["strongest"]["games"]
+        assert entry["student"]["model"] == f"docs/results/{folder}/model.pt"
+    commands = re.findall(r"^\| ([\d.]+) \| `(atlatl train [^`]+)` \| ([\d.]+)", section, re.M)
+    assert commands, "the table of training commands"
+    for level, command, minutes in commands:
+        entry = levels[level.split(".")[0]]["student"]
+        assert (command, float(minutes)) == (entry["train"], entry["train_minutes"])
