@@ -16,7 +16,7 @@ import pytest
 from atlatl_marl.engine import rules
 from atlatl_marl.engine.source import ScenarioSource
 from atlatl_marl.live.server import MAX_BODY, LiveServer
-from atlatl_marl.live.session import LiveError, LiveGame
+from atlatl_marl.live.session import LiveError, LiveGame, PolicyThinking, StaleDecision
 from atlatl_marl.play import pit
 from atlatl_marl.replay.record import load_record, record_from_events, replay_record
 from atlatl_marl.replay.viewer import phase_text, score_text
@@ -120,6 +120,29 @@ def test_bad_player_names_are_refused_at_once(tmp_path):
         LiveGame(ScenarioSource(size=3), "human", "alien", records_dir=tmp_path)
 
 
+def test_a_decision_being_chosen_is_one_at_a_time_and_stale_after_a_new_game(tmp_path):
+    """begin_advance hands out one decision at a time; one chosen for a game that was replaced
+    meanwhile is refused and changes nothing, and the view says who thinks while it lasts."""
+    live = LiveGame(ScenarioSource(size=3), "pass-agg", "pass-agg", seed=0, records_dir=tmp_path)
+    thinking = live.begin_advance(step=0)
+    assert live.view()["thinking"]["player"] == "pass-agg" and live.view()["thinking"]["seconds"] >= 0
+    with pytest.raises(PolicyThinking):
+        live.begin_advance(step=0)
+    action = thinking.policy.act(thinking.state)
+    live.finish_advance(thinking, action)
+    assert len(live.events) == 1 and live.view()["thinking"] is None
+
+    thinking = live.begin_advance(step=1)
+    action = thinking.policy.act(thinking.state)
+    live.new_game(5)
+    before = snapshot(live)
+    with pytest.raises(StaleDecision, match="moved on"):
+        live.finish_advance(thinking, action)
+    assert unchanged(live, before) and live.view()["thinking"] is None
+    live.advance(step=0)  # the new game's own policy goes on as usual
+    assert len(live.events) == 1
+
+
 # --- the server -----------------------------------------------------------------------------------
 
 @contextmanager
@@ -135,9 +158,9 @@ def serving(live: LiveGame, delay_ms: int = 0):
 
 
 def call(server: LiveServer, method: str, path: str, body=None, token: str | None = "auto",
-         headers: dict | None = None, raw: bytes | None = None):
+         headers: dict | None = None, raw: bytes | None = None, timeout: float = 10):
     """(status, parsed JSON or raw bytes, headers) of one request."""
-    connection = http.client.HTTPConnection(server.host, server.port, timeout=10)
+    connection = http.client.HTTPConnection(server.host, server.port, timeout=timeout)
     sent = {"Host": f"127.0.0.1:{server.port}"}
     if token is not None:
         sent["X-Atlatl-Token"] = server.token if token == "auto" else token
@@ -380,3 +403,30 @@ def test_a_placeholder_in_a_scenario_name_stays_text(tmp_path):
     page = page_html(LiveGame(ScenarioSource(scenario=scenario), "human", "pass-agg", records_dir=tmp_path), 10)
     data = json.loads(re.search(r'<script id="board-data" type="application/json">(.*?)</script>', page, re.S).group(1))
     assert data["title"] == "@DATA@ and @TITLE@" and "<title>@DATA@ and @TITLE@:" in page
+
+
+@pytest.mark.slow
+def test_every_request_is_answered_while_a_search_thinks(tmp_path):
+    """While an ``mcts:ms=3000`` policy searches, ``GET /api/state`` and the page answer at once
+    (under 200 ms), a second advance is refused with 409, and the search's decision is played."""
+    live = LiveGame(ScenarioSource(size=5), "mcts:ms=3000", "human", seed=0, records_dir=tmp_path)
+    with serving(live) as server:
+        replies = []
+        asking = threading.Thread(target=lambda: replies.append(  # the first search compiles its kernels
+            call(server, "POST", "/api/advance", {"step": 0}, timeout=300)))
+        asking.start()
+        for _ in range(2000):  # until the server says the search has started (at most about 20 s)
+            status, view, _ = call(server, "GET", "/api/state")
+            if view["thinking"] is not None:
+                break
+            time.sleep(0.01)
+        assert view["thinking"]["player"] == "mcts:ms=3000" and view["step"] == 0
+        for path in ("/api/state", "/?token=" + server.token):
+            started = time.monotonic()
+            status, _, _ = call(server, "GET", path)
+            assert status == 200 and time.monotonic() - started < 0.2, path
+        status, reply, _ = call(server, "POST", "/api/advance", {"step": 0})
+        assert status == 409 and "already choosing" in reply["error"]
+        asking.join(timeout=300)
+        assert replies and replies[0][0] == 200 and replies[0][1]["step"] == 1
+        assert replies[0][1]["thinking"] is None and len(live.events) == 1

@@ -438,6 +438,33 @@ def test_cli_pit_records_its_games(tmp_path, capsys):
     assert "cannot record games" in capsys.readouterr().err
 
 
+def test_cli_replay_of_a_recorded_folder_writes_each_page_and_an_index(tmp_path, capsys):
+    """``atlatl replay DIR`` on what ``pit --record DIR`` wrote: each game checked, a page each,
+    an index linking them with their scores; a bad record is one line and exit 1."""
+    games = tmp_path / "games"
+    assert cli.main(["pit", "--blue", "pass-agg", "--red", "random", "--size", "3", "--games", "3",
+                     "--seed", "5", "--record", str(games)]) == 0
+    capsys.readouterr()
+    pages = tmp_path / "pages"
+    assert cli.main(["replay", str(games), "-o", str(pages)]) == 0
+    out = capsys.readouterr().out
+    assert "3 of 3 games replay exactly" in out
+    index = (pages / "index.html").read_text()
+    for k in range(3):
+        record = replay.load_record(games / f"game-{k:06d}.json")
+        assert _page_data((pages / f"game-{k:06d}.html").read_text())["frames"]
+        assert f'<a href="game-{k:06d}.html">' in index
+        assert viewer.score_text(replay.replay_record(record).score) in index
+    (games / "broken.json").write_text("{}")
+    assert cli.main(["replay", str(games), "--check"]) == 1
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert lines[0].startswith("broken.json: ") and lines[-1].endswith("3 of 4 games replay exactly; 1 did not")
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert cli.main(["replay", str(empty)]) == 2
+    assert "holds no game records" in capsys.readouterr().err
+
+
 # --- Headless Chromium -----------------------------------------------------------------------
 
 #: Largest colour difference (0..255) of any 8 x 8 block between the page's board and

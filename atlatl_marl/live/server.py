@@ -25,7 +25,10 @@ bytes) or 503 (more than :data:`MAX_CONNECTIONS` connections open), and changes 
 failure of the game itself (a model that cannot play this board) is a 500 with its one line.
 
 Each connection has its own thread, and the one game is behind a lock that is taken only once a
-request has been read whole and checked, so an idle or slow client delays nobody else. Each
+request has been read whole and checked, so an idle or slow client delays nobody else. A
+policy's decision is made outside the lock (the lock is held only to start it and to play it,
+if the game is still where it was asked), so every request from any tab is answered while a
+search thinks; the view's ``thinking`` says who thinks and for how long. Each
 request must arrive whole within :data:`REQUEST_DEADLINE_S` seconds of its connection (or of the
 previous reply), or the connection is closed.
 """
@@ -298,8 +301,11 @@ class _Handler(BaseHTTPRequestHandler):
                     raise _Refused(HTTPStatus.NOT_FOUND, f"no such path: {shown(url.path)}")
                 data = self._read_json() if body else None
                 self._disarm()  # read whole: what follows is the server's time, not the client's
-                with self.owner.lock:
-                    reply = route(data) if body else route()
+                if route in self._own_locking():
+                    reply = route(data)
+                else:
+                    with self.owner.lock:
+                        reply = route(data) if body else route()
             except _Refused as exc:
                 reply = (exc.status, {"error": str(exc)})
             except StaleDecision as exc:
@@ -390,11 +396,25 @@ class _Handler(BaseHTTPRequestHandler):
         self.owner.live.decide(body["action"], step=body["step"])
         return self._state()
 
+    def _own_locking(self) -> tuple:
+        """The routes that take the game's lock themselves, for part of their work only."""
+        return (self._advance,)
+
     def _advance(self, body: dict):
         if set(body) != {"step"}:
             raise _Refused(HTTPStatus.BAD_REQUEST, 'advance is {"step": S}')
-        self.owner.live.advance(step=body["step"])
-        return self._state()
+        live, lock = self.owner.live, self.owner.lock
+        with lock:
+            thinking = live.begin_advance(step=body["step"])
+        try:
+            action = thinking.policy.act(thinking.state)  # without the lock: other requests go on
+        except BaseException:
+            with lock:
+                live.abandon(thinking)
+            raise
+        with lock:
+            live.finish_advance(thinking, action)
+            return self._state()
 
     def _new(self, body: dict):
         if set(body) != {"seed"}:

@@ -9,6 +9,13 @@ chosen at another step is refused (:class:`StaleDecision`), so a second tab's or
 never lands on another unit. A refused request raises :class:`LiveError` and changes nothing; a
 new game that cannot start (a model file gone bad) leaves the game before it as it was.
 
+A policy's decision can take a while (a search given seconds). So that a server can answer
+every other request meanwhile, :meth:`LiveGame.begin_advance` hands out what the policy needs
+(a :class:`Thinking`), the caller runs ``thinking.policy.act(thinking.state)`` without holding
+the game, and :meth:`LiveGame.finish_advance` plays the decision only if the game is still at
+the position it was asked for (a new game or another request meanwhile makes it stale). One
+policy thinks at a time; the view says who thinks and for how long.
+
 The records folder is checked for writing when the game is made. When the game ends it is kept
 as an ordinary game record (``atlatl replay`` opens and checks it), in memory for the page's
 download, and saved in the records folder; if saving fails the game is still kept and served,
@@ -20,6 +27,7 @@ from __future__ import annotations
 import os
 import tempfile
 import time
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -50,6 +58,20 @@ class StaleDecision(LiveError):
     """A decision chosen at another step than the game's (another tab or a retry moved it on)."""
 
 
+class PolicyThinking(StaleDecision):
+    """An advance asked while the policy on move is still choosing (another tab asked first)."""
+
+
+class Thinking(NamedTuple):
+    """A policy's decision in progress: what it decides on and how to match it back."""
+
+    policy: Any
+    state: Any
+    step: int
+    generation: int
+    started: float
+
+
 class LiveGame:
     """Game ``0`` of seed ``seed`` from ``source`` (the game ``atlatl pit --seed S`` plays first),
     with ``blue`` and ``red`` each a policy name or ``"human"``; finished games are saved in
@@ -66,6 +88,8 @@ class LiveGame:
         _check_writable(self.records_dir)
         self.record: dict | None = None
         self.record_error: str | None = None
+        self.thinking: Thinking | None = None
+        self.generation = 0
         self.new_game(seed)
 
     # -- requests ----------------------------------------------------------------------------
@@ -87,6 +111,8 @@ class LiveGame:
                     check(state)  # a model that cannot play this board: one line, before any turn
                 policies[faction] = policy
         self.seed, self.game, self.state, self.policies = seed, game, state, policies
+        self.generation += 1  # a decision still being chosen for the game before is stale now
+        self.thinking = None
         self.events: list[Event] = []
         self.record_path: str | None = None
         self.record = None
@@ -108,15 +134,43 @@ class LiveGame:
     def advance(self, step: int | None = None) -> Event:
         """One decision of the policy on move; refused when a person (or nobody) is on move, or
         when ``step`` (when given) is not the game's."""
+        thinking = self.begin_advance(step)
+        try:
+            action = thinking.policy.act(thinking.state)
+        except BaseException:
+            self.abandon(thinking)
+            raise
+        return self.finish_advance(thinking, action)
+
+    def begin_advance(self, step: int | None = None) -> Thinking:
+        """Start the policy on move's decision: the caller runs ``policy.act(state)`` of the
+        returned :class:`Thinking` and hands the action to :meth:`finish_advance`. Refused as
+        :meth:`advance` is, and with :class:`PolicyThinking` while a decision is in progress."""
         self._check_step(step)
         if self.player_on_move() in (None, HUMAN):
             raise LiveError("no policy is on move")
+        if self.thinking is not None:
+            raise PolicyThinking(f"the {self.player_on_move()} policy is already choosing its decision")
         faction = rules.FACTIONS[self.state.faction_on_move]
-        action = self.policies[faction].act(self.state)
+        self.thinking = Thinking(self.policies[faction], self.state, len(self.events), self.generation,
+                                 time.monotonic())
+        return self.thinking
+
+    def finish_advance(self, thinking: Thinking, action) -> Event:
+        """Play ``action``, the decision ``thinking`` asked for, unless the game moved on since."""
+        self.abandon(thinking)
+        if thinking.generation != self.generation or thinking.step != len(self.events):
+            raise StaleDecision("the game moved on while the policy chose its decision")
         if isinstance(action, bool) or not isinstance(action, (int, np.integer)):
-            raise LiveError(f"the {self.players[faction]} policy gave {type(action).__name__} {shown(action)}, "
+            player = self.players[rules.FACTIONS[self.state.faction_on_move]]
+            raise LiveError(f"the {player} policy gave {type(action).__name__} {shown(action)}, "
                             "not an integer action")
         return self._apply(int(action))
+
+    def abandon(self, thinking: Thinking) -> None:
+        """Forget ``thinking`` (its policy failed, or its decision was played or refused)."""
+        if self.thinking is thinking:
+            self.thinking = None
 
     def _check_step(self, step) -> None:
         if step is None:
@@ -185,6 +239,8 @@ class LiveGame:
             "result": self.result(),
             "record": None if self.record_path is None else os.path.basename(self.record_path),
             "record_error": self.record_error,
+            "thinking": None if self.thinking is None else {
+                "player": on_move, "seconds": round(time.monotonic() - self.thinking.started, 1)},
         }
 
     # -- internals -------------------------------------------------------------------------------
@@ -231,4 +287,4 @@ def _check_writable(folder: str) -> None:
         raise LiveError(f"cannot save games in {shown(folder)}: {exc.strerror or type(exc).__name__}") from None
 
 
-__all__ = ["HUMAN", "LiveError", "LiveGame", "StaleDecision"]
+__all__ = ["HUMAN", "LiveError", "LiveGame", "PolicyThinking", "StaleDecision", "Thinking"]

@@ -239,6 +239,29 @@ def write_html(record: dict, path: str | os.PathLike, name: str | None = None) -
     atomic_write_text(path, replay_html(record, name))
 
 
+def folder_index_html(title: str, rows: list[dict]) -> str:
+    """A page listing a folder's games: ``rows`` of ``{file, page, players, score, decisions}``,
+    or ``{file, error}`` for a game that did not replay (no script: plain links and text)."""
+    lines = []
+    for row in rows:
+        if "error" in row:
+            lines.append(f"<tr><td>{html_text(row['file'])}</td><td colspan=3>not replayed: "
+                         f"{html_text(row['error'])}</td></tr>")
+            continue
+        players = row["players"]
+        versus = f"{players.get('blue', '?')} (blue) vs {players.get('red', '?')} (red)"
+        lines.append(f"<tr><td><a href=\"{html_text(row['page'])}\">{html_text(row['file'])}</a></td>"
+                     f"<td>{html_text(versus)}</td><td class=n>{html_text(score_text(row['score']))}</td>"
+                     f"<td class=n>{row['decisions']}</td></tr>")
+    return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+            "<meta http-equiv=\"Content-Security-Policy\" content=\"default-src 'none'; style-src 'unsafe-inline'\">"
+            f"<title>{html_text(title)}</title><style>body {{ font-family: DejaVu Sans, Verdana, sans-serif; "
+            "font-size: 14px; } td, th { padding: 2px 10px; text-align: left; } .n { text-align: right; }"
+            f"</style></head><body><h1>{html_text(title)}</h1>\n<p>{len(rows)} games; blue's final score "
+            "(positive: blue ahead). Each game opens in the viewer.</p>\n<table><tr><th>game</th><th>players</th>"
+            "<th class=n>score</th><th class=n>decisions</th></tr>\n" + "\n".join(lines) + "\n</table></body></html>\n")
+
+
 def frames_rgb(record: dict, name: str | None = None) -> Iterator[np.ndarray]:
     """``render.rgb_array`` pictures of every step of a record (the viewer's frames)."""
     for state, event in replay_states(record, name):
@@ -247,4 +270,4 @@ def frames_rgb(record: dict, name: str | None = None) -> Iterator[np.ndarray]:
 
 __all__ = ["PLAY_INTERVALS_MS", "DEFAULT_PLAY_INTERVAL_MS", "BIG_STEP", "phase_text", "score_text",
            "on_move_text", "unit_label", "describe", "frame", "board_data", "versus_text", "viewer_data",
-           "page_template", "with_board_script", "frame_change", "apply_change", "full_frames", "script_json", "html_text", "fill_page", "replay_html", "write_html", "frames_rgb"]
+           "page_template", "with_board_script", "frame_change", "apply_change", "full_frames", "script_json", "html_text", "fill_page", "replay_html", "write_html", "folder_index_html", "frames_rgb"]
