@@ -30,10 +30,12 @@ def add_options(p) -> None:
     p.add_argument("--games", "-n", type=within(int, 1, MAX_GAMES), default=1000,
                    help=f"number of games (at most {MAX_GAMES:,}: their scores are kept in memory)")
     p.add_argument("--seed", type=within(int, None, MAX_SEED), default=0, help="seed of the whole run")
-    p.add_argument("--workers", "-j", type=positive_int, default=1, help="processes to play in")
+    p.add_argument("--workers", "-j", type=positive_int, default=1,
+                   help="processes to play in (the same scores whatever it is); with a model, each "
+                        "process loads its own copy and plays its share of the games in batches")
     p.add_argument("--batch", type=positive_int, default=256,
                    help="games played in lockstep when a policy answers in batches (dqn:PATH): one "
-                        "forward pass for all of them; such runs use one process")
+                        "forward pass for all of them, in each of the --workers processes")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     p.add_argument("--no-progress", action="store_true", help="no progress bar even on a terminal")
     p.add_argument("--record", metavar="DIR",
