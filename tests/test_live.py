@@ -143,6 +143,26 @@ def test_a_decision_being_chosen_is_one_at_a_time_and_stale_after_a_new_game(tmp
     assert len(live.events) == 1
 
 
+@pytest.mark.parametrize("size,blue,red,seed", [(3, "pass-agg", "random", 0), (5, "random", "pass-agg", 3),
+                                                 (5, "shootback", "random-uniform", 7), (8, "random", "random", 1)])
+def test_the_score_breakdown_adds_up_to_the_score_at_every_step(tmp_path, size, blue, red, seed):
+    """Cities, red's losses and blue's losses times the loss penalty are blue's score, decision
+    by decision; each log line with a score change says it."""
+    live = LiveGame(ScenarioSource(size=size), blue, red, seed=seed, records_dir=tmp_path)
+    while live.player_on_move() is not None:
+        live.advance()
+        b = live.view()["breakdown"]
+        assert b["cities"] + b["red_strength_lost"] + b["loss_penalty"] * b["blue_strength_lost"] == \
+            pytest.approx(live.state.score, abs=1e-6)
+        event = live.events[-1]
+        assert live.view()["log"][-1].endswith(f"[blue's score {event.score_delta:+g}]") == bool(event.score_delta)
+    b = live.view()["breakdown"]
+    assert b["red_units_destroyed"] == sum(not alive for alive, f in zip(live.state.unit_alive, live.game.unit_faction)
+                                           if f == rules.RED)
+    assert b["blue_units_destroyed"] == sum(not alive for alive, f in zip(live.state.unit_alive, live.game.unit_faction)
+                                            if f == rules.BLUE)
+
+
 # --- the server -----------------------------------------------------------------------------------
 
 @contextmanager
@@ -365,6 +385,16 @@ def test_the_play_page_layout_and_key_at_a_small_and_a_large_window(browser, sam
             assert browser.js("document.querySelectorAll('#board .target').length") > 0  # red's move, marked
 
         check_page_layout(browser, open_page, "play", key)
+        for width, height in ((640, 400), (1200, 900), (1600, 1000)):  # the key beside the board, all in view
+            open_page((width, height))
+            board, shown_key = browser.rect("#board"), browser.rect("#key")
+            assert shown_key["x"] >= board["x"] + board["width"] - 0.5, f"the key is not beside the board at {width}"
+            assert shown_key["y"] + shown_key["height"] <= height + 0.5, f"the key is cut at {width} x {height}"
+            assert shown_key["x"] + shown_key["width"] <= width + 0.5
+            if height >= 900:  # the score's sources and the decisions too
+                for part in ("#breakdown", "#log"):
+                    r = browser.rect(part)
+                    assert r["x"] >= board["x"] + board["width"] - 0.5 and r["y"] + r["height"] <= height + 0.5, part
 
 
 def test_atlatl_play_serves_until_interrupted(tmp_path):

@@ -221,6 +221,32 @@ class LiveGame:
         text = f"{winner} wins by {abs(score):g}" if winner else "a draw"
         return {"winner": winner, "margin": abs(score), "text": text, "score": score}
 
+    def score_breakdown(self) -> dict:
+        """Where blue's score came from, by the rules' three sources: the cities each faction
+        held at every phase end, the strength blue's fire took from red (each point adds one),
+        and the strength red's fire took from blue (each point adds the loss penalty)."""
+        static = self.game.static
+        penalty = float(static.loss_penalty)
+        red_lost = blue_lost = 0.0
+        red_destroyed = blue_destroyed = 0
+        cities = 0.0
+        for event in self.events:
+            fire_points = 0.0
+            if event.kind == "fire":
+                if self.game.unit_faction[event.target] == rules.RED:
+                    red_lost += event.damage
+                    red_destroyed += event.killed
+                    fire_points = event.damage
+                else:
+                    blue_lost += event.damage
+                    blue_destroyed += event.killed
+                    fire_points = penalty * event.damage
+            cities += event.score_delta - fire_points
+        return {"cities": cities, "city_points_each": float(static.city_score_each),
+                "red_strength_lost": red_lost, "red_units_destroyed": red_destroyed,
+                "blue_strength_lost": blue_lost, "blue_units_destroyed": blue_destroyed,
+                "loss_penalty": penalty, "blue_loss_points": penalty * blue_lost, "score": float(self.state.score)}
+
     def view(self) -> dict:
         """Everything the page shows now, as JSON-ready values."""
         state, step = self.state, len(self.events)
@@ -234,8 +260,10 @@ class LiveGame:
             "player_on_move": None if on_move is None else ("human" if human else "ai"),
             "targets": self.targets() if human else [],
             "can_skip": human,
-            "log": [describe(self.game, self.events[k], k + 1)  # the last lines only: each reply stays small
-                    for k in range(max(0, step - LOG_LINES), step)],
+            "log": [f"{describe(self.game, self.events[k], k + 1)} [blue's score {self.events[k].score_delta:+g}]"
+                    if self.events[k].score_delta else describe(self.game, self.events[k], k + 1)
+                    for k in range(max(0, step - LOG_LINES), step)],  # the last lines only: each reply stays small
+            "breakdown": self.score_breakdown(),
             "result": self.result(),
             "record": None if self.record_path is None else os.path.basename(self.record_path),
             "record_error": self.record_error,
