@@ -460,3 +460,12 @@ def test_every_request_is_answered_while_a_search_thinks(tmp_path):
         asking.join(timeout=300)
         assert replies and replies[0][0] == 200 and replies[0][1]["step"] == 1
         assert replies[0][1]["thinking"] is None and len(live.events) == 1
+
+
+def test_atlatl_policies_lists_the_human_player(capsys):
+    from atlatl_marl import cli
+    from atlatl_marl.live.session import HUMAN
+
+    assert cli.main(["policies"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert HUMAN in lines and "atlatl play" in lines[lines.index(HUMAN) + 1]

@@ -24,7 +24,7 @@ DESCRIPTION = ("Play N games of BLUE against RED and print blue's mean score, it
 
 
 def add_options(p) -> None:
-    p.add_argument("--blue", default="pass-agg", help="blue's policy spec, e.g. mcts:rollouts=1000")
+    p.add_argument("--blue", default="pass-agg", help="blue's policy spec, e.g. flat-mc:rollouts=16 (a strong search) or model:PATH")
     p.add_argument("--red", default="pass-agg", help="red's policy spec")
     add_scenario_group(p)
     p.add_argument("--games", "-n", type=within(int, 1, MAX_GAMES), default=1000,

@@ -26,7 +26,7 @@ MAX_DELAY_MS = 60_000
 
 def add_options(p) -> None:
     p.add_argument("--blue", default="human", help="blue's player: 'human' or a policy spec")
-    p.add_argument("--red", default="pass-agg", help="red's player: 'human' or a policy spec, e.g. mcts:rollouts=1000")
+    p.add_argument("--red", default="pass-agg", help="red's player: 'human' or a policy spec, e.g. flat-mc:rollouts=16 (a strong search)")
     add_scenario_group(p, size_help="play a board of the paper's generator at size L",
                        scenario_help="play an Atlatl .scn scenario file")
     p.add_argument("--seed", type=within(int, 0), default=0, help="the game: game 0 of `atlatl pit --seed S`")
