@@ -265,6 +265,9 @@ def _register_builtins() -> None:
                                        "a trained model file (DQN or PPO), loaded without running code "
                                        "from it" + (" (the same as model:PATH)" if prefix == "dqn" else ""),
                                        argument="PATH", batched=True)
+    _ENTRIES["openspiel"] = PolicyEntry("openspiel", "atlatl_marl.openspiel:make_openspiel_policy",
+                                        "OpenSpiel's bots (the openspiel extra): mcts, alphabeta, random",
+                                        argument="BOT[,key=value,...]")
 
 
 _register_builtins()

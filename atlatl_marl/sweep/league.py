@@ -295,6 +295,18 @@ def ratings(policies, cells, seed: int = 0, samples: int = BOOTSTRAP_SAMPLES):
     return rating, low, high
 
 
+def openspiel_ratings(policies, cells) -> dict | None:
+    """OpenSpiel's Elo and alpha-rank of the same games (their wins, draws and losses, both sides
+    together: :mod:`atlatl_marl.openspiel.ratings`), or None without the openspiel extra."""
+    try:
+        from atlatl_marl.openspiel.ratings import openspiel_ratings as rate
+    except ImportError:
+        return None
+    index = {p: k for k, p in enumerate(policies)}
+    return rate(len(policies), {(index[b], index[r]): (c["blue_wins"], c["draws"], c["red_wins"])
+                                for (b, r), c in cells.items()})
+
+
 def summarize(config: LeagueConfig) -> dict:
     policies = list(config.policies)
     cells = {}
@@ -307,6 +319,11 @@ def summarize(config: LeagueConfig) -> dict:
                        "rating_high": float(hi)}
                       for p, (m, s), r, lo, hi in zip(policies, margins, rating, low, high)),
                      key=lambda row: -row["margin"])
+    extra = openspiel_ratings(policies, cells)
+    if extra is not None:
+        for row in ranking:
+            k = policies.index(row["policy"])
+            row["openspiel_elo"], row["alpharank"] = extra["elo"][k], extra["alpharank"][k]
     return {"config": {**asdict(config), "policies": policies, "source": config.source().describe()},
             "policies": policies,
             "mean": [[cells[(b, r)]["mean"] for r in policies] for b in policies],
@@ -330,10 +347,13 @@ def write_outputs(config: LeagueConfig, summary: dict) -> None:
     atomic_write_text(os.path.join(out, "matrix.csv"), buffer.getvalue())
     buffer = io.StringIO()
     writer = csv.writer(buffer)
-    writer.writerow(["rank", "policy", "margin", "margin_sem", "rating", "rating_low", "rating_high"])
+    extra = bool(summary["ranking"]) and "openspiel_elo" in summary["ranking"][0]
+    writer.writerow(["rank", "policy", "margin", "margin_sem", "rating", "rating_low", "rating_high"]
+                    + (["openspiel_elo", "alpharank"] if extra else []))
     for k, row in enumerate(summary["ranking"], 1):
         writer.writerow([k, row["policy"], f"{row['margin']:.3f}", f"{row['margin_sem']:.3f}", f"{row['rating']:.1f}",
-                         f"{row['rating_low']:.1f}", f"{row['rating_high']:.1f}"])
+                         f"{row['rating_low']:.1f}", f"{row['rating_high']:.1f}"]
+                        + ([f"{row['openspiel_elo']:.1f}", f"{row['alpharank']:.4f}"] if extra else []))
     atomic_write_text(os.path.join(out, "ranking.csv"), buffer.getvalue())
     atomic_write_text(os.path.join(out, "league.md"), report(summary))
     draw_heatmap(summary, os.path.join(out, "heatmap.png"))
@@ -359,6 +379,14 @@ def report(summary: dict) -> str:
     for k, row in enumerate(summary["ranking"], 1):
         lines.append(f"| {k} | `{row['policy']}` | {row['margin']:+.1f} +- {row['margin_sem']:.1f} | "
                      f"{row['rating']:+.0f} | {row['rating_low']:+.0f} .. {row['rating_high']:+.0f} |")
+    if summary["ranking"] and "openspiel_elo" in summary["ranking"][0]:
+        lines += ["", "## OpenSpiel's ratings", "",
+                  "The same games' wins, draws and losses (blue's final score above, at or below 0; both sides "
+                  "together) rated by OpenSpiel: its Elo (Hunter's MM, 0.01 virtual game a pair, shifted to mean "
+                  "0) and alpha-rank's mass (m = 50, alpha = 100, on the meta-game of win shares, draws half).", "",
+                  "| rank | policy | OpenSpiel Elo | alpha-rank |", "|---|---|---|---|"]
+        for k, row in enumerate(summary["ranking"], 1):
+            lines.append(f"| {k} | `{row['policy']}` | {row['openspiel_elo']:+.0f} | {row['alpharank']:.4f} |")
     return "\n".join(lines) + "\n"
 
 

@@ -1,0 +1,204 @@
+"""Bots both ways: this project's policies as OpenSpiel bots (:class:`AtlatlBot`, so that
+OpenSpiel's ``evaluate_bots`` plays them), and OpenSpiel's bots as policies here
+(:class:`OpenSpielPolicy`, the specs ``openspiel:mcts,...``, so that ``atlatl pit`` and
+``atlatl league`` play them).
+
+Randomness follows the pit's rule: game ``i`` of seed ``S`` draws its board and every random
+decision of both sides from one generator, ``default_rng([S, i])``. An OpenSpiel bot adapted
+here draws from a ``numpy.random.RandomState`` wrapped around that generator's own bit
+generator (the same stream, not a copy), so its draws are the game's and a game repeats.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pyspiel
+
+from atlatl_marl.engine.game import Game, GameState
+from atlatl_marl.engine.rules import BLUE, URBAN
+from atlatl_marl.openspiel.game import AtlatlGame
+from policies import Option, make_policy
+
+#: OpenSpiel's bots by name, with their options (parsed and refused as the other specs are).
+BOT_OPTIONS: dict[str, tuple[Option, ...]] = {
+    "mcts": (
+        Option("simulations", int, 1000, "MCTSBot's max_simulations: tree iterations per decision", 1, 1_000_000),
+        Option("rollouts", int, 1, "random rollouts per leaf (RandomRolloutEvaluator's n_rollouts)", 1, 10_000),
+        Option("c", float, None, "the UCT constant (default: the scenario's score range / sqrt(2), as this "
+                                 "project's mcts)", 0, 1e12),
+        Option("solve", int, 1, "1: back up proven wins and losses (MCTSBot's solve), 0: not", 0, 1),
+    ),
+    "alphabeta": (
+        Option("depth", int, 3, "decisions searched; the score so far values the positions at that depth", 1, 64),
+    ),
+    "random": (),
+}
+BOT_NAMES = tuple(BOT_OPTIONS)
+
+
+def atlatl_range(game: Game) -> float:
+    """The score range Atlatl's UCT takes for its constant (this project's ``mcts`` divides it by
+    sqrt(2) too): red's starting strength plus the cities' most, down to the loss penalty times
+    blue's strength less the cities' most."""
+    scenario = game.scenario
+    blue = sum(u.strength for u in scenario.units if u.faction == BLUE)
+    red = sum(u.strength for u in scenario.units if u.faction != BLUE)
+    has_cities = bool(np.any(np.asarray(scenario.terrain).reshape(-1) == URBAN))
+    cities = float(scenario.city_score) * int(scenario.max_phases) if has_cities else 0.0
+    return (red + cities) - (float(scenario.loss_penalty) * blue - cities)
+
+
+def parse_bot(argument: str) -> tuple[str, dict]:
+    """``mcts,simulations=100`` as ``("mcts", {options with defaults})``; ValueError in one line."""
+    name, _, rest = str(argument).partition(",")
+    name = name.strip()
+    if name not in BOT_OPTIONS:
+        raise ValueError(f"openspiel: unknown bot {name!r}; choose one of: "
+                         + ", ".join(f"{b}[,{','.join(o.name + '=...' for o in BOT_OPTIONS[b])}]"
+                                     if BOT_OPTIONS[b] else b for b in BOT_NAMES))
+    options = {o.name: o for o in BOT_OPTIONS[name]}
+    values = {o.name: o.default for o in BOT_OPTIONS[name]}
+    label = f"openspiel:{name}"
+    given = set()
+    for item in rest.split(",") if rest else ():
+        key, eq, text = item.partition("=")
+        key = key.strip()
+        if key not in options:
+            accepted = ", ".join(options) if options else "none"
+            raise ValueError(f"{label}: unknown option {key!r}; its options: {accepted}")
+        if not eq or not text.strip():
+            raise ValueError(f"{label}: option {key} needs a value ({key}=...)")
+        if key in given:
+            raise ValueError(f"{label}: option {key} is given twice")
+        given.add(key)
+        values[key] = options[key].parse(label, text.strip())
+    return name, values
+
+
+class AlphaBetaBot(pyspiel.Bot):
+    """OpenSpiel's ``alpha_beta_search`` to ``depth`` decisions as a bot; positions at the depth
+    are valued by the score so far from the bot's side."""
+
+    def __init__(self, game, player: int, depth: int):
+        pyspiel.Bot.__init__(self)
+        self._game, self._player, self._depth = game, int(player), int(depth)
+
+    def restart_at(self, state):
+        pass
+
+    def step(self, state):
+        from open_spiel.python.algorithms.minimax import alpha_beta_search
+
+        player = state.current_player()
+        _, action = alpha_beta_search(self._game, state.clone(), value_function=lambda s: s.returns()[player],
+                                      maximum_depth=self._depth, maximizing_player_id=player)
+        return int(action)
+
+
+def openspiel_bot(name: str, options: dict, game, player: int, random_state: np.random.RandomState):
+    """OpenSpiel's bot ``name`` for ``player`` of ``game``, drawing from ``random_state``."""
+    if name == "mcts":
+        from open_spiel.python.algorithms.mcts import MCTSBot, RandomRolloutEvaluator
+
+        c = options["c"] if options["c"] is not None else atlatl_range(game.engine) / math.sqrt(2)
+        evaluator = RandomRolloutEvaluator(n_rollouts=options["rollouts"], random_state=random_state)
+        return MCTSBot(game, uct_c=c, max_simulations=options["simulations"], evaluator=evaluator,
+                       solve=bool(options["solve"]), random_state=random_state)
+    if name == "alphabeta":
+        return AlphaBetaBot(game, player, options["depth"])
+    if name == "random":
+        from open_spiel.python.bots.uniform_random import UniformRandomBot
+
+        return UniformRandomBot(player, random_state)
+    raise ValueError(f"openspiel: unknown bot {name!r}; choose one of: {', '.join(BOT_NAMES)}")
+
+
+class OpenSpielPolicy:
+    """An OpenSpiel bot as a policy of this project (``openspiel:mcts,simulations=100``).
+
+    Each decision makes an OpenSpiel state at a copy of the engine's position and asks the bot;
+    the bot is built once per game (engine game) and side, with a ``RandomState`` on the
+    generator :meth:`reset` hands it."""
+
+    def __init__(self, bot: str, options: dict, seed=None, label: str | None = None):
+        self.bot_name, self.options = bot, dict(options)
+        self.name = label or f"openspiel:{bot}"
+        self._games: dict[int, AtlatlGame] = {}
+        self.reset(seed)
+
+    def reset(self, seed=None) -> None:
+        if seed is not None or not hasattr(self, "rng"):
+            self.rng = np.random.default_rng(seed)
+            # the generator's own bit generator: the bot's draws advance the game's one stream
+            self.random_state = np.random.RandomState(self.rng.bit_generator)
+        self._bots: dict = {}
+
+    def game_for(self, engine: Game) -> AtlatlGame:
+        game = self._games.get(id(engine))
+        if game is None or game.engine is not engine:
+            self._games = {id(engine): AtlatlGame(engine=engine)}  # one game at a time
+            self._bots = {}
+            game = self._games[id(engine)]
+        return game
+
+    def act(self, state: GameState) -> int:
+        game = self.game_for(state.game)
+        player = state.faction_on_move
+        bot = self._bots.get(player)
+        if bot is None:
+            bot = self._bots[player] = openspiel_bot(self.bot_name, self.options, game, player, self.random_state)
+        return int(bot.step(game.state_at(state)))
+
+    def __repr__(self) -> str:
+        return f"OpenSpielPolicy({self.name!r})"
+
+
+def make_openspiel_policy(argument: str, seed=None) -> OpenSpielPolicy:
+    """The policy of a spec ``openspiel:BOT[,key=value,...]`` (the registry's factory)."""
+    name, options = parse_bot(argument)
+    return OpenSpielPolicy(name, options, seed=seed, label=f"openspiel:{argument}")
+
+
+class AtlatlBot(pyspiel.Bot):
+    """This project's policy (a spec such as ``pass-agg`` or ``mcts:rollouts=100``, or a built
+    policy) as an OpenSpiel bot of the game ``python_atlatl``.
+
+    ``restart_at`` resets the policy with ``rng``: give both bots of a game the same generator,
+    the game's :meth:`AtlatlGame.policy_rng` (:func:`policy_bots` does), and the game is the one
+    ``atlatl pit`` plays with the same seed."""
+
+    def __init__(self, policy, rng: np.random.Generator | None = None):
+        pyspiel.Bot.__init__(self)
+        self.policy = make_policy(policy) if isinstance(policy, str) else policy
+        self.rng = rng
+
+    def restart_at(self, state):
+        self.policy.reset(self.rng)
+
+    def inform_action(self, state, player, action):
+        pass  # the policies read the position itself
+
+    def step(self, state):
+        return int(self.policy.act(state.engine_state))
+
+    def provides_policy(self):
+        return False
+
+
+def policy_bots(game: AtlatlGame, blue, red) -> list[AtlatlBot]:
+    """Blue's and red's bots for one game, both drawing from the game's one generator."""
+    rng = game.policy_rng()
+    return [AtlatlBot(blue, rng), AtlatlBot(red, rng)]
+
+
+def play_bots(game: AtlatlGame, bots) -> list[float]:
+    """One game of ``bots`` (blue's, red's) played by OpenSpiel's ``evaluate_bots``: the returns."""
+    from open_spiel.python.algorithms.evaluate_bots import evaluate_bots
+
+    return [float(r) for r in evaluate_bots(game.new_initial_state(), list(bots), np.random.RandomState(0))]
+
+
+__all__ = ["BOT_NAMES", "BOT_OPTIONS", "AlphaBetaBot", "AtlatlBot", "OpenSpielPolicy", "atlatl_range",
+           "make_openspiel_policy", "openspiel_bot", "parse_bot", "play_bots", "policy_bots"]
