@@ -132,6 +132,13 @@ class AtlatlGame(pyspiel.Game):
     def new_initial_state(self):
         return AtlatlState(self)
 
+    def __reduce__(self):
+        """Pickled as its parameters (a game loaded again), or as its scenario (a game made for an
+        engine game): pyspiel's own pickling would skip ``__init__``."""
+        if self.parameters:
+            return _load_game, (dict(self.parameters),)
+        return _game_of_scenario, (self.engine.scenario, int(self.engine.num_actions))
+
     def state_at(self, position: GameState) -> "AtlatlState":
         """An OpenSpiel state at a copy of the engine's ``position`` (of this game's engine game),
         with an empty OpenSpiel history: for a bot asked to play from it."""
@@ -157,6 +164,14 @@ class AtlatlGame(pyspiel.Game):
         from open_spiel.python.observation import IIGObserverForPublicInfoGame
 
         return IIGObserverForPublicInfoGame(iig_obs_type, params)
+
+
+def _load_game(parameters: dict) -> "AtlatlGame":
+    return pyspiel.load_game(SHORT_NAME, parameters)
+
+
+def _game_of_scenario(scenario: Scenario, num_actions: int) -> "AtlatlGame":
+    return AtlatlGame(engine=Game(scenario, num_actions))
 
 
 class _Position:
