@@ -22,7 +22,8 @@ The figures only print; nothing here asserts a time.
 
     python benchmarks/bench_openspiel.py clone --levels 3 5 12
     python benchmarks/bench_openspiel.py mcts --levels 3 5 --games 20 --simulations 100
-    python benchmarks/bench_openspiel.py pass-agg --levels 3 5 12 --games 200 --scenarios tests/data/scenarios/harder.scn
+    python benchmarks/bench_openspiel.py pass-agg --levels 3 5 12 --games 200 \
+        --scenarios tests/data/scenarios/harder.scn
 """
 
 from __future__ import annotations
@@ -181,14 +182,14 @@ def main(argv=None) -> int:
                   f"{row['mean']:+.2f} |", flush=True)
     else:
         specs = [f"openspiel:mcts,simulations={args.simulations}", f"mcts:rollouts={args.simulations},rollout=random"]
-        print("| L | blue (against pass-agg) | games | blue's mean score +- SEM | W/D/L | s a decision |")
+        print("| L | blue (against pass-agg) | games | blue's mean score +- SEM | W/D/L | ms a decision |")
         print("|---|---|---|---|---|---|")
         for level in args.levels:
             for spec in specs:
                 row = mcts_row(spec, level, args.games, args.seed)
                 rows.append(row)
                 print(f"| {level} | `{spec}` | {row['games']} | {row['mean']:+.1f} +- {row['sem']:.1f} | "
-                      f"{row['wins']}/{row['draws']}/{row['losses']} | {row['s_per_decision']:.4f} |", flush=True)
+                      f"{row['wins']}/{row['draws']}/{row['losses']} | {1000 * row['s_per_decision']:.3g} |", flush=True)
     print(f"load average (1 min): {load:.2f} before, {os.getloadavg()[0]:.2f} after", file=sys.stderr)
     if args.json:
         with open(args.json, "w") as f:

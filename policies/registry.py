@@ -266,7 +266,8 @@ def _register_builtins() -> None:
                                        "from it" + (" (the same as model:PATH)" if prefix == "dqn" else ""),
                                        argument="PATH", batched=True)
     _ENTRIES["openspiel"] = PolicyEntry("openspiel", "atlatl_marl.openspiel:make_openspiel_policy",
-                                        "OpenSpiel's bots (the openspiel extra): mcts, alphabeta, random",
+                                        "OpenSpiel's bots (the openspiel extra): mcts[,simulations=N,rollouts=R,"
+                                        "c=C,solve=0|1], alphabeta[,depth=D], random (docs/openspiel.md)",
                                         argument="BOT[,key=value,...]")
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import glob
 import os
 import pickle
+import re
 
 import numpy as np
 import pytest
@@ -261,11 +262,13 @@ def test_openspiel_bots_play_legal_games():
     ("openspiel:mcts,simulations", "option simulations needs a value"),
     ("openspiel:random,depth=2", "unknown option 'depth'; its options: none"),
     ("openspiel:alphabeta,depth=x", "depth must be an integer in 1..64"),
+    ("openspiel:" + "x" * 10_000, "unknown bot 'xxxx"),
+    ("openspiel:mcts,bad\nkey=1", "unknown option 'bad\\nkey'"),
 ])
 def test_bad_bot_specs_are_one_line(spec, message):
-    with pytest.raises(ValueError, match=message.replace("[", r"\[")) as info:
+    with pytest.raises(ValueError, match=re.escape(message)) as info:
         make_policy(spec)
-    assert "\n" not in str(info.value)
+    assert "\n" not in str(info.value) and len(str(info.value)) < 500
 
 
 def test_openspiel_ratings_of_a_win_matrix():

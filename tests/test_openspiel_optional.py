@@ -23,7 +23,8 @@ def test_the_core_never_imports_openspiel():
     code = ("import atlatl_marl, atlatl_marl.cli, atlatl_marl.sweep.league, atlatl_marl.envs, policies\n"
             "from policies import make_policy, describe_policies\n"
             "make_policy('pass-agg'); describe_policies()\n"
-            "import sys; assert not any(m.startswith(('pyspiel', 'open_spiel')) for m in sys.modules if sys.modules[m])\n")
+            "import sys\n"
+            "assert not any(m.startswith(('pyspiel', 'open_spiel')) for m in sys.modules if sys.modules[m])\n")
     result = _run(code)
     assert result.returncode == 0, result.stderr
 

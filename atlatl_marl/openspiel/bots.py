@@ -20,6 +20,7 @@ from atlatl_marl.engine.game import Game, GameState
 from atlatl_marl.engine.rules import BLUE, URBAN
 from atlatl_marl.openspiel.game import AtlatlGame
 from policies import Option, make_policy
+from policies.registry import echo
 
 #: OpenSpiel's bots by name, with their options (parsed and refused as the other specs are).
 BOT_OPTIONS: dict[str, tuple[Option, ...]] = {
@@ -55,7 +56,7 @@ def parse_bot(argument: str) -> tuple[str, dict]:
     name, _, rest = str(argument).partition(",")
     name = name.strip()
     if name not in BOT_OPTIONS:
-        raise ValueError(f"openspiel: unknown bot {name!r}; choose one of: "
+        raise ValueError(f"openspiel: unknown bot {echo(name)}; choose one of: "
                          + ", ".join(f"{b}[,{','.join(o.name + '=...' for o in BOT_OPTIONS[b])}]"
                                      if BOT_OPTIONS[b] else b for b in BOT_NAMES))
     options = {o.name: o for o in BOT_OPTIONS[name]}
@@ -67,7 +68,7 @@ def parse_bot(argument: str) -> tuple[str, dict]:
         key = key.strip()
         if key not in options:
             accepted = ", ".join(options) if options else "none"
-            raise ValueError(f"{label}: unknown option {key!r}; its options: {accepted}")
+            raise ValueError(f"{label}: unknown option {echo(key)}; its options: {accepted}")
         if not eq or not text.strip():
             raise ValueError(f"{label}: option {key} needs a value ({key}=...)")
         if key in given:
@@ -112,7 +113,7 @@ def openspiel_bot(name: str, options: dict, game, player: int, random_state: np.
         from open_spiel.python.bots.uniform_random import UniformRandomBot
 
         return UniformRandomBot(player, random_state)
-    raise ValueError(f"openspiel: unknown bot {name!r}; choose one of: {', '.join(BOT_NAMES)}")
+    raise ValueError(f"openspiel: unknown bot {echo(name)}; choose one of: {', '.join(BOT_NAMES)}")
 
 
 class OpenSpielPolicy:
