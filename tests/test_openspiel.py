@@ -295,3 +295,27 @@ def test_league_reports_openspiel_ratings(tmp_path):
     header = (tmp_path / "league" / "ranking.csv").read_text().splitlines()[0]
     assert header.endswith(",openspiel_elo,alpharank")
     assert "## OpenSpiel's ratings" in (tmp_path / "league" / "league.md").read_text()
+
+
+def _minimax(state: GameState) -> float:
+    """Blue's score under best play of both sides, searched on the engine alone (no pruning)."""
+    if state.unit_on_move < 0:
+        return state.score
+    values = []
+    for action in state.legal_actions():
+        child = state.clone()
+        child.apply_action(action)
+        values.append(_minimax(child))
+    return max(values) if state.faction_on_move == 0 else min(values)
+
+
+@pytest.mark.parametrize("name", ["2v1-5x5", "atomic-city"])
+def test_alpha_beta_solves_small_scenarios_as_the_engine_does(name):
+    """OpenSpiel's exact alpha-beta, to the full game length, finds the value a plain minimax
+    over the engine's own states finds: the game is deterministic, so the exact algorithms apply."""
+    from open_spiel.python.algorithms.minimax import alpha_beta_search
+
+    path = os.path.join(HERE, "data", "scenarios", f"{name}.scn")
+    game = pyspiel.load_game("python_atlatl", {"scenario": path})
+    value, _ = alpha_beta_search(game, maximum_depth=game.max_game_length(), maximizing_player_id=0)
+    assert value == _minimax(game.engine.new_initial_state())
