@@ -7,8 +7,9 @@ positions (a few decisions into boards of each level), in one run: the two alter
 chunk and the median over the chunks is printed, in microseconds per clone-and-move.
 
 **mcts**: OpenSpiel's ``MCTSBot`` with its random-rollout evaluator (``openspiel:mcts``, one
-rollout a simulation, the UCT constant this project's ``mcts`` takes) against this project's
-Pass-Agg, beside this project's ``mcts`` with the same budget (``rollouts=`` the simulations,
+rollout a simulation, the UCT constant this project's ``mcts`` takes), on the env's decisions
+and on Atlatl's faction-level actions (``actions=faction``), against this project's Pass-Agg,
+beside this project's ``mcts`` with the same budget (``rollouts=`` the simulations,
 random rollouts): each plays blue against Pass-Agg in the games of ``atlatl pit --seed S``, and
 the table gives blue's mean score +- SEM and the search's seconds per decision (process time,
 its own decisions only). The project's ``mcts`` searches Atlatl's faction-level actions and
@@ -157,6 +158,8 @@ def main(argv=None) -> int:
     parser.add_argument("--repeats", type=int, default=200, help="clone: clone-and-moves a position a chunk")
     parser.add_argument("--games", type=int, default=20, help="mcts, pass-agg: games a row")
     parser.add_argument("--simulations", type=int, default=100, help="mcts: the budget of both searches")
+    parser.add_argument("--specs", nargs="*", help="mcts: the blue specs instead of OpenSpiel's MCTS (both "
+                                                      "interfaces) and this project's, at --simulations")
     parser.add_argument("--seed", type=int, default=0, help="mcts, pass-agg: the games of atlatl pit --seed")
     parser.add_argument("--scenarios", nargs="*", default=[], help="pass-agg: scenario files too")
     parser.add_argument("--json", help="also write the rows to this file")
@@ -181,7 +184,9 @@ def main(argv=None) -> int:
             print(f"| {row['level']} | {row['games']} ({args.seed}) | {row['identical']} of {row['games']} | "
                   f"{row['mean']:+.2f} |", flush=True)
     else:
-        specs = [f"openspiel:mcts,simulations={args.simulations}", f"mcts:rollouts={args.simulations},rollout=random"]
+        specs = args.specs or [f"openspiel:mcts,simulations={args.simulations}",
+                               f"openspiel:mcts,simulations={args.simulations},actions=faction",
+                               f"mcts:rollouts={args.simulations},rollout=random"]
         print("| L | blue (against pass-agg) | games | blue's mean score +- SEM | W/D/L | ms a decision |")
         print("|---|---|---|---|---|---|")
         for level in args.levels:

@@ -32,7 +32,8 @@ from policies import make_policy  # noqa: E402
 from conftest import HERE  # noqa: E402
 
 SAMPLES = sorted(glob.glob(os.path.join(HERE, "data", "scenarios", "*.scn")))
-PLAYTHROUGH = os.path.join(HERE, "data", "openspiel", "python_atlatl_L3.txt")
+PLAYTHROUGHS = [os.path.join(HERE, "data", "openspiel", name)
+                for name in ("python_atlatl_L3.txt", "python_atlatl_L3_faction.txt")]
 
 
 def _playable(path: str) -> bool:
@@ -43,38 +44,41 @@ def _playable(path: str) -> bool:
     return True
 
 
+@pytest.mark.parametrize("actions", ["unit", "faction"])
 @pytest.mark.parametrize("size, sims", [(3, 4), (5, 3), (12, 1)])
-def test_random_sim_test_on_generated_boards(size, sims):
-    """OpenSpiel's own game test, with serialisation, on boards of each size."""
+def test_random_sim_test_on_generated_boards(size, sims, actions):
+    """OpenSpiel's own game test, with serialisation, on boards of each size, either interface."""
     for seed in range(2):
-        game = pyspiel.load_game(f"python_atlatl(size={size},seed={seed},game_index={seed + 1})")
+        game = pyspiel.load_game("python_atlatl", {"size": size, "seed": seed, "game_index": seed + 1,
+                                                   "actions": actions})
         pyspiel.random_sim_test(game, num_sims=sims, serialize=True, verbose=False)
 
 
-def test_random_sim_test_on_every_sample_file():
+@pytest.mark.parametrize("actions", ["unit", "faction"])
+def test_random_sim_test_on_every_sample_file(actions):
     """Every sample file the engine plays passes OpenSpiel's game test; the one it refuses (an
     unknown terrain) is refused by load_game too, in the scenario's one-line message."""
     playable = [p for p in SAMPLES if _playable(p)]
     assert len(playable) >= 6
     for path in SAMPLES:
         if path in playable:
-            game = pyspiel.load_game("python_atlatl", {"scenario": path})
+            game = pyspiel.load_game("python_atlatl", {"scenario": path, "actions": actions})
             pyspiel.random_sim_test(game, num_sims=3, serialize=True, verbose=False)
         else:
             with pytest.raises(Exception, match="unknown terrain"):
-                pyspiel.load_game("python_atlatl", {"scenario": path})
+                pyspiel.load_game("python_atlatl", {"scenario": path, "actions": actions})
 
 
-def test_playthrough_matches_the_committed_one():
-    """The committed playthrough (generate_playthrough, L = 3) is reproduced exactly. Regenerate
-    it after a deliberate change with ``generate_playthrough.playthrough("python_atlatl(size=3,
-    seed=1)", None, seed=7)``."""
+@pytest.mark.parametrize("path", PLAYTHROUGHS, ids=os.path.basename)
+def test_playthrough_matches_the_committed_one(path):
+    """The committed playthroughs (generate_playthrough, L = 3, either interface) are reproduced
+    exactly. Regenerate one after a deliberate change as docs/openspiel.md says."""
     from absl import flags
     from open_spiel.python.algorithms import generate_playthrough
 
     if not flags.FLAGS.is_parsed():
         flags.FLAGS.mark_as_parsed()  # the replay reads one of its flags (their defaults)
-    original, reproduced = generate_playthrough.replay(PLAYTHROUGH)
+    original, reproduced = generate_playthrough.replay(path)
     assert original == reproduced
 
 
@@ -101,6 +105,7 @@ def test_game_parameters_and_info():
     ("python_atlatl(size=4,scenario=x.scn)", "not both"),
     ("python_atlatl(seed=-1)", "seed must be an integer"),
     ("python_atlatl(scenario=no-such-file.scn)", "no-such-file"),
+    ("python_atlatl(actions=army)", "actions must be one of unit, faction"),
 ])
 def test_bad_game_parameters_are_one_line(spec, message):
     with pytest.raises(Exception, match=message) as info:
@@ -237,14 +242,15 @@ def test_the_bots_random_state_is_the_games_generator():
 def test_openspiel_mcts_in_a_pit_repeats():
     """OpenSpiel's MCTSBot as a policy: the same games for the same seed, over 1 or 2 workers."""
     source = ScenarioSource.of(size=3)
-    spec = "openspiel:mcts,simulations=20"
-    one = pit(spec, "random", source, 3, seed=4).scores
-    assert np.array_equal(one, pit(spec, "random", source, 3, seed=4).scores)
-    assert np.array_equal(one, pit(spec, "random", source, 3, seed=4, workers=2).scores)
+    for spec in ("openspiel:mcts,simulations=20", "openspiel:mcts,simulations=20,actions=faction"):
+        one = pit(spec, "random", source, 3, seed=4).scores
+        assert np.array_equal(one, pit(spec, "random", source, 3, seed=4).scores)
+        assert np.array_equal(one, pit(spec, "random", source, 3, seed=4, workers=2).scores)
 
 
 def test_openspiel_bots_play_legal_games():
-    for spec in ("openspiel:random", "openspiel:alphabeta,depth=2", "openspiel:mcts,simulations=8,rollouts=2,c=50"):
+    for spec in ("openspiel:random", "openspiel:alphabeta,depth=2", "openspiel:mcts,simulations=8,rollouts=2,c=50",
+                 "openspiel:random,actions=faction", "openspiel:mcts,simulations=8,actions=faction"):
         blue = make_policy(spec)
         for i in range(2):
             game, rng = start_game(ScenarioSource.of(size=3), 0, i)
@@ -260,9 +266,10 @@ def test_openspiel_bots_play_legal_games():
     ("openspiel:mcts,sims=3", "unknown option 'sims'; its options: simulations, rollouts, c, solve"),
     ("openspiel:mcts,simulations=0", "simulations must be an integer in 1..1,000,000"),
     ("openspiel:mcts,simulations", "option simulations needs a value"),
-    ("openspiel:random,depth=2", "unknown option 'depth'; its options: none"),
+    ("openspiel:random,depth=2", "unknown option 'depth'; its options: actions"),
     ("openspiel:alphabeta,depth=x", "depth must be an integer in 1..64"),
     ("openspiel:" + "x" * 10_000, "unknown bot 'xxxx"),
+    ("openspiel:random,actions=army", "actions must be one of unit, faction, got 'army'"),
     ("openspiel:mcts,bad\nkey=1", "unknown option 'bad\\nkey'"),
 ])
 def test_bad_bot_specs_are_one_line(spec, message):
@@ -316,6 +323,37 @@ def test_alpha_beta_solves_small_scenarios_as_the_engine_does(name):
     from open_spiel.python.algorithms.minimax import alpha_beta_search
 
     path = os.path.join(HERE, "data", "scenarios", f"{name}.scn")
-    game = pyspiel.load_game("python_atlatl", {"scenario": path})
-    value, _ = alpha_beta_search(game, maximum_depth=game.max_game_length(), maximizing_player_id=0)
-    assert value == _minimax(game.engine.new_initial_state())
+    expected = None
+    for actions in ("unit", "faction"):  # the two interfaces are one game: the same value
+        game = pyspiel.load_game("python_atlatl", {"scenario": path, "actions": actions})
+        value, _ = alpha_beta_search(game, maximum_depth=game.max_game_length(), maximizing_player_id=0)
+        expected = _minimax(game.engine.new_initial_state()) if expected is None else expected
+        assert value == expected, actions
+
+
+def test_faction_level_actions_are_the_engines_decisions():
+    """A faction-level action is the engine's skips up to the chosen unit, then its action; the
+    pass ends the faction's phase. Every legal faction-level action, from positions of a game."""
+    game = pyspiel.load_game("python_atlatl(size=5,seed=6,actions=faction)")
+    assert game.num_distinct_actions() == 1 + game.engine.num_units * 6
+    assert game.max_game_length() == aos.max_decisions(game.engine, faction_level=True)
+    state = game.new_initial_state()
+    rng = np.random.default_rng(2)
+    while not state.is_terminal():
+        position = state.engine_state
+        for action in state.legal_actions():
+            child = state.clone()
+            child.apply_action(action)
+            after = child.engine_state
+            if action == 0:
+                assert after.phases_complete > position.phases_complete or after.unit_on_move < 0
+                assert state.action_to_string(action) == f"{('blue', 'red')[position.faction_on_move]} passes"
+            else:
+                unit, a = divmod(action - 1, 6)
+                engine = position.clone()
+                while engine.unit_on_move != unit:
+                    engine.apply_action(0)
+                engine.apply_action(a + 1)
+                for x, y in zip(engine.dynamic, after.dynamic):
+                    assert np.array_equal(x, y)
+        state.apply_action(int(rng.choice(state.legal_actions())))

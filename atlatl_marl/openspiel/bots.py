@@ -17,10 +17,16 @@ import numpy as np
 import pyspiel
 
 from atlatl_marl.engine.game import Game, GameState
-from atlatl_marl.engine.rules import BLUE, URBAN
-from atlatl_marl.openspiel.game import AtlatlGame
+from atlatl_marl.engine.rules import BLUE, SKIP, URBAN
+from atlatl_marl.openspiel.game import ACTION_INTERFACES, PASS, AtlatlGame
 from policies import Option, make_policy
 from policies.registry import echo
+
+#: How a bot sees the game: the env's decision about the unit on move, or Atlatl's faction-level
+#: actions (``python_atlatl``'s ``actions`` parameter).
+ACTIONS = Option("actions", str, "unit", "the game's action interface the bot searches: unit = the env's decision "
+                                         "about the unit on move, faction = Atlatl's pass or one unit's move",
+                 choices=ACTION_INTERFACES)
 
 #: OpenSpiel's bots by name, with their options (parsed and refused as the other specs are).
 BOT_OPTIONS: dict[str, tuple[Option, ...]] = {
@@ -30,11 +36,13 @@ BOT_OPTIONS: dict[str, tuple[Option, ...]] = {
         Option("c", float, None, "the UCT constant (default: the scenario's score range / sqrt(2), as this "
                                  "project's mcts)", 0, 1e12),
         Option("solve", int, 1, "1: back up proven wins and losses (MCTSBot's solve), 0: not", 0, 1),
+        ACTIONS,
     ),
     "alphabeta": (
         Option("depth", int, 3, "decisions searched; the score so far values the positions at that depth", 1, 64),
+        ACTIONS,
     ),
-    "random": (),
+    "random": (ACTIONS,),
 }
 BOT_NAMES = tuple(BOT_OPTIONS)
 
@@ -121,7 +129,9 @@ class OpenSpielPolicy:
 
     Each decision makes an OpenSpiel state at a copy of the engine's position and asks the bot;
     the bot is built once per game (engine game) and side, with a ``RandomState`` on the
-    generator :meth:`reset` hands it."""
+    generator :meth:`reset` hands it. With ``actions=faction`` the bot's choice (pass, or one
+    unit's move) is played out as the engine's decisions: the units on move before the chosen one
+    are skipped, without asking the bot again while only skips happen."""
 
     def __init__(self, bot: str, options: dict, seed=None, label: str | None = None):
         self.bot_name, self.options = bot, dict(options)
@@ -135,11 +145,12 @@ class OpenSpielPolicy:
             # the generator's own bit generator: the bot's draws advance the game's one stream
             self.random_state = np.random.RandomState(self.rng.bit_generator)
         self._bots: dict = {}
+        self._plan: tuple | None = None  # (the position's key, the faction-level action being played)
 
     def game_for(self, engine: Game) -> AtlatlGame:
         game = self._games.get(id(engine))
         if game is None or game.engine is not engine:
-            self._games = {id(engine): AtlatlGame(engine=engine)}  # one game at a time
+            self._games = {id(engine): AtlatlGame(engine=engine, actions=self.options.get("actions", "unit"))}
             self._bots = {}
             game = self._games[id(engine)]
         return game
@@ -147,13 +158,32 @@ class OpenSpielPolicy:
     def act(self, state: GameState) -> int:
         game = self.game_for(state.game)
         player = state.faction_on_move
-        bot = self._bots.get(player)
-        if bot is None:
-            bot = self._bots[player] = openspiel_bot(self.bot_name, self.options, game, player, self.random_state)
-        return int(bot.step(game.state_at(state)))
+        key = _skips_apart(state)
+        if self._plan is not None and self._plan[0] == key:
+            action = self._plan[1]
+        else:
+            bot = self._bots.get(player)
+            if bot is None:
+                bot = self._bots[player] = openspiel_bot(self.bot_name, self.options, game, player,
+                                                         self.random_state)
+            action = int(bot.step(game.state_at(state)))
+            if not game.faction_level:
+                return action
+            self._plan = (key, action)
+        if action == PASS:
+            return SKIP
+        u, a = divmod(action - 1, state.game.num_actions - 1)
+        return a + 1 if u == state.unit_on_move else SKIP
 
     def __repr__(self) -> str:
         return f"OpenSpielPolicy({self.name!r})"
+
+
+def _skips_apart(state: GameState) -> tuple:
+    """What two positions share when only skips lie between them: the game, the phase, and every
+    unit's strength, hex and done flag."""
+    return (id(state.game), state.phases_complete, state.faction_on_move, state.unit_strength.tobytes(),
+            state.unit_hex.tobytes(), state.unit_done.tobytes())
 
 
 def make_openspiel_policy(argument: str, seed=None) -> OpenSpielPolicy:

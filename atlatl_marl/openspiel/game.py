@@ -38,6 +38,7 @@ import pyspiel
 
 from atlatl_marl.engine import rules
 from atlatl_marl.engine.game import Game, GameState
+from atlatl_marl.engine.rules import new_scratch, unit_action_mask
 from atlatl_marl.engine.scenario import Scenario, generate, load_scenario
 from atlatl_marl.observations import global_observation, local_observation
 from atlatl_marl.play.games import game_rng
@@ -48,7 +49,10 @@ SHORT_NAME = "python_atlatl"
 DEFAULT_SIZE = 5
 #: The largest ``seed`` and ``game_index``: OpenSpiel's integer parameters are C++ ints.
 MAX_PARAMETER = 2**31 - 1
-PARAMETERS = {"size": 0, "scenario": "", "seed": 0, "game_index": 0}
+PARAMETERS = {"size": 0, "scenario": "", "seed": 0, "game_index": 0, "actions": "unit"}
+#: The action interfaces: the env's decision about the unit on move, or Atlatl's faction-level
+#: actions (pass, or one unit's move or shot).
+ACTION_INTERFACES = ("unit", "faction")
 
 GAME_TYPE = pyspiel.GameType(
     short_name=SHORT_NAME,
@@ -67,12 +71,13 @@ GAME_TYPE = pyspiel.GameType(
     parameter_specification=PARAMETERS)
 
 
-def max_decisions(game: Game) -> int:
+def max_decisions(game: Game, faction_level: bool = False) -> int:
     """The most decisions a game of ``game`` can take: in a phase of a faction of ``k`` units,
     each action finishes a unit and between two actions each unfinished unit is skipped at most
-    once, so at most ``k`` actions and ``k + (k-1) + ... + 1`` skips; blue has the odd phases."""
+    once, so at most ``k`` actions and ``k + (k-1) + ... + 1`` skips (faction-level: ``k``
+    actions and a pass); blue has the odd phases."""
     counts = [int(np.count_nonzero(game.unit_faction == f)) for f in (rules.BLUE, rules.RED)]
-    per_phase = [k + k * (k + 1) // 2 for k in counts]
+    per_phase = [k + 1 if faction_level else k + k * (k + 1) // 2 for k in counts]
     phases = int(game.max_phases)
     return max(1, (phases + 1) // 2 * per_phase[0] + phases // 2 * per_phase[1])
 
@@ -97,7 +102,12 @@ def scenario_of(params) -> tuple[Scenario, dict]:
     path = params.get("scenario", "")
     if not isinstance(path, str):
         raise ValueError(f"{SHORT_NAME}: scenario must be a .scn file's path, got {path!r}")
+    actions = params.get("actions", "unit")
+    if actions not in ACTION_INTERFACES:
+        raise ValueError(f"{SHORT_NAME}: actions must be one of {', '.join(ACTION_INTERFACES)}, got {actions!r}")
     kept = {"seed": seed, "game_index": index}
+    if actions != "unit":
+        kept["actions"] = actions
     if path:
         if size:
             raise ValueError(f"{SHORT_NAME}: give size=L or scenario=PATH, not both")
@@ -113,20 +123,24 @@ def scenario_of(params) -> tuple[Scenario, dict]:
 class AtlatlGame(pyspiel.Game):
     """One Atlatl scenario as an OpenSpiel game; ``engine`` is its engine :class:`Game`."""
 
-    def __init__(self, params=None, engine: Game | None = None):
+    def __init__(self, params=None, engine: Game | None = None, actions: str = "unit"):
         params = dict(params or {})
         if engine is None:
             scenario, kept = scenario_of(params)
             engine = Game(scenario)
+            actions = kept.get("actions", "unit")
         else:  # a game for positions of an engine game already built (OpenSpiel's bots as policies)
             kept = {}
+        faction_level = actions == "faction"
         limit = float(engine.score_limit())
-        info = pyspiel.GameInfo(num_distinct_actions=int(engine.num_actions), max_chance_outcomes=0, num_players=2,
+        count = 1 + engine.num_units * (engine.num_actions - 1) if faction_level else engine.num_actions
+        info = pyspiel.GameInfo(num_distinct_actions=int(count), max_chance_outcomes=0, num_players=2,
                                 min_utility=-limit, max_utility=limit, utility_sum=0.0,
-                                max_game_length=max_decisions(engine))
+                                max_game_length=max_decisions(engine, faction_level))
         super().__init__(GAME_TYPE, info, kept)
         self.engine = engine
         self.parameters = kept
+        self.faction_level = faction_level
         self.first_position = engine.new_initial_state()
 
     def new_initial_state(self):
@@ -137,7 +151,8 @@ class AtlatlGame(pyspiel.Game):
         engine game): pyspiel's own pickling would skip ``__init__``."""
         if self.parameters:
             return _load_game, (dict(self.parameters),)
-        return _game_of_scenario, (self.engine.scenario, int(self.engine.num_actions))
+        return _game_of_scenario, (self.engine.scenario, int(self.engine.num_actions),
+                                   "faction" if self.faction_level else "unit")
 
     def state_at(self, position: GameState) -> "AtlatlState":
         """An OpenSpiel state at a copy of the engine's ``position`` (of this game's engine game),
@@ -170,8 +185,8 @@ def _load_game(parameters: dict) -> "AtlatlGame":
     return pyspiel.load_game(SHORT_NAME, parameters)
 
 
-def _game_of_scenario(scenario: Scenario, num_actions: int) -> "AtlatlGame":
-    return AtlatlGame(engine=Game(scenario, num_actions))
+def _game_of_scenario(scenario: Scenario, num_actions: int, actions: str) -> "AtlatlGame":
+    return AtlatlGame(engine=Game(scenario, num_actions), actions=actions)
 
 
 class _Position:
@@ -229,6 +244,7 @@ class AtlatlState(pyspiel.State):
         super().__init__(game)
         self._position = _Position(game.first_position, shared=True)
         self._reward = 0.0  # blue's score change by the last decision
+        self._faction_level = game.faction_level
 
     @property
     def engine_state(self) -> GameState:
@@ -242,30 +258,27 @@ class AtlatlState(pyspiel.State):
         state = self._position.state
         if state.unit_on_move < 0 or player != state.faction_on_move:
             return []
-        return state.legal_actions()
+        return faction_actions(state) if self._faction_level else state.legal_actions()
 
     def _apply_action(self, action):
         state = self._position.own()
         before = state.score
-        state.apply_action(int(action))
+        if self._faction_level:
+            apply_faction_action(state, int(action))
+        else:
+            state.apply_action(int(action))
         self._reward = state.score - before
 
     def _action_to_string(self, player, action):
         state = self._position.state
-        u = state.unit_on_move
-        if u < 0:
+        if state.unit_on_move < 0:
             return f"action {action}"
-        who = unit_label(state.game, u)
-        if action == rules.SKIP:
-            return f"{who} skips"
-        there = state.action_hex(u, int(action)) if 0 < action < state.game.num_actions else -1
-        if there < 0:
-            return f"{who} action {action}"
-        name = state.game.grid.name(there)
-        target = int(state.occupant[there])
-        if target >= 0 and state.game.unit_faction[target] != state.game.unit_faction[u]:
-            return f"{who} fires at {name}"
-        return f"{who} moves to {name}"
+        if not self._faction_level:
+            return decision_text(state, state.unit_on_move, int(action))
+        if action == PASS:
+            return f"{rules.FACTIONS[state.faction_on_move]} passes"
+        u, a = divmod(int(action) - 1, state.game.num_actions - 1)
+        return decision_text(state, u, a + 1) if u < state.game.num_units else f"action {action}"
 
     def is_terminal(self):
         return self._position.state.unit_on_move < 0
@@ -279,6 +292,64 @@ class AtlatlState(pyspiel.State):
 
     def __str__(self):
         return state_text(self._position.state)
+
+
+def decision_text(state: GameState, u: int, action: int) -> str:
+    """What unit ``u``'s ``action`` (0..num_actions-1) does in ``state``, in words."""
+    who = unit_label(state.game, u)
+    if action == rules.SKIP:
+        return f"{who} skips"
+    there = state.action_hex(u, action) if 0 < action < state.game.num_actions else -1
+    if there < 0:
+        return f"{who} action {action}"
+    name = state.game.grid.name(there)
+    target = int(state.occupant[there])
+    if target >= 0 and state.game.unit_faction[target] != state.game.unit_faction[u]:
+        return f"{who} fires at {name}"
+    return f"{who} moves to {name}"
+
+
+#: The faction-level pass: every unit left is skipped and the phase ends.
+PASS = 0
+
+
+def faction_actions(state: GameState) -> list[int]:
+    """The faction-level actions of ``state`` (sorted): the pass, and ``1 + u (A - 1) + a - 1``
+    for each move or shot ``a`` in 1..A-1 of each unit ``u`` the faction can still reach by
+    skipping (``A`` the engine's action count): able to act and not skipped since it last acted."""
+    game = state.game
+    actions = [PASS]
+    mask = np.zeros(game.num_actions, np.int8)
+    scratch = new_scratch(game.grid.size)
+    for u in range(game.num_units):
+        if state.unit_skipped[u] or not state.can_act(u):
+            continue
+        state.run(unit_action_mask, int(u), game.static, state.dynamic, mask, scratch)
+        actions.extend(1 + u * (game.num_actions - 1) + int(a) for a in np.flatnonzero(mask[1:]))
+    return actions
+
+
+def apply_faction_action(state: GameState, action: int) -> None:
+    """A faction-level action as the engine's decisions: skip the units on move before the chosen
+    one, then act with it; the pass skips every unit left, which ends the phase."""
+    if action == PASS:
+        phase = state.phases_complete
+        while state.unit_on_move >= 0 and state.phases_complete == phase:
+            state.apply_action(rules.SKIP)
+        return
+    u, a = divmod(action - 1, state.game.num_actions - 1)
+    faction, phase = state.faction_on_move, state.phases_complete
+    if not 0 <= u < state.game.num_units or state.unit_skipped[u] or not state.can_act(u):
+        raise ValueError(f"faction-level action {action} is illegal: unit {u} cannot act now")
+    mask = np.zeros(state.game.num_actions, np.int8)
+    state.run(unit_action_mask, int(u), state.game.static, state.dynamic, mask, new_scratch(state.game.grid.size))
+    if not mask[a + 1]:
+        raise ValueError(f"faction-level action {action} is illegal: unit {u} has no action {a + 1}")
+    while state.unit_on_move != u:
+        state.apply_action(rules.SKIP)
+        if state.faction_on_move != faction or state.phases_complete != phase:  # pragma: no cover - can_act above
+            raise ValueError(f"faction-level action {action}: unit {u} was never on move")
+    state.apply_action(a + 1)
 
 
 def state_text(state: GameState) -> str:
