@@ -212,13 +212,15 @@ def test_pass_agg_bots_play_the_pits_games(size, games):
 
 
 def test_pass_agg_bots_on_a_scenario_file():
+    """On a fixed scenario too, and against the random actor, whose every draw comes from the game's
+    one generator after Pass-Agg's."""
     path = [p for p in SAMPLES if p.endswith("mobile-defense.scn")][0]
-    scores = pit("pass-agg", "pass-agg", ScenarioSource.of(scenario=path), 4, seed=5).scores
-    for i in range(4):
-        game = pyspiel.load_game("python_atlatl", {"scenario": path, "seed": 5, "game_index": i})
-        assert aos.play_bots(game, aos.policy_bots(game, "pass-agg", "random"))[0] == pit(
-            "pass-agg", "random", ScenarioSource.of(scenario=path), 4, seed=5).scores[i]
-        assert aos.play_bots(game, aos.policy_bots(game, "pass-agg", "pass-agg"))[0] == scores[i]
+    source = ScenarioSource.of(scenario=path)
+    for red in ("pass-agg", "random"):
+        scores = pit("pass-agg", red, source, 4, seed=5).scores
+        for i in range(4):
+            game = pyspiel.load_game("python_atlatl", {"scenario": path, "seed": 5, "game_index": i})
+            assert aos.play_bots(game, aos.policy_bots(game, "pass-agg", red))[0] == scores[i], (red, i)
 
 
 def test_the_bots_random_state_is_the_games_generator():
