@@ -8,6 +8,7 @@ missing OpenSpiel fails instead.
 from __future__ import annotations
 
 import glob
+import importlib.util
 import os
 import pickle
 import re
@@ -359,3 +360,20 @@ def test_faction_level_actions_are_the_engines_decisions():
                 for x, y in zip(engine.dynamic, after.dynamic):
                     assert np.array_equal(x, y)
         state.apply_action(int(rng.choice(state.legal_actions())))
+
+
+def test_every_kind_of_policy_as_a_bot_plays_the_pits_games():
+    """Flat Monte Carlo, this project's UCT and a trained model as OpenSpiel bots give the pit's
+    scores too: each draws from the game's one generator, in the pit's order."""
+    from atlatl_marl.play.batched import pit_specs
+
+    model = os.path.join(os.path.dirname(HERE), "docs", "models", "dqn-local-small-L3.pt")
+    source = ScenarioSource.of(size=3)
+    pairs = [("flat-mc:rollouts=2", "mcts:rollouts=20")]
+    if importlib.util.find_spec("torch") is not None:  # a trained model needs the learn extra
+        pairs.append((f"model:{model}", "random"))
+    for blue, red in pairs:
+        scores = pit_specs(blue, red, source, 3, seed=8).scores
+        for i in range(3):
+            game = pyspiel.load_game("python_atlatl", {"size": 3, "seed": 8, "game_index": i})
+            assert aos.play_bots(game, aos.policy_bots(game, blue, red))[0] == scores[i], (blue, i)
