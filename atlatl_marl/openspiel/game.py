@@ -6,9 +6,11 @@ and ``pyspiel.register_game``. The rules are the engine's (:mod:`atlatl_marl.eng
 OpenSpiel state holds one engine ``GameState`` and asks it everything.
 
 * **Players**: 0 is blue, 1 red; the player on move is the faction on move.
-* **Actions**: the engine's one decision about the unit on move (the env's interface): 0 skips
-  it, 1..6 act on a neighbour, 7..18 on a ring-2 hex where the scenario has units that reach
-  that far. A faction's turn is thus several OpenSpiel moves in a row by the same player.
+* **Actions** (``actions=unit``, the default): the engine's one decision about the unit on move
+  (the env's interface): 0 skips it, 1..6 act on a neighbour, 7..18 on a ring-2 hex where the
+  scenario has units that reach that far. A faction's turn is thus several OpenSpiel moves in a
+  row by the same player. ``actions=faction``: Atlatl's faction-level actions, the pass or one
+  unit's move or shot, played as the engine's skips up to that unit and its decision.
 * **No chance node**: a generated board is a game parameter (``size``, ``seed``,
   ``game_index``: the board ``atlatl pit --seed S`` plays as its game ``i``). The generator's
   draws are a variable number of integers from ranges that depend on earlier draws (the sides,
