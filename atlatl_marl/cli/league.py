@@ -51,6 +51,8 @@ def run(args) -> int:
     width = max(len(row["policy"]) for row in summary["ranking"])
     for k, row in enumerate(summary["ranking"], 1):
         print(f"  {k:2d}. {row['policy']:<{width}}  margin {row['margin']:+8.1f} +- {row['margin_sem']:5.1f}   "
-              f"rating {row['rating']:+6.0f} ({row['rating_low']:+.0f} .. {row['rating_high']:+.0f})")
+              f"rating {row['rating']:+6.0f} ({row['rating_low']:+.0f} .. {row['rating_high']:+.0f})"
+              + (f"   openspiel elo {row['openspiel_elo']:+6.0f}  alpha-rank {row['alpharank']:.3f}"
+                 if "openspiel_elo" in row else ""))
     print(f"outputs in {config.out}: matrix.csv, matrix.json, ranking.csv, league.md, heatmap.png")
     return 0
