@@ -43,9 +43,8 @@ def test_tiny_run_writes_model_and_metadata(tiny_run):
     assert set(meta["hyperparameters"]) == {
         "learning_rate", "buffer_size", "learning_starts", "batch_size", "gamma", "target_update_interval",
         "exploration_initial_eps", "exploration_final_eps", "exploration_fraction", "train_freq",
-        "gradient_steps", "net_arch", "n_envs", "ppo_n_steps", "demonstrations", "imitation_updates", "imitation",
-        "imitation_weight", "imitation_decay_steps", "n_step", "teacher", "teacher_labels", "teacher_rounds",
-        "teacher_updates", "teacher_loss", "teacher_temperature", "teacher_pool", "teacher_average"}
+        "gradient_steps", "net_arch", "n_envs", "demonstrations", "imitation_updates", "imitation",
+        "imitation_weight", "imitation_decay_steps", "n_step"}  # DQN's own and the core's, no PPO or teacher settings
     run = json.load(open(os.path.join(tiny_run.out, RUN_FILE)))
     assert TrainConfig.from_dict(run) == TrainConfig(out=tiny_run.out, obs="global", **TINY)
     assert {"torch", "stable_baselines3", "atlatl_marl"} <= set(meta["versions"])

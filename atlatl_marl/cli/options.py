@@ -1,7 +1,7 @@
 """Option helpers shared by the subcommands: positive integers, the ``--size L | --scenario
 FILE`` group, and the builder of options from a config dataclass.
 
-A config field describes its option in its metadata (see :func:`atlatl_marl.learn.config.setting`):
+A config field describes its option in its metadata (see :func:`atlatl_marl.settings.setting`):
 :func:`add_config_options` turns every such field into an argparse option whose ``dest`` is the
 field's name, and :func:`config_kwargs` turns the parsed options back into the dataclass's
 keyword arguments, the same way for every config (no per-field mapping).
@@ -133,7 +133,7 @@ def shown_default(value) -> str:
 def _preset_values(name: str) -> str:
     """``lockstep: 200000; paper: 100000``: what each preset gives the setting ``name``, with
     the boards where that changes (``search: 6, 30 at L = 4-5``)."""
-    from atlatl_marl.learn.config import PRESETS, PRESETS_BY_SIDE
+    from atlatl_marl.learn.config import PRESETS, PRESETS_BY_SIDE  # the only config with presets
 
     def shown(preset: str, values: dict) -> str:
         text = f"{preset}: {shown_default(values[name])}"
@@ -159,13 +159,18 @@ def flag_names(cls) -> dict:
     return names
 
 
-def add_config_options(parser: argparse.ArgumentParser, cls) -> None:
+def add_config_options(parser: argparse.ArgumentParser, cls, groups: dict | None = None) -> None:
     """An option for every field of the dataclass ``cls`` that declares one, in field order.
 
     A setting its preset gives lists every preset's value; other defaults are shown as one
-    would type them (:func:`shown_default`)."""
+    would type them (:func:`shown_default`). ``groups``: ``{field: title}``, the fields whose
+    options ``--help`` lists under a heading of their own (an algorithm's settings)."""
+    from atlatl_marl.settings import choices_of
+
     hints = typing.get_type_hints(cls)
     by_name = {f.name: f for f in fields(cls)}
+    titled: dict[str, argparse._ArgumentGroup] = {}
+    groups_of = groups or {}
     groups: dict[str, argparse._MutuallyExclusiveGroup] = {}
     for f in fields(cls):
         if not _on_command_line(f):
@@ -179,6 +184,9 @@ def add_config_options(parser: argparse.ArgumentParser, cls) -> None:
                                                         scenario_help=_with_default(by_name["scenario"]))
             continue
         target = parser
+        if f.name in groups_of:
+            title = groups_of[f.name]
+            target = titled.get(title) or titled.setdefault(title, parser.add_argument_group(title))
         if group is not None:
             target = groups.get(group) or groups.setdefault(group, parser.add_mutually_exclusive_group())
         flags = meta["flags"]
@@ -194,9 +202,10 @@ def add_config_options(parser: argparse.ArgumentParser, cls) -> None:
                                 default=default, help=help_text)
             continue
         kw = {"dest": f.name, "default": default, "help": help_text}
-        if meta.get("choices") is not None:
-            kw["choices"] = meta["choices"]
-        if meta.get("metavar") or meta.get("choices") is None:
+        choices = choices_of(meta)
+        if choices is not None:
+            kw["choices"] = choices
+        if meta.get("metavar") or choices is None:
             long_flag = next((s for s in flags if s.startswith("--")), flags[0])
             kw["metavar"] = meta.get("metavar") or long_flag.lstrip("-").upper().replace("-", "_")
         if meta.get("parse") is not None:

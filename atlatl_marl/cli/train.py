@@ -1,8 +1,10 @@
-"""``atlatl train``: the paper's DQN against Pass-Agg, with checkpoints, resume and a metadata JSON.
+"""``atlatl train``: a learner of any registered algorithm against a policy, with checkpoints,
+resume and a metadata JSON.
 
 The options are :class:`atlatl_marl.learn.config.TrainConfig`'s fields (built by
-:func:`atlatl_marl.cli.options.add_config_options`), plus ``--resume``. The training itself is
-:mod:`atlatl_marl.learn.train`; torch is imported only when a run starts.
+:func:`atlatl_marl.cli.options.add_config_options`, one group of options per algorithm), plus
+``--resume``. The training itself is :mod:`atlatl_marl.learn.train`; torch is imported only
+when a run starts.
 """
 
 from __future__ import annotations
@@ -13,8 +15,10 @@ from dataclasses import fields, replace
 
 from atlatl_marl.cli.options import add_config_options, config_kwargs
 from atlatl_marl.errors import UsageError
+from atlatl_marl.learn.algorithms import algorithm
 from atlatl_marl.learn.checkpoints import Checkpointer, has_run, read_run_config
-from atlatl_marl.learn.config import TrainConfig, field_default
+from atlatl_marl.learn.config import TrainConfig, option_groups
+from atlatl_marl.settings import field_default
 
 
 def default_out(config: TrainConfig) -> str:
@@ -41,7 +45,7 @@ DESCRIPTION = ("Train a learner against an opponent policy (Pass-Agg by default)
 
 
 def add_options(p) -> None:
-    add_config_options(p, TrainConfig)
+    add_config_options(p, TrainConfig, groups=option_groups())
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
 
 
@@ -89,13 +93,11 @@ def run(args) -> int:
     result = train(config, resume=args.resume)
     meta = result.metadata
     teacher = meta.get("teacher")
-    if teacher:
-        print(f"learned from {teacher['teacher']} ({meta['net']} net, {meta['obs']} obs): {teacher['labels']:,} labels "
-              f"({teacher['labels_per_second']} labels/s) in {teacher['rounds']} rounds, {teacher['updates']:,} "
-              f"minibatches")
-    if meta["steps"] or not teacher:
-        print(f"trained {meta['algo']} ({meta['net']} net, {meta['obs']} obs) for {meta['steps']} steps "
-              f"({meta['steps_per_second']} steps/s)")
+    summary = algorithm(config.algo).summary
+    for line in summary(meta) if summary is not None else [
+            f"trained {meta['algo']} ({meta['net']} net, {meta['obs']} obs) for {meta['steps']} steps "
+            f"({meta['steps_per_second']} steps/s)"]:
+        print(line)
     print(f"  wall time {meta['wall_seconds']:.0f} s")
     if meta["final_evaluation"]:
         ev = meta["final_evaluation"]

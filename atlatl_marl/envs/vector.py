@@ -43,6 +43,7 @@ from atlatl_marl.envs.lockstep import (OBSERVATION_CODES, OUT_DONE, OUT_ILLEGAL,
                                        Frames, Geometry, VecSettings, new_env_state, new_step_buffers, vec_masks,
                                        vec_reset, vec_step)
 from atlatl_marl.envs.single_agent import INTERFACES, SingleAgentEnv
+from atlatl_marl.split import split_evenly
 from policies.registry import echo, lockstep_opponent
 
 try:  # SB3 is an optional dependency (the ``learn`` extra)
@@ -322,11 +323,6 @@ class AtlatlVecEnv(_CompiledGamesVecEnv):
 
     def get_attr(self, attr_name: str, indices=None) -> list[Any]:
         return [self._attribute(attr_name, k) for k in _indices(indices, self.num_envs)]
-
-
-def split_evenly(total: int, parts: int) -> list[int]:
-    """``total`` split into ``parts`` counts as equal as can be, the first ones one larger."""
-    return [total // parts + (i < total % parts) for i in range(parts)]
 
 
 class MixedSizesVecEnv(_CompiledGamesVecEnv):

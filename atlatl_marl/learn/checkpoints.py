@@ -26,7 +26,6 @@ import functools
 import json
 import os
 from contextlib import contextmanager
-from dataclasses import asdict
 
 from atlatl_marl.errors import UsageError
 from atlatl_marl.files import atomic_write, atomic_write_json, check_zip, open_regular, read_json_file
@@ -35,7 +34,6 @@ from atlatl_marl.learn.config import TrainConfig
 RUN_FILE = "run.json"
 MODEL_FILE = "model.pt"
 METADATA_FILE = "model.json"
-LAST_ROUND_MODEL_FILE = "last-round.pt"
 CHECKPOINT_DIR = "checkpoints"
 LATEST_FILE = "latest.json"
 TENSORBOARD_DIR = "tb"
@@ -115,7 +113,7 @@ def holding_run_folder(train):
 
 def write_run_config(config: TrainConfig) -> None:
     """``run.json``: the configuration of the run in ``config.out``."""
-    _write_json(os.path.join(config.out, RUN_FILE), asdict(config))
+    _write_json(os.path.join(config.out, RUN_FILE), config.saved())
 
 
 @contextmanager
@@ -171,7 +169,9 @@ class Checkpointer:
 
     The buffer is saved in chunks: each checkpoint writes only the rows added since the last
     one, and names the chunks it depends on, so a chunk written after it is ignored on resume.
-    Everything is read back with ``torch.load(weights_only=True)`` and ``np.load(allow_pickle=False)``.
+    An algorithm may keep tensors of its own in each checkpoint (``save(..., tensors=)``); the
+    restored ones are :attr:`tensors`. Everything is read back with
+    ``torch.load(weights_only=True)`` and ``np.load(allow_pickle=False)``.
     """
 
     def __init__(self, out: str):
@@ -179,6 +179,7 @@ class Checkpointer:
         os.makedirs(self.dir, exist_ok=True)
         self.chunks: list[dict] = []  # {"file", "start", "stop"} rows of the buffer
         self.rows_saved = 0
+        self.tensors: dict = {}  # name -> state dict, of the checkpoint restored
 
     def latest(self) -> dict | None:
         path = os.path.join(self.dir, LATEST_FILE)
@@ -193,7 +194,7 @@ class Checkpointer:
                 raise ValueError("a checkpoint name with a folder in it")
             return latest
 
-    def save(self, model, extra: dict) -> str:
+    def save(self, model, extra: dict, tensors: dict | None = None) -> str:
         import numpy as np
         import torch
 
@@ -217,7 +218,7 @@ class Checkpointer:
             "n_calls": int(getattr(model, "_n_calls", 0)), "n_updates": int(getattr(model, "_n_updates", 0)),
             "episode_num": int(getattr(model, "_episode_num", 0)),
             "policy": model.policy.state_dict(), "optimizer": model.policy.optimizer.state_dict(),
-            "extra": json.dumps(extra),
+            "extra": json.dumps(extra), "tensors": tensors or {},
         }
         atomic_write(os.path.join(self.dir, name), lambda f: torch.save(payload, f))
         _write_json(os.path.join(self.dir, LATEST_FILE),
@@ -259,6 +260,7 @@ class Checkpointer:
             model._n_calls = int(payload["n_calls"])
         model._n_updates = int(payload["n_updates"])
         model._episode_num = int(payload["episode_num"])
+        self.tensors = dict(payload.get("tensors") or {})  # none in a checkpoint of an earlier version
         return json.loads(payload["extra"])
 
     def _load_buffer(self, model, latest: dict) -> None:

@@ -1,38 +1,43 @@
 """The training run's configuration, declared once: :class:`TrainConfig`.
 
-Each field says everything about itself in ``dataclasses.field(metadata=...)``, built with
-:func:`setting`: its help text, its choices, its command-line flags, its bounds, and whether it
-is a hyperparameter (listed in ``model.json``), whether its preset gives it, whether a sweep
-passes it on. The ``atlatl train`` command builds its options from these fields, and the sweep
-takes the training settings marked ``sweep=True`` as its own (see
-:func:`atlatl_marl.sweep.config.with_training_settings`), so a setting is declared once, here.
-Errors name the settings as the caller knows them (:class:`SettingError`: field names here,
-flags on the command line). Nothing here imports torch or the command line.
+A run's settings are the core every run has (:class:`CoreSettings`, here: the board, the
+observation, the network, the env, the clock, the bookkeeping) and the sections of the learning
+algorithms (each declared in its own module: :mod:`.dqn`, :mod:`.ppo`, :mod:`.teacher`, and the
+gradient settings they share, :class:`~atlatl_marl.learn.algorithms.ReturnSettings`).
+TrainConfig takes them all in as one flat set of keyword arguments, so the command line, the
+sweep and the presets name every setting the same way, but a run records only the sections its
+algorithm uses (:meth:`TrainConfig.saved`, :meth:`TrainConfig.hyperparameters`). Each field
+describes itself (:func:`atlatl_marl.settings.setting`); ``atlatl train`` builds its options
+from them, and the sweep takes the ones marked ``sweep=True`` as its own. Nothing here imports
+torch or the command line.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import os
-from dataclasses import MISSING, dataclass, fields
-from typing import Callable
+from dataclasses import MISSING, asdict, dataclass, fields
 
+from atlatl_marl import observations as obs_module
 from atlatl_marl.engine.hexgrid import MAX_MAP_SIDE
 from atlatl_marl.engine.source import require_one_source
-from atlatl_marl.errors import UsageError
+from atlatl_marl.learn.algorithms import MAX_BATCH, MAX_STEPS, ReturnSettings, algorithm, algorithm_names
+from atlatl_marl.learn.dqn import MASKED_DQN, DQNSettings
+from atlatl_marl.learn.model_file import MAX_FRAME_STACK
+from atlatl_marl.learn.ppo import PPOSettings
+from atlatl_marl.learn.teacher import NO_TEACHER, TEACHER_ALGORITHM, TeacherSettings
+from atlatl_marl.settings import SettingError, check_settings, setting
 
-ALGOS = ("dqn", "masked-dqn", "maskable-ppo")
 VEC_ENVS = ("auto", "lockstep", "dummy")
-#: MaskablePPO's passes over each rollout (sb3-contrib's default, which training keeps).
-PPO_EPOCHS = 10
 #: Named sets of the settings that differ between ways of training; a field left at None takes
-#: its preset's value. ``paper`` is the paper's DQN exactly (one env, an update every 4 steps,
+#: its preset's value. ``search`` is the teacher algorithm: its network fitted to a flat Monte-Carlo
+#: search's decisions in rounds (its DQN settings serve a run that goes on with ``--steps``).
+#: ``paper`` is the paper's DQN exactly (one env, an update every 4 steps,
 #: epsilon over the whole run, its residual network). ``lockstep`` spends a CPU's time on
 #: learning: masked DQN over 64 games stepped in one compiled call and acted in one forward
 #: pass, one batch-64 update per 16 decisions, epsilon over the first fifth of the run, the small
 #: network (docs/learning.md has the comparison that chose it).
 PRESETS = {
-    "search": dict(algo="masked-dqn", net="small", steps=0, n_envs=64, vec_env="auto", buffer_size=300_000,
+    "search": dict(algo="teacher", net="small", steps=0, n_envs=64, vec_env="auto", buffer_size=300_000,
                    learning_starts=5_000, exploration_fraction=0.2, train_freq=1, gradient_steps=4, ppo_n_steps=128,
                    checkpoint_every=100_000, eval_every=50_000, teacher="flat-mc:rollouts=32",
                    teacher_labels=96_000, teacher_rounds=6, teacher_updates=800, teacher_pool=400_000, interface="free"),
@@ -58,23 +63,6 @@ PRESETS_BY_SIDE = {
                (*SEARCH_MIXED_SIDES, dict(teacher="flat-mc:rollouts=8", teacher_labels=840_000, teacher_rounds=12,
                                           teacher_updates=2000, teacher_pool=900_000))),
 }
-def run_buffer(buffer_size: int, steps: int) -> int:
-    """The replay buffer a run of ``steps`` allocates and records: no larger than the run, since a
-    larger one never fills, and at least one row."""
-    return max(1, min(buffer_size, steps))
-
-
-#: The teacher setting that means none.
-NO_TEACHER = "none"
-#: Most labels a run collects, rounds it makes and labels it keeps: a pool of 2M local
-#: observations is 3.5 GB of float16.
-MAX_TEACHER_LABELS = 10**8
-MAX_TEACHER_ROUNDS = 10_000
-MAX_TEACHER_POOL = 2_000_000
-#: Most torch threads chosen by default.
-MAX_DEFAULT_THREADS = 4
-
-
 def preset_values(preset: str, sides=None) -> dict:
     """The settings ``preset`` gives a run on generated boards of the sides ``sides`` (an
     iterable of ints; None: a scenario file), :data:`PRESETS_BY_SIDE` included."""
@@ -86,29 +74,8 @@ def preset_values(preset: str, sides=None) -> dict:
     return values
 
 
-def _as_field(name: str, value=MISSING) -> str:
-    return name if value is MISSING else f"{name}={value}"
-
-
-class SettingError(UsageError):
-    """A usage error about settings, in the caller's terms: ``str()`` names them as fields
-    (``steps=1280``), :meth:`in_terms` as the caller's own names for them (the command line's
-    ``--steps 1280``).
-
-    ``describe(name)`` writes the message; ``name(field)`` or ``name(field, value)`` names a
-    setting (with its value)."""
-
-    def __init__(self, describe: Callable[[Callable], str]):
-        self.describe = describe
-        super().__init__(describe(_as_field))
-
-    def in_terms(self, names: dict) -> str:
-        """The message with each setting named by ``names`` (field -> name, e.g. its flag)."""
-        def name(field: str, value=MISSING) -> str:
-            shown = names.get(field, field)
-            return shown if value is MISSING else (f"{shown} {value}" if shown.startswith("-") else f"{shown}={value}")
-
-        return self.describe(name)
+#: Most torch threads chosen by default.
+MAX_DEFAULT_THREADS = 4
 
 
 def default_threads() -> int:
@@ -125,104 +92,13 @@ def positive_minutes(text: str) -> float:
     return value
 
 
-#: Bounds on the numbers of a run that reach memory or time, far above what any run here needs:
-#: 10^10 steps is months of training; 1024 lockstep games and a 10M-transition buffer are already
-#: tens of GB for the global observation at L = 12; 65,536 is SB3's largest sensible batch.
-MAX_STEPS = 10**10
+#: Most games of a run: 1024 lockstep games are already tens of GB of observations for the
+#: global observation at L = 12, with a large replay buffer.
 MAX_ENVS = 1024
-MAX_BUFFER = 10_000_000
-MAX_BATCH = 65_536
-#: Frames a run may stack: the paper stacks none; a model file may hold no more (learn/model_file.py).
-MAX_FRAME_STACK = 32
-#: The longest n-step window: gamma ** 20 is below a quarter at the paper's gamma.
-MAX_N_STEP = 20
 MAX_EVAL_GAMES = 10**7
 #: A run's seed, with room for the offsets added to it (evaluation games, resumed envs) below
 #: the 2^32 that SB3's and numpy's legacy seeding accept.
 MAX_SEED = 2**31 - 1
-#: How a warm start fits the Q-network to the demonstrations (see learn/warm_start.py).
-IMITATION_TARGETS = ("ranking", "returns")
-#: How learning from a teacher fits the network (see learn/teacher.py).
-TEACHER_LOSSES = ("action", "values", "both", "soft")
-
-
-def setting(*flags: str, default=MISSING, default_factory=MISSING, help: str | None = None,
-            choices: tuple | None = None, metavar: str | None = None, parse=None, minimum: int | None = None,
-            maximum: float | None = None, cli_default=MISSING, group: str | None = None, hyperparameter: bool = False,
-            invocation: bool = False, preset: bool = False, sweep: bool = False, **extra):
-    """A config field and its description, all of it in the field's ``metadata``.
-
-    ``flags``: its command-line option strings (none: not on the command line). ``help``,
-    ``choices``, ``metavar``: as for an option of Python's parser. ``parse``: turns the option's text into the value
-    (raising ValueError with a one-line message); by default the field's type. ``minimum``,
-    ``maximum``: the smallest and largest values allowed (checked by :func:`check_settings` and
-    on the command line); a maximum keeps a number that reaches memory or time bounded.
-    ``cli_default``: the option's default where it is not the field's. ``group``: fields of one
-    group are mutually exclusive options, and take their defaults when none is given; the group
-    ``"scenario"`` (fields ``size`` and ``scenario``) is the shared ``--size L | --scenario FILE``.
-    A boolean field is a switch (``--no-x`` for one that defaults to True). ``hyperparameter``:
-    listed among the run's hyperparameters. ``invocation``: a setting of this invocation, not of
-    the run (``--resume`` takes it from the command line, not from the saved run). ``preset``:
-    left out (None), the preset's value (:data:`PRESETS`, :data:`PRESETS_BY_SIDE`); the field's type is the value's after
-    that. ``sweep``: ``atlatl sweep`` takes it too, and passes it on to every training cell.
-    """
-    if preset:
-        default = None
-    meta = {"flags": tuple(flags), "help": help, "choices": choices, "metavar": metavar, "parse": parse,
-            "minimum": minimum, "maximum": maximum, "group": group, "hyperparameter": hyperparameter, "invocation": invocation,
-            "preset": preset, "sweep": sweep, **extra}
-    if cli_default is not MISSING:
-        meta["cli_default"] = cli_default
-    return dataclasses.field(default=default, default_factory=default_factory, metadata=meta)
-
-
-def field_default(cls, name: str):
-    """The default value of ``cls``'s field ``name`` (MISSING when it has none)."""
-    f = {f.name: f for f in fields(cls)}[name]
-    if f.default is not MISSING:
-        return f.default
-    if f.default_factory is not MISSING:
-        return f.default_factory()
-    return MISSING
-
-
-def derived(cls, name: str, *flags: str, **overrides):
-    """A field of another config that is ``cls``'s field ``name``: the same description
-    (flags, choices, bounds, help, default), with ``overrides`` and ``flags`` replacing parts.
-    Its metadata names the source field (``"source_field"``). For a setting the other config
-    renames or gives another default; one it takes as it is needs only ``sweep=True`` here."""
-    source = {f.name: f for f in fields(cls)}[name]
-    meta = dict(source.metadata)
-    if flags:
-        meta["flags"] = tuple(flags)
-    default = overrides.pop("default", MISSING)
-    if default is MISSING:
-        default = field_default(cls, name)
-    else:
-        meta["preset"] = False  # a default of its own, not the preset's
-    unknown = set(overrides) - set(meta) - {"cli_default"}
-    if unknown:
-        raise TypeError(f"unknown setting description(s) {sorted(unknown)}")
-    meta.update(overrides, source_field=name, sweep=False)
-    return dataclasses.field(default=default, metadata=meta)
-
-
-def check_settings(config) -> None:
-    """SettingError unless every field of ``config`` is within its declared choices and bounds
-    (None is a setting left out, to be filled elsewhere)."""
-    for f in fields(config):
-        value = getattr(config, f.name)
-        if value is None:
-            continue
-        choices, minimum, maximum = (f.metadata.get(k) for k in ("choices", "minimum", "maximum"))
-        name = f.name
-        if choices is not None and value not in choices:
-            raise SettingError(lambda n: f"{n(name)} must be one of {', '.join(map(str, choices))}, got {value!r}")
-        if minimum is not None and value < minimum:
-            raise SettingError(lambda n: f"{n(name)} must be at least {minimum}, got {value}")
-        if maximum is not None and value > maximum:
-            raise SettingError(lambda n: f"{n(name)} must be at most {maximum}, got {value}")
-
 
 def parse_sizes(text: str) -> tuple:
     """``"3-12"``, ``"3,5,8"``, ``"3..5 8"``: the sorted board sizes named."""
@@ -231,7 +107,7 @@ def parse_sizes(text: str) -> tuple:
         for part in text.replace(",", " ").split():
             if "-" in part or ".." in part:
                 a, b = part.replace("..", "-").split("-")
-                if not 3 <= int(a) <= int(b) <= MAX_MAP_SIDE:  # before the range is built (3-10**8 was 5 GB)
+                if not 3 <= int(a) <= int(b) <= MAX_MAP_SIDE:  # before the range is built, which may be huge
                     raise ValueError(part)
                 out.extend(range(int(a), int(b) + 1))
             else:
@@ -253,30 +129,40 @@ def check_sizes(sizes) -> tuple:
     return tuple(out)
 
 
+
+
+def observation_names() -> tuple:
+    """The observations ``--obs`` takes: the observations' registry, as it is when asked."""
+    return tuple(obs_module.OBSERVATIONS)
+
+
 @dataclass(kw_only=True)
-class TrainConfig:
-    """Everything a run depends on (saved as ``run.json``). The fields are in the order the
-    command line lists them."""
+class CoreSettings:
+    """The settings every run has, whatever its algorithm."""
 
     size: int | None = setting(default=3, group="scenario", minimum=3, help="the paper's generated L x L boards")
     sizes: tuple | None = setting("--mixed-sizes", default=None, parse=parse_sizes, metavar="SIZES",
                                   help="train one model on generated boards of all these sizes at once, e.g. 3-5 "
-                                       "(the local observation and the lockstep env; the games are split evenly "
-                                       "among the sizes, and evaluations play --size)")
+                                       "(an observation of one shape on every board, such as local, and the "
+                                       "lockstep env; the games are split evenly among the sizes, and "
+                                       "evaluations play --size)")
     scenario: str | None = setting(default=None, group="scenario", help="one Atlatl .scn scenario file")
     preset: str = setting("--preset", default="search", choices=tuple(PRESETS),
                           sweep=True,
-                          help="where the settings left out come from: search (learn from a flat "
-                               "Monte-Carlo search's labels, expert iteration, no DQN after), lockstep "
+                          help="where the settings left out come from: search (the teacher algorithm: "
+                               "learn from a flat Monte-Carlo search's labels, no DQN after), lockstep "
                                "(masked DQN over 64 lockstep envs, one update per 16 steps) or paper (the "
                                "paper's DQN, unchanged); each such option lists every preset's value")
-    obs: str = setting("--obs", default="local", choices=("local", "global"), help="observation")
+    obs: str = setting("--obs", default="local", choices=observation_names,
+                       help="observation (any of the observations' registry, atlatl_marl.observations)")
     net: str = setting("--net", preset=True, choices=("paper", "small"), help="network")
-    algo: str = setting("--algo", preset=True, choices=ALGOS,
-                        help="dqn is the paper's; masked-dqn masks greedy, exploration and target")
+    algo: str = setting("--algo", preset=True, choices=algorithm_names,
+                        help="the learning algorithm (any of the registry's, atlatl_marl.learn.algorithms): "
+                             "teacher fits the network to a teacher's decisions (expert iteration); dqn is the "
+                             "paper's; masked-dqn masks greedy, exploration and target; maskable-ppo is sb3-contrib's")
     steps: int = setting("--steps", preset=True, minimum=0, maximum=MAX_STEPS,
-                         help="learner decisions to train for (after the teacher, if any; 0: none, the teacher's "
-                              "network as it is)")
+                         help="learner decisions to train for (teacher: masked-DQN steps after its rounds; 0: "
+                              "none, the teacher's network as it is)")
     seed: int = setting("--seed", default=0, minimum=0, maximum=MAX_SEED, help="seed of the run")
     learner: str = setting("--learner", default="blue", choices=("blue", "red"), help="learner's faction")
     opponent: str = setting("--opponent", default="pass-agg", help="opponent policy name")
@@ -294,78 +180,8 @@ class TrainConfig:
                            help="lockstep: all games in one compiled call (a built-in opponent, no "
                            "frame stacking); dummy: SB3's DummyVecEnv of single-agent envs; "
                            "auto: lockstep where it can")
-    learning_rate: float = setting("--lr", default=2e-4, minimum=1e-12, maximum=1.0, hyperparameter=True, help="learning rate")
-    buffer_size: int = setting("--buffer", preset=True, minimum=1, maximum=MAX_BUFFER, hyperparameter=True,
-                               help="replay buffer size (capped at --steps)")
-    learning_starts: int = setting("--learning-starts", preset=True, minimum=0, hyperparameter=True,
-                                   help="random steps before the first update")
-    batch_size: int = setting("--batch-size", default=64, minimum=1, maximum=MAX_BATCH, hyperparameter=True, help="minibatch size")
-    gamma: float = setting("--gamma", default=0.93, minimum=0.0, maximum=1.0, hyperparameter=True, help="discount factor")
-    n_step: int = setting("--n-step", sweep=True, default=1, metavar="N", minimum=1, maximum=MAX_N_STEP, hyperparameter=True,
-                          help="DQN's TD target sums N rewards of the game before the target network's "
-                               "value, discounted by gamma ** N (n-step returns; 1: the one-step target)")
-    target_update_interval: int = setting("--target-update", default=1000, minimum=1, hyperparameter=True,
-                                          help="steps between target network updates")
-    exploration_initial_eps: float = setting("--initial-eps", sweep=True, default=1.0, minimum=0.0, maximum=1.0, hyperparameter=True,
-                                             help="initial epsilon")
-    exploration_fraction: float = setting("--exploration-fraction", preset=True, minimum=0.0, maximum=1.0, hyperparameter=True,
-                                          help="share of the run over which epsilon decays")
-    exploration_final_eps: float = setting("--final-eps", default=0.01, minimum=0.0, maximum=1.0, hyperparameter=True, help="final epsilon")
-    demonstrations: int = setting("--demonstrations", sweep=True, default=0, minimum=0, maximum=MAX_BUFFER, hyperparameter=True,
-                                  help="Pass-Agg decisions the DQN's Q-network first learns to imitate (0: none; "
-                                       "see learn/warm_start.py)")
-    imitation_updates: int = setting("--imitation-updates", default=2000, minimum=1, maximum=MAX_STEPS,
-                                     hyperparameter=True, help="supervised minibatches of the warm start")
-    imitation: str = setting("--imitation", sweep=True, default="ranking", choices=IMITATION_TARGETS, hyperparameter=True,
-                             help="how the warm start fits the Q-network: rank Pass-Agg's action first, or fit "
-                                  "its Q-value to the return that followed, with a margin over the others")
-    imitation_weight: float = setting("--imitation-weight", sweep=True, default=0.0, minimum=0.0, maximum=1000.0,
-                                      hyperparameter=True,
-                                      help="keep the warm start's margin loss on Pass-Agg's decisions in every "
-                                           "masked-DQN update, with this weight (DQfD's lambda; 0: off)")
-    imitation_decay_steps: int = setting("--imitation-decay-steps", sweep=True, default=0, minimum=0, maximum=MAX_STEPS,
-                                         hyperparameter=True,
-                                         help="lower the kept loss's weight linearly to zero over this many "
-                                              "steps (0: keep it fixed)")
-    teacher: str = setting("--teacher", preset=True, sweep=True, metavar="SPEC", hyperparameter=True,
-                           help="first learn from this policy's decisions, rounds of collect-label-fit "
-                                "(expert iteration): any policy spec, e.g. flat-mc:rollouts=32, pass-agg, "
-                                "model:PATH; none: no teacher (see learn/teacher.py)")
-    teacher_labels: int = setting("--teacher-labels", preset=True, sweep=True, minimum=0, maximum=MAX_TEACHER_LABELS,
-                                  hyperparameter=True, help="decisions the teacher labels over all rounds")
-    teacher_rounds: int = setting("--teacher-rounds", preset=True, sweep=True, minimum=1, maximum=MAX_TEACHER_ROUNDS,
-                                  hyperparameter=True,
-                                  help="collect-label-fit rounds; the teacher plays the first, the learner the others")
-    teacher_updates: int = setting("--teacher-updates", preset=True, sweep=True, minimum=0, maximum=MAX_STEPS, hyperparameter=True,
-                                   help="minibatches fitted to the labels in each round")
-    teacher_loss: str = setting("--teacher-loss", sweep=True, default="soft", choices=TEACHER_LOSSES, hyperparameter=True,
-                                help="fit the teacher's action (cross-entropy), its per-action values where it has "
-                                     "them (flat-mc: regression of centred values), both, or soft: cross-entropy "
-                                     "onto the softmax of its values, so near-ties count as ties")
-    teacher_temperature: float = setting("--teacher-temperature", sweep=True, default=0.3, minimum=0.001, maximum=1000.0, metavar="T",
-                                         hyperparameter=True,
-                                         help="soft loss: the softmax's temperature, in units of the spread of "
-                                              "the teacher's centred values")
-    teacher_pool: int = setting("--teacher-pool", preset=True, sweep=True, minimum=1, maximum=MAX_TEACHER_POOL,
-                                hyperparameter=True, help="labels kept to fit on (the newest)")
-    teacher_average: int = setting("--teacher-average", sweep=True, default=0, minimum=0, maximum=MAX_TEACHER_ROUNDS,
-                                   metavar="ROUNDS", hyperparameter=True,
-                                   help="end with the mean of the network's weights after each of the last ROUNDS "
-                                        "rounds (0: the last round's own); collection plays the network itself")
-    teacher_workers: int = setting("--teacher-workers", default_factory=lambda: max(1, (os.cpu_count() or 1) - 1),
-                                   minimum=0, maximum=256, invocation=True,
-                                   help="processes that collect labels while the network fits (0: in this "
-                                        "process, in turn); the labels do not depend on it")
-    train_freq: int = setting("--train-freq", preset=True, minimum=1, hyperparameter=True,
-                              help="env steps (of all games together) between updates")
-    gradient_steps: int = setting("--gradient-steps", preset=True, minimum=1, maximum=MAX_BATCH, hyperparameter=True,
-                                  help="gradient steps per update")
     net_arch: list = setting(default_factory=lambda: [64, 64], hyperparameter=True,
                              help="hidden layers of the head")
-    # MaskablePPO's rollout length per env (its other settings are sb3-contrib's defaults)
-    ppo_n_steps: int = setting("--ppo-n-steps", preset=True, minimum=1, maximum=MAX_STEPS, hyperparameter=True,
-                               help="MaskablePPO's rollout length per env")
-    # bookkeeping
     checkpoint_every: int = setting("--checkpoint-every", preset=True, minimum=0,
                                     help="steps (0: never)")
     eval_every: int = setting("--eval-every", preset=True, minimum=0, help="steps (0: never)")
@@ -382,45 +198,82 @@ class TrainConfig:
     tensorboard: bool = setting("--no-tensorboard", default=True, help="write no TensorBoard logs")
     progress: bool = setting("--no-progress", default=True, invocation=True, help="no progress bar")
 
+
+def upgraded_settings(data: dict) -> dict:
+    """A ``run.json`` of any version as this version's settings. A DQN run with a teacher is the
+    teacher algorithm (runs saved before the teacher was an algorithm of its own say so);
+    SettingError, one line, for the one such run this version cannot go on with (a teacher
+    followed by the paper's unmasked DQN); the settings of sections its
+    algorithm does not use are dropped."""
+    data = dict(data)
+    teacher = data.get("teacher")
+    if data.get("algo") in ("dqn", "masked-dqn") and teacher not in (None, NO_TEACHER):
+        if data["algo"] == "dqn" and data.get("steps"):
+            raise SettingError(lambda n: f"this run learned from {n('teacher', teacher)} and then by unmasked "
+                                         f"{n('algo', 'dqn')}; this version's teacher goes on with masked DQN "
+                                         "only, so the run cannot be resumed: start it again")
+        data["algo"] = "teacher"
+    try:
+        used = TrainConfig.settings_of(data.get("algo", MISSING), data)
+    except KeyError:
+        return data  # an unknown algorithm: the config names it
+    sectioned = {f.name for section in SECTIONS for f in fields(section)}
+    return {k: v for k, v in data.items() if k in used or k not in sectioned}
+
+
+#: The algorithm sections TrainConfig takes in (a registered algorithm's own must be one of them,
+#: or hold only settings of these).
+SECTIONS = (ReturnSettings, DQNSettings, PPOSettings, TeacherSettings)
+
+
+@dataclass(kw_only=True)
+class TrainConfig(TeacherSettings, PPOSettings, DQNSettings, ReturnSettings, CoreSettings):
+    """Everything a run depends on (``run.json`` holds the core and its algorithm's sections).
+    The fields are in the order the command line lists them."""
+
     def __post_init__(self):
+        chosen = self.algo is not None
+        if not chosen and self.teacher not in (None, NO_TEACHER):
+            self.algo = TEACHER_ALGORITHM  # a teacher given: the algorithm that learns from one
         if self.preset not in PRESETS:
             raise SettingError(lambda n: f"{n('preset')} must be one of {', '.join(PRESETS)}, got {self.preset!r}")
         for name, value in preset_values(self.preset, self.board_sides()).items():
             if getattr(self, name) is None:
                 setattr(self, name, value)
+        if not chosen and self.teacher == NO_TEACHER and self.algo == TEACHER_ALGORITHM:
+            self.algo = MASKED_DQN  # the search preset told to do without its teacher: masked DQN alone
         require_one_source(self.size, self.scenario)
         if self.sizes is not None:
-            try:  # a saved list, sorted and checked
-                self.sizes = check_sizes(self.sizes)
-            except ValueError as e:
-                reason = str(e)  # the lambda outlives the except clause, which unbinds e
-                raise SettingError(lambda n: f"{n('sizes')}: {reason}") from None
-            if self.scenario is not None or self.obs != "local" or self.vec_env == "dummy" or len(self.sizes) < 2:
-                raise SettingError(lambda n: f"{n('sizes')} takes two or more generated sizes, with the local "
-                                             f"observation and the lockstep env (no {n('scenario')}, "
-                                             f"{n('obs', 'global')} or {n('vec_env', 'dummy')})")
-            if self.n_envs < len(self.sizes):
-                raise SettingError(lambda n: f"{n('sizes', ','.join(map(str, self.sizes)))} needs at least "
-                                             f"{len(self.sizes)} games ({n('n_envs')})")
-        if self.imitation_weight and (not self.demonstrations or self.algo != "masked-dqn"):
-            raise SettingError(lambda n: f"{n('imitation_weight')} keeps a masked-DQN warm start's loss: it needs "
-                                         f"{n('demonstrations')} and {n('algo', 'masked-dqn')}")
-        if self.n_step > 1 and self.algo == "maskable-ppo":
-            raise SettingError(lambda n: f"{n('n_step')} sets DQN's TD target: use {n('algo', 'masked-dqn')} or dqn")
-        if self.imitation_decay_steps and not self.imitation_weight:
-            raise SettingError(lambda n: f"{n('imitation_decay_steps')} lowers the kept warm-start loss: it needs "
-                                         f"{n('imitation_weight')}")
-        if self.steps == 0 and not self.has_teacher:
-            raise SettingError(lambda n: f"{n('steps', 0)} trains nothing without a {n('teacher')}")
-        if self.has_teacher and (self.algo == "maskable-ppo" or self.frame_stack != 1 or not self.teacher_labels):
-            raise SettingError(lambda n: f"{n('teacher')} fits a DQN's Q-network to labels: it needs "
-                                         f"{n('algo', 'masked-dqn')} or dqn, {n('frame_stack', 1)} and "
-                                         f"{n('teacher_labels')} above 0")
+            self._check_sizes()
         check_settings(self)
-        if self.teacher_average > (self.teacher_rounds if self.has_teacher else 0):
-            raise SettingError(lambda n: f"{n('teacher_average')} averages the teacher's last rounds: it needs a "
-                                         f"{n('teacher')} and at most {n('teacher_rounds')} rounds")
-        self.buffer_size = run_buffer(self.buffer_size, self.steps)
+        for section in SECTIONS:
+            section.check_section(self)
+        algorithm(self.algo).check(self)
+
+    def _check_sizes(self) -> None:
+        try:  # a saved list, sorted and checked
+            self.sizes = check_sizes(self.sizes)
+        except ValueError as e:
+            reason = str(e)  # the lambda outlives the except clause, which unbinds e
+            raise SettingError(lambda n: f"{n('sizes')}: {reason}") from None
+        if self.scenario is not None or self.vec_env == "dummy" or len(self.sizes) < 2:
+            raise SettingError(lambda n: f"{n('sizes')} takes two or more generated sizes, with the lockstep env "
+                                         f"(no {n('scenario')} or {n('vec_env', 'dummy')})")
+        if self.obs in obs_module.OBSERVATIONS and len({self._shape_on(s) for s in (self.sizes[0], self.sizes[-1])}) > 1:
+            raise SettingError(lambda n: f"{n('sizes')} takes an observation of one shape on every board, such as "
+                                         f"the local observation (not {n('obs', self.obs)})")
+        if self.n_envs < len(self.sizes):
+            raise SettingError(lambda n: f"{n('sizes', ','.join(map(str, self.sizes)))} needs at least "
+                                         f"{len(self.sizes)} games ({n('n_envs')})")
+
+    def _shape_on(self, size: int) -> tuple:
+        """The observation's shape on a generated board of side ``size``."""
+        import numpy as np
+
+        from atlatl_marl.engine.source import ScenarioSource
+
+        game = ScenarioSource.of(size=size).game_for(np.random.default_rng(0))
+        return tuple(obs_module.OBSERVATIONS[self.obs][1](game))
 
     def board_sides(self) -> tuple | None:
         """The generated boards' sides (None: a scenario file; before the checks of
@@ -436,27 +289,67 @@ class TrainConfig:
     def has_teacher(self) -> bool:
         return self.teacher != NO_TEACHER
 
+    def uses_section(self, section, algo=MISSING) -> bool:
+        """Whether a run of this config (or of the algorithm ``algo``) uses the settings section."""
+        return section in algorithm(self.algo if algo is MISSING else algo).sections_of(self)
+
+    @staticmethod
+    def settings_of(algo: str, data=None) -> set:
+        """The names of the settings a run of ``algo`` records (the core's and its sections'),
+        for the saved settings ``data`` (a dict; None: the algorithm's default sections)."""
+        chosen = algorithm(algo)
+        probe = _Saved(data or {})
+        return {f.name for f in fields(CoreSettings)} | chosen.setting_names(probe)
+
     @property
     def updates_planned(self) -> int:
-        """About the gradient updates a run of this config makes (DQN: none before
-        ``learning_starts``; SB3 may make one update more)."""
-        if self.algo == "maskable-ppo":  # each rollout: PPO_EPOCHS passes over it in minibatches
-            rollout = self.ppo_n_steps * self.n_envs
-            return self.steps // rollout * PPO_EPOCHS * -(-rollout // self.batch_size)
-        per_update = self.train_freq * self.n_envs
-        return max(0, self.steps - self.learning_starts) // per_update * self.gradient_steps
+        """About the gradient updates a run of this config makes (see each algorithm's)."""
+        planned = algorithm(self.algo).extra.get("updates_planned")
+        return planned(self) if planned else 0
 
     @classmethod
     def from_dict(cls, data: dict) -> "TrainConfig":
-        """The config of saved settings (``run.json``); SettingError for a setting this version
-        does not know (a newer tool's run, or a damaged file), rather than dropping it."""
+        """The config of saved settings (``run.json``, of this version or an earlier one);
+        SettingError for a setting this version does not know (a newer tool's run, or a damaged
+        file), rather than dropping it."""
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(data) - known)
         if unknown:
             raise SettingError(lambda n: f"unknown setting(s) {', '.join(map(n, unknown))} (saved by another "
                                          "version of this tool, or damaged)")
-        return cls(**data)
+        return cls(**upgraded_settings(data))
+
+    def saved(self) -> dict:
+        """``run.json``: the core settings and those of the sections the algorithm uses."""
+        used = self.settings_of(self.algo, asdict(self))
+        return {name: value for name, value in asdict(self).items() if name in used}
 
     def hyperparameters(self) -> dict:
         """The learning algorithm's settings (``model.json``'s ``hyperparameters``)."""
-        return {f.name: getattr(self, f.name) for f in fields(self) if f.metadata.get("hyperparameter")}
+        used = self.settings_of(self.algo, asdict(self))
+        return {f.name: getattr(self, f.name) for f in fields(self)
+                if f.metadata.get("hyperparameter") and f.name in used}
+
+
+class _Saved:
+    """Saved settings read as a config's attributes, for an algorithm's ``sections``."""
+
+    def __init__(self, data: dict):
+        self.__dict__.update(data)
+
+    def __getattr__(self, name):
+        return None
+
+
+def option_groups() -> dict:
+    """``{field: title}``: the command line's group of each algorithm section's settings, titled
+    with the algorithms that use them (the core's options stand first, in no group)."""
+    from atlatl_marl.learn.algorithms import ALGORITHMS
+
+    probe = _Saved({"steps": 0})
+    titles = {}
+    for section in SECTIONS:
+        users = [a.name for a in ALGORITHMS.values() if section in a.sections_of(probe)]
+        title = f"{(section.__doc__ or section.__name__).splitlines()[0].rstrip('.')} (--algo {', '.join(users)})"
+        titles.update({f.name: title for f in fields(section)})
+    return titles

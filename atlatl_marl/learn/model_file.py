@@ -23,8 +23,10 @@ from atlatl_marl.engine.hexgrid import MAX_MAP_SIDE
 from atlatl_marl.engine.rules import NUM_ACTIONS_RING1, NUM_ACTIONS_RING2
 from atlatl_marl.errors import AtlatlError
 from atlatl_marl.files import atomic_write, check_zip, display_name, read_bytes, shown
-from atlatl_marl.learn.config import MAX_FRAME_STACK, TrainConfig
+from atlatl_marl.learn.algorithms import ALGORITHMS
 
+#: Frames a run may stack: the paper stacks none; a model file may hold no more.
+MAX_FRAME_STACK = 32
 MODEL_FORMAT = "atlatl-marl-model"
 MODEL_FORMAT_VERSION = 1
 # Bounds of what a model file may ask for (hostile files), each checked before anything is built.
@@ -205,14 +207,16 @@ def _probe(net, config: dict, where: str, device: str) -> None:
 
 # --- export from a training run --------------------------------------------------------------
 
-def model_config(config: TrainConfig, model) -> dict:
-    """The config a model file stores for a training run's SB3 ``model`` (see the module docstring)."""
+def model_config(config, model) -> dict:
+    """The config a model file stores for a training run's SB3 ``model`` (see the module
+    docstring); the activation and the masking are what the run's algorithm says of its network."""
     shape = [int(s) for s in model.observation_space.shape]
+    algorithm = ALGORITHMS[config.algo]
     return {"algo": config.algo, "observation": config.obs, "obs_shape": shape,
             "frame_stack": int(config.frame_stack), "n_actions": int(model.action_space.n),
             "net": config.net, "net_arch": [int(a) for a in config.net_arch],
-            "activation": "tanh" if config.algo == "maskable-ppo" else "relu",
-            "extractor_kwargs": {}, "masked": config.algo != "dqn", "interface": config.interface}
+            "activation": algorithm.activation, "extractor_kwargs": {}, "masked": algorithm.masked,
+            "interface": config.interface}
 
 
 def inference_state_dict(model) -> dict:
@@ -228,7 +232,7 @@ def inference_state_dict(model) -> dict:
     return state
 
 
-def exported_network(config: TrainConfig, model):
+def exported_network(config, model):
     """``(network, config)``: a copy of the training run's acting network, as a model file would
     give it back (:func:`build_network` with the model's current weights, in eval mode)."""
     cfg = model_config(config, model)
@@ -238,7 +242,7 @@ def exported_network(config: TrainConfig, model):
     return net, cfg
 
 
-def export_model(path: str | os.PathLike, config: TrainConfig, model) -> None:
+def export_model(path: str | os.PathLike, config, model) -> None:
     """Write the training run's SB3 ``model`` as a model file."""
     save_model(path, inference_state_dict(model), model_config(config, model))
 

@@ -20,8 +20,6 @@ from typing import Callable
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from atlatl_marl.learn.checkpoints import Checkpointer
-from atlatl_marl.learn.config import TrainConfig
 
 #: Episodes over which the logged training score is averaged.
 SCORE_WINDOW = 100
@@ -132,7 +130,7 @@ class TrainingCallback(BaseCallback):
     the networks agree with each other. ``evaluate(model)`` gives one evaluation's dict.
     """
 
-    def __init__(self, config: TrainConfig, checkpointer: Checkpointer, state: RunState,
+    def __init__(self, config, checkpointer, state: RunState,
                  evaluate: Callable[[object], dict]):
         super().__init__()
         self.config, self.checkpointer, self.state, self.evaluate = config, checkpointer, state, evaluate
@@ -194,4 +192,16 @@ class TrainingCallback(BaseCallback):
             self.bar.close()
 
 
-__all__ = ["RunState", "TrainingCallback", "elapsed", "log", "release_free_memory", "versions"]
+def learn_steps(run, tb_name: str) -> None:
+    """SB3's loop for the steps the run has left, with the run's callback (evaluations,
+    checkpoints, the clock); a run out of time before its first step is marked so."""
+    remaining = run.config.steps - int(run.model.num_timesteps)
+    if remaining > 0 and run.state.out_of_time():
+        run.state.stopped_at_time_limit = True
+    elif remaining > 0:
+        run.model.learn(total_timesteps=remaining,
+                        callback=TrainingCallback(run.config, run.checkpointer, run.state, run.evaluate),
+                        reset_num_timesteps=run.latest is None, tb_log_name=tb_name)
+
+
+__all__ = ["RunState", "TrainingCallback", "elapsed", "learn_steps", "log", "release_free_memory", "versions"]

@@ -12,6 +12,11 @@ run alternates rounds:
    dropped first): cross-entropy onto the teacher's action over the legal ones, and/or
    regression of the legal actions' centred outputs onto the teacher's centred values.
 
+As an algorithm of the registry (:mod:`atlatl_marl.learn.algorithms`) this module is
+``teacher``: its settings section is :class:`TeacherSettings`, its network an SB3 masked DQN's
+Q-network (built as masked DQN builds it, so a run with ``--steps`` goes on to learn by masked
+DQN from the fitted network), and :func:`run` is the rounds, top to bottom.
+
 Collection runs in worker processes over the compiled engine while the main process trains on
 the labels it has (round ``r``'s collection plays the network of round ``r - 1``), so the two
 cores both work. A round's labels are split into a fixed number of chunks, each seeded on its
@@ -22,6 +27,7 @@ as teacher over one round is the warm start of :mod:`atlatl_marl.learn.warm_star
 
 from __future__ import annotations
 
+import copy
 import os
 import time
 from concurrent.futures import Future, ProcessPoolExecutor
@@ -30,7 +36,27 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
-from atlatl_marl.learn.config import TEACHER_LOSSES, TrainConfig
+from atlatl_marl.learn import dqn
+from atlatl_marl.learn.algorithms import MAX_STEPS, Algorithm, ReturnSettings, register_algorithm
+from atlatl_marl.settings import SettingError, setting
+from atlatl_marl.split import split_evenly
+
+TEACHER_ALGORITHM = "teacher"
+#: The teacher setting that means none.
+NO_TEACHER = "none"
+#: How learning from a teacher fits the network (see :func:`teacher_loss`).
+TEACHER_LOSSES = ("action", "values", "both", "soft")
+#: Most labels a run collects, rounds it makes and labels it keeps: a pool of 2M local
+#: observations is 3.5 GB of float16.
+MAX_TEACHER_LABELS = 10**8
+MAX_TEACHER_ROUNDS = 10_000
+MAX_TEACHER_POOL = 2_000_000
+#: With --teacher-average, the last round's own network, kept beside the model's mean.
+LAST_ROUND_MODEL_FILE = "last-round.pt"
+#: The TensorBoard run of the teacher's rounds (its x axis: labels collected), beside SB3's.
+TEACHER_LOG = "TEACHER"
+#: The checkpoint's tensors that hold the running mean of the networks (--teacher-average).
+AVERAGE_TENSORS = "teacher_average"
 
 #: How often a collection worker checks that the run's process is still there.
 PARENT_POLL_SECONDS = 1.0
@@ -45,6 +71,58 @@ TEACHER_BATCH = 256
 TEACHER_LEARNING_RATE = 1e-3
 #: The regression's unit: the spread of the teacher's centred values over the first round.
 MIN_VALUE_SPREAD = 1e-3
+
+
+@dataclass(kw_only=True)
+class TeacherSettings:
+    """The teacher's settings: who teaches, how many labels in how many rounds, how the network
+    is fitted to them."""
+
+    teacher: str = setting("--teacher", preset=True, sweep=True, metavar="SPEC", hyperparameter=True,
+                           help="first learn from this policy's decisions, rounds of collect-label-fit "
+                                "(expert iteration): any policy spec, e.g. flat-mc:rollouts=32, pass-agg, "
+                                "model:PATH; none: no teacher (see learn/teacher.py)")
+    teacher_labels: int = setting("--teacher-labels", preset=True, sweep=True, minimum=0, maximum=MAX_TEACHER_LABELS,
+                                  hyperparameter=True, help="decisions the teacher labels over all rounds")
+    teacher_rounds: int = setting("--teacher-rounds", preset=True, sweep=True, minimum=1, maximum=MAX_TEACHER_ROUNDS,
+                                  hyperparameter=True,
+                                  help="collect-label-fit rounds; the teacher plays the first, the learner the others")
+    teacher_updates: int = setting("--teacher-updates", preset=True, sweep=True, minimum=0, maximum=MAX_STEPS, hyperparameter=True,
+                                   help="minibatches fitted to the labels in each round")
+    teacher_loss: str = setting("--teacher-loss", sweep=True, default="soft", choices=TEACHER_LOSSES, hyperparameter=True,
+                                help="fit the teacher's action (cross-entropy), its per-action values where it has "
+                                     "them (flat-mc: regression of centred values), both, or soft: cross-entropy "
+                                     "onto the softmax of its values, so near-ties count as ties")
+    teacher_temperature: float = setting("--teacher-temperature", sweep=True, default=0.3, minimum=0.001, maximum=1000.0, metavar="T",
+                                         hyperparameter=True,
+                                         help="soft loss: the softmax's temperature, in units of the spread of "
+                                              "the teacher's centred values")
+    teacher_pool: int = setting("--teacher-pool", preset=True, sweep=True, minimum=1, maximum=MAX_TEACHER_POOL,
+                                hyperparameter=True, help="labels kept to fit on (the newest)")
+    teacher_average: int = setting("--teacher-average", sweep=True, default=0, minimum=0, maximum=MAX_TEACHER_ROUNDS,
+                                   metavar="ROUNDS", hyperparameter=True,
+                                   help="end with the mean of the network's weights after each of the last ROUNDS "
+                                        "rounds (0: the last round's own); collection plays the network itself")
+    teacher_workers: int = setting("--teacher-workers", default_factory=lambda: max(1, (os.cpu_count() or 1) - 1),
+                                   minimum=0, maximum=256, invocation=True,
+                                   help="processes that collect labels while the network fits (0: in this "
+                                        "process, in turn); the labels do not depend on it")
+
+    @staticmethod
+    def learns_from_a_teacher(config) -> bool:
+        return config.algo == TEACHER_ALGORITHM
+
+    @staticmethod
+    def check_section(config) -> None:
+        """SettingError for teacher settings that cannot work: a teacher given to an algorithm
+        that learns without one, and an average of more rounds than the run has."""
+        learns = TeacherSettings.learns_from_a_teacher(config)
+        if config.teacher != NO_TEACHER and not learns:
+            raise SettingError(lambda n: f"{n('teacher')} fits a DQN's Q-network to labels: it needs "
+                                         f"{n('algo', TEACHER_ALGORITHM)}")
+        if config.teacher_average > (config.teacher_rounds if learns and config.teacher != NO_TEACHER else 0):
+            raise SettingError(lambda n: f"{n('teacher_average')} averages the teacher's last rounds: it needs a "
+                                         f"{n('teacher')} and at most {n('teacher_rounds')} rounds")
 
 
 class Labels(NamedTuple):
@@ -215,7 +293,7 @@ def _join(parts: list[tuple[Labels, float]]) -> tuple[Labels, float]:
     return Labels(*(np.concatenate(arrays) for arrays in zip(*(p[0] for p in parts)))), sum(p[1] for p in parts)
 
 
-def round_tasks(config: TrainConfig, env_kwargs: dict, round_index: int, labels: int, network, weights) -> list[LabelTask]:
+def round_tasks(config, env_kwargs: dict, round_index: int, labels: int, network, weights) -> list[LabelTask]:
     """The chunks of one round of collection (their seeds depend only on the run and round); with
     mixed sizes, the chunks take the sizes in turn, as many labels of each."""
     from atlatl_marl.envs.vector import split_evenly
@@ -373,67 +451,112 @@ def average_into(average, net, count: int) -> None:
                 kept.copy_(newest[name])
 
 
-def averaged_rounds(config: TrainConfig, rounds_done: int) -> int:
+def averaged_rounds(config, rounds_done: int) -> int:
     """How many rounds' weights the network is the mean of, once ``rounds_done`` rounds are done
     (0: averaging is off, or has not begun)."""
     return max(0, min(config.teacher_average, rounds_done - (config.teacher_rounds - config.teacher_average)))
 
 
-def learn_from_teacher(config: TrainConfig, model, state, env_kwargs: dict, evaluate: Callable[[], dict] | None,
-                       checkpoint: Callable[[], None] | None, log: Callable[[str], None],
-                       record: Callable[[int, dict], None] | None = None) -> dict:
-    """Fit ``model``'s Q-network to ``config.teacher`` over ``config.teacher_rounds`` rounds (see the
-    module's docstring), from the round after ``state.teacher_round`` (a resumed run's: its
-    earlier labels are not kept, and collection goes on with the network as it was saved).
+def check(config) -> None:
+    """SettingError for a teacher run that cannot work."""
+    if config.teacher == NO_TEACHER:
+        if config.steps == 0:
+            raise SettingError(lambda n: f"{n('steps', 0)} trains nothing without a {n('teacher')}")
+        raise SettingError(lambda n: f"{n('algo', TEACHER_ALGORITHM)} needs a {n('teacher')}")
+    if config.frame_stack != 1 or not config.teacher_labels:
+        raise SettingError(lambda n: f"{n('teacher')} fits a DQN's Q-network to labels: it needs "
+                                     f"{n('frame_stack', 1)} and {n('teacher_labels')} above 0")
 
-    ``state`` is the run's :class:`~atlatl_marl.learn.run_loop.RunState` (its clock and deadline,
-    the rounds done; each round's evaluation is appended to its evaluations); ``evaluate()`` plays
-    the current network; ``checkpoint()`` saves the run after a round; ``record(labels, scalars)``
-    keeps each round's figures (TensorBoard). Returns the phase's summary for ``model.json``.
 
-    With ``config.teacher_average`` = K, the network the phase ends with is the mean of its
+def sections(config) -> tuple:
+    """The teacher's settings, and masked DQN's when the run goes on with ``--steps``."""
+    return (TeacherSettings, ReturnSettings, dqn.DQNSettings) if config.steps else (TeacherSettings,)
+
+
+def build(config, env, device: str, tensorboard: str | None = None):
+    """The network to fit: a masked DQN's, so that ``--steps`` can go on from it."""
+    return dqn.build(config, env, device, tensorboard, masked=True)
+
+
+def run(run) -> dict:
+    """The teacher's rounds (:func:`learn_from_teacher`), then masked DQN for ``--steps``."""
+    from atlatl_marl.learn.run_loop import learn_steps
+
+    config, model, state = run.config, run.model, run.state
+    warm_start = None
+    if config.steps and run.latest is None and config.demonstrations:
+        warm_start = dqn.warm_start_model(config, model)
+    elif config.steps and run.latest is not None:
+        dqn.keep_demonstrations(config, model)
+    summary = None
+    if state.teacher_round < config.teacher_rounds and not state.out_of_time():
+        summary = learn_from_teacher(run)
+    if config.steps:
+        learn_steps(run, dqn.MASKED_DQN.upper().replace("-", "_"))
+    return {"warm_start": warm_start, "teacher": summary} if config.steps else {"teacher": summary}
+
+
+def learn_from_teacher(run) -> dict:
+    """Fit the run's Q-network to ``config.teacher`` over ``config.teacher_rounds`` rounds (see
+    the module's docstring), from the round after ``run.state.teacher_round`` (a resumed run's:
+    its earlier labels are not kept, and collection goes on with the network as it was saved).
+    Each round is evaluated (``run.evaluate``), logged, recorded (TensorBoard) and checkpointed.
+    Returns the rounds' summary for ``model.json``.
+
+    With ``config.teacher_average`` = K, the network the run ends with is the mean of its
     weights after each of the last K rounds (stochastic weight averaging, Izmailov et al. 2018):
     one round's fit moves the greedy policy by more than the noise of a 200-game evaluation, and
-    the mean of the late rounds is one of them less the wander. The running mean lives in the
-    target network, which learning from labels does not use and every checkpoint keeps, so a
-    resumed run goes on with it; the last round's evaluation and checkpoint are of the mean, and
-    the last round's own network is kept as ``last-round.pt`` beside the model."""
-    from atlatl_marl.envs.vector import split_evenly
-    from atlatl_marl.learn.checkpoints import LAST_ROUND_MODEL_FILE
+    the mean of the late rounds is one of them less the wander. The mean is kept here, beside
+    the network, and saved in each checkpoint, so a resumed run goes on with it; the last
+    round's evaluation and checkpoint are of the mean, and the last round's own network is kept
+    as ``last-round.pt`` beside the model."""
+    import torch
+
     from atlatl_marl.learn.model_file import inference_state_dict, model_config, save_model
     from atlatl_marl.learn.run_loop import elapsed
 
+    config, model, state, log = run.config, run.model, run.state, run.log
+    evaluate = run.evaluate if config.eval_games else None
     start_round = state.teacher_round
     q_net = model.q_net
     network = model_config(config, model)
-    obs_shape, n_actions = tuple(model.observation_space.shape), int(model.action_space.n)
     per_round = split_evenly(config.teacher_labels, config.teacher_rounds)
     fitter = Fitter(q_net, model.device, config.seed + ROUND_SEED_STRIDE * start_round, config.teacher_loss,
-                     config.teacher_temperature)
+                    config.teacher_temperature)
+    # the running mean of the networks starts as a copy of the untrained one (only its count-1
+    # step, a copy of the first averaged round, reads it); a checkpoint brings its own back
+    average = copy.deepcopy(model.q_net_target)
+    saved_average = (run.checkpointer.tensors or {}).get(AVERAGE_TENSORS) if run.latest is not None else None
+    if saved_average:
+        average.load_state_dict(saved_average)
+    writer = None
+    if run.tensorboard is not None:
+        from torch.utils.tensorboard import SummaryWriter
+
+        writer = SummaryWriter(os.path.join(run.tensorboard, TEACHER_LOG))
     collector = Collector(config.teacher_workers)
-    pool = Labels.empty(obs_shape, n_actions)
+    pool = Labels.empty(tuple(model.observation_space.shape), int(model.action_space.n))
     labelled = 0
     label_seconds = 0.0  # the workers' time collecting, all of them together
-    fitted_once = start_round > 0
+    fitted_once = start_round > 0  # the teacher plays until the network has been fitted once
 
-    def weights():
+    def submit(r: int):
+        """Start round ``r``'s collection (the next round's starts before this round's fit)."""
         if not fitted_once:
-            return None, None  # the teacher plays until the network has been fitted once
-        return network, {k: v.detach().cpu().numpy() for k, v in inference_state_dict(model).items()}
+            return collector.submit(round_tasks(config, run.env_kwargs, r, per_round[r], None, None))
+        weights = {k: v.detach().cpu().numpy() for k, v in inference_state_dict(model).items()}
+        return collector.submit(round_tasks(config, run.env_kwargs, r, per_round[r], network, weights))
 
-    def end_with_mean():
+    def end_with_mean() -> None:
         """The network becomes the mean; its own last weights are kept beside the model, so the
         two can be compared on the same games."""
         save_model(os.path.join(config.out, LAST_ROUND_MODEL_FILE), inference_state_dict(model), network)
-        q_net.load_state_dict(model.q_net_target.state_dict())
-
-    def submit(r: int):
-        net_cfg, net_weights = weights()
-        return collector.submit(round_tasks(config, env_kwargs, r, per_round[r], net_cfg, net_weights))
+        q_net.load_state_dict(average.state_dict())
 
     try:
         pending = submit(start_round)
         for r in range(start_round, config.teacher_rounds):
+            # collect: the round's labels, while the next round's collection starts
             labels, seconds = pending()
             label_seconds += seconds
             labelled += labels.rows
@@ -444,15 +567,17 @@ def learn_from_teacher(config: TrainConfig, model, state, env_kwargs: dict, eval
             pool = pool.joined(labels, config.teacher_pool)
             if r + 1 < config.teacher_rounds and not state.out_of_time():
                 pending = submit(r + 1)
+            # fit, and average the last rounds' networks
             loss = fitter.fit(pool, config.teacher_updates, state.out_of_time)
             fitted_once = True
             state.teacher_round = r + 1
             averaged = averaged_rounds(config, state.teacher_round)
             if averaged:
-                average_into(model.q_net_target, q_net, averaged)
+                average_into(average, q_net, averaged)
             last_round = state.teacher_round == config.teacher_rounds
             if last_round and averaged:
                 end_with_mean()
+            # evaluate, log, record, checkpoint
             line = (f"teacher round {r + 1}/{config.teacher_rounds}: {labelled:,} labels, pool {pool.rows:,}, "
                     f"loss {loss:.3f}")
             if agreement is not None:
@@ -461,38 +586,38 @@ def learn_from_teacher(config: TrainConfig, model, state, env_kwargs: dict, eval
                 line += f", regret {regret:.1f}"
             if last_round and averaged:
                 line += f", the mean of the last {averaged} rounds' weights"
-            result = None
+            scalars = {"teacher/loss": loss, "teacher/pool": pool.rows, "teacher/agreement": agreement,
+                       "teacher/regret": regret}
             if evaluate is not None:
-                result = {**evaluate(), "round": r + 1, "labels": labelled, "phase": "teacher",
+                result = {**evaluate(model), "round": r + 1, "labels": labelled, "phase": "teacher",
                           "elapsed": round(state.wall_seconds(), 1)}
                 state.evaluations.append(result)
                 line += f", score {result['mean']:+.1f} +- {result['sem']:.1f} ({result['games']} games)"
+                scalars.update({"eval/mean_score": result["mean"], "eval/sem": result["sem"]})
             log(f"{line}, {elapsed(state.wall_seconds())}")
-            if record is not None:
-                scalars = {"teacher/loss": loss, "teacher/pool": pool.rows}
-                if agreement is not None:
-                    scalars["teacher/agreement"] = agreement
-                if regret is not None:
-                    scalars["teacher/regret"] = regret
-                if result is not None:
-                    scalars.update({"eval/mean_score": result["mean"], "eval/sem": result["sem"]})
-                record(labelled, scalars)
-            if checkpoint is not None:
-                checkpoint()
+            if writer is not None:
+                for name, value in scalars.items():
+                    if value is not None:
+                        writer.add_scalar(name, value, labelled)
+                writer.flush()
+            run.checkpointer.save(model, state.saved(), tensors={AVERAGE_TENSORS: average.state_dict()})
             if state.out_of_time() and not last_round:
                 state.stopped_at_time_limit = True
                 break
     finally:
         collector.close()
+        if writer is not None:
+            writer.close()
     averaged = averaged_rounds(config, state.teacher_round)
     if state.stopped_at_time_limit and averaged:
         # the checkpoint keeps the network and its mean apart, for --resume; the model is the mean
         end_with_mean()
         log(f"teacher: stopped at the time limit; the model is the mean of the last {averaged} rounds' weights")
         if evaluate is not None:
-            state.evaluations.append({**evaluate(), "round": state.teacher_round, "labels": labelled,
+            state.evaluations.append({**evaluate(model), "round": state.teacher_round, "labels": labelled,
                                       "phase": "teacher-average", "elapsed": round(state.wall_seconds(), 1)})
-    model.q_net_target.load_state_dict(q_net.state_dict())
+    with torch.no_grad():
+        model.q_net_target.load_state_dict(q_net.state_dict())  # masked DQN's steps, if any, start from it
     return {"teacher": config.teacher, "rounds": state.teacher_round, "labels": labelled, "updates": fitter.updates,
             "loss": config.teacher_loss, "pool": pool.rows, "workers": config.teacher_workers,
             "averaged_rounds": averaged,
@@ -501,5 +626,31 @@ def learn_from_teacher(config: TrainConfig, model, state, env_kwargs: dict, eval
             "label_worker_seconds": round(label_seconds, 1), "fit_seconds": round(fitter.seconds, 1)}
 
 
-__all__ = ["Collector", "Fitter", "LabelTask", "Labels", "average_into", "averaged_rounds", "label_games",
-           "learn_from_teacher", "round_tasks", "teacher_loss", "value_spread"]
+def describe(config) -> str:
+    text = (f"teacher {config.teacher}: {config.teacher_labels:,} labels in {config.teacher_rounds} rounds"
+            + (f", the last {config.teacher_average} averaged" if config.teacher_average else ""))
+    return text + (f", then {dqn.MASKED_DQN} {config.steps:,} steps" if config.steps else "")
+
+
+def summary(meta: dict) -> list:
+    """What ``atlatl train`` prints of a teacher run."""
+    lines = []
+    teacher = meta.get("teacher")
+    if teacher:
+        lines.append(f"learned from {teacher['teacher']} ({meta['net']} net, {meta['obs']} obs): "
+                     f"{teacher['labels']:,} labels ({teacher['labels_per_second']} labels/s) in {teacher['rounds']} "
+                     f"rounds, {teacher['updates']:,} minibatches")
+    if meta["steps"]:
+        lines.append(f"then trained {dqn.MASKED_DQN} for {meta['steps']} steps ({meta['steps_per_second']} steps/s)")
+    return lines
+
+
+register_algorithm(Algorithm(TEACHER_ALGORITHM, "fit the network to a teacher's decisions in rounds (expert "
+                             "iteration), then masked DQN for --steps", build=build, run=run,
+                             settings=TeacherSettings, sections=sections, check=check,
+                             preflight=lambda config: dqn.preflight(config) if config.steps else None,
+                             describe=describe, summary=summary, masked=True))
+
+
+__all__ = ["Collector", "Fitter", "LabelTask", "Labels", "TeacherSettings", "average_into", "averaged_rounds",
+           "label_games", "learn_from_teacher", "round_tasks", "run", "teacher_loss", "value_spread"]

@@ -1,10 +1,10 @@
-"""Training: the paper's DQN (or masked DQN, or MaskablePPO) against a policy, with SB3.
+"""Training: one run of any registered learning algorithm against a policy.
 
-By default this is the paper's experiment at a smaller budget: a DQN learner plays blue on the
-paper's generated boards against Pass-Agg, with the paper's hyperparameters (learning rate 2e-4,
-buffer 1e6, learning starts 10k, batch 64, gamma 0.93, target update 1000, epsilon 1.0 -> 0.01
-over the whole run, train every 4 steps, 1 gradient step) and its hex residual network.
-Options go beyond it: masked DQN, MaskablePPO, frame stacking, the small CPU network.
+The run is set up here, the same for every algorithm: the run folder and its lock, the env, the
+model the algorithm builds, the clock and its ``--max-minutes`` deadline, the checkpoint to
+resume from, and in the end the final evaluation, the model file and ``model.json``. What
+happens between is the algorithm's own ``run`` (:mod:`atlatl_marl.learn.algorithms`: the
+teacher's rounds, masked DQN, MaskablePPO), found by ``config.algo`` in the registry.
 
 The configuration is :class:`atlatl_marl.learn.config.TrainConfig`; the run folder, its files
 and the checkpoints are :mod:`atlatl_marl.learn.checkpoints`; ``atlatl train`` parses its
@@ -23,18 +23,14 @@ import time
 from dataclasses import dataclass
 
 from atlatl_marl.errors import UsageError
+from atlatl_marl.learn.algorithms import Run, algorithm
 from atlatl_marl.learn.checkpoints import (MODEL_FILE, RUN_FILE, TENSORBOARD_DIR, Checkpointer, holding_run_folder,
                                            write_metadata, write_run_config)
-from atlatl_marl.learn.config import PPO_EPOCHS, SEARCH_MIXED_SIDES, SettingError, TrainConfig
+from atlatl_marl.learn.config import SEARCH_MIXED_SIDES, TrainConfig
+from atlatl_marl.learn.dqn import DEMONSTRATION_SEED_OFFSET
 
 #: Evaluation games are drawn from this seed offset plus the run's seed (never trained on).
 EVAL_SEED_OFFSET = 10_000
-#: Demonstration games are drawn from this seed offset plus the run's seed.
-DEMONSTRATION_SEED_OFFSET = 20_000
-#: The TensorBoard run of the teacher's rounds (its x axis: labels collected), beside SB3's.
-TEACHER_LOG = "TEACHER"
-#: With --imitation-weight, each update's demonstration batch is the replay batch's size over this.
-DEMONSTRATION_BATCH_SHARE = 4
 
 
 # --- building blocks ----------------------------------------------------------------------------
@@ -86,90 +82,6 @@ def make_training_env(config: TrainConfig, seed: int):
                         **env_kwargs(config))
 
 
-#: Fewer gradient updates than this, and a run is warned that it will barely learn.
-FEW_UPDATES = 1000
-
-
-def check_run_length(config: TrainConfig) -> str | None:
-    """UsageError for a run that would make no gradient update at all; a one-line warning for
-    one that makes very few (None when there is nothing to say)."""
-    if config.steps == 0:  # a teacher's run, with no DQN after it
-        return None
-    updates = config.updates_planned
-    if updates == 0:
-        if config.algo == "maskable-ppo":
-            raise SettingError(lambda n: f"{n('steps', config.steps)} is less than one rollout "
-                                         f"({n('ppo_n_steps', config.ppo_n_steps)} steps x "
-                                         f"{n('n_envs', config.n_envs)} envs): MaskablePPO would never update")
-        raise SettingError(lambda n: f"{n('steps', config.steps)} leaves no gradient update: learning starts after "
-                                     f"{n('learning_starts', config.learning_starts)} steps and updates come every "
-                                     f"{config.train_freq * config.n_envs}")
-    if updates < FEW_UPDATES:
-        return f"warning: this run makes only {updates} gradient updates; the model will barely learn (raise steps)"
-    return None
-
-
-def build_model(config: TrainConfig, env, device: str):
-    """The SB3 algorithm object of a config, on ``env``."""
-    from atlatl_marl.learn.nets import NETS
-
-    policy_kwargs = dict(features_extractor_class=NETS[config.net], normalize_images=False)
-    tb = os.path.join(config.out, TENSORBOARD_DIR) if config.tensorboard else None
-    if config.algo == "maskable-ppo":
-        from sb3_contrib import MaskablePPO
-
-        policy_kwargs["net_arch"] = dict(pi=list(config.net_arch), vf=list(config.net_arch))
-        return MaskablePPO("MlpPolicy", env, learning_rate=config.learning_rate, gamma=config.gamma,
-                           n_steps=config.ppo_n_steps, n_epochs=PPO_EPOCHS, batch_size=config.batch_size,
-                           seed=config.seed, policy_kwargs=policy_kwargs, tensorboard_log=tb, device=device,
-                           verbose=0)
-    from stable_baselines3 import DQN
-
-    from atlatl_marl.learn.masked_dqn import MaskedDQN
-
-    cls = MaskedDQN if config.algo == "masked-dqn" else DQN
-    policy_kwargs["net_arch"] = list(config.net_arch)
-    return cls("MlpPolicy", env, learning_rate=config.learning_rate, buffer_size=config.buffer_size,
-               learning_starts=config.learning_starts, batch_size=config.batch_size, gamma=config.gamma,
-               target_update_interval=config.target_update_interval,
-               exploration_initial_eps=config.exploration_initial_eps,
-               exploration_final_eps=config.exploration_final_eps,
-               exploration_fraction=config.exploration_fraction, train_freq=config.train_freq,
-               gradient_steps=config.gradient_steps, seed=config.seed, policy_kwargs=policy_kwargs,
-               n_steps=config.n_step, tensorboard_log=tb, device=device, verbose=0)
-
-
-def warm_start_model(config: TrainConfig, model) -> dict:
-    """Fit a DQN's Q-network to Pass-Agg's decisions (:mod:`atlatl_marl.learn.warm_start`)."""
-    from atlatl_marl.learn.warm_start import collect_demonstrations, imitate
-
-    if config.algo == "maskable-ppo":
-        raise SettingError(lambda n: f"{n('demonstrations')} warm-starts DQN's Q-network: use "
-                                     f"{n('algo', 'masked-dqn')} or dqn")
-    started = time.perf_counter()
-    demos = collect_demonstrations(config, config.demonstrations, config.seed + DEMONSTRATION_SEED_OFFSET)
-    agreement = imitate(model, *demos, updates=config.imitation_updates, seed=config.seed, target=config.imitation)
-    keep_demonstrations(config, model, demos)
-    return {"demonstrations": config.demonstrations, "updates": config.imitation_updates, "target": config.imitation,
-            "agreement": round(agreement, 4), "seconds": round(time.perf_counter() - started, 2)}
-
-
-def keep_demonstrations(config: TrainConfig, model, demos=None) -> None:
-    """With ``--imitation-weight``, hand the demonstrations to masked DQN's updates (collected
-    again, the same ones, when a run resumes)."""
-    from atlatl_marl.learn.warm_start import margin
-
-    if not config.imitation_weight:
-        return
-    if demos is None:
-        from atlatl_marl.learn.warm_start import collect_demonstrations
-
-        demos = collect_demonstrations(config, config.demonstrations, config.seed + DEMONSTRATION_SEED_OFFSET)
-    observations, actions, masks, returns = demos
-    model.keep_demonstrations(observations, actions, masks, weight=config.imitation_weight, margin=margin(returns),
-                              batch_size=max(1, config.batch_size // DEMONSTRATION_BATCH_SHARE),
-                              decay_steps=config.imitation_decay_steps)
-
 
 def current_policy(config: TrainConfig, model):
     """The model's current greedy policy as a :class:`atlatl_marl.learn.model_policy.ModelPolicy` (weights copied)."""
@@ -201,19 +113,28 @@ def evaluate(config: TrainConfig, model, games: int, seed: int) -> dict:
 
 # --- the run --------------------------------------------------------------------------------------
 
+def check_run_length(config: TrainConfig) -> str | None:
+    """SettingError for a run that would learn nothing; a one-line warning for one that would
+    barely learn (None when there is nothing to say): the algorithm's ``preflight``."""
+    return algorithm(config.algo).preflight(config)
+
+
+def build_model(config: TrainConfig, env, device: str, tensorboard: str | None = None):
+    """The model of the run's algorithm, on ``env``."""
+    return algorithm(config.algo).build(config, env, device, tensorboard)
+
+
 def describe_run(config: TrainConfig) -> str:
     """One line of what a run will do."""
     where = f"scenario {config.scenario}" if config.scenario else (
         f"L = {','.join(map(str, config.sizes))}" if config.sizes else f"L = {config.size}")
     parts = [f"{config.learner} {config.obs} learner against {config.opponent}, {where}, preset {config.preset}"]
-    if config.has_teacher:
-        parts.append(f"teacher {config.teacher}: {config.teacher_labels:,} labels in {config.teacher_rounds} rounds"
-                     + (f", the last {config.teacher_average} averaged" if config.teacher_average else ""))
-    if config.steps:
-        parts.append(f"{config.algo} {config.steps:,} steps")
+    describe = algorithm(config.algo).describe
+    parts.append(describe(config) if describe is not None else config.algo)
     if config.max_minutes:
         parts.append(f"at most {config.max_minutes:g} min")
     return ", ".join(parts)
+
 
 @dataclass
 class TrainResult:
@@ -258,61 +179,32 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
 
 
 def _train_run(config: TrainConfig, checkpointer: Checkpointer, latest: dict | None, device: str) -> TrainResult:
-    """The body of :func:`train`, once the run folder is set up: the env, the model, the warm
-    start, the run's :class:`~atlatl_marl.learn.run_loop.RunState`, SB3's loop, the model file."""
+    """The body of :func:`train`, once the run folder is set up: the env, the model, the run's
+    clock and counters, the algorithm's own run, the final evaluation and the model file."""
     from atlatl_marl.learn.model_file import export_model
-    from atlatl_marl.learn.run_loop import RunState, TrainingCallback, log, versions
+    from atlatl_marl.learn.run_loop import RunState, log, versions
 
     # the env's stream starts afresh on resume: seed it away from the games already played
     env_seed = config.seed + (latest["step"] if latest else 0)
     env = make_training_env(config, env_seed)
-    model = build_model(config, env, device)
-    started = time.perf_counter()  # the warm start is part of the run's wall time and --max-minutes
+    tensorboard = os.path.join(config.out, TENSORBOARD_DIR) if config.tensorboard else None
+    model = build_model(config, env, device, tensorboard)
+    started = time.perf_counter()  # a warm start is part of the run's wall time and --max-minutes
     log(f"atlatl train: {describe_run(config)}; writing {config.out}")
     note = search_note(config)
     if note:
         log(f"note: {note}")
-    warm_start = warm_start_model(config, model) if latest is None and config.demonstrations else None
-    if latest is not None:
-        keep_demonstrations(config, model)
     state = RunState(next_eval=config.eval_every, next_checkpoint=config.checkpoint_every)
     if latest is not None:
         state.resume_from(checkpointer.restore(model))
-    state.start_clock(started if warm_start else time.perf_counter(), config.max_minutes)
+    state.start_clock(started, config.max_minutes)
 
     def evaluation(trained) -> dict:
         return evaluate(config, trained, config.eval_games, config.seed + EVAL_SEED_OFFSET)
 
-    teacher = None
-    if config.has_teacher and state.teacher_round < config.teacher_rounds and not state.out_of_time():
-        from atlatl_marl.learn.teacher import learn_from_teacher
-
-        writer = None
-        if config.tensorboard:
-            from torch.utils.tensorboard import SummaryWriter
-
-            writer = SummaryWriter(os.path.join(config.out, TENSORBOARD_DIR, TEACHER_LOG))
-
-        def record(labels: int, scalars: dict) -> None:
-            for name, value in scalars.items():
-                writer.add_scalar(name, value, labels)
-            writer.flush()
-
-        try:
-            teacher = learn_from_teacher(config, model, state, env_kwargs(config),
-                                         (lambda: evaluation(model)) if config.eval_games else None,
-                                         lambda: checkpointer.save(model, state.saved()), log,
-                                         record if writer is not None else None)
-        finally:
-            if writer is not None:
-                writer.close()
-    remaining = config.steps - int(model.num_timesteps)
-    if remaining > 0 and state.out_of_time():
-        state.stopped_at_time_limit = True  # the time was used up before DQN's first step
-    elif remaining > 0:
-        tb_name = config.algo.upper().replace("-", "_")
-        model.learn(total_timesteps=remaining, callback=TrainingCallback(config, checkpointer, state, evaluation),
-                    reset_num_timesteps=latest is None, tb_log_name=tb_name)
+    run = Run(config=config, model=model, env=env, state=state, checkpointer=checkpointer, latest=latest,
+              evaluate=evaluation, log=log, tensorboard=tensorboard, env_kwargs=env_kwargs(config), started=started)
+    own = algorithm(config.algo).run(run) or {}
     wall = state.wall_seconds()
     final_eval = None
     if config.eval_games:
@@ -320,7 +212,7 @@ def _train_run(config: TrainConfig, checkpointer: Checkpointer, latest: dict | N
         if last is not None and last["step"] == int(model.num_timesteps):
             final_eval = last  # taken at the last rollout end, one gradient step before the end
         else:
-            final_eval = evaluate(config, model, config.eval_games, config.seed + EVAL_SEED_OFFSET)
+            final_eval = evaluation(model)
             state.evaluations.append(final_eval)
 
     model_path = os.path.join(config.out, MODEL_FILE)
@@ -337,10 +229,15 @@ def _train_run(config: TrainConfig, checkpointer: Checkpointer, latest: dict | N
         "vec_env": type(getattr(env, "venv", env)).__name__,
         "gradient_updates": int(getattr(model, "_n_updates", 0)),
         "resumes": state.resumes, "stopped_at_time_limit": state.stopped_at_time_limit,
-        "warm_start": warm_start, "teacher": teacher,
+        **own,
         "evaluations": state.evaluations, "final_evaluation": final_eval,
         "versions": versions(), "trained_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
     write_metadata(config.out, metadata)
     env.close()
     return TrainResult(config.out, model_path, metadata)
+
+
+__all__ = ["DEMONSTRATION_SEED_OFFSET", "EVAL_SEED_OFFSET", "TrainResult", "build_model", "check_run_length",
+           "current_policy", "describe_run", "env_kwargs", "evaluate", "make_training_env", "resolve_device",
+           "search_note", "train"]

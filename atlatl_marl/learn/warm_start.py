@@ -20,8 +20,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from atlatl_marl.learn.config import IMITATION_TARGETS, SettingError, TrainConfig
+from atlatl_marl.settings import SettingError
+from atlatl_marl.split import split_evenly
 
+#: How a warm start fits the Q-network to the demonstrations (see the module's docstring).
+IMITATION_TARGETS = ("ranking", "returns")
 #: The teacher whose decisions are imitated.
 TEACHER = "pass-agg"
 #: Demonstrations in one supervised minibatch.
@@ -38,20 +41,18 @@ MARGIN_WEIGHT = 30.0
 SIZE_SEED_STRIDE = 7919
 
 
-def collect_demonstrations(config: TrainConfig, count: int, seed: int):
+def collect_demonstrations(config, count: int, seed: int):
     """:func:`collect_game_demonstrations` on the run's board, or split evenly among its mixed
     sizes (concatenated, in size order)."""
     if not config.sizes:
         return collect_game_demonstrations(config, config.size, count, seed)
-    from atlatl_marl.envs.vector import split_evenly
-
     counts = split_evenly(count, len(config.sizes))
     parts = [collect_game_demonstrations(config, size, n, seed + SIZE_SEED_STRIDE * i)
              for i, (size, n) in enumerate(zip(config.sizes, counts)) if n]
     return tuple(np.concatenate(arrays) for arrays in zip(*parts))
 
 
-def collect_game_demonstrations(config: TrainConfig, size: int | None, count: int, seed: int):
+def collect_game_demonstrations(config, size: int | None, count: int, seed: int):
     """``count`` of the teacher's decisions for the learner's units, in the learner's env:
     ``(observations, actions, masks, returns)``, where ``returns[k]`` is the discounted
     (``config.gamma``) sum of the learner's rewards from decision ``k`` to its game's end (the

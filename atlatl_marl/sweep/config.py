@@ -1,11 +1,11 @@
 """The sweep's configuration (:class:`SweepConfig`), declared once, and the cells it implies.
 
 Its fields are described as :class:`atlatl_marl.learn.config.TrainConfig`'s are (help, choices,
-flags, bounds in the field's metadata, see :func:`atlatl_marl.learn.config.setting`), and the
+flags, bounds in the field's metadata, see :func:`atlatl_marl.settings.setting`), and the
 settings it passes on to training are TrainConfig's own fields: those TrainConfig marks
 ``sweep=True`` join SweepConfig as they are (:func:`with_training_settings`), and the few the
 sweep renames or gives its own default (``--train-steps``, ``--net small``, ...) are derived
-here (:func:`atlatl_marl.learn.config.derived`). A new training option is declared only in
+here (:func:`atlatl_marl.settings.derived`). A new training option is declared only in
 TrainConfig.
 """
 
@@ -15,14 +15,17 @@ import os
 from dataclasses import dataclass, fields
 
 from atlatl_marl.errors import UsageError
-from atlatl_marl.learn.config import TrainConfig, check_settings, derived, parse_sizes, setting
+from atlatl_marl.learn.algorithms import algorithm_names
+from atlatl_marl.learn.config import TrainConfig, parse_sizes
+from atlatl_marl.settings import check_settings, derived, setting
 
 
 def with_training_settings(cls):
     """Add to the config class ``cls`` (before ``@dataclass``) every TrainConfig field marked
     ``sweep=True`` that ``cls`` does not declare itself, as a field derived from it, after
     ``cls``'s own fields."""
-    hints = TrainConfig.__annotations__
+    hints = {name: hint for klass in reversed(TrainConfig.__mro__) for name, hint in
+             klass.__dict__.get("__annotations__", {}).items()}
     annotations = cls.__dict__.get("__annotations__", {})
     for f in fields(TrainConfig):
         if f.metadata.get("sweep") and f.name not in annotations:
@@ -86,7 +89,8 @@ class SweepConfig:
     trained_eval_games: int | None = setting("--trained-eval-games", default=None, minimum=2,
                                              help="games per cell for the trained models (default: --eval-games)")
     net: str = derived(TrainConfig, "net", default="small", help="network of trained models")
-    algo: str | None = derived(TrainConfig, "algo", choices=("dqn", "masked-dqn"), help="learning algorithm")
+    algo: str | None = derived(TrainConfig, "algo", choices=algorithm_names,
+                               help="learning algorithm (any of the registry's; default: the preset's)")
     max_minutes: float | None = derived(TrainConfig, "max_minutes", "--train-minutes",
                                         help="stop each model's training after this much wall time (the model "
                                              "is kept as it is then; --train-steps still sets the schedule)")

@@ -24,7 +24,9 @@ import numpy as np
 from atlatl_marl.errors import UsageError
 from atlatl_marl.files import atomic_write, file_digest, shown
 from atlatl_marl.learn.checkpoints import METADATA_FILE, MODEL_FILE, RUN_FILE
-from atlatl_marl.learn.config import SettingError, field_default, run_buffer
+from atlatl_marl.learn.config import upgraded_settings
+from atlatl_marl.learn.dqn import run_buffer
+from atlatl_marl.settings import SettingError, field_default
 from atlatl_marl.sweep.backends import folder_lock, run_tasks
 from atlatl_marl.sweep.config import (SUMMARY_FILE, TRAINED, SweepConfig, eval_cells, eval_seed, model_dir, scores_path,
                                       train_cells, train_config)
@@ -112,6 +114,10 @@ def _differences(saved: dict, expected: dict) -> list[str]:
             if saved.get(key) != value]
 
 
+def _field(config, name: str):
+    return next(f for f in fields(config) if f.name == name)
+
+
 def stale_train_cell(config: SweepConfig, model: str, level: int) -> list[str]:
     """How the training cell in the folder differs from this sweep's (empty: none there, or the same)."""
     path = os.path.join(model_dir(config, model, level), RUN_FILE)
@@ -123,13 +129,17 @@ def stale_train_cell(config: SweepConfig, model: str, level: int) -> list[str]:
     except (OSError, ValueError):
         return [f"{RUN_FILE} unreadable"]
     wanted = train_config(config, model, level)
-    expected = {f.name: getattr(wanted, f.name) for f in fields(wanted)
-                if f.name != "out" and not f.metadata.get("invocation")}
+    expected = {name: value for name, value in wanted.saved().items()
+                if name != "out" and not _field(wanted, name).metadata.get("invocation")}
     expected = json.loads(json.dumps(expected))  # tuples as the saved lists
     if not isinstance(saved, dict):
         saved = {}
+    try:  # a cell of an earlier version, in this version's terms
+        saved = upgraded_settings(saved)
+    except SettingError as exc:
+        return [str(exc)]
     # a setting added after the cell was trained was then at its default
-    saved = {**{f.name: field_default(type(wanted), f.name) for f in fields(wanted) if f.name not in saved}, **saved}
+    saved = {**{name: field_default(type(wanted), name) for name in expected if name not in saved}, **saved}
     if isinstance(saved.get("buffer_size"), int) and isinstance(saved.get("steps"), int):
         saved["buffer_size"] = run_buffer(saved["buffer_size"], saved["steps"])  # as TrainConfig caps it (older cells did not)
     return _differences(saved, expected)
