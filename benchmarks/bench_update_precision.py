@@ -26,7 +26,8 @@ import torch  # noqa: E402
 import torch.nn.functional as F  # noqa: E402
 
 from atlatl_marl.engine.rules import NUM_ACTIONS_RING1 as ACTIONS  # noqa: E402
-from atlatl_marl.learn.config import TrainConfig, field_default  # noqa: E402
+from atlatl_marl.learn.config import TrainConfig  # noqa: E402
+from atlatl_marl.settings import field_default  # noqa: E402
 from atlatl_marl.learn.nets import ActionValueNet  # noqa: E402
 from atlatl_marl.observations import LOCAL_SHAPE  # noqa: E402
 

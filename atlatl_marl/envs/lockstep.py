@@ -33,8 +33,10 @@ from atlatl_marl.envs.learner import MAX_RESET_DRAWS, SEED_BOUND, LearnerRules, 
 from policies.search import opponent_game, opponent_start
 from policies.turns import NO_TURN
 
-#: Observation names the lockstep env builds, and their codes in the kernels.
-OBS_GLOBAL, OBS_LOCAL = 0, 1
+#: Observation names the kernels build themselves, and their codes there. Any other registered
+#: observation is OBS_CALLER's: the kernels leave it, and finished games, to the caller (the
+#: vector env observes each game in Python, then resets the finished ones).
+OBS_GLOBAL, OBS_LOCAL, OBS_CALLER = 0, 1, 2
 OBSERVATION_CODES = {"global": OBS_GLOBAL, "local": OBS_LOCAL}
 #: Per-env flags of a step's outcome.
 OUT_ILLEGAL, OUT_DONE = 0, 1
@@ -106,7 +108,7 @@ class VecSettings(NamedTuple):
 
     rules: LearnerRules  # what the single-agent env's kernels read
     size: int  # L of the generated boards, 0 for the fixed scenario
-    observation: int  # OBS_GLOBAL or OBS_LOCAL
+    observation: int  # OBS_GLOBAL, OBS_LOCAL or OBS_CALLER
     width: int
     height: int
 
@@ -166,7 +168,9 @@ def game_views(k, batch):
 @kernel
 def observe(static, dynamic, settings, frames, planes, out, scratch):
     """The learner's observation of one game: the 18 planes into ``planes``, folded into ``out``
-    (18 x 49) around the single-agent env's centre for ``"local"``."""
+    (18 x 49) around the single-agent env's centre for ``"local"``; nothing for OBS_CALLER."""
+    if settings.observation == OBS_CALLER:
+        return
     learner = settings.rules.learner
     planes[:] = 0.0
     obs_module.fill_planes(planes, learner, static, dynamic, scratch)
@@ -233,8 +237,9 @@ def vec_reset(indices, batch, env_state, settings, frames, buffers, search):
 @kernel
 def vec_step(actions, batch, env_state, settings, frames, buffers, search):
     """One learner decision in every game (the single-agent env's step); finished games are
-    observed into the terminal buffers, reset and observed again (SB3's auto-reset).
-    ``search``: see :func:`reset_game`."""
+    observed into the terminal buffers, reset and observed again (SB3's auto-reset), except
+    with OBS_CALLER, where the caller observes them and resets them itself
+    (:func:`vec_reset`). ``search``: see :func:`reset_game`."""
     mask = np.empty(batch.static.num_actions, np.int8)
     scratch = np.empty((2, batch.dynamic.occupant.shape[1]), np.int64)
     work = np.empty((3, batch.dynamic.occupant.shape[1]), np.int64)
@@ -256,7 +261,7 @@ def vec_step(actions, batch, env_state, settings, frames, buffers, search):
         done = dynamic.clock[CLOCK_ON_MOVE] < 0
         buffers.flags[k, OUT_DONE] = done
         buffers.final_scores[k] = sign * dynamic.score[0]
-        if done:
+        if done and settings.observation != OBS_CALLER:
             observe(static, dynamic, settings, frames, buffers.terminal_planes[k], buffers.terminal_folded[k],
                     scratch)
             buffers.ok[k] = reset_game(k, batch, env_state, settings, mask, scratch, work, search)
@@ -273,6 +278,6 @@ def vec_masks(batch, masks):
         legal_action_mask(static, dynamic, masks[k], scratch)
 
 
-__all__ = ["Batch", "BatchDynamic", "BatchStatic", "EnvState", "Frames", "Geometry", "OBSERVATION_CODES",
+__all__ = ["Batch", "BatchDynamic", "BatchStatic", "EnvState", "Frames", "Geometry", "OBSERVATION_CODES", "OBS_CALLER",
            "StepBuffers", "VecSettings", "game_views", "new_env_state", "new_step_buffers", "vec_masks", "vec_reset",
            "vec_step"]

@@ -4,7 +4,8 @@
 :class:`atlatl_marl.envs.single_agent.SingleAgentEnv` against an opponent that runs in the compiled
 loops: a built-in (``pass-agg``, ``random``, ``random-uniform``, ``passive``, ``shootback``) or
 a search (``flat-mc:...``, ``mcts:rollouts=N,...``, its kernel lent its work arrays). One ``step`` takes the N learner actions and returns the N next
-observations stacked (``(N, 18, H, W)`` global or ``(N, 18, 7, 7)`` local, float32), rewards,
+observations stacked (``(N, 18, H, W)`` global or ``(N, 18, 7, 7)`` local, float32, built in the
+kernels; any other observation of the registry is its function called on each game), rewards,
 dones and infos; :meth:`AtlatlVecEnv.masks` gives the N legal-action masks as one int8 array, so
 a batched policy (DQN evaluation, PPO with several envs) does one forward pass for all games.
 Finished games reset themselves, SB3's way: the returned observation is the next game's first,
@@ -33,13 +34,14 @@ import numpy as np
 
 from atlatl_marl import observations as obs_module
 from atlatl_marl.engine.compile import COMPILED, entry_point
-from atlatl_marl.engine.game import Game, grid_of
+from atlatl_marl.engine.game import Game, GameState, grid_of
 from atlatl_marl.engine.random_stream import entropy_words, stream_seed
 from atlatl_marl.engine.rules import CLEAR, FACTIONS, NEUTRAL
-from atlatl_marl.engine.scenario import Scenario, paper_scoring
+from atlatl_marl.engine.scenario import Scenario, UnitSpec, paper_scoring
+from atlatl_marl.engine.state import GameDynamic
 from atlatl_marl.envs.common import DEFAULT_OBSERVATION, observation_box
 from atlatl_marl.envs.learner import REWARDS, SEARCH_OPPONENT, LearnerRules
-from atlatl_marl.envs.lockstep import (OBSERVATION_CODES, OUT_DONE, OUT_ILLEGAL, Batch, BatchDynamic, BatchStatic,
+from atlatl_marl.envs.lockstep import (OBS_CALLER, OBSERVATION_CODES, OUT_DONE, OUT_ILLEGAL, Batch, BatchDynamic, BatchStatic,
                                        Frames, Geometry, VecSettings, new_env_state, new_step_buffers, vec_masks,
                                        vec_reset, vec_step)
 from atlatl_marl.envs.single_agent import INTERFACES, SingleAgentEnv
@@ -75,6 +77,13 @@ def _indices(indices, n: int) -> list[int]:
     if isinstance(indices, (int, np.integer)):
         return [int(indices)]
     return [int(k) for k in indices]
+
+
+class _Rows:
+    """A game's rows as :class:`~atlatl_marl.engine.game.GameState` copies a position from."""
+
+    def __init__(self, dynamic: GameDynamic):
+        self.dynamic = dynamic
 
 
 # --- The VecEnv -----------------------------------------------------------------------------
@@ -127,9 +136,6 @@ class AtlatlVecEnv(_CompiledGamesVecEnv):
             raise ImportError("the vector env is a Stable-Baselines3 VecEnv: install the learn extra "
                               "(pip install 'atlatl-marl[learn]')")
         n_envs = game_count(n_envs)
-        if observation not in OBSERVATION_CODES:
-            raise ValueError(f"the vector env builds the observations {sorted(OBSERVATION_CODES)}, not "
-                             f"{observation!r}; use atlatl_marl.envs.make_vec_env for others")
         if not isinstance(opponent, str) or not lockstep_opponent(opponent):
             raise ValueError(f"the vector env's opponent must be a built-in policy, flat-mc or mcts without "
                              f"ms=, not {echo(opponent)}; use atlatl_marl.envs.make_vec_env for others")
@@ -169,7 +175,10 @@ class AtlatlVecEnv(_CompiledGamesVecEnv):
         # the search opponent's settings and work arrays; None compiles the kernels without it
         self._search = None if kind is not None else lend(max_units, hexes, self.num_actions, n_envs)
         self._settings = VecSettings(rules, size=0 if fixed is not None else int(template.size),
-                                     observation=OBSERVATION_CODES[observation], width=int(width), height=int(height))
+                                     observation=OBSERVATION_CODES.get(observation, OBS_CALLER), width=int(width),
+                                     height=int(height))
+        # an observation the kernels do not build is the registry's function, called on each game
+        self._observe = None if observation in OBSERVATION_CODES else obs_module.OBSERVATIONS[observation][0]
         n = n_envs
         rows = BatchStatic(np.full((n, hexes), CLEAR, np.int8), np.zeros((n, max_units), np.int8),
                            np.zeros((n, max_units), np.int8), np.zeros((n, max_cities), np.int32),
@@ -251,6 +260,27 @@ class AtlatlVecEnv(_CompiledGamesVecEnv):
         obs = folded[indices] if self.observation_name == "local" else planes[indices]
         return obs.reshape((-1,) + self.observation_space.shape).copy()
 
+    def _observed(self, games) -> np.ndarray:
+        """The registry's observation of each of ``games``, from the learner's side."""
+        return np.stack([self._observe(self.game_state(k), self.learner) for k in games]).astype(np.float32)
+
+    def game_state(self, k: int) -> GameState:
+        """Game ``k`` as a :class:`~atlatl_marl.engine.game.GameState` (a copy of its rows), for
+        an observation the kernels do not build, which reads a game state."""
+        rows, d = self._batch.static, self._batch.dynamic
+        n = int(rows.n_units[k])
+        if self.template.fixed_scenario is not None:
+            game = self.template.game
+        else:
+            units = tuple(UnitSpec(int(rows.unit_type[k, u]), int(rows.unit_faction[k, u]), hex=int(d.unit_hex[k, u]))
+                          for u in range(n))
+            game = Game(Scenario(self.width, self.height, tuple(int(t) for t in rows.terrain[k]), units,
+                                 max_phases=rows.max_phases, city_score=rows.city_score,
+                                 loss_penalty=rows.loss_penalty), num_actions=self.num_actions)
+        views = GameDynamic(d.unit_strength[k, :n], d.unit_hex[k, :n], d.unit_alive[k, :n], d.unit_done[k, :n],
+                            d.unit_skipped[k, :n], d.occupant[k], d.city_owner[k], d.clock[k], d.score[k])
+        return GameState(game, _copy_from=_Rows(views))
+
     def _check_ok(self) -> None:
         if not self._buffers.ok.all():
             raise RuntimeError("the learner never gets a decision in this scenario "
@@ -264,6 +294,8 @@ class AtlatlVecEnv(_CompiledGamesVecEnv):
                   self._buffers, self._search)
         self._check_ok()
         self.reset_infos = [self._info(k) for k in range(self.num_envs)]
+        if self._observe is not None:
+            return self._observed(range(self.num_envs))
         return self._observations(self._buffers.planes, self._buffers.folded)
 
     def step_async(self, actions) -> None:
@@ -278,8 +310,13 @@ class AtlatlVecEnv(_CompiledGamesVecEnv):
         self._run(vec_step, self._actions, self._batch, self._env_state, self._settings, self._frames, out,
                   self._search)
         self._actions = None
-        self._check_ok()
         dones = out.flags[:, OUT_DONE].copy()
+        terminal = {}
+        if self._observe is not None:  # the finished games, observed here, then reset
+            terminal = {int(k): self._observed([k])[0] for k in np.flatnonzero(dones)}
+            self._run(vec_reset, np.flatnonzero(dones).astype(np.int64), self._batch, self._env_state, self._settings,
+                      self._frames, self._buffers, self._search)
+        self._check_ok()
         masks = self.action_masks()
         infos = []
         for k in range(self.num_envs):
@@ -287,13 +324,15 @@ class AtlatlVecEnv(_CompiledGamesVecEnv):
                     "action_mask": masks[k]}
             if dones[k]:
                 info["score"] = info["final_score"] = float(out.final_scores[k])
-                info["terminal_observation"] = self._observations(out.terminal_planes, out.terminal_folded,
-                                                                  slice(k, k + 1))[0]
+                info["terminal_observation"] = terminal[k] if terminal else self._observations(
+                    out.terminal_planes, out.terminal_folded, slice(k, k + 1))[0]
                 info["TimeLimit.truncated"] = False
             else:
                 info["score"] = self._score(k)
             infos.append(info)
-        return self._observations(out.planes, out.folded), out.rewards.astype(np.float32), dones, infos
+        obs = self._observed(range(self.num_envs)) if self._observe is not None else self._observations(
+            out.planes, out.folded)
+        return obs, out.rewards.astype(np.float32), dones, infos
 
     def masks(self) -> np.ndarray:
         """int8 ``(n_envs, num_actions)``: the legal actions of each game's learner unit on move."""
@@ -326,8 +365,9 @@ class AtlatlVecEnv(_CompiledGamesVecEnv):
 
 
 class MixedSizesVecEnv(_CompiledGamesVecEnv):
-    """Lockstep games on generated boards of several sizes as one VecEnv, for one local-observation
-    model trained across sizes (the local view is 18 x 7 x 7 whatever the board).
+    """Lockstep games on generated boards of several sizes as one VecEnv, for one model trained
+    across sizes: the observation must have one shape on every board (the local view is
+    18 x 7 x 7 whatever the board).
 
     ``n_envs`` games are split as evenly as possible among ``sizes`` (the first sizes get the
     extra games); each size's games are one :class:`AtlatlVecEnv`, and game ``k`` overall is
@@ -339,8 +379,6 @@ class MixedSizesVecEnv(_CompiledGamesVecEnv):
         sizes = [int(size) for size in sizes]
         if len(sizes) < 2 or len(set(sizes)) != len(sizes):
             raise ValueError(f"mixed sizes need two or more different sizes, got {sizes}")
-        if observation != "local":
-            raise ValueError("only the local observation has one shape on every board size")
         n_envs = game_count(n_envs)
         if n_envs < len(sizes):
             raise ValueError(f"{n_envs} games cannot cover {len(sizes)} sizes")
@@ -352,6 +390,9 @@ class MixedSizesVecEnv(_CompiledGamesVecEnv):
                       for size, count, start in zip(sizes, counts, starts)]
         self._slices = [slice(int(a), int(b)) for a, b in zip(starts[:-1], starts[1:])]
         first = self.parts[0]
+        if any(part.observation_space.shape != first.observation_space.shape for part in self.parts):
+            raise ValueError(f"the observation {observation!r} has not one shape on every board size (the local "
+                             "observation has): the sizes cannot share one model")
         if any(part.action_space != first.action_space for part in self.parts):
             raise ValueError(f"the sizes {sizes} have different action spaces")
         low = np.minimum.reduce([part.observation_space.low for part in self.parts])

@@ -56,6 +56,26 @@ OBSERVATIONS = {
     "global": (global_observation, global_shape),
     "local": (local_observation, local_shape),
 }
+
+
+def register_observation(name: str, function, shape, bounds, replace: bool = False) -> None:
+    """Add an observation under ``name``: ``function(state, faction)`` (a float array),
+    ``shape(game)`` and ``bounds(game, score_limit, strength_limit) -> (low, high)``, as the
+    built-in ones are. Every env takes it by name from then on (the lockstep env calls it on each
+    game, since its kernels build only the built-in ones), and so do ``TrainConfig`` and
+    ``atlatl train --obs``. ValueError for a name taken, unless ``replace``."""
+    if name in OBSERVATIONS and not replace:
+        raise ValueError(f"an observation {name!r} is registered already")
+    OBSERVATIONS[name] = (function, shape)
+    OBSERVATION_BOUNDS[name] = bounds
+
+
+def unregister_observation(name: str) -> None:
+    """Take the observation ``name`` out again (a test's toy one)."""
+    OBSERVATIONS.pop(name, None)
+    OBSERVATION_BOUNDS.pop(name, None)
+
+
 #: The observation the envs, ``atlatl train`` and ``atlatl sweep`` use unless told otherwise:
 #: the paper's local one.
 DEFAULT_OBSERVATION = "local"
@@ -69,4 +89,5 @@ __all__ = ["CHANNEL_NAMES", "CH_CAN_ACT", "CH_ENEMY_CITY", "CH_ENEMY_STRENGTH", 
            "PHASE_DECAY", "SCORE_SCALE", "SECTOR_DEGREES", "SECTOR_RULES", "bearing_degrees", "build_frame",
            "centre_hex", "centre_unit", "default_centre_unit", "fill_planes", "fold_window", "global_bounds",
            "global_observation", "global_shape", "hex_planes", "local_bounds", "local_frame",
-           "local_observation", "local_observer", "local_shape", "localize", "sector_of"]
+           "local_observation", "local_observer", "local_shape", "localize", "register_observation", "sector_of",
+           "unregister_observation"]
