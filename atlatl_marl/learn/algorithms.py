@@ -30,6 +30,8 @@ class ReturnSettings:
     """The settings of the algorithms that learn from their own play by gradient steps (DQN,
     MaskablePPO): a section of its own, so that each of them takes it in."""
 
+    TITLE = "learning from its own play"
+
     learning_rate: float = setting("--lr", default=2e-4, minimum=1e-12, maximum=1.0, hyperparameter=True, help="learning rate")
     batch_size: int = setting("--batch-size", default=64, minimum=1, maximum=MAX_BATCH, hyperparameter=True, help="minibatch size")
     gamma: float = setting("--gamma", default=0.93, minimum=0.0, maximum=1.0, hyperparameter=True, help="discount factor")

@@ -350,6 +350,6 @@ def option_groups() -> dict:
     titles = {}
     for section in SECTIONS:
         users = [a.name for a in ALGORITHMS.values() if section in a.sections_of(probe)]
-        title = f"{(section.__doc__ or section.__name__).splitlines()[0].rstrip('.')} (--algo {', '.join(users)})"
+        title = f"{getattr(section, 'TITLE', section.__name__)} settings (--algo {', '.join(users)})"
         titles.update({f.name: title for f in fields(section)})
     return titles

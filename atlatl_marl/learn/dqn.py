@@ -42,6 +42,8 @@ def run_buffer(buffer_size: int, steps: int) -> int:
 class DQNSettings:
     """DQN's settings: the replay buffer, exploration, the TD target, the warm start."""
 
+    TITLE = "DQN (and the teacher's masked-DQN --steps)"
+
     buffer_size: int = setting("--buffer", preset=True, minimum=1, maximum=MAX_BUFFER, hyperparameter=True,
                                help="replay buffer size (capped at --steps)")
     learning_starts: int = setting("--learning-starts", preset=True, minimum=0, hyperparameter=True,

@@ -21,6 +21,8 @@ PPO_EPOCHS = 10
 class PPOSettings:
     """MaskablePPO's settings."""
 
+    TITLE = "MaskablePPO"
+
     ppo_n_steps: int = setting("--ppo-n-steps", preset=True, minimum=1, maximum=MAX_STEPS, hyperparameter=True,
                                help="MaskablePPO's rollout length per env")
 

@@ -78,6 +78,8 @@ class TeacherSettings:
     """The teacher's settings: who teaches, how many labels in how many rounds, how the network
     is fitted to them."""
 
+    TITLE = "the teacher (expert iteration)"
+
     teacher: str = setting("--teacher", preset=True, sweep=True, metavar="SPEC", hyperparameter=True,
                            help="first learn from this policy's decisions, rounds of collect-label-fit "
                                 "(expert iteration): any policy spec, e.g. flat-mc:rollouts=32, pass-agg, "
