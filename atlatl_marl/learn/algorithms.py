@@ -81,7 +81,8 @@ class Algorithm:
     algorithm's own (None: nothing). ``describe(config)``: its part of the run's start line.
     ``summary(metadata)``: the lines ``atlatl train`` prints once it is done.
     ``activation``, ``masked``: what its model file says of the network (``tanh``/``relu``;
-    whether play masks the illegal actions' values).
+    whether play masks the illegal actions' values). ``in_sweeps``: ``atlatl sweep --algo``
+    offers it (its cells set DQN's learning start).
     """
 
     name: str
@@ -96,6 +97,7 @@ class Algorithm:
     summary: Callable[[dict], list] | None = None
     activation: str = "relu"
     masked: bool = True
+    in_sweeps: bool = True
     extra: dict = field(default_factory=dict)
 
     def sections_of(self, config) -> tuple:
@@ -130,6 +132,11 @@ def algorithm_names() -> tuple:
     return tuple(ALGORITHMS)
 
 
+def sweep_algorithm_names() -> tuple:
+    """The names ``atlatl sweep --algo`` takes."""
+    return tuple(name for name, entry in ALGORITHMS.items() if entry.in_sweeps)
+
+
 def algorithm(name: str) -> Algorithm:
     """The algorithm registered as ``name`` (KeyError with the names there are)."""
     try:
@@ -138,5 +145,5 @@ def algorithm(name: str) -> Algorithm:
         raise KeyError(f"no algorithm {name!r} (there are {', '.join(ALGORITHMS)})") from None
 
 
-__all__ = ["ALGORITHMS", "MAX_BATCH", "MAX_STEPS", "Algorithm", "ReturnSettings", "Run", "algorithm", "algorithm_names", "register_algorithm",
-           "unregister_algorithm"]
+__all__ = ["ALGORITHMS", "MAX_BATCH", "MAX_STEPS", "Algorithm", "ReturnSettings", "Run", "algorithm", "algorithm_names",
+           "register_algorithm", "sweep_algorithm_names", "unregister_algorithm"]

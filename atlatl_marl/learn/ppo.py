@@ -85,7 +85,7 @@ def describe(config) -> str:
 
 register_algorithm(Algorithm(MASKABLE_PPO, "sb3-contrib's MaskablePPO", build=build, run=run, settings=PPOSettings,
                              sections=lambda config: (ReturnSettings, PPOSettings), check=check, preflight=preflight,
-                             describe=describe, activation="tanh", masked=True,
+                             describe=describe, activation="tanh", masked=True, in_sweeps=False,
                              extra={"updates_planned": updates_planned}))
 
 __all__ = ["MASKABLE_PPO", "PPOSettings", "PPO_EPOCHS", "build", "run", "updates_planned"]

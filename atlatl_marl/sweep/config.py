@@ -15,7 +15,7 @@ import os
 from dataclasses import dataclass, fields
 
 from atlatl_marl.errors import UsageError
-from atlatl_marl.learn.algorithms import algorithm_names
+from atlatl_marl.learn.algorithms import sweep_algorithm_names
 from atlatl_marl.learn.config import TrainConfig, parse_sizes
 from atlatl_marl.settings import check_settings, derived, setting
 
@@ -89,7 +89,7 @@ class SweepConfig:
     trained_eval_games: int | None = setting("--trained-eval-games", default=None, minimum=2,
                                              help="games per cell for the trained models (default: --eval-games)")
     net: str = derived(TrainConfig, "net", default="small", help="network of trained models")
-    algo: str | None = derived(TrainConfig, "algo", choices=algorithm_names,
+    algo: str | None = derived(TrainConfig, "algo", choices=sweep_algorithm_names,
                                help="learning algorithm (any of the registry's; default: the preset's)")
     max_minutes: float | None = derived(TrainConfig, "max_minutes", "--train-minutes",
                                         help="stop each model's training after this much wall time (the model "
