@@ -349,3 +349,24 @@ def test_a_killed_runs_collection_workers_exit_too(tmp_path):
     while any(_cmdline(w) for w in workers) and time.monotonic() < deadline:
         time.sleep(0.2)
     assert not any("spawn_main" in _cmdline(w) for w in workers)
+
+
+def test_a_teacher_run_records_only_the_teachers_settings():
+    config = TrainConfig(out="x", **QUICK)
+    assert config.algo == "teacher"
+    for recorded in (config.saved(), config.hyperparameters()):
+        assert "teacher_labels" in recorded
+        assert not {"buffer_size", "exploration_fraction", "learning_starts", "ppo_n_steps"} & set(recorded)
+    assert "buffer_size" in TrainConfig(out="x", **{**QUICK, "steps": 300, "n_envs": 4}).saved()  # then masked DQN
+
+
+def test_a_search_run_of_an_earlier_version_reads_as_the_teacher_algorithm():
+    """Before the teacher was an algorithm of its own, a search run saved masked DQN's name and
+    every setting; it reads as a teacher run, or is refused in one line where it cannot go on."""
+    saved = {**TrainConfig(out="x", **QUICK).saved(), "algo": "masked-dqn", "buffer_size": 1,
+             "exploration_fraction": 0.2, "ppo_n_steps": 128}
+    config = TrainConfig.from_dict(saved)
+    assert config.algo == "teacher" and config.saved() == TrainConfig(out="x", **QUICK).saved()
+    with pytest.raises(UsageError, match="cannot be resumed") as info:
+        TrainConfig.from_dict({**saved, "algo": "dqn", "steps": 100})
+    assert "\n" not in str(info.value)
