@@ -21,7 +21,7 @@ from atlatl_marl import observations as obs_module
 from atlatl_marl.engine.hexgrid import MAX_MAP_SIDE
 from atlatl_marl.engine.source import require_one_source
 from atlatl_marl.learn.algorithms import MAX_BATCH, MAX_STEPS, ReturnSettings, algorithm, algorithm_names
-from atlatl_marl.learn.dqn import MASKED_DQN, DQNSettings
+from atlatl_marl.learn.dqn import DQN, MASKED_DQN, DQNSettings
 from atlatl_marl.learn.model_file import MAX_FRAME_STACK
 from atlatl_marl.learn.ppo import PPOSettings
 from atlatl_marl.learn.teacher import NO_TEACHER, TEACHER_ALGORITHM, TeacherSettings
@@ -200,19 +200,18 @@ class CoreSettings:
 
 
 def upgraded_settings(data: dict) -> dict:
-    """A ``run.json`` of any version as this version's settings. A DQN run with a teacher is the
-    teacher algorithm (runs saved before the teacher was an algorithm of its own say so);
-    SettingError, one line, for the one such run this version cannot go on with (a teacher
-    followed by the paper's unmasked DQN); the settings of sections its
-    algorithm does not use are dropped."""
+    """A ``run.json`` of any version as this version's settings: the settings of sections its
+    algorithm does not use are dropped, and a DQN run with a teacher is the teacher algorithm
+    (runs saved before the teacher was an algorithm of its own say so). SettingError, one line,
+    for the one such run this version cannot go on with: a teacher followed by unmasked DQN."""
     data = dict(data)
     teacher = data.get("teacher")
-    if data.get("algo") in ("dqn", "masked-dqn") and teacher not in (None, NO_TEACHER):
-        if data["algo"] == "dqn" and data.get("steps"):
+    if data.get("algo") in (DQN, MASKED_DQN) and teacher not in (None, NO_TEACHER):
+        if data["algo"] == DQN and data.get("steps"):
             raise SettingError(lambda n: f"this run learned from {n('teacher', teacher)} and then by unmasked "
-                                         f"{n('algo', 'dqn')}; this version's teacher goes on with masked DQN "
+                                         f"{n('algo', DQN)}; this version's teacher goes on with masked DQN "
                                          "only, so the run cannot be resumed: start it again")
-        data["algo"] = "teacher"
+        data["algo"] = TEACHER_ALGORITHM
     try:
         used = TrainConfig.settings_of(data.get("algo", MISSING), data)
     except KeyError:
@@ -289,10 +288,6 @@ class TrainConfig(TeacherSettings, PPOSettings, DQNSettings, ReturnSettings, Cor
     def has_teacher(self) -> bool:
         return self.teacher != NO_TEACHER
 
-    def uses_section(self, section, algo=MISSING) -> bool:
-        """Whether a run of this config (or of the algorithm ``algo``) uses the settings section."""
-        return section in algorithm(self.algo if algo is MISSING else algo).sections_of(self)
-
     @staticmethod
     def settings_of(algo: str, data=None) -> set:
         """The names of the settings a run of ``algo`` records (the core's and its sections'),
@@ -303,7 +298,8 @@ class TrainConfig(TeacherSettings, PPOSettings, DQNSettings, ReturnSettings, Cor
 
     @property
     def updates_planned(self) -> int:
-        """About the gradient updates a run of this config makes (see each algorithm's)."""
+        """About the gradient updates a run of this config makes (the algorithm's own reckoning;
+        0 for an algorithm that makes none)."""
         planned = algorithm(self.algo).extra.get("updates_planned")
         return planned(self) if planned else 0
 
@@ -325,7 +321,7 @@ class TrainConfig(TeacherSettings, PPOSettings, DQNSettings, ReturnSettings, Cor
         return {name: value for name, value in asdict(self).items() if name in used}
 
     def hyperparameters(self) -> dict:
-        """The learning algorithm's settings (``model.json``'s ``hyperparameters``)."""
+        """The hyperparameters among the settings a run records (``model.json``'s)."""
         used = self.settings_of(self.algo, asdict(self))
         return {f.name: getattr(self, f.name) for f in fields(self)
                 if f.metadata.get("hyperparameter") and f.name in used}
