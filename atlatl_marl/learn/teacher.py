@@ -512,8 +512,6 @@ def learn_from_teacher(run) -> dict:
     the network, and saved in each checkpoint, so a resumed run goes on with it; the last
     round's evaluation and checkpoint are of the mean, and the last round's own network is kept
     as ``last-round.pt`` beside the model."""
-    import torch
-
     from atlatl_marl.learn.model_file import inference_state_dict, model_config, save_model
     from atlatl_marl.learn.run_loop import elapsed
 
@@ -618,8 +616,7 @@ def learn_from_teacher(run) -> dict:
         if evaluate is not None:
             state.evaluations.append({**evaluate(model), "round": state.teacher_round, "labels": labelled,
                                       "phase": "teacher-average", "elapsed": round(state.wall_seconds(), 1)})
-    with torch.no_grad():
-        model.q_net_target.load_state_dict(q_net.state_dict())  # masked DQN's steps, if any, start from it
+    model.q_net_target.load_state_dict(q_net.state_dict())  # masked DQN's steps, if any, start from it
     return {"teacher": config.teacher, "rounds": state.teacher_round, "labels": labelled, "updates": fitter.updates,
             "loss": config.teacher_loss, "pool": pool.rows, "workers": config.teacher_workers,
             "averaged_rounds": averaged,
