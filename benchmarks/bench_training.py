@@ -133,13 +133,14 @@ def bench_any(args) -> int:
 
     from atlatl_marl.cli.options import config_kwargs
     from atlatl_marl.learn.config import TrainConfig
+    from atlatl_marl.learn.dqn import MASKED_DQN
 
     config = TrainConfig(**{**config_kwargs(args, TrainConfig), "out": tempfile.mkdtemp(prefix="bench-train-"),
                             "tensorboard": False, "progress": False, "eval_every": 0, "checkpoint_every": 0})
     per_call = config.n_envs * (config.ppo_n_steps if config.algo == "maskable-ppo" else config.train_freq)
     warmup = max(args.warmup, 2 * per_call)
-    # the updates of DQN are what is timed here: a preset's teacher is left out
-    config = replace(config, teacher="none", steps=warmup + args.measure, learning_starts=min(config.learning_starts, warmup // 2),
+    # the updates of DQN are what is timed here: a preset's teacher is left out, masked DQN instead
+    config = replace(config, algo=MASKED_DQN if config.has_teacher else config.algo, teacher="none", steps=warmup + args.measure, learning_starts=min(config.learning_starts, warmup // 2),
                      exploration_initial_eps=MEASURE_EPS, exploration_final_eps=MEASURE_EPS)
     r = measure(config, warmup, args.measure)
     where = f"L={config.size}" if config.scenario is None else config.scenario
