@@ -28,18 +28,20 @@ class PPOSettings:
 
     @staticmethod
     def check_section(config) -> None:
-        """Nothing to check beyond each field's bounds."""
+        """SettingError for DQN's settings given to MaskablePPO, which has no use for them."""
+        if config.algo != MASKABLE_PPO:
+            return
+        if config.n_step > 1:
+            raise SettingError(lambda n: f"{n('n_step')} sets DQN's TD target: use {n('algo', 'masked-dqn')} or dqn")
+        if config.demonstrations:
+            raise SettingError(lambda n: f"{n('demonstrations')} warm-starts DQN's Q-network: use "
+                                         f"{n('algo', 'masked-dqn')} or dqn")
 
 
 def check(config) -> None:
-    """SettingError for settings MaskablePPO has no use for."""
+    """A MaskablePPO run learns for its steps: it needs some."""
     if config.steps == 0:
         raise SettingError(lambda n: f"{n('steps', 0)} trains nothing without a {n('teacher')}")
-    if config.n_step > 1:
-        raise SettingError(lambda n: f"{n('n_step')} sets DQN's TD target: use {n('algo', 'masked-dqn')} or dqn")
-    if config.demonstrations:
-        raise SettingError(lambda n: f"{n('demonstrations')} warm-starts DQN's Q-network: use "
-                                     f"{n('algo', 'masked-dqn')} or dqn")
 
 
 def updates_planned(config) -> int:
