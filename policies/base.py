@@ -14,6 +14,8 @@ import numpy as np
 
 from atlatl_marl.engine.game import GameState
 
+from .kinds import BUILTIN_KINDS
+
 
 @runtime_checkable
 class Policy(Protocol):
@@ -40,6 +42,12 @@ class SeededPolicy:
 
     def act(self, state: GameState) -> int:  # pragma: no cover - abstract
         raise NotImplementedError
+
+    @property
+    def fast_kind(self) -> int | None:
+        """The compiled loops' number for this policy (``policies.kinds``, by its name), None
+        when no kernel plays it."""
+        return BUILTIN_KINDS.get(self.name)
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}()"

@@ -1,7 +1,7 @@
 """The built-in policies as compiled kernels, chosen by a number: what the compiled game loops
 and the lockstep vector env call for every decision of a built-in side.
 
-Each built-in policy class carries its ``fast_kind``; :func:`policy_decision` dispatches on it
+The numbers are declared in :mod:`policies.kinds`; :func:`policy_decision` dispatches on them
 to the same kernel the class's ``act`` calls, so a policy plays the same whether it is asked
 from Python or from a compiled loop.
 """
@@ -15,12 +15,13 @@ from .pass_agg import pass_agg_decision
 from .random_actor import random_actor_decision, random_uniform_decision
 from .simple_ais import shootback_decision
 
-from .kinds import PASS_AGG, PASSIVE, RANDOM, SHOOTBACK
+from .kinds import PASS_AGG, PASSIVE, RANDOM, RANDOM_UNIFORM, SHOOTBACK, UNKNOWN_KIND, compiled_kind
 
 
 @kernel(allocates=False)
 def policy_decision(kind, static, dynamic, rng, memory, mask, scratch):
-    """The built-in policy ``kind``'s action for the unit on move."""
+    """The built-in policy ``kind``'s action for the unit on move; ``UNKNOWN_KIND`` (an illegal
+    action) for a number that names no kernel, so a bad number ends a game as a bug."""
     if kind == PASS_AGG:
         return pass_agg_decision(static, dynamic, rng, scratch)
     if kind == RANDOM:
@@ -29,7 +30,9 @@ def policy_decision(kind, static, dynamic, rng, memory, mask, scratch):
         return SKIP
     if kind == SHOOTBACK:
         return shootback_decision(static, dynamic, rng, scratch)
-    return random_uniform_decision(static, dynamic, rng, memory, mask, scratch)
+    if kind == RANDOM_UNIFORM:
+        return random_uniform_decision(static, dynamic, rng, memory, mask, scratch)
+    return UNKNOWN_KIND
 
 
 @kernel(allocates=False)
@@ -53,7 +56,7 @@ def play_loop(static, dynamic, rng, blue_kind, red_kind, memory, mask, scratch):
 
 def compiled_kinds(blue, red):
     """(blue kind, red kind) when both policies can run in a compiled loop, else None."""
-    kinds = (getattr(blue, "fast_kind", None), getattr(red, "fast_kind", None))
+    kinds = (compiled_kind(blue), compiled_kind(red))
     if not COMPILED or None in kinds:
         return None
     return kinds

@@ -23,7 +23,6 @@ from atlatl_marl.engine.rules import (CLOCK_FACTION, CLOCK_ON_MOVE, SKIP, action
                                       faction_strength, fire_targets, move_targets)
 
 from .base import SeededPolicy
-from .kinds import PASS_AGG
 
 
 @kernel(allocates=False)
@@ -81,7 +80,6 @@ def pass_agg_decision(static, dynamic, rng, scratch):
 
 class PassAgg(SeededPolicy):
     name = "pass-agg"
-    fast_kind = PASS_AGG  # what the compiled loops dispatch on (policies.builtin)
 
     def act(self, state: GameState) -> int:
         return int(state.run(pass_agg_decision, state.game.static, state.dynamic, self.rng, state._scratch))

@@ -21,7 +21,6 @@ from atlatl_marl.engine.game import GameState
 from atlatl_marl.engine.rules import NUM_ACTIONS_RING1, SKIP, draw_integer, legal_action_mask
 
 from .base import SeededPolicy
-from .kinds import RANDOM, RANDOM_UNIFORM
 from .turns import TurnMemory, take_turn
 
 
@@ -55,7 +54,6 @@ def random_uniform_decision(static, dynamic, rng, memory, mask, scratch):
 
 class RandomActor(SeededPolicy):
     name = "random"
-    fast_kind = RANDOM
 
     def act(self, state: GameState) -> int:
         mask = np.empty(state.game.num_actions, dtype=np.int8)
@@ -64,7 +62,6 @@ class RandomActor(SeededPolicy):
 
 class RandomUniform(SeededPolicy):
     name = "random-uniform"
-    fast_kind = RANDOM_UNIFORM
 
     def __init__(self, seed=None):
         super().__init__(seed)

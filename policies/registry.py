@@ -65,6 +65,8 @@ class Option:
     def describe(self) -> str:
         if self.choices:
             values = "|".join(self.choices)
+        elif self.kind is str:
+            values = "NAME"
         else:
             values = ("N" if self.kind is int else "X") + self.bounds()
         default = "" if self.default is None else f" (default {self.default})"
@@ -79,7 +81,7 @@ class PolicyEntry:
     factory: Factory
     summary: str
     options: tuple[Option, ...] = ()
-    fast_kind: int | None = None  # runs inside the compiled game loops (policies.builtin)
+    fast_kind: int | None = None  # runs inside the compiled game loops: its number in policies.kinds
     argument: str | None = None  # a prefixed policy's argument (``model:PATH``): taken whole
     batched: bool = False  # answers many states at once (``act_batch``)
     check: Callable[[dict], None] | None = field(default=None, compare=False)  # options taken together
@@ -96,11 +98,13 @@ _ENTRIES: dict[str, PolicyEntry] = {}
 
 
 def register(name: str, factory: Factory, prefixed: bool = False, summary: str = "", options=(),
-             fast_kind: int | None = None, batched: bool = False, check=None) -> None:
+             batched: bool = False, check=None) -> None:
     """Add a policy: ``factory(seed=..., **options)``, or ``factory(argument, seed=...)`` when
-    ``prefixed``; a ``"module:function"`` string is imported when the policy is first built."""
-    _ENTRIES[name] = PolicyEntry(name, factory, summary, tuple(options), fast_kind, "ARGUMENT" if prefixed else None,
-                                 batched, check)
+    ``prefixed``; a ``"module:function"`` string is imported when the policy is first built.
+    Whether it runs in the compiled loops is not the caller's to say: ``policies.kinds`` declares
+    the policies that do."""
+    _ENTRIES[name] = PolicyEntry(name, factory, summary, tuple(options), BUILTIN_KINDS.get(name),
+                                 "ARGUMENT" if prefixed else None, batched, check)
 
 
 def echo(text: str) -> str:
@@ -178,8 +182,10 @@ def compiled_policy_names() -> tuple[str, ...]:
 
 def lockstep_opponent(spec) -> bool:
     """Whether a compiled loop (the lockstep vector env) can play the policy ``spec`` names as
-    its opponent: a built-in by name, or a valid ``flat-mc`` spec or ``mcts`` spec with a rollout
-    budget (their kernels are lent their work arrays, ``policies.search.OpponentRoom``)."""
+    its opponent: a compiled built-in by name, or a valid spec of a policy whose class says it
+    lends its kernels to a loop with these options (``lends_room(options)``: the searches, whose
+    kernels are lent their work arrays, ``policies.search.OpponentRoom``). Asking the class
+    imports its module."""
     if not isinstance(spec, str):
         return False
     if spec in compiled_policy_names():
@@ -188,7 +194,10 @@ def lockstep_opponent(spec) -> bool:
         entry, values = parse_spec(spec)
     except ValueError:
         return False
-    return entry.name == "flat-mc" or (entry.name == "mcts" and values.get("ms") is None)
+    if entry.argument:
+        return False
+    lends = getattr(resolve(entry.factory), "lends_room", None)
+    return bool(lends is not None and lends(values))
 
 
 def is_model_name(spec: str) -> bool:
@@ -229,7 +238,9 @@ MCTS_OPTIONS = (
     Option("rollout", str, "random", ROLLOUT_HELP, choices=tuple(ROLLOUT_KINDS)),
     Option("c", float, None, "the UCB constant (default: the scenario's score range / sqrt(2), as Atlatl)",
            0, 1e12),
-    Option("nodes", int, DEFAULT_NODES, "the most tree nodes kept (memory: about 50 bytes a node)", 2, MAX_NODES),
+    Option("nodes", int, DEFAULT_NODES, "the most tree nodes kept (memory: about 64 bytes a node)", 2, MAX_NODES),
+    Option("evaluator", str, None, "a Python evaluator registered with policies.search.register_evaluator: its "
+                                   "values (and priors) instead of the play-outs"),
 )
 
 
@@ -240,19 +251,18 @@ def _one_budget(values: dict, given: set) -> None:
 
 def _register_builtins() -> None:
 
-    register("pass-agg", "policies.pass_agg:PassAgg", fast_kind=BUILTIN_KINDS["pass-agg"],
+    register("pass-agg", "policies.pass_agg:PassAgg",
              summary="the paper's rule-based agent, as Atlatl runs it: fire if it can, else move towards "
                      "the enemy and the cities")
-    register("random", "policies.random_actor:RandomActor", fast_kind=BUILTIN_KINDS["random"],
+    register("random", "policies.random_actor:RandomActor",
              summary="Atlatl's random actor: the first unit that can act takes one of its moves or shots "
                      "at random")
     register("random-uniform", "policies.random_actor:RandomUniform",
-             fast_kind=BUILTIN_KINDS["random-uniform"],
              summary="the learner's 7 actions drawn uniformly once per unit and phase; an illegal draw "
                      "does nothing")
-    register("passive", "policies.simple_ais:Passive", fast_kind=BUILTIN_KINDS["passive"],
+    register("passive", "policies.simple_ais:Passive",
              summary="Atlatl's passive: always passes")
-    register("shootback", "policies.simple_ais:Shootback", fast_kind=BUILTIN_KINDS["shootback"],
+    register("shootback", "policies.simple_ais:Shootback",
              summary="Atlatl's shootback: fires at an enemy in range where it can, else passes; never moves")
     register("flat-mc", "policies.search:FlatMonteCarlo", options=FLAT_MC_OPTIONS,
              summary="flat Monte Carlo: each legal action of the unit on move scored by K play-outs to "

@@ -18,7 +18,6 @@ from atlatl_marl.engine.game import GameState
 from atlatl_marl.engine.rules import CLOCK_ON_MOVE, SKIP, action_towards, draw_integer, fire_targets
 
 from .base import SeededPolicy
-from .kinds import PASSIVE, SHOOTBACK
 
 
 @kernel(allocates=False)
@@ -36,7 +35,6 @@ def shootback_decision(static, dynamic, rng, scratch):
 
 class Passive(SeededPolicy):
     name = "passive"
-    fast_kind = PASSIVE
 
     def act(self, state: GameState) -> int:
         return SKIP
@@ -44,7 +42,6 @@ class Passive(SeededPolicy):
 
 class Shootback(SeededPolicy):
     name = "shootback"
-    fast_kind = SHOOTBACK
 
     def act(self, state: GameState) -> int:
         return int(state.run(shootback_decision, state.game.static, state.dynamic, self.rng, state._scratch))

@@ -172,14 +172,13 @@ def test_the_tree_is_the_same_with_bitboards_and_the_stream_as_without(scenario,
     plain = UCTSearch(rollouts=200, rollout=rollout, seed=5)
     space = plain._workspace(state)
     tree = new_tree(201)
-    uct_start(game.static, state.dynamic, tree, space.codes, space.mask, space.scratch, space.tables, False,
-              space.near_root)
-    uct_iterations(game.static, state.dynamic, space.work, plain.rng, tree, 200, plain.merit(state), plain.rollout,
-                   space.codes, space.memory, space.mask, space.scratch, space.tables, False, space.near_root,
-                   space.near)
+    moves = space.moves._replace(fast=False)
+    uct_start(game.static, state.dynamic, tree, moves)
+    uct_iterations(game.static, state.dynamic, space.work, plain.rng, tree, 200, plain.merit(state), space.play_out,
+                   moves)
     size = int(tree.size[0])
     assert size == int(fast.tree.size[0])
-    assert all(np.array_equal(a[:size], b[:size]) for a, b in zip(tree[:-1], fast.tree[:-1]))
+    assert all(np.array_equal(a[:size], b[:size], equal_nan=True) for a, b in zip(tree[:-1], fast.tree[:-1]))
     assert plain.rng.bit_generator.state == fast.rng.bit_generator.state
 
 
@@ -191,8 +190,8 @@ def test_flat_mc_on_the_stream_decides_and_draws_as_from_the_generator(rollout):
     space = policy._workspace(state)
     for _ in range(5):
         values = np.empty(state.game.num_actions)
-        plain = flat_mc_decision(state.game.static, state.dynamic, space.work, rng, 3, policy.rollout,
-                                 space.candidates, values, space.codes, space.memory, space.mask, space.scratch)
+        plain = flat_mc_decision(state.game.static, state.dynamic, space.work, rng, 3, space.play_out,
+                                 space.candidates, values, space.moves._replace(fast=False))
         action, fast_values = policy.act_with_values(state)
         assert int(plain[0]) == action and np.array_equal(values, fast_values)
         assert rng.bit_generator.state == policy.rng.bit_generator.state
@@ -337,6 +336,35 @@ def test_passive_and_shootback_play_in_the_compiled_loop_as_in_python():
             r.reset(rng)
             python.append(play_game(game.new_initial_state(), b, r).score)
         assert np.array_equal(compiled, python)
+
+
+def test_every_declared_kind_has_a_kernel_and_no_other_number_plays():
+    """``policies.kinds`` declares the compiled policies once: each of its kinds is played by a
+    kernel of ``builtin.policy_decision`` (a legal action), the registry and the policy objects
+    read their kind from it, and a number it does not declare is never played as another policy."""
+    from policies import compiled_policy_names
+    from policies.builtin import compiled_kinds, policy_decision
+    from policies.kinds import BUILTIN_KINDS, UNKNOWN_KIND
+
+    state = Game(generate(4, 1)).new_initial_state()
+    mask, memory = np.empty(state.game.num_actions, np.int8), np.full(2, -1, np.int64)
+    for name, kind in BUILTIN_KINDS.items():
+        action = policy_decision(kind, state.game.static, state.dynamic, np.random.default_rng(0), memory, mask,
+                                 state._scratch)
+        assert state.legal_action_mask()[action], name
+        assert make_policy(name).fast_kind == kind
+    assert set(compiled_policy_names()) == set(BUILTIN_KINDS)
+    for kind in (-1, max(BUILTIN_KINDS.values()) + 1, 99):
+        assert policy_decision(kind, state.game.static, state.dynamic, np.random.default_rng(0), memory, mask,
+                               state._scratch) == UNKNOWN_KIND
+
+    class Bogus:  # a policy object may name its kind itself, but only a declared one
+        fast_kind = 99
+
+    pass_agg = make_policy("pass-agg")
+    with pytest.raises(ValueError, match="no kernel plays"):
+        compiled_kinds(Bogus(), pass_agg)
+    assert make_policy("mcts:rollouts=3").fast_kind is None and compiled_kinds(make_policy("flat-mc"), pass_agg) is None
 
 
 @pytest.mark.slow

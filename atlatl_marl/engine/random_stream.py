@@ -7,7 +7,8 @@ compiled loops re-implement the three published algorithms on a small uint64 arr
 each game themselves. The draws are bit-identical to numpy's (tests compare them).
 
 :func:`as_stream` views such a state array as an object with ``integers(low, high)``, so every
-kernel that draws through ``rng.integers`` takes it exactly as it takes a numpy Generator.
+kernel that draws through ``rng.integers`` takes it exactly as it takes a numpy Generator;
+:class:`GeneratorStream` lends a numpy generator's own state to such a kernel and takes it back.
 """
 
 from __future__ import annotations
@@ -208,6 +209,41 @@ def set_game_index(entropy, n_seed_words, index):
     entropy[n_seed_words + 1] = U64(index) >> U64(32)
     return n_seed_words + 2
 
+
+
+_MASK64 = (1 << 64) - 1
+
+
+class GeneratorStream:
+    """A numpy generator's PCG64 state lent to a kernel as the game stream, whose draws cost a
+    fraction of numba's ``Generator.integers`` and are the same numbers: ``take`` copies the
+    generator's state into ``state``, the kernel draws, ``give_back`` sets the generator where
+    the kernel left it, so the generator goes on exactly as if the kernel had drawn from it.
+    Only for PCG64 generators (``usable``); kernels draw from the generator itself otherwise."""
+
+    def __init__(self) -> None:
+        self.state = np.zeros(STREAM_SIZE, np.uint64)
+
+    @staticmethod
+    def usable(rng: np.random.Generator) -> bool:
+        return type(rng.bit_generator) is np.random.PCG64
+
+    def take(self, rng: np.random.Generator) -> np.ndarray:
+        d = rng.bit_generator.state
+        state, inc = int(d["state"]["state"]), int(d["state"]["inc"])
+        s = self.state
+        s[STREAM_STATE_HIGH], s[STREAM_STATE_LOW] = state >> 64, state & _MASK64
+        s[STREAM_INC_HIGH], s[STREAM_INC_LOW] = inc >> 64, inc & _MASK64
+        s[STREAM_HAS_UINT32], s[STREAM_UINT32] = int(d["has_uint32"]), int(d["uinteger"])
+        return s
+
+    def give_back(self, rng: np.random.Generator) -> None:
+        s = [int(x) for x in self.state]
+        rng.bit_generator.state = {
+            "bit_generator": "PCG64",
+            "state": {"state": (s[STREAM_STATE_HIGH] << 64) | s[STREAM_STATE_LOW],
+                      "inc": (s[STREAM_INC_HIGH] << 64) | s[STREAM_INC_LOW]},
+            "has_uint32": s[STREAM_HAS_UINT32], "uinteger": s[STREAM_UINT32]}
 
 if COMPILED:  # pragma: no branch - the type exists only where kernels are compiled
     from numba.core import cgutils, types

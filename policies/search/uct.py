@@ -1,0 +1,218 @@
+"""Atlatl's UCT (``mctsearch.uct_search`` as its ``mcts`` AI plays it): the drivers and the policy.
+
+* :func:`uct_iterations`, the compiled driver: select, play out with a compiled evaluator
+  (:class:`~.evaluators.PlayOut`), back up, all in one kernel;
+* :func:`search_in_lockstep`, the Python driver: one round selects a leaf in each of many trees,
+  hands all the leaves to one Python evaluator call, then expands and backs up each tree;
+* :class:`UCTSearch`, the ``mcts`` policy: it searches with either driver and plays the line
+  found (:mod:`.plans`).
+
+The default constant ``c`` is Atlatl's (``tree.merit_of``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Sequence
+
+import numpy as np
+
+from atlatl_marl.engine.compile import kernel
+from atlatl_marl.engine.game import GameState
+from atlatl_marl.engine.random_stream import GeneratorStream, as_stream
+from atlatl_marl.engine.rules import BLUE, CLOCK_ON_MOVE, SKIP
+from atlatl_marl.engine.state import copy_dynamic
+
+from ..registry import DEFAULT_NODES, MAX_MS, MAX_NODES, MAX_ROLLOUTS
+from .actions import faction_actions, moves_at_root, moves_from_root, moves_list
+from .evaluators import Evaluator, Leaf, leaf_value, make_evaluator
+from .plans import REPLAN, new_plans, plan_store, planned_action
+from .policy import SearchPolicy, check_count
+from .room import MCTS_ROOM, new_opponent_room
+from .tree import LINE_ROOM, backup, best_line, expand, merit_of, new_tree, select, tree_start
+
+def merit_constant(game) -> float:
+    """``merit_of`` a game's first position."""
+    return float(merit_of(game.static, game.new_initial_state().dynamic, float(game.city_score)))
+
+
+@kernel(allocates=False)
+def uct_start(static, root, tree, moves):
+    """Empty the tree down to its root, the position ``root``, and ready ``moves`` for it."""
+    moves_at_root(static, root, moves)
+    tree_start(tree, faction_actions(static, root, moves.codes, moves.mask, moves.scratch))
+
+
+@kernel(allocates=False)
+def uct_iterations(static, root, work, rng, tree, iterations, c, evaluator, moves):
+    """Run ``iterations`` more select / play out / back up passes with the compiled evaluator
+    ``evaluator``; returns the play-outs run."""
+    for _ in range(iterations):
+        copy_dynamic(work, root)
+        moves_from_root(moves)
+        node = select(static, work, rng, tree, c, False, moves)
+        backup(tree, node, leaf_value(evaluator, static, work, rng, moves))
+    return iterations
+
+
+@kernel(allocates=False)
+def uct_iterations_on_stream(static, root, work, stream, tree, iterations, c, evaluator, moves):
+    """``uct_iterations`` drawing from the generator state ``stream`` (see ``GeneratorStream``)."""
+    return uct_iterations(static, root, work, as_stream(stream), tree, iterations, c, evaluator, moves)
+
+
+class TreeSearch:
+    """One tree of the Python driver: its root position, work position, generator and constant."""
+
+    def __init__(self, root: GameState, tree, moves, rng: np.random.Generator, c: float):
+        self.root, self.tree, self.moves, self.rng, self.c = root, tree, moves, rng, c
+        self.work = root.clone()
+        uct_start(root.game.static, root.dynamic, tree, moves)
+
+
+def search_in_lockstep(searches: Sequence[TreeSearch], evaluator: Evaluator, rounds: int) -> int:
+    """Run ``rounds`` rounds over every tree: each selects one leaf, one ``evaluator.evaluate``
+    call scores all the leaves that are not terminal (a terminal is worth its final score),
+    and each tree expands (with priors) and backs up its leaf. Returns the leaves backed up."""
+    priors = bool(evaluator.gives_priors)
+    for _ in range(rounds):
+        leaves, asked = [], []
+        for s in searches:
+            static, work = s.root.game.static, s.work.dynamic
+            copy_dynamic(work, s.root.dynamic)
+            moves_from_root(s.moves)
+            node = select(static, work, s.rng, s.tree, s.c, priors, s.moves)
+            n = moves_list(static, work, s.moves)
+            leaves.append((node, n, s.moves.codes[:n].copy()))
+            if work.clock[CLOCK_ON_MOVE] >= 0:
+                asked.append(len(leaves) - 1)
+        values = np.array([s.work.score for s in searches], np.float64)
+        if asked:
+            batch = [Leaf(searches[i].work.clone(), leaves[i][2], searches[i].rng) for i in asked]
+            estimates, child_priors = evaluator.evaluate(batch)
+            for j, i in enumerate(asked):
+                values[i] = estimates[j]
+                if priors:
+                    node, n, codes = leaves[i]
+                    expand(searches[i].tree, node, searches[i].work.dynamic, codes, n,
+                           np.asarray(child_priors[j], np.float64))
+        for s, (node, _, _), value in zip(searches, leaves, values):
+            backup(s.tree, node, float(value))
+    return rounds * len(searches)
+
+
+class UCTSearch(SearchPolicy):
+    """``mcts:rollouts=N`` (or ``ms=T``), ``rollout=NAME``, ``c=C``, ``nodes=M``, ``evaluator=E``:
+    Atlatl's UCT, or with a registered evaluator (``register_evaluator``) its values and priors."""
+
+    def __init__(self, rollouts: int = 1000, ms: float | None = None, rollout: str = "random",
+                 c: float | None = None, nodes: int = DEFAULT_NODES, evaluator: str | Evaluator | None = None,
+                 seed=None):
+        super().__init__(rollout, seed)
+        self.rollouts = check_count("rollouts", rollouts, 1, MAX_ROLLOUTS)
+        if ms is not None and not (isinstance(ms, (int, float)) and 1 <= ms <= MAX_MS):
+            raise ValueError(f"ms must be a number of milliseconds in 1..{MAX_MS:,.0f}, got {ms!r}")
+        if c is not None and not (isinstance(c, (int, float)) and 0 <= c < math.inf):
+            raise ValueError(f"c must be a finite number >= 0, got {c!r}")
+        self.ms = None if ms is None else float(ms)
+        self.c = None if c is None else float(c)
+        self.nodes = check_count("nodes", nodes, 2, MAX_NODES)
+        self.evaluator = make_evaluator(evaluator) if isinstance(evaluator, str) else evaluator
+        budget = f"ms={self.ms:g}" if self.ms is not None else f"rollouts={self.rollouts}"
+        self.name = f"mcts:{budget},rollout={rollout}" + ("" if c is None else f",c={self.c:g}") \
+            + (f",evaluator={evaluator}" if isinstance(evaluator, str) else "")
+        capacity = self.nodes if self.ms is not None else min(self.nodes, self.rollouts + 1)
+        self.tree = new_tree(capacity)
+        self._line = np.empty(LINE_ROOM, np.int64)
+        self._plans = None
+        self._constants: dict[int, float] = {}
+
+    @classmethod
+    def lends_room(cls, options: dict) -> bool:
+        """Only a repeatable search with the compiled play-outs plays inside a compiled loop."""
+        return options.get("ms") is None and options.get("evaluator") is None
+
+    def reset(self, seed=None) -> None:
+        super().reset(seed)
+        self._plans = None
+
+    def opponent_room(self, max_units: int, hexes: int, num_actions: int, games: int):
+        """This policy as a compiled loop's opponent (``opponent.opponent_decision``), for ``games``
+        games of at most ``max_units`` units on ``hexes`` hexes; with a rollout budget only."""
+        if self.ms is not None or self.evaluator is not None:
+            raise ValueError("a compiled loop plays mcts with a rollout budget (rollouts=) and its play-outs, "
+                             "not ms= or evaluator=")
+        return new_opponent_room(MCTS_ROOM, self.rollouts, self.rollout, math.nan if self.c is None else self.c,
+                                 self.tree.parent.shape[0], max_units, hexes, num_actions, games)
+
+    def merit(self, state: GameState) -> float:
+        if self.c is not None:
+            return self.c
+        key = id(state.game)
+        if key not in self._constants:
+            self._constants = {key: merit_constant(state.game)}
+        return self._constants[key]
+
+    def _run(self, iterate) -> None:
+        """Call ``iterate(count)`` for the rollout budget, or in growing chunks until ``ms`` is up."""
+        if self.ms is None:
+            self.rollouts_run += iterate(self.rollouts)
+            return
+        deadline = time.perf_counter() + self.ms / 1000.0
+        chunk = 8
+        while True:
+            started = time.perf_counter()
+            self.rollouts_run += iterate(chunk)
+            now = time.perf_counter()
+            if now >= deadline:
+                break
+            per_iteration = (now - started) / chunk
+            chunk = int(max(1, min(chunk * 4, (deadline - now) / max(per_iteration, 1e-9) / 2)))
+
+    def search(self, state: GameState) -> list[int]:
+        """The faction-level line the search finds from ``state``, the faction's own moves only."""
+        space = self._workspace(state)
+        static, root, tree, c = state.game.static, state.dynamic, self.tree, self.merit(state)
+        if self.evaluator is not None:
+            if self.evaluator.gives_priors and self.ms is None:
+                # each expansion adds all of a leaf's children at once
+                room = min(self.nodes, (self.rollouts + 1) * (space.moves.codes.shape[0]))
+                if tree.parent.shape[0] < room:
+                    tree = self.tree = new_tree(room)
+            lockstep = [TreeSearch(state, tree, space.moves, self.rng, c)]
+            self._run(lambda count: search_in_lockstep(lockstep, self.evaluator, count))
+        else:
+            uct_start(static, root, tree, space.moves)
+            on_stream = GeneratorStream.usable(self.rng)
+            iterate = uct_iterations_on_stream if on_stream else uct_iterations
+            rng = space.stream.take(self.rng) if on_stream else self.rng
+            try:
+                self._run(lambda count: iterate(static, root, space.work, rng, tree, count, c, space.play_out,
+                                                space.moves))
+            finally:
+                if on_stream:
+                    space.stream.give_back(self.rng)
+        self.searches += 1
+        side = 1.0 if state.faction_on_move == BLUE else -1.0
+        return [int(a) for a in self._line[:best_line(tree, side, self._line)]]
+
+    def act(self, state: GameState) -> int:
+        if self._plans is None or self._plans[0] is not state.game:
+            self._plans = (state.game, new_plans(1, state.game.num_units))
+        plans = self._plans[1]
+        space = self._workspace(state)
+        action = planned_action(state.game.static, state.dynamic, plans, 0, space.moves.mask, space.moves.scratch)
+        if action == REPLAN:
+            line = np.asarray(self.search(state), np.int64)
+            if line.shape[0] == 0:
+                return SKIP
+            plan_store(plans, 0, line, line.shape[0], state.dynamic)
+            action = planned_action(state.game.static, state.dynamic, plans, 0, space.moves.mask,
+                                    space.moves.scratch)
+        # a line searched from this very position starts in step: REPLAN again cannot happen
+        return SKIP if action == REPLAN else int(action)
+
+
+__all__ = ["TreeSearch", "UCTSearch", "merit_constant", "search_in_lockstep",
+           "uct_iterations", "uct_iterations_on_stream", "uct_start"]
