@@ -165,21 +165,16 @@ def _actions_bits(u, static, dynamic, tables, near):
 
 
 @kernel(allocates=False)
-def _may_act(u, faction, static, dynamic):
-    """The cheap part of the rules' ``can_act``, for a unit not yet skipped: whether ``u`` is an
-    effective unit of ``faction`` that has not acted this phase."""
-    return dynamic.unit_alive[u] and not dynamic.unit_skipped[u] and not dynamic.unit_done[u] \
-        and static.unit_faction[u] == faction
-
-
-@kernel(allocates=False)
 def _advance_near(static, dynamic, tables, near):
     """The rules' ``advance``, a unit's targets read from the bitboards."""
-    clock = dynamic.clock
+    unit_faction = static.unit_faction
+    unit_alive, unit_done, unit_skipped, clock = dynamic.unit_alive, dynamic.unit_done, dynamic.unit_skipped, \
+        dynamic.clock
     while clock[CLOCK_PHASES] < static.max_phases:
         faction = clock[CLOCK_FACTION]
-        for u in range(static.unit_faction.shape[0]):
-            if _may_act(u, faction, static, dynamic) and _actions_bits(u, static, dynamic, tables, near) != 0:
+        for u in range(unit_faction.shape[0]):
+            if unit_alive[u] and not unit_done[u] and not unit_skipped[u] and unit_faction[u] == faction \
+                    and _actions_bits(u, static, dynamic, tables, near) != 0:
                 clock[CLOCK_ON_MOVE] = u
                 return
         end_phase(static, dynamic)
@@ -213,13 +208,15 @@ def list_codes(static, dynamic, codes, mask, scratch, tables, near):
     n = 1
     num_actions = static.num_actions
     faction = dynamic.clock[CLOCK_FACTION]
-    for u in range(on_move, static.unit_faction.shape[0]):
-        if not _may_act(u, faction, static, dynamic):
+    unit_faction, unit_alive, unit_done, unit_skipped = static.unit_faction, dynamic.unit_alive, dynamic.unit_done, \
+        dynamic.unit_skipped
+    for u in range(on_move, unit_faction.shape[0]):
+        # the cheap part of the rules' can_act; a unit without targets adds no action below
+        if unit_skipped[u] or not unit_alive[u] or unit_done[u] or unit_faction[u] != faction:
             continue
         if tables is None:
             # ``mask`` is never None here; testing it lets numba drop this way where it is
             if mask is not None:
-                # a unit without targets adds no action to its mask
                 unit_action_mask(u, static, dynamic, mask, scratch)
                 for a in range(1, num_actions):
                     if mask[a]:
@@ -258,17 +255,19 @@ def draw_with_near(static, dynamic, rng, tables, near):
     if on_move < 0:
         return -1
     faction = clock[CLOCK_FACTION]
-    units = static.unit_faction.shape[0]
+    unit_faction, unit_alive, unit_done, unit_skipped = static.unit_faction, dynamic.unit_alive, dynamic.unit_done, \
+        dynamic.unit_skipped
+    units = unit_faction.shape[0]
     n = 1
     for u in range(on_move, units):
-        if _may_act(u, faction, static, dynamic):
+        if unit_alive[u] and not unit_skipped[u] and not unit_done[u] and unit_faction[u] == faction:
             n += _count_bits(_actions_bits(u, static, dynamic, tables, near))
     pick = draw_integer(rng, 0, n)
     if pick == 0:
         return PASS
     pick -= 1
     for u in range(on_move, units):
-        if not _may_act(u, faction, static, dynamic):
+        if not unit_alive[u] or unit_skipped[u] or unit_done[u] or unit_faction[u] != faction:
             continue
         bits = _actions_bits(u, static, dynamic, tables, near) & 63
         m = _count_bits(bits)
@@ -289,10 +288,10 @@ def draw_with_near(static, dynamic, rng, tables, near):
 # -- applying an action ---------------------------------------------------------------------------
 
 @kernel(allocates=False)
-def _skip_before(unit, faction, static, dynamic):
-    """Mark the units of ``faction`` from the unit on move up to, not including, ``unit`` skipped."""
-    unit_faction, unit_skipped = static.unit_faction, dynamic.unit_skipped
-    for v in range(dynamic.clock[CLOCK_ON_MOVE], unit):
+def _skip(start, stop, faction, unit_faction, unit_skipped):
+    """Mark the units of ``faction`` from ``start`` up to, not including, ``stop`` skipped (the
+    arrays themselves, not the game's tuples: the rollouts' hottest loop runs faster so)."""
+    for v in range(start, stop):
         if unit_faction[v] == faction:
             unit_skipped[v] = True
 
@@ -307,17 +306,19 @@ def apply_faction_action(code, static, dynamic, scratch):
     as the faction acts or its phase ends.
     """
     clock = dynamic.clock
-    if clock[CLOCK_ON_MOVE] < 0:
+    on_move = clock[CLOCK_ON_MOVE]
+    if on_move < 0:
         return False
     faction = clock[CLOCK_FACTION]
+    unit_faction, unit_skipped = static.unit_faction, dynamic.unit_skipped
     if code == PASS:
-        _skip_before(static.unit_faction.shape[0], faction, static, dynamic)
+        _skip(on_move, unit_faction.shape[0], faction, unit_faction, unit_skipped)
         advance(static, dynamic)
         return True
     num_actions = static.num_actions
     unit = code // num_actions
-    if unit > clock[CLOCK_ON_MOVE]:
-        _skip_before(unit, faction, static, dynamic)
+    if unit > on_move:
+        _skip(on_move, unit, faction, unit_faction, unit_skipped)
         advance(static, dynamic)
     if clock[CLOCK_ON_MOVE] != unit:
         return False
@@ -333,14 +334,16 @@ def apply_with_near(code, static, dynamic, tables, near, scratch):
     from the bitboards.
     """
     clock = dynamic.clock
+    on_move = clock[CLOCK_ON_MOVE]
     faction = clock[CLOCK_FACTION]
+    unit_faction, unit_skipped = static.unit_faction, dynamic.unit_skipped
     if code == PASS:
-        _skip_before(static.unit_faction.shape[0], faction, static, dynamic)
+        _skip(on_move, unit_faction.shape[0], faction, unit_faction, unit_skipped)
         _advance_near(static, dynamic, tables, near)
         return
     num_actions = static.num_actions
     unit = code // num_actions
-    _skip_before(unit, faction, static, dynamic)
+    _skip(on_move, unit, faction, unit_faction, unit_skipped)
     clock[CLOCK_ON_MOVE] = unit
     did, target, _, killed, here, there = resolve_decision(code - unit * num_actions, static, dynamic, scratch)
     if did == DID_MOVE:

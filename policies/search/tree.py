@@ -99,11 +99,6 @@ def _is_child_action(tree, node, code):
 
 
 @kernel(allocates=False)
-def _side_on_move(work):
-    return 1.0 if work.clock[CLOCK_FACTION] == BLUE else -1.0
-
-
-@kernel(allocates=False)
 def _expand_one(static, work, rng, tree, node, moves):
     """Add one of ``node``'s untried actions, drawn uniformly, and move ``work`` there."""
     n = moves_list(static, work, moves)
@@ -116,7 +111,7 @@ def _expand_one(static, work, rng, tree, node, moves):
                 code = codes[k]
                 break
             pick -= 1
-    side = _side_on_move(work)
+    side = 1.0 if work.clock[CLOCK_FACTION] == BLUE else -1.0
     moves_apply(code, static, work, moves)
     return _new_node(tree, node, code, side, moves_list(static, work, moves), math.nan)
 
@@ -159,14 +154,15 @@ def _puct_child(tree, node, c):
 @kernel(allocates=False)
 def select(static, work, rng, tree, c, priors, moves):
     """Descend from the root (``work`` holds its position, ``moves`` its bitboards) to a leaf,
-    applying each action to ``work``; return the leaf. Without ``priors`` the leaf is the child
+    applying each action to ``work``; return the leaf. With ``priors`` None the leaf is the child
     just expanded (Atlatl's one untried action a visit) or a terminal or, with the tree full, a
-    node whose actions are not all tried; with ``priors`` it is the first node without
-    children, which the caller expands with the evaluator's priors."""
+    node whose actions are not all tried (and numba compiles that way alone, as the compiled
+    drivers want it); with ``priors`` True it is the first node without children, which the
+    caller expands with the evaluator's priors."""
     capacity = tree.parent.shape[0]
     node = 0
     while work.clock[CLOCK_ON_MOVE] >= 0:
-        if priors:
+        if priors is not None:
             if tree.children[node] == 0:
                 break
             node = _puct_child(tree, node, c)
@@ -186,7 +182,7 @@ def expand(tree, node, work, codes, n, priors):
     ``codes``), child ``k`` with the prior ``priors[k]``; False, adding none, when they do not fit."""
     if tree.children[node] > 0 or tree.size[0] + n > tree.parent.shape[0]:
         return False
-    side = _side_on_move(work)
+    side = 1.0 if work.clock[CLOCK_FACTION] == BLUE else -1.0
     tree.legal[node] = n
     for k in range(n):
         _new_node(tree, node, codes[k], side, -1, priors[k])

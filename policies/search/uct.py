@@ -51,7 +51,7 @@ def uct_iterations(static, root, work, rng, tree, iterations, c, evaluator, move
     for _ in range(iterations):
         copy_dynamic(work, root)
         moves_from_root(moves)
-        node = select(static, work, rng, tree, c, False, moves)
+        node = select(static, work, rng, tree, c, None, moves)
         backup(tree, node, leaf_value(evaluator, static, work, rng, moves))
     return iterations
 
@@ -75,7 +75,7 @@ def search_in_lockstep(searches: Sequence[TreeSearch], evaluator: Evaluator, rou
     """Run ``rounds`` rounds over every tree: each selects one leaf, one ``evaluator.evaluate``
     call scores all the leaves that are not terminal (a terminal is worth its final score),
     and each tree expands (with priors) and backs up its leaf. Returns the leaves backed up."""
-    priors = bool(evaluator.gives_priors)
+    priors = True if evaluator.gives_priors else None
     for _ in range(rounds):
         leaves, asked = [], []
         for s in searches:
@@ -93,7 +93,7 @@ def search_in_lockstep(searches: Sequence[TreeSearch], evaluator: Evaluator, rou
             estimates, child_priors = evaluator.evaluate(batch)
             for j, i in enumerate(asked):
                 values[i] = estimates[j]
-                if priors:
+                if priors is not None:
                     node, n, codes = leaves[i]
                     expand(searches[i].tree, node, searches[i].work.dynamic, codes, n,
                            np.asarray(child_priors[j], np.float64))
