@@ -95,7 +95,7 @@ def test_the_python_driver_grows_the_compiled_drivers_tree(scenario, rollout):
     uct_iterations(game.static, state.dynamic, space.work, compiled.rng, tree, 150, compiled.merit(state),
                    space.play_out, space.moves)
     python = UCTSearch(rollouts=150, rollout=rollout, seed=4)
-    lockstep = [TreeSearch(state, new_tree(151), python._workspace(state).moves, python.rng, python.merit(state))]
+    lockstep = [TreeSearch(state, new_tree(151), python.rng, python.merit(state))]
     assert search_in_lockstep(lockstep, PlayOutEvaluator(compiled.rollout), 150) == 150
     size = int(tree.size[0])
     assert size == int(lockstep[0].tree.size[0])
@@ -116,10 +116,7 @@ def test_many_trees_share_one_evaluator_call_a_round():
             return np.zeros(len(leaves)), [np.ones(len(leaf.codes)) / len(leaf.codes) for leaf in leaves]
 
     roots = [Game(generate(size, seed)).new_initial_state() for size, seed in ((3, 1), (4, 2), (5, 3))]
-    searches = []
-    for i, root in enumerate(roots):
-        policy = UCTSearch(rollouts=40, seed=i)
-        searches.append(TreeSearch(root, new_tree(41 * 40), policy._workspace(root).moves, policy.rng, 50.0))
+    searches = [TreeSearch(root, new_tree(41 * 40), np.random.default_rng(i), 50.0) for i, root in enumerate(roots)]
     assert search_in_lockstep(searches, Counting(), 40) == 120
     assert len(calls) == 40 and calls[0] == 3 and all(n <= 3 for n in calls)
     assert all(s.tree.visits[0] == 40 for s in searches)

@@ -117,33 +117,21 @@ def _expand_one(static, work, rng, tree, node, moves):
 
 
 @kernel(allocates=False)
-def _ucb_child(tree, node, c):
-    """The child with the highest UCB merit (the first on ties, as Python's ``max``)."""
+def _best_child(tree, node, c, priors):
+    """The child with the highest merit, the first on ties (as Python's ``max``): UCB with
+    ``priors`` None, else PUCT."""
     log_visits = math.log(tree.visits[node])
-    best_child = -1
-    best = -math.inf
-    child = tree.first_child[node]
-    while child >= 0:
-        visits = tree.visits[child]
-        merit = tree.total[child] / visits + c * math.sqrt(log_visits / visits)
-        if merit > best:
-            best = merit
-            best_child = child
-        child = tree.next_sibling[child]
-    return best_child
-
-
-@kernel(allocates=False)
-def _puct_child(tree, node, c):
-    """The child with the highest PUCT merit (the first on ties)."""
     root_visits = math.sqrt(tree.visits[node])
     best_child = -1
     best = -math.inf
     child = tree.first_child[node]
     while child >= 0:
         visits = tree.visits[child]
-        mean = tree.total[child] / visits if visits > 0 else 0.0
-        merit = mean + c * tree.prior[child] * root_visits / (1 + visits)
+        if priors is None:
+            merit = tree.total[child] / visits + c * math.sqrt(log_visits / visits)
+        else:
+            mean = tree.total[child] / visits if visits > 0 else 0.0
+            merit = mean + c * tree.prior[child] * root_visits / (1 + visits)
         if merit > best:
             best = merit
             best_child = child
@@ -162,16 +150,14 @@ def select(static, work, rng, tree, c, priors, moves):
     capacity = tree.parent.shape[0]
     node = 0
     while work.clock[CLOCK_ON_MOVE] >= 0:
-        if priors is not None:
-            if tree.children[node] == 0:
-                break
-            node = _puct_child(tree, node, c)
-        else:
+        if priors is None:
             if tree.children[node] < tree.legal[node]:
                 if tree.size[0] < capacity:
                     node = _expand_one(static, work, rng, tree, node, moves)
                 break
-            node = _ucb_child(tree, node, c)
+        elif tree.children[node] == 0:
+            break
+        node = _best_child(tree, node, c, priors)
         moves_apply(tree.action[node], static, work, moves)
     return node
 

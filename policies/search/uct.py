@@ -25,7 +25,7 @@ from atlatl_marl.engine.rules import BLUE, CLOCK_ON_MOVE, SKIP
 from atlatl_marl.engine.state import copy_dynamic
 
 from ..registry import DEFAULT_NODES, MAX_MS, MAX_NODES, MAX_ROLLOUTS
-from .actions import faction_actions, moves_at_root, moves_from_root, moves_list
+from .actions import faction_actions, moves_at_root, moves_from_root, moves_list, new_moves
 from .evaluators import Evaluator, Leaf, leaf_value, make_evaluator
 from .plans import REPLAN, new_plans, plan_store, planned_action
 from .policy import SearchPolicy, check_count
@@ -63,12 +63,14 @@ def uct_iterations_on_stream(static, root, work, stream, tree, iterations, c, ev
 
 
 class TreeSearch:
-    """One tree of the Python driver: its root position, work position, generator and constant."""
+    """One tree of the Python driver, emptied down to the root ``root``: its generator, its
+    constant ``c``, a work position and its own ``Moves`` (the actions' work arrays)."""
 
-    def __init__(self, root: GameState, tree, moves, rng: np.random.Generator, c: float):
-        self.root, self.tree, self.moves, self.rng, self.c = root, tree, moves, rng, c
+    def __init__(self, root: GameState, tree, rng: np.random.Generator, c: float, moves=None):
+        self.root, self.tree, self.rng, self.c = root, tree, rng, c
+        self.moves = new_moves(root.game) if moves is None else moves
         self.work = root.clone()
-        uct_start(root.game.static, root.dynamic, tree, moves)
+        uct_start(root.game.static, root.dynamic, tree, self.moves)
 
 
 def search_in_lockstep(searches: Sequence[TreeSearch], evaluator: Evaluator, rounds: int) -> int:
@@ -180,7 +182,7 @@ class UCTSearch(SearchPolicy):
                 room = min(self.nodes, (self.rollouts + 1) * (space.moves.codes.shape[0]))
                 if tree.parent.shape[0] < room:
                     tree = self.tree = new_tree(room)
-            lockstep = [TreeSearch(state, tree, space.moves, self.rng, c)]
+            lockstep = [TreeSearch(state, tree, self.rng, c, space.moves)]
             self._run(lambda count: search_in_lockstep(lockstep, self.evaluator, count))
         else:
             uct_start(static, root, tree, space.moves)
