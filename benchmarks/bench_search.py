@@ -108,6 +108,7 @@ def main(argv=None) -> int:
     warm = Game(generate(3, 0)).new_initial_state()  # compile before any clock starts
     our_uct(warm, 10)
     decisions_per_s(generate(3, 0), "flat-mc:rollouts=1")
+    decisions_per_s(generate(3, 0), "mcts:rollouts=10")  # the kernels of playing a planned line
     rows = []
     print(f"{'L':>3} {'UCT rollouts/s':>15} {'UCT decisions/s':>16} {'flat-mc rollouts/s':>19} "
           f"{'flat-mc decisions/s':>20} {'Atlatl rollouts/s':>18} {'ratio':>8}")

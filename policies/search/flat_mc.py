@@ -89,14 +89,16 @@ class FlatMonteCarlo(SearchPolicy):
         illegal), the array being the policy's own, overwritten by the next decision."""
         space = self._workspace(state)
         rest = (self.rollouts, space.play_out, space.candidates, space.values, space.moves)
+        # state.run: the compiled code without numba's dispatch on the named tuples, per call
         if GeneratorStream.usable(self.rng):
             try:
-                action, played = flat_mc_decision_on_stream(state.game.static, state.dynamic, space.work,
-                                                            space.stream.take(self.rng), *rest)
+                action, played = state.run(flat_mc_decision_on_stream, state.game.static, state.dynamic, space.work,
+                                           space.stream.take(self.rng), *rest)
             finally:
                 space.stream.give_back(self.rng)
         else:
-            action, played = flat_mc_decision(state.game.static, state.dynamic, space.work, self.rng, *rest)
+            action, played = state.run(flat_mc_decision, state.game.static, state.dynamic, space.work, self.rng,
+                                       *rest)
         self.searches += 1
         self.rollouts_run += int(played)
         return int(action), space.values

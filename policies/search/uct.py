@@ -185,13 +185,14 @@ class UCTSearch(SearchPolicy):
             lockstep = [TreeSearch(state, tree, self.rng, c, space.moves)]
             self._run(lambda count: search_in_lockstep(lockstep, self.evaluator, count))
         else:
-            uct_start(static, root, tree, space.moves)
+            # state.run: the compiled code without numba's dispatch on the named tuples, per call
+            state.run(uct_start, static, root, tree, space.moves)
             on_stream = GeneratorStream.usable(self.rng)
             iterate = uct_iterations_on_stream if on_stream else uct_iterations
             rng = space.stream.take(self.rng) if on_stream else self.rng
             try:
-                self._run(lambda count: iterate(static, root, space.work, rng, tree, count, c, space.play_out,
-                                                space.moves))
+                self._run(lambda count: state.run(iterate, static, root, space.work, rng, tree, count, c,
+                                                  space.play_out, space.moves))
             finally:
                 if on_stream:
                     space.stream.give_back(self.rng)
@@ -204,14 +205,14 @@ class UCTSearch(SearchPolicy):
             self._plans = (state.game, new_plans(1, state.game.num_units))
         plans = self._plans[1]
         space = self._workspace(state)
-        action = planned_action(state.game.static, state.dynamic, plans, 0, space.moves.mask, space.moves.scratch)
+        ask = (state.game.static, state.dynamic, plans, 0, space.moves.mask, space.moves.scratch)
+        action = state.run(planned_action, *ask)
         if action == REPLAN:
             line = np.asarray(self.search(state), np.int64)
             if line.shape[0] == 0:
                 return SKIP
-            plan_store(plans, 0, line, line.shape[0], state.dynamic)
-            action = planned_action(state.game.static, state.dynamic, plans, 0, space.moves.mask,
-                                    space.moves.scratch)
+            state.run(plan_store, plans, 0, line, line.shape[0], state.dynamic)
+            action = state.run(planned_action, *ask)
         # a line searched from this very position starts in step: REPLAN again cannot happen
         return SKIP if action == REPLAN else int(action)
 
