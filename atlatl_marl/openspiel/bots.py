@@ -11,15 +11,15 @@ generator (the same stream, not a copy), so its draws are the game's and a game 
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 import pyspiel
 
 from atlatl_marl.engine.game import Game, GameState
-from atlatl_marl.engine.rules import BLUE, SKIP, URBAN
+from atlatl_marl.engine.rules import SKIP
 from atlatl_marl.openspiel.game import ACTION_INTERFACES, PASS, AtlatlGame
 from policies import Option, make_policy
+from policies.search import merit_constant
 from policies.registry import echo
 
 #: How a bot sees the game: the env's decision about the unit on move, or Atlatl's faction-level
@@ -45,18 +45,6 @@ BOT_OPTIONS: dict[str, tuple[Option, ...]] = {
     "random": (ACTIONS,),
 }
 BOT_NAMES = tuple(BOT_OPTIONS)
-
-
-def atlatl_range(game: Game) -> float:
-    """The score range Atlatl's UCT takes for its constant (this project's ``mcts`` divides it by
-    sqrt(2) too): red's starting strength plus the cities' most, down to the loss penalty times
-    blue's strength less the cities' most."""
-    scenario = game.scenario
-    blue = sum(u.strength for u in scenario.units if u.faction == BLUE)
-    red = sum(u.strength for u in scenario.units if u.faction != BLUE)
-    has_cities = bool(np.any(np.asarray(scenario.terrain).reshape(-1) == URBAN))
-    cities = float(scenario.city_score) * int(scenario.max_phases) if has_cities else 0.0
-    return (red + cities) - (float(scenario.loss_penalty) * blue - cities)
 
 
 def parse_bot(argument: str) -> tuple[str, dict]:
@@ -111,7 +99,7 @@ def openspiel_bot(name: str, options: dict, game, player: int, random_state: np.
     if name == "mcts":
         from open_spiel.python.algorithms.mcts import MCTSBot, RandomRolloutEvaluator
 
-        c = options["c"] if options["c"] is not None else atlatl_range(game.engine) / math.sqrt(2)
+        c = options["c"] if options["c"] is not None else merit_constant(game.engine)
         evaluator = RandomRolloutEvaluator(n_rollouts=options["rollouts"], random_state=random_state)
         return MCTSBot(game, uct_c=c, max_simulations=options["simulations"], evaluator=evaluator,
                        solve=bool(options["solve"]), random_state=random_state)
@@ -231,5 +219,5 @@ def play_bots(game: AtlatlGame, bots) -> list[float]:
     return [float(r) for r in evaluate_bots(game.new_initial_state(), list(bots), np.random.RandomState(0))]
 
 
-__all__ = ["BOT_NAMES", "BOT_OPTIONS", "AlphaBetaBot", "AtlatlBot", "OpenSpielPolicy", "atlatl_range",
+__all__ = ["BOT_NAMES", "BOT_OPTIONS", "AlphaBetaBot", "AtlatlBot", "OpenSpielPolicy",
            "make_openspiel_policy", "openspiel_bot", "parse_bot", "play_bots", "policy_bots"]
