@@ -132,25 +132,32 @@ def parse_spec(spec: str) -> tuple[PolicyEntry, Any]:
         if not rest:
             raise ValueError(f"{name} needs its {entry.argument.lower()}: {entry.usage()}")
         return entry, rest
-    options = {o.name: o for o in entry.options}
-    values = {o.name: o.default for o in entry.options}
-    if sep and not options:
+    if sep and not entry.options:
         raise ValueError(f"{name} takes no options, got {echo(rest)}")
-    given = set()
-    for item in rest.split(",") if sep else ():
-        key, eq, text = item.partition("=")
-        key = key.strip()
-        if key not in options:
-            raise ValueError(f"{name}: unknown option {echo(key)}; its options: {', '.join(options)}")
-        if not eq or not text.strip():
-            raise ValueError(f"{name}: option {key} needs a value ({key}=...)")
-        if key in given:
-            raise ValueError(f"{name}: option {key} is given twice")
-        given.add(key)
-        values[key] = options[key].parse(name, text.strip())
+    values, given = parse_options(name, entry.options, rest if sep else "")
     if entry.check is not None:
         entry.check(values, given)
     return entry, values
+
+
+def parse_options(label: str, declared, text: str) -> tuple[dict, set]:
+    """``key=value,key=value`` against the :class:`Option` s ``declared``: every value (the
+    defaults filled in) and the keys given; ValueError in one line, naming ``label``."""
+    options = {o.name: o for o in declared}
+    values = {o.name: o.default for o in declared}
+    given: set = set()
+    for item in text.split(",") if text else ():
+        key, eq, value = item.partition("=")
+        key = key.strip()
+        if key not in options:
+            raise ValueError(f"{label}: unknown option {echo(key)}; its options: {', '.join(options) or 'none'}")
+        if not eq or not value.strip():
+            raise ValueError(f"{label}: option {key} needs a value ({key}=...)")
+        if key in given:
+            raise ValueError(f"{label}: option {key} is given twice")
+        given.add(key)
+        values[key] = options[key].parse(label, value.strip())
+    return values, given
 
 
 def make_policy(spec: str, seed=None):

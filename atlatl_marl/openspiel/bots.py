@@ -20,7 +20,7 @@ from atlatl_marl.engine.rules import SKIP
 from atlatl_marl.openspiel.game import ACTION_INTERFACES, PASS, AtlatlGame
 from policies import Option, make_policy
 from policies.search import merit_constant
-from policies.registry import echo
+from policies.registry import echo, parse_options
 
 #: How a bot sees the game: the env's decision about the unit on move, or Atlatl's faction-level
 #: actions (``python_atlatl``'s ``actions`` parameter).
@@ -55,22 +55,7 @@ def parse_bot(argument: str) -> tuple[str, dict]:
         raise ValueError(f"openspiel: unknown bot {echo(name)}; choose one of: "
                          + ", ".join(f"{b}[,{','.join(o.name + '=...' for o in BOT_OPTIONS[b])}]"
                                      if BOT_OPTIONS[b] else b for b in BOT_NAMES))
-    options = {o.name: o for o in BOT_OPTIONS[name]}
-    values = {o.name: o.default for o in BOT_OPTIONS[name]}
-    label = f"openspiel:{name}"
-    given = set()
-    for item in rest.split(",") if rest else ():
-        key, eq, text = item.partition("=")
-        key = key.strip()
-        if key not in options:
-            accepted = ", ".join(options) if options else "none"
-            raise ValueError(f"{label}: unknown option {echo(key)}; its options: {accepted}")
-        if not eq or not text.strip():
-            raise ValueError(f"{label}: option {key} needs a value ({key}=...)")
-        if key in given:
-            raise ValueError(f"{label}: option {key} is given twice")
-        given.add(key)
-        values[key] = options[key].parse(label, text.strip())
+    values, _ = parse_options(f"openspiel:{name}", BOT_OPTIONS[name], rest)
     return name, values
 
 
