@@ -427,7 +427,7 @@ def test_a_view_describes_only_the_lines_it_shows(tmp_path, monkeypatch):
     monkeypatch.setattr(session_module, "describe", lambda *a: described.append(a) or real(*a))
     view = live.view()
     assert len(described) == LOG_LINES == len(view["log"])
-    assert view["log"][-1] == real(live.game, live.events[-1], len(live.events))
+    assert view["log"][-1].startswith(real(live.game, live.events[-1], len(live.events)))  # then the score's change
 
 
 # --- a person plays in Chromium while a slow and an idle client are connected --------------------------

@@ -114,6 +114,7 @@ class LiveGame:
         self.generation += 1  # a decision still being chosen for the game before is stale now
         self.thinking = None
         self.events: list[Event] = []
+        self._sources = {"cities": 0.0, "red_lost": 0.0, "red_destroyed": 0, "blue_lost": 0.0, "blue_destroyed": 0}
         self.record_path: str | None = None
         self.record = None
         self.record_error = None
@@ -224,28 +225,31 @@ class LiveGame:
     def score_breakdown(self) -> dict:
         """Where blue's score came from, by the rules' three sources: the cities each faction
         held at every phase end, the strength blue's fire took from red (each point adds one),
-        and the strength red's fire took from blue (each point adds the loss penalty)."""
+        and the strength red's fire took from blue (each point adds the loss penalty). Kept as
+        running sums, so that a reply costs the same at any point of a long game."""
         static = self.game.static
+        sums = self._sources
         penalty = float(static.loss_penalty)
-        red_lost = blue_lost = 0.0
-        red_destroyed = blue_destroyed = 0
-        cities = 0.0
-        for event in self.events:
-            fire_points = 0.0
-            if event.kind == "fire":
-                if self.game.unit_faction[event.target] == rules.RED:
-                    red_lost += event.damage
-                    red_destroyed += event.killed
-                    fire_points = event.damage
-                else:
-                    blue_lost += event.damage
-                    blue_destroyed += event.killed
-                    fire_points = penalty * event.damage
-            cities += event.score_delta - fire_points
-        return {"cities": cities, "city_points_each": float(static.city_score_each),
-                "red_strength_lost": red_lost, "red_units_destroyed": red_destroyed,
-                "blue_strength_lost": blue_lost, "blue_units_destroyed": blue_destroyed,
-                "loss_penalty": penalty, "blue_loss_points": penalty * blue_lost, "score": float(self.state.score)}
+        return {"cities": sums["cities"], "city_points_each": float(static.city_score_each),
+                "red_strength_lost": sums["red_lost"], "red_units_destroyed": sums["red_destroyed"],
+                "blue_strength_lost": sums["blue_lost"], "blue_units_destroyed": sums["blue_destroyed"],
+                "loss_penalty": penalty, "blue_loss_points": penalty * sums["blue_lost"],
+                "score": float(self.state.score)}
+
+    def _count_sources(self, event: Event) -> None:
+        """Add one decision to :meth:`score_breakdown`'s sums."""
+        sums = self._sources
+        fire_points = 0.0
+        if event.kind == "fire":
+            if self.game.unit_faction[event.target] == rules.RED:
+                sums["red_lost"] += event.damage
+                sums["red_destroyed"] += int(event.killed)
+                fire_points = event.damage
+            else:
+                sums["blue_lost"] += event.damage
+                sums["blue_destroyed"] += int(event.killed)
+                fire_points = float(self.game.static.loss_penalty) * event.damage
+        sums["cities"] += event.score_delta - fire_points
 
     def view(self) -> dict:
         """Everything the page shows now, as JSON-ready values."""
@@ -276,6 +280,7 @@ class LiveGame:
     def _apply(self, action: int) -> Event:
         event = self.state.apply_action(action)
         self.events.append(event)
+        self._count_sources(event)
         self._finish_if_over()
         return event
 
