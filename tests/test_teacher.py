@@ -200,9 +200,14 @@ def test_a_killed_teacher_run_resumes_after_its_last_round(tmp_path, monkeypatch
     with pytest.raises(KeyboardInterrupt):
         train(config)
     monkeypatch.setattr(teacher_module.Fitter, "fit", real)
+    submitted = []
+    real_submit = teacher_module.Collector.submit
+    monkeypatch.setattr(teacher_module.Collector, "submit",
+                        lambda self, tasks: submitted.append(len(tasks)) or real_submit(self, tasks))
     meta = train(config, resume=True).metadata
     assert meta["resumes"] == 1 and [e["round"] for e in meta["evaluations"]] == [1, 2, 3]
-    assert meta["teacher"]["labels"] == 60  # only the third round was collected again
+    assert len(submitted) == 1  # only the third round was collected again
+    assert meta["teacher"]["labels"] == 180  # and the labels count the run's earlier parts too
 
 
 def test_the_running_mean_of_networks_is_the_mean_of_their_weights():
@@ -370,3 +375,38 @@ def test_a_search_run_of_an_earlier_version_reads_as_the_teacher_algorithm():
     with pytest.raises(UsageError, match="cannot be resumed") as info:
         TrainConfig.from_dict({**saved, "algo": "dqn", "steps": 100})
     assert "\n" not in str(info.value)
+
+
+
+@pytest.mark.slow
+def test_a_run_stopped_at_its_time_limit_goes_on_only_when_given_more_minutes(tmp_path, capsys):
+    """``--max-minutes`` stops the run after its first round; ``--resume`` alone is refused in
+    one line and leaves the model as it was; ``--resume --max-minutes 60`` goes on from the
+    round after and finishes, with every label counted; a resume of the finished run trains
+    nothing and leaves the model as it was."""
+    from atlatl_marl.cli import main
+
+    out = str(tmp_path / "run")
+    options = ["--size", "3", "--teacher", "flat-mc:rollouts=2", "--teacher-labels", "240", "--teacher-rounds", "3",
+               "--teacher-updates", "10", "--teacher-workers", "0", "--eval-games", "6", "--no-progress",
+               "--no-tensorboard", "--threads", "1"]
+    assert main(["train", *options, "--out", out, "--max-minutes", "0.0001"]) == 0
+    printed = capsys.readouterr().out
+    assert "trained teacher" in printed and "stopped at the --max-minutes limit" in printed
+    assert "1 of 3 teacher rounds" in printed and "--resume" in printed
+    model = os.path.join(out, "model.pt")
+    first = open(model, "rb").read()
+    assert main(["train", "--resume", "--out", out]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--max-minutes 0.0001" in err and "give --max-minutes above" in err and "\n" not in err
+    assert open(model, "rb").read() == first
+    assert main(["train", "--resume", "--out", out, "--max-minutes", "60"]) == 0
+    printed = capsys.readouterr().out
+    assert "stopped with its work done: 3 of 3 teacher rounds" in printed
+    meta = json.load(open(os.path.join(out, METADATA_FILE)))
+    assert meta["resumes"] == 1 and meta["teacher"]["rounds"] == 3 and meta["teacher"]["labels"] == 240
+    assert [e["round"] for e in meta["evaluations"]] == [1, 2, 3] and not meta["stopped_at_time_limit"]
+    done = open(model, "rb").read()
+    assert main(["train", "--resume", "--out", out, "--max-minutes", "90"]) == 0
+    assert "is complete (3 of 3 teacher rounds" in capsys.readouterr().err
+    assert open(model, "rb").read() == done

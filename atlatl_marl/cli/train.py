@@ -49,13 +49,18 @@ def add_options(p) -> None:
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
 
 
+#: Settings a ``--resume`` may give anew: where the run is now, and how long it may run in all
+#: (a run stopped at its ``--max-minutes`` goes on when given more).
+RESUME_MAY_CHANGE = ("out", "max_minutes")
+
+
 def resume_conflicts(args, saved: TrainConfig) -> list[str]:
     """The run-defining options given with ``--resume`` that differ from the run's own settings
     (an option left at its default cannot be told from one not given, and is not counted)."""
     given = config_kwargs(args, TrainConfig)
     out = []
     for f in fields(TrainConfig):
-        if f.name == "out" or f.metadata.get("invocation") or f.name not in given:
+        if f.name in RESUME_MAY_CHANGE or f.metadata.get("invocation") or f.name not in given:
             continue
         value = given[f.name]
         default = f.metadata.get("cli_default", field_default(TrainConfig, f.name))
@@ -66,8 +71,23 @@ def resume_conflicts(args, saved: TrainConfig) -> list[str]:
     return out
 
 
+def stop_reason(config: TrainConfig, meta: dict) -> str:
+    """Why the run ended: its work done, or the time limit (with what it got through)."""
+    teacher = meta.get("teacher")
+    done = []
+    if teacher:
+        done.append(f"{teacher['rounds']} of {config.teacher_rounds} teacher rounds")
+    if config.steps or not teacher:
+        done.append(f"{meta['steps']:,} of {config.steps:,} steps")
+    if meta.get("stopped_at_time_limit"):
+        return (f"stopped at the --max-minutes limit ({config.max_minutes:g} min for the whole run) after "
+                f"{' and '.join(done)}: atlatl train --resume --out {config.out} --max-minutes M, with M above "
+                f"{config.max_minutes:g}, goes on")
+    return f"stopped with its work done: {' and '.join(done)}"
+
+
 def run(args) -> int:
-    from atlatl_marl.learn.train import train
+    from atlatl_marl.learn.train import NothingToTrain, train
 
     if args.resume:
         if not args.out:
@@ -81,6 +101,8 @@ def run(args) -> int:
             raise UsageError(f"--resume continues the run with its own settings, but {'; '.join(conflicts[:3])}: "
                              "drop those options, or start a new run in another --out")
         config = replace(saved, out=args.out, **config_kwargs(args, TrainConfig, invocation_only=True))
+        if args.max_minutes is not None:
+            config = replace(config, max_minutes=args.max_minutes)
         if not Checkpointer(config.out).latest():
             print(f"atlatl train: no checkpoint in {args.out} yet; starting the run again", file=sys.stderr)
     else:
@@ -90,9 +112,12 @@ def run(args) -> int:
             raise UsageError(f"--out {config.out} is a file, not a folder")
         if has_run(config.out):
             raise UsageError(f"{config.out} already holds a run: use --resume, or another --out")
-    result = train(config, resume=args.resume)
+    try:
+        result = train(config, resume=args.resume)
+    except NothingToTrain as done:
+        print(f"atlatl train: {done}", file=sys.stderr)
+        return 0
     meta = result.metadata
-    teacher = meta.get("teacher")
     summary = algorithm(config.algo).summary
     for line in summary(meta) if summary is not None else [
             f"trained {meta['algo']} ({meta['net']} net, {meta['obs']} obs) for {meta['steps']} steps "
@@ -103,10 +128,6 @@ def run(args) -> int:
         ev = meta["final_evaluation"]
         print(f"  evaluation: mean score {ev['mean']:+.2f} (standard error {ev['sem']:.2f}) over {ev['games']} games "
               f"against {meta['opponent']}")
-    if meta.get("stopped_at_time_limit"):
-        if teacher and teacher["rounds"] < config.teacher_rounds:
-            print(f"  stopped at the --max-minutes limit, {teacher['rounds']} of {config.teacher_rounds} teacher rounds")
-        else:
-            print(f"  stopped at the --max-minutes limit, {meta['steps']} of {config.steps} steps")
+    print(f"  {stop_reason(config, meta)}")
     print(f"  model: {result.model_path}  (play it: atlatl pit --blue model:{result.model_path} ...)")
     return 0

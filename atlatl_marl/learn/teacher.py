@@ -536,8 +536,8 @@ def learn_from_teacher(run) -> dict:
         writer = SummaryWriter(os.path.join(run.tensorboard, TEACHER_LOG))
     collector = Collector(config.teacher_workers)
     pool = Labels.empty(tuple(model.observation_space.shape), int(model.action_space.n))
-    labelled = 0
-    label_seconds = 0.0  # the workers' time collecting, all of them together
+    labelled = state.teacher_labels  # a resumed run counts its earlier parts' labels too
+    label_seconds = state.teacher_label_seconds  # the workers' time collecting, all of them together
     fitted_once = start_round > 0  # the teacher plays until the network has been fitted once
 
     def submit(r: int):
@@ -571,6 +571,7 @@ def learn_from_teacher(run) -> dict:
             loss = fitter.fit(pool, config.teacher_updates, state.out_of_time)
             fitted_once = True
             state.teacher_round = r + 1
+            state.teacher_labels, state.teacher_label_seconds = labelled, label_seconds
             averaged = averaged_rounds(config, state.teacher_round)
             if averaged:
                 average_into(average, q_net, averaged)
@@ -636,7 +637,7 @@ def summary(meta: dict) -> list:
     lines = []
     teacher = meta.get("teacher")
     if teacher:
-        lines.append(f"learned from {teacher['teacher']} ({meta['net']} net, {meta['obs']} obs): "
+        lines.append(f"trained {TEACHER_ALGORITHM} ({meta['net']} net, {meta['obs']} obs), learning from {teacher['teacher']}: "
                      f"{teacher['labels']:,} labels ({teacher['labels_per_second']} labels/s) in {teacher['rounds']} "
                      f"rounds, {teacher['updates']:,} minibatches")
     if meta["steps"]:

@@ -22,7 +22,7 @@ import sys
 import time
 from dataclasses import dataclass
 
-from atlatl_marl.errors import UsageError
+from atlatl_marl.errors import AtlatlError, UsageError
 from atlatl_marl.learn.algorithms import Run, algorithm
 from atlatl_marl.learn.checkpoints import (MODEL_FILE, RUN_FILE, TENSORBOARD_DIR, Checkpointer, holding_run_folder,
                                            write_metadata, write_run_config)
@@ -178,6 +178,26 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
         raise
 
 
+class NothingToTrain(AtlatlError):
+    """A resumed run whose work is all done: nothing is trained and its model is left as it is."""
+
+
+def refuse_a_resume_with_nothing_to_do(config: TrainConfig, state, steps_done: int) -> None:
+    """A resumed run goes on only if it has work left and time for it: otherwise the model
+    file is not written again with nothing new (:class:`NothingToTrain` for a finished run, a
+    one-line :class:`UsageError` for a run whose ``--max-minutes`` is spent)."""
+    rounds_left = config.has_teacher and state.teacher_round < config.teacher_rounds
+    steps_left = steps_done < config.steps
+    done = (f"{state.teacher_round} of {config.teacher_rounds} teacher rounds and " if config.has_teacher else "") \
+        + f"{steps_done:,} of {config.steps:,} steps"
+    if not rounds_left and not steps_left and os.path.exists(os.path.join(config.out, MODEL_FILE)):
+        raise NothingToTrain(f"the run in {config.out} is complete ({done}): nothing to train, its model is unchanged")
+    if state.out_of_time():
+        raise UsageError(f"the run in {config.out} has trained {state.wall_before / 60:.3g} min ({done}), its whole "
+                         f"--max-minutes {config.max_minutes:g}: give --max-minutes above "
+                         f"{state.wall_before / 60:.3g} to go on")
+
+
 def _train_run(config: TrainConfig, checkpointer: Checkpointer, latest: dict | None, device: str) -> TrainResult:
     """The body of :func:`train`, once the run folder is set up: the env, the model, the run's
     clock and counters, the algorithm's own run, the final evaluation and the model file."""
@@ -190,14 +210,16 @@ def _train_run(config: TrainConfig, checkpointer: Checkpointer, latest: dict | N
     tensorboard = os.path.join(config.out, TENSORBOARD_DIR) if config.tensorboard else None
     model = build_model(config, env, device, tensorboard)
     started = time.perf_counter()  # a warm start is part of the run's wall time and --max-minutes
-    log(f"atlatl train: {describe_run(config)}; writing {config.out}")
-    note = search_note(config)
-    if note:
-        log(f"note: {note}")
     state = RunState(next_eval=config.eval_every, next_checkpoint=config.checkpoint_every)
     if latest is not None:
         state.resume_from(checkpointer.restore(model))
     state.start_clock(started, config.max_minutes)
+    if latest is not None:
+        refuse_a_resume_with_nothing_to_do(config, state, int(model.num_timesteps))
+    log(f"atlatl train: {describe_run(config)}; writing {config.out}")
+    note = search_note(config)
+    if note:
+        log(f"note: {note}")
 
     def evaluation(trained) -> dict:
         return evaluate(config, trained, config.eval_games, config.seed + EVAL_SEED_OFFSET)
@@ -238,6 +260,6 @@ def _train_run(config: TrainConfig, checkpointer: Checkpointer, latest: dict | N
     return TrainResult(config.out, model_path, metadata)
 
 
-__all__ = ["DEMONSTRATION_SEED_OFFSET", "EVAL_SEED_OFFSET", "TrainResult", "build_model", "check_run_length",
+__all__ = ["DEMONSTRATION_SEED_OFFSET", "EVAL_SEED_OFFSET", "NothingToTrain", "TrainResult", "build_model", "check_run_length",
            "current_policy", "describe_run", "env_kwargs", "evaluate", "make_training_env", "resolve_device",
            "search_note", "train"]
