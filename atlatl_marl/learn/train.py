@@ -186,11 +186,13 @@ def refuse_a_resume_with_nothing_to_do(config: TrainConfig, state, steps_done: i
     """A resumed run goes on only if it has work left and time for it: otherwise the model
     file is not written again with nothing new (:class:`NothingToTrain` for a finished run, a
     one-line :class:`UsageError` for a run whose ``--max-minutes`` is spent)."""
+    if not os.path.exists(os.path.join(config.out, MODEL_FILE)):
+        return  # a run killed before its model was written: the checkpoint's model is something new
     rounds_left = config.has_teacher and state.teacher_round < config.teacher_rounds
     steps_left = steps_done < config.steps
     done = (f"{state.teacher_round} of {config.teacher_rounds} teacher rounds and " if config.has_teacher else "") \
         + f"{steps_done:,} of {config.steps:,} steps"
-    if not rounds_left and not steps_left and os.path.exists(os.path.join(config.out, MODEL_FILE)):
+    if not rounds_left and not steps_left:
         raise NothingToTrain(f"the run in {config.out} is complete ({done}): nothing to train, its model is unchanged")
     if state.out_of_time():
         raise UsageError(f"the run in {config.out} has trained {state.wall_before / 60:.3g} min ({done}), its whole "
