@@ -23,7 +23,8 @@ import re
 import reprlib
 import secrets
 import stat
-from typing import Callable, IO
+from contextlib import contextmanager
+from typing import Callable, IO, Iterator
 
 #: Longest integer (in digits) a JSON input may hold: a 256-bit seed has 78 digits and nothing
 #: in these files needs more; Python itself refuses to parse over 4,300 digits with a traceback.
@@ -358,3 +359,52 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
 def atomic_write_json(path: str | os.PathLike, data, indent: int | None = 1) -> None:
     """:func:`atomic_write` of ``data`` as JSON (strict: NaN and infinities are refused)."""
     atomic_write_text(path, json.dumps(data, indent=indent, allow_nan=False) + "\n")
+
+
+class LockHeld(Exception):
+    """Another process holds the lock :func:`exclusive_lock` asked for."""
+
+
+#: Tries at a lock whose file another holder removed between our open and our lock.
+LOCK_TRIES = 8
+
+
+@contextmanager
+def exclusive_lock(path: str | os.PathLike) -> Iterator[None]:
+    """Hold an exclusive ``flock`` on the file ``path`` (made if missing), or raise
+    :class:`LockHeld` at once; the file is removed when the lock is let go, so no empty lock
+    file is left behind. Removing it is safe because a taker checks, once it holds the lock,
+    that the file it locked is still the one at ``path`` (a holder may have removed it in
+    between), and tries again if not. The lock is the kernel's: a killed holder holds it no
+    longer. Without ``fcntl`` (not POSIX) there is no lock."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield
+        return
+    path = os.fspath(path)
+    for _ in range(LOCK_TRIES):
+        handle = open(path, "a")
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            raise LockHeld(path) from None
+        try:
+            same = os.path.samestat(os.fstat(handle.fileno()), os.stat(path))
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        handle.close()  # the holder before us removed it: lock the file now at the path
+    else:  # pragma: no cover - eight holders in a row, each gone between our open and lock
+        raise LockHeld(path)
+    try:
+        yield
+    finally:
+        try:
+            os.remove(path)  # while still held: a taker that opened it finds it gone and retries
+        except OSError:
+            pass
+        fcntl.flock(handle, fcntl.LOCK_UN)
+        handle.close()

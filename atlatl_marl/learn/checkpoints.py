@@ -8,7 +8,7 @@ A run directory holds::
     last-round.pt       with --teacher-average: the last round's own network, beside model.pt's mean
     tb/                 TensorBoard logs (score, evaluation, loss, exploration)
     checkpoints/        latest.json, the latest checkpoint and the replay buffer in chunks
-    .run.lock           held (``flock``) by the one process training in the folder
+    .run.lock           held (``flock``) by the one process training in the folder, removed after
 
 Every file is written with :func:`atlatl_marl.files.atomic_write` (a unique temporary name,
 fsync, rename), and ``latest.json`` is pointed at a checkpoint only once the checkpoint and its
@@ -21,6 +21,7 @@ checked before anything is inflated. torch and numpy are imported inside the fun
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import functools
 import json
@@ -28,7 +29,8 @@ import os
 from contextlib import contextmanager
 
 from atlatl_marl.errors import UsageError
-from atlatl_marl.files import atomic_write, atomic_write_json, check_zip, open_regular, read_json_file
+from atlatl_marl.files import (LockHeld, atomic_write, atomic_write_json, check_zip, exclusive_lock, open_regular,
+                               read_json_file)
 from atlatl_marl.learn.config import TrainConfig
 
 RUN_FILE = "run.json"
@@ -73,40 +75,35 @@ def holding_run_folder(train):
     no longer."""
     @functools.wraps(train)
     def locked(config, resume: bool = False, *args, **kwargs):
-        try:
-            import fcntl
-        except ImportError:  # pragma: no cover - not POSIX: no lock
-            return train(config, resume, *args, **kwargs)
         made = not os.path.exists(config.out)
-        lock_path = os.path.join(config.out, RUN_LOCK_FILE)
         try:
             os.makedirs(config.out, exist_ok=True)
-            handle = open(lock_path, "a")
         except OSError as exc:
             raise UsageError(f"cannot make the run folder {config.out}: {exc.strerror or exc}") from None
-        with handle:
-            try:
-                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
-                raise UsageError(f"another atlatl train is running in {config.out}: wait for it, "
-                                 "or use another --out") from None
-            if not resume and has_run(config.out):
-                raise UsageError(f"{config.out} already holds a run: use --resume, or another --out")
-            try:
-                return train(config, resume, *args, **kwargs)
-            except OSError as exc:
-                if exc.errno not in _FULL:
-                    raise
-                raise UsageError(f"cannot write in {config.out} ({exc.strerror}): the last checkpoint is whole; "
-                                 "make room and continue with --resume") from None
-            finally:
-                if made and os.listdir(config.out) == [RUN_LOCK_FILE]:  # refused before it began: leave nothing
-                    try:
-                        os.remove(lock_path)
-                        os.rmdir(config.out)
-                    except OSError:
-                        pass
-                fcntl.flock(handle, fcntl.LOCK_UN)
+        try:
+            with contextlib.ExitStack() as held:
+                try:
+                    held.enter_context(exclusive_lock(os.path.join(config.out, RUN_LOCK_FILE)))
+                except LockHeld:
+                    raise UsageError(f"another atlatl train is running in {config.out}: wait for it, "
+                                     "or use another --out") from None
+                except OSError as exc:
+                    raise UsageError(f"cannot make the run folder {config.out}: {exc.strerror or exc}") from None
+                if not resume and has_run(config.out):
+                    raise UsageError(f"{config.out} already holds a run: use --resume, or another --out")
+                try:
+                    return train(config, resume, *args, **kwargs)
+                except OSError as exc:
+                    if exc.errno not in _FULL:
+                        raise
+                    raise UsageError(f"cannot write in {config.out} ({exc.strerror}): the last checkpoint is whole; "
+                                     "make room and continue with --resume") from None
+        finally:
+            if made and os.path.isdir(config.out) and not os.listdir(config.out):  # refused before it began
+                try:
+                    os.rmdir(config.out)
+                except OSError:
+                    pass
 
     return locked
 

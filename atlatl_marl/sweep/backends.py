@@ -11,6 +11,7 @@ import time
 from contextlib import contextmanager
 
 from atlatl_marl.errors import UsageError
+from atlatl_marl.files import LockHeld, exclusive_lock
 
 #: Seconds between a local worker's checks that the parent process is still alive.
 PARENT_CHECK_S = 1.0
@@ -19,21 +20,13 @@ BACKENDS = ("local", "ray")
 
 @contextmanager
 def folder_lock(folder: str, lock_file: str, what: str):
-    """Hold the lock ``folder/lock_file``; UsageError at once when another ``what`` holds it."""
+    """Hold the lock ``folder/lock_file`` (removed when let go); UsageError at once when another
+    ``what`` holds it."""
     try:
-        import fcntl
-    except ImportError:  # pragma: no cover - not POSIX: no lock
-        yield
-        return
-    with open(os.path.join(folder, lock_file), "a") as handle:
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            raise UsageError(f"another {what} is running in {folder}: wait for it, or use another --out") from None
-        try:
+        with exclusive_lock(os.path.join(folder, lock_file)):
             yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
+    except LockHeld:
+        raise UsageError(f"another {what} is running in {folder}: wait for it, or use another --out") from None
 
 
 def _end_with_parent(parent_pid: int) -> None:
