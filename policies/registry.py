@@ -276,7 +276,8 @@ def _register_builtins() -> None:
                      "the end, the best mean taken")
     register("mcts", "policies.search:UCTSearch", options=MCTS_OPTIONS, check=_one_budget,
              summary="Atlatl's UCT search over both factions' faction-level actions; plays the best "
-                     "line while on move")
+                     "line while on move. With its default random rollouts (Atlatl's) it is weak, below "
+                     "Pass-Agg from L = 4 on (docs/search.md); rollout=pass-agg makes it strong")
     for prefix in ("model", "dqn"):
         _ENTRIES[prefix] = PolicyEntry(prefix, "atlatl_marl.learn.model_policy:make_model_policy",
                                        "a trained model file (DQN or PPO), loaded without running code "
