@@ -29,6 +29,7 @@ SUBCOMMANDS = {
     "play": "atlatl_marl.cli.play",
     "league": "atlatl_marl.cli.league",
     "policies": "atlatl_marl.cli.policies",
+    "models": "atlatl_marl.cli.models",
 }
 
 

@@ -220,8 +220,11 @@ class ModelPolicy:
 
 def make_model_policy(argument: str, seed=None) -> ModelPolicy:
     """Factory for the registered names ``model:PATH`` and ``dqn:PATH`` (one torch thread: pit
-    runs one per worker)."""
-    return ModelPolicy(argument, seed=seed, threads=1)
+    runs one per worker); PATH may be a committed model's name, ``best-L5``
+    (:mod:`atlatl_marl.learn.zoo`)."""
+    from atlatl_marl.learn.zoo import resolve_model_name
+
+    return ModelPolicy(resolve_model_name(argument), seed=seed, threads=1)
 
 
 __all__ = ["ModelPolicy", "make_model_policy"]
