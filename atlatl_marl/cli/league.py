@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from atlatl_marl.cli.options import add_scenario_group, positive_int, within
+from atlatl_marl.cli.options import add_scenario_group, within
 from atlatl_marl.errors import UsageError
-from atlatl_marl.play.pit import MAX_GAMES
+from atlatl_marl.cli.pit import MAX_SEED
+from atlatl_marl.play.pit import MAX_GAMES, MAX_WORKERS
 
 HELP = "play every ordered pair of policies and rank them (matrix, ratings, heatmap)"
 DESCRIPTION = ("Play each policy as blue against each as red (itself included), every cell the games "
@@ -24,9 +25,10 @@ def add_options(p) -> None:
                    help="one more policy spec (repeatable; for specs whose paths hold commas)")
     add_scenario_group(p)
     p.add_argument("--games", "-n", type=within(int, 1, MAX_GAMES), default=1000, help="games a pair")
-    p.add_argument("--seed", type=within(int, 0), default=0, help="seed of every cell (as `atlatl pit --seed`)")
+    p.add_argument("--seed", type=within(int, 0, MAX_SEED), default=0, help="seed of every cell (as `atlatl pit --seed`)")
     p.add_argument("--out", required=True, help="the league's folder")
-    p.add_argument("--workers", "-j", type=positive_int, default=1, help="cells played at once (local processes)")
+    p.add_argument("--workers", "-j", type=within(int, 1, MAX_WORKERS), default=1,
+                   help=f"cells played at once (local processes), at most {MAX_WORKERS}")
     p.add_argument("--backend", choices=("local", "ray"), default="local",
                    help="where cells run: local processes, or a Ray cluster (the 'ray' extra)")
     p.add_argument("--ray-address", default=None, help="with --backend ray: the cluster (default: start one here)")

@@ -14,6 +14,8 @@ import typing
 import types
 from dataclasses import MISSING, fields
 
+from atlatl_marl.files import shown
+
 
 def add_command(subparsers, name: str, func, help: str, description: str) -> argparse.ArgumentParser:
     """A subcommand's parser, with the shared ``--help`` layout; ``func(args)`` runs it and
@@ -28,17 +30,27 @@ def add_command(subparsers, name: str, func, help: str, description: str) -> arg
 def within(kind, minimum=None, maximum=None):
     """An argparse type: a number of ``kind`` (int or float), finite, within the bounds given."""
     def parse(text: str):
-        value = kind(text)
+        try:
+            value = kind(text)
+        except ValueError:  # argparse would echo the text whole (a 5,000-digit seed filled the screen)
+            raise argparse.ArgumentTypeError(f"invalid {kind.__name__} value: {shown(text)}") from None
         if value != value or value in (float("inf"), float("-inf")):
             raise argparse.ArgumentTypeError(f"must be a finite number, got {text}")
         if minimum is not None and value < minimum:
-            raise argparse.ArgumentTypeError(f"must be at least {minimum}, got {value}")
+            raise argparse.ArgumentTypeError(f"must be at least {minimum}, got {shown(value)}")
         if maximum is not None and value > maximum:
-            raise argparse.ArgumentTypeError(f"must be at most {maximum}, got {value}")
+            raise argparse.ArgumentTypeError(f"must be at most {_bound_text(maximum)}, got {shown(value)}")
         return value
 
     parse.__name__ = kind.__name__  # argparse's "invalid int value: ..." for what is not a number
     return parse
+
+
+def _bound_text(bound) -> str:
+    """The bound as written, or ``2**256 - 1`` for one too long to read as digits."""
+    if isinstance(bound, int) and bound >= 2**64 and (bound + 1) & bound == 0:
+        return f"2**{bound.bit_length()} - 1"
+    return str(bound)
 
 
 def at_least(minimum: int):

@@ -7,7 +7,7 @@ import sys
 
 from atlatl_marl.cli.options import add_scenario_group, positive_int, scenario_source, within
 from atlatl_marl.errors import UsageError
-from atlatl_marl.play.pit import MAX_GAMES
+from atlatl_marl.play.pit import MAX_GAMES, MAX_WORKERS
 from policies import policy_names
 
 #: Largest --seed: a 256-bit seed (78 digits) fits the records, which hold at most
@@ -30,8 +30,8 @@ def add_options(p) -> None:
     p.add_argument("--games", "-n", type=within(int, 1, MAX_GAMES), default=1000,
                    help=f"number of games (at most {MAX_GAMES:,}: their scores are kept in memory)")
     p.add_argument("--seed", type=within(int, None, MAX_SEED), default=0, help="seed of the whole run")
-    p.add_argument("--workers", "-j", type=positive_int, default=1,
-                   help="processes to play in (the same scores whatever it is); with a model, each "
+    p.add_argument("--workers", "-j", type=within(int, 1, MAX_WORKERS), default=1,
+                   help=f"processes to play in, at most {MAX_WORKERS} (the same scores whatever it is); with a model, each "
                         "process loads its own copy and plays its share of the games in batches")
     p.add_argument("--batch", type=positive_int, default=256,
                    help="games played in lockstep when a policy answers in batches (dqn:PATH): one "

@@ -468,6 +468,10 @@ def check(config) -> None:
     if config.frame_stack != 1 or not config.teacher_labels:
         raise SettingError(lambda n: f"{n('teacher')} fits a DQN's Q-network to labels: it needs "
                                      f"{n('frame_stack', 1)} and {n('teacher_labels')} above 0")
+    if config.teacher_labels < config.teacher_rounds:
+        raise SettingError(lambda n: f"{n('teacher_labels', config.teacher_labels)} is fewer than one label a round "
+                                     f"for {n('teacher_rounds', config.teacher_rounds)}: give at least as many "
+                                     "labels as rounds")
 
 
 def sections(config) -> tuple:

@@ -24,6 +24,10 @@ from policies.builtin import compiled_kinds
 
 #: The most games one run plays: their scores are kept in memory (8 bytes a game).
 MAX_GAMES = 10**8
+#: The most processes a run of games (pit, a league, a sweep's cells) starts at once: each is an
+#: interpreter of about 150 MB (with torch and a model, several hundred), and more than the
+#: cores only wait.
+MAX_WORKERS = 64
 
 
 def _play_range(args) -> tuple[int, np.ndarray, np.ndarray]:

@@ -17,6 +17,7 @@ from dataclasses import dataclass, fields
 from atlatl_marl.errors import UsageError
 from atlatl_marl.learn.algorithms import sweep_algorithm_names
 from atlatl_marl.learn.config import TrainConfig, parse_sizes
+from atlatl_marl.play.pit import MAX_WORKERS
 from atlatl_marl.settings import check_settings, derived, setting
 
 
@@ -95,7 +96,8 @@ class SweepConfig:
                                         help="stop each model's training after this much wall time (the model "
                                              "is kept as it is then; --train-steps still sets the schedule)")
     seed: int = setting("--seed", default=0, minimum=0, maximum=2**30, help="seed of the whole sweep")
-    workers: int = setting("--workers", default=1, minimum=1, help="cells run at once (local processes)")
+    workers: int = setting("--workers", default=1, minimum=1, maximum=MAX_WORKERS,
+                           help=f"cells run at once (local processes or Ray tasks), at most {MAX_WORKERS}")
     random_policy: str = setting("--random-policy", default="random", choices=("random", "random-uniform"),
                                  help="which random actor the random model is")
     shared_size: int = setting("--shared-size", default=5, minimum=3, help="training level of local-shared")
