@@ -18,8 +18,8 @@ from __future__ import annotations
 
 import importlib
 
-from .registry import (Option, PolicyEntry, compiled_policy_names, describe_policies, entries, is_model_name,
-                       lockstep_opponent, make_policy, parse_spec, policy_names, register)
+from .registry import (Option, PolicyEntry, canonical_spec, compiled_policy_names, describe_policies, entries,
+                       is_model_name, lockstep_opponent, make_policy, parse_spec, policy_names, register)
 
 #: Classes importable from here, each from its module on first use (``from policies import PassAgg``).
 _LAZY = {"Policy": "base", "SeededPolicy": "base", "PassAgg": "pass_agg", "RandomActor": "random_actor",
@@ -33,5 +33,5 @@ def __getattr__(name: str):
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-__all__ = ["Option", "PolicyEntry", "compiled_policy_names", "describe_policies", "entries", "is_model_name",
+__all__ = ["Option", "canonical_spec", "PolicyEntry", "compiled_policy_names", "describe_policies", "entries", "is_model_name",
            "lockstep_opponent", "make_policy", "parse_spec", "policy_names", "register", *_LAZY]

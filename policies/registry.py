@@ -160,6 +160,27 @@ def parse_options(label: str, declared, text: str) -> tuple[dict, set]:
     return values, given
 
 
+def canonical_spec(spec: str) -> str:
+    """The one way to write the policy a spec names: its registered name, then the options
+    whose values differ from their defaults, in the order the policy declares them, each value
+    written as it parses (``mcts``, ``mcts:rollouts=1000``, ``mcts:rollouts=1_000`` and
+    ``"mcts: rollouts=1000"`` are all ``mcts``); a prefixed argument is kept as given, its
+    prefix the first registered for that factory (``dqn:PATH`` is ``model:PATH``). ValueError in
+    one line for a bad spec."""
+    entry, arguments = parse_spec(spec)
+    if entry.argument:
+        prefix = next(e.name for e in _ENTRIES.values() if e.argument and e.factory == entry.factory)
+        return f"{prefix}:{arguments.strip()}"
+    changed = [f"{o.name}={_option_text(arguments[o.name])}" for o in entry.options if arguments[o.name] != o.default]
+    return entry.name + (":" + ",".join(changed) if changed else "")
+
+
+def _option_text(value) -> str:
+    if isinstance(value, float):
+        return str(int(value)) if value.is_integer() and abs(value) < 1e15 else repr(value)
+    return str(value)
+
+
 def make_policy(spec: str, seed=None):
     """Build the policy a spec names (``pass-agg``, ``mcts:rollouts=100``, ``model:PATH``, ...);
     raise ValueError in one line otherwise."""

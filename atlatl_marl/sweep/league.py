@@ -31,6 +31,8 @@ import numpy as np
 from atlatl_marl.errors import UsageError
 from atlatl_marl.files import atomic_write, atomic_write_json, atomic_write_text, file_digest
 from atlatl_marl.sweep.backends import BACKENDS, folder_lock, run_tasks
+from policies import canonical_spec
+from policies.registry import echo
 
 LOCK_FILE = ".league.lock"
 CELLS_DIR = "cells"
@@ -64,8 +66,12 @@ class LeagueConfig:
             raise ValueError("a league needs at least two policies")
         if len(self.policies) > MAX_POLICIES:
             raise ValueError(f"a league takes at most {MAX_POLICIES} policies, got {len(self.policies)}")
-        if len(set(self.policies)) != len(self.policies):
-            raise ValueError("a policy is listed twice")
+        canonical = tuple(canonical_spec(spec) for spec in self.policies)  # ValueError for a bad spec
+        for k, spec in enumerate(canonical):
+            if spec in canonical[:k]:
+                first = self.policies[canonical.index(spec)]
+                raise ValueError(f"a policy is listed twice: {echo(first)} and {echo(self.policies[k])} are both {spec}")
+        object.__setattr__(self, "policies", canonical)  # the one name of each policy, in every table
         if not 1 <= self.games <= MAX_GAMES:
             raise ValueError(f"games must be in 1..{MAX_GAMES:,}, got {self.games}")
         if self.backend not in BACKENDS:

@@ -214,7 +214,13 @@ def best_line(tree, side, out):
 def merit_of(static, dynamic, city_score):
     """Atlatl's UCB constant for the game starting from ``dynamic``: its score range over
     sqrt(2), from the starting strengths, ``cityScore`` (``city_score``, before it is shared
-    among the cities), ``maxPhases`` and ``lossPenalty``."""
+    among the cities), ``maxPhases`` and ``lossPenalty``.
+
+    Atlatl writes the range as ``(red + cities) - (lossPenalty * blue - cities)``, which holds
+    for a loss penalty of at most 0 (its files' -2, the generator's -1). A positive one (blue's
+    losses then add to blue's score) made that negative, and a negative constant stops the
+    search exploring (as does a negative ``cityScore``); the range is then the highest score
+    less the lowest, which is Atlatl's formula where its assumptions hold, and never negative."""
     blue = 0.0
     red = 0.0
     for u in range(static.unit_faction.shape[0]):
@@ -223,7 +229,11 @@ def merit_of(static, dynamic, city_score):
         else:
             red += dynamic.unit_strength[u]
     cities = city_score * static.max_phases if static.city_hexes.shape[0] > 0 else 0.0
-    return ((red + cities) - (static.loss_penalty * blue - cities)) / math.sqrt(2)
+    if static.loss_penalty <= 0.0 and cities >= 0.0:  # Atlatl's own sum, to the last bit
+        return ((red + cities) - (static.loss_penalty * blue - cities)) / math.sqrt(2)
+    highest = red + max(static.loss_penalty, 0.0) * blue + abs(cities)
+    lowest = min(static.loss_penalty, 0.0) * blue - abs(cities)
+    return (highest - lowest) / math.sqrt(2)
 
 
 __all__ = ["LINE_ROOM", "SearchTree", "backup", "best_line", "expand", "merit_of", "new_tree", "select", "tree_start"]

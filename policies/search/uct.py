@@ -123,6 +123,7 @@ class UCTSearch(SearchPolicy):
         self.evaluator = make_evaluator(evaluator) if isinstance(evaluator, str) else evaluator
         budget = f"ms={self.ms:g}" if self.ms is not None else f"rollouts={self.rollouts}"
         self.name = f"mcts:{budget},rollout={rollout}" + ("" if c is None else f",c={self.c:g}") \
+            + ("" if self.nodes == DEFAULT_NODES else f",nodes={self.nodes}") \
             + (f",evaluator={evaluator}" if isinstance(evaluator, str) else "")
         capacity = self.nodes if self.ms is not None else min(self.nodes, self.rollouts + 1)
         self.tree = new_tree(capacity)
