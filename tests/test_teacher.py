@@ -410,3 +410,22 @@ def test_a_run_stopped_at_its_time_limit_goes_on_only_when_given_more_minutes(tm
     assert main(["train", "--resume", "--out", out, "--max-minutes", "90"]) == 0
     assert "is complete (3 of 3 teacher rounds" in capsys.readouterr().err
     assert open(model, "rb").read() == done
+
+
+def test_a_model_teacher_is_loaded_once_in_a_collection_worker(tmp_path, monkeypatch):
+    """A model as the teacher was loaded once per side-by-side game (16 a task): a 137 MB model
+    made each collection worker about 3 GB. The policies of one file share one network."""
+    import atlatl_marl.learn.model_policy as model_policy
+
+    student = train(TrainConfig(out=str(tmp_path / "student"), **{**QUICK, "teacher_rounds": 1,
+                                                                     "teacher_labels": 60, "eval_games": 0}))
+    loads = []
+    real = model_policy.load_model
+    monkeypatch.setattr(model_policy, "load_model", lambda *a, **k: loads.append(a) or real(*a, **k))
+    monkeypatch.setattr(model_policy, "_LOADED", {})  # as in a fresh worker
+    config = TrainConfig(out=str(tmp_path / "run"), **{**QUICK, "teacher": f"model:{student.model_path}"})
+    tasks = round_tasks(config, dict(ENV), 0, 120, None, None)
+    first = label_games(tasks[0])
+    assert len(loads) == 1 and first.rows == tasks[0].labels
+    label_games(tasks[1])
+    assert len(loads) == 1  # the worker's next task too

@@ -389,6 +389,7 @@ def test_the_batched_pit_loads_a_model_once_warm_up_included(tiny_run, monkeypat
     loads = []
     real = model_policy.load_model
     monkeypatch.setattr(model_policy, "load_model", lambda *a, **k: loads.append(a) or real(*a, **k))
+    monkeypatch.setattr(model_policy, "_LOADED", {})  # as in a fresh process
     name = f"dqn:{tiny_run.model_path}"
     result = pit_batched(name, "pass-agg", ScenarioSource(size=3), games=5, seed=2, batch=4)
     assert len(loads) == 1

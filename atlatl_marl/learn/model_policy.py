@@ -90,7 +90,7 @@ class ModelPolicy:
         if network is None:
             if path is None:
                 raise ValueError("give a model path or a network and its config")
-            network, config = load_model(path, device)
+            network, config = _loaded(path, device)
         self.path = None if path is None else os.fspath(path)
         self.net, self.config = network, config
         self.device = device
@@ -216,6 +216,28 @@ class ModelPolicy:
             best = int(np.argmax(row))
             actions[i] = best if legal[best] else SKIP
         return actions
+
+
+#: Networks loaded in this process, by file (its real path, size and modification time) and
+#: device, newest last: the policies of one file share one network (a teacher's collection
+#: worker builds one policy a game, and loaded a 137 MB model 16 times).
+_LOADED: dict = {}
+#: Files kept loaded at once.
+LOADED_MODELS = 4
+
+
+def _loaded(path, device: str):
+    """``load_model(path, device)``, once a process for a file that has not changed since."""
+    try:
+        info = os.stat(path)
+        key = (os.path.realpath(path), info.st_size, info.st_mtime_ns, device)
+    except OSError:
+        return load_model(path, device)  # load_model says what is wrong with it
+    if key not in _LOADED:
+        _LOADED[key] = load_model(path, device)
+        while len(_LOADED) > LOADED_MODELS:
+            _LOADED.pop(next(iter(_LOADED)))
+    return _LOADED[key]
 
 
 def make_model_policy(argument: str, seed=None) -> ModelPolicy:

@@ -298,7 +298,6 @@ def _join(parts: list[tuple[Labels, float]]) -> tuple[Labels, float]:
 def round_tasks(config, env_kwargs: dict, round_index: int, labels: int, network, weights) -> list[LabelTask]:
     """The chunks of one round of collection (their seeds depend only on the run and round); with
     mixed sizes, the chunks take the sizes in turn, as many labels of each."""
-    from atlatl_marl.envs.vector import split_evenly
 
     sizes = tuple(config.sizes or ())
     chunks = -(-CHUNKS_PER_ROUND // len(sizes)) * len(sizes) if sizes else CHUNKS_PER_ROUND
