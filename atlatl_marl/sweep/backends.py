@@ -23,10 +23,16 @@ def folder_lock(folder: str, lock_file: str, what: str):
     """Hold the lock ``folder/lock_file`` (removed when let go); UsageError at once when another
     ``what`` holds it."""
     try:
-        with exclusive_lock(os.path.join(folder, lock_file)):
-            yield
+        lock = exclusive_lock(os.path.join(folder, lock_file))
+        lock.__enter__()
     except LockHeld:
         raise UsageError(f"another {what} is running in {folder}: wait for it, or use another --out") from None
+    except OSError as exc:  # a read-only or full folder
+        raise UsageError(f"cannot work in {folder}: {exc.strerror or exc}") from None
+    try:
+        yield
+    finally:
+        lock.__exit__(None, None, None)
 
 
 def _end_with_parent(parent_pid: int) -> None:

@@ -29,7 +29,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from atlatl_marl.errors import UsageError
-from atlatl_marl.files import atomic_write, atomic_write_json, atomic_write_text, file_digest
+from atlatl_marl.files import atomic_write, atomic_write_json, atomic_write_text, file_digest, shown
 from atlatl_marl.sweep.backends import BACKENDS, folder_lock, run_tasks
 from policies import canonical_spec
 from policies.registry import echo
@@ -118,18 +118,84 @@ def _model_digest(spec: str) -> str | None:
 
 
 def expected_meta(config: LeagueConfig, blue: str, red: str) -> dict:
-    """What a cell of this league records about how it was made."""
-    return {"blue": blue, "red": red, "scenario": config.source().describe(), "games": int(config.games),
-            "seed": int(config.seed), "blue_model_sha256": _model_digest(blue), "red_model_sha256": _model_digest(red)}
+    """What a cell of this league records about how it was made: a scenario file by its content
+    (two files of one name are two scenarios), a model by its file's."""
+    scenario_digest = file_digest(config.scenario) if config.scenario and os.path.isfile(config.scenario) else None
+    return {"blue": blue, "red": red, "scenario": config.source().describe(), "scenario_sha256": scenario_digest,
+            "games": int(config.games), "seed": int(config.seed), "blue_model_sha256": _model_digest(blue),
+            "red_model_sha256": _model_digest(red)}
 
 
 def _cell_path(config: LeagueConfig, blue: str, red: str) -> str:
     return os.path.join(config.out, CELLS_DIR, cell_file(blue, red))
 
 
-def read_cell(path: str) -> tuple[np.ndarray, dict]:
-    with np.load(path, allow_pickle=False) as data:
-        return data["scores"].astype(np.float64), json.loads(str(data["meta"]))
+class CellError(UsageError):
+    """A league cell that cannot be used: unreadable, damaged, or not what its meta says."""
+
+
+#: The largest meta a cell may hold: a few hundred bytes of specs and digests.
+MAX_CELL_META_BYTES = 64 * 1024
+
+
+def _cell_bytes_bound(games: int) -> int:
+    """What a cell of ``games`` scores may take, on disk or inflated: 8 bytes a score and its meta."""
+    return 8 * int(games) + MAX_CELL_META_BYTES + 4096
+
+
+def read_cell_meta(path: str, max_games: int) -> tuple[dict, bytes]:
+    """A cell's meta and its file's bytes, read as every run file is read: a regular file of at
+    most what ``max_games`` scores take, its zip directory checked before anything is inflated,
+    the meta strict JSON, an object with the keys of :func:`expected_meta`. CellError in one
+    line otherwise."""
+    import io
+    import zipfile
+
+    from atlatl_marl.files import check_zip, display_name, read_bytes, strict_loads
+
+    name = display_name(path)
+    bound = _cell_bytes_bound(max_games)
+    raw = read_bytes(path, bound, CellError)
+    check_zip(raw, name, bound, CellError)
+    try:
+        with np.load(io.BytesIO(raw), allow_pickle=False) as data:
+            if set(data.files) != {"scores", "meta"}:
+                raise CellError(f"{name}: holds {sorted(data.files)}, not a league cell's scores and meta")
+            meta_array = data["meta"]
+            if meta_array.dtype.kind != "U" or meta_array.shape != () or meta_array.nbytes > 4 * MAX_CELL_META_BYTES:
+                raise CellError(f"{name}: its meta is not one string")
+            meta = strict_loads(str(meta_array))
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError, RecursionError) as exc:
+        raise CellError(f"{name}: not a readable league cell ({type(exc).__name__})") from None
+    if not isinstance(meta, dict) or not set(expected_meta_keys()) <= set(meta):
+        raise CellError(f"{name}: its meta is not an object with the keys {', '.join(expected_meta_keys())}")
+    return meta, raw
+
+
+def expected_meta_keys() -> tuple:
+    return ("blue", "red", "scenario", "scenario_sha256", "games", "seed", "blue_model_sha256", "red_model_sha256")
+
+
+def read_cell(path: str, max_games: int = 10**8) -> tuple[np.ndarray, dict]:
+    """A cell's scores and meta, checked against each other: the scores one finite number a game,
+    exactly as many as the meta's ``games``. CellError in one line otherwise."""
+    import io
+
+    from atlatl_marl.files import display_name
+
+    meta, raw = read_cell_meta(path, max_games)
+    name = display_name(path)
+    games = meta.get("games")
+    if isinstance(games, bool) or not isinstance(games, int) or not 1 <= games <= max_games:
+        raise CellError(f"{name}: its meta's games is not a count of games")
+    with np.load(io.BytesIO(raw), allow_pickle=False) as data:
+        scores = data["scores"]
+    if scores.ndim != 1 or scores.dtype.kind not in "fiu" or len(scores) != games:
+        raise CellError(f"{name}: holds {scores.shape} scores of {scores.dtype}, where its meta says {games} games")
+    scores = scores.astype(np.float64)
+    if not np.all(np.isfinite(scores)):
+        raise CellError(f"{name}: a score is not a finite number")
+    return scores, meta
 
 
 def play_cell(task) -> tuple[str, str, float]:
@@ -149,16 +215,20 @@ def play_cell(task) -> tuple[str, str, float]:
 
 
 def stale_cell(config: LeagueConfig, blue: str, red: str) -> list[str]:
-    """How the pair's cell in the folder differs from this league's (empty: none there, or the same)."""
+    """How the pair's cell in the folder differs from this league's (empty: none there, or the
+    same); its meta is compared before its scores are read, and the scores then checked."""
     path = _cell_path(config, blue, red)
-    if not os.path.exists(path):
+    if not os.path.lexists(path):
         return []
     try:
-        _, saved = read_cell(path)
-    except (OSError, ValueError, KeyError):
-        return ["its file is unreadable"]
-    expected = expected_meta(config, blue, red)
-    return [f"{k}={saved.get(k)!r} (this league: {v!r})" for k, v in expected.items() if saved.get(k) != v]
+        saved, _ = read_cell_meta(path, config.games)
+        expected = expected_meta(config, blue, red)
+        diff = [f"{k}={shown(saved.get(k))} (this league: {shown(v)})" for k, v in expected.items() if saved.get(k) != v]
+        if not diff:
+            read_cell(path, config.games)
+    except CellError as exc:
+        return [f"it is damaged ({str(exc).splitlines()[0]})"]
+    return diff
 
 
 def pairs(config: LeagueConfig) -> list[tuple[str, str]]:
@@ -187,10 +257,17 @@ def run_league(config: LeagueConfig, force: bool = False, progress: bool | None 
                 raise UsageError(f"the cell {blue} vs {red} in {config.out} was made with other settings: "
                                  f"{'; '.join(diff[:3])}; use another --out, or --force to play it again")
             if diff:
-                os.remove(_cell_path(config, blue, red))
-        todo = [(b, r) for b, r in pairs(config) if not os.path.exists(_cell_path(config, b, r))]
+                try:
+                    os.remove(_cell_path(config, blue, red))
+                except OSError as exc:
+                    raise UsageError(f"cannot replace the cell {blue} vs {red} in {config.out}: "
+                                     f"{exc.strerror or exc}") from None
+        todo = [(b, r) for b, r in pairs(config) if not os.path.lexists(_cell_path(config, b, r))]
         started = time.perf_counter()
-        _play_cells(config, todo, progress)
+        try:
+            _play_cells(config, todo, progress)
+        except OSError as exc:  # a cell that cannot be written: a full or read-only folder
+            raise UsageError(f"cannot write the league's cells in {config.out}: {exc.strerror or exc}") from None
         summary = summarize(config)
         summary["seconds_this_run"] = time.perf_counter() - started
         write_outputs(config, summary)
@@ -317,7 +394,7 @@ def summarize(config: LeagueConfig) -> dict:
     policies = list(config.policies)
     cells = {}
     for blue, red in pairs(config):
-        scores, meta = read_cell(_cell_path(config, blue, red))
+        scores, meta = read_cell(_cell_path(config, blue, red), config.games)
         cells[(blue, red)] = {**_stats(scores), "seconds": meta.get("seconds")}
     margins = field_margins(policies, cells)
     rating, low, high = ratings(policies, cells, seed=config.seed)
