@@ -467,10 +467,43 @@ def check(config) -> None:
     if config.frame_stack != 1 or not config.teacher_labels:
         raise SettingError(lambda n: f"{n('teacher')} fits a DQN's Q-network to labels: it needs "
                                      f"{n('frame_stack', 1)} and {n('teacher_labels')} above 0")
+    need, machine = label_memory(config), physical_memory()
+    if machine and need > machine:
+        raise SettingError(lambda n: f"the teacher's labels would take about {need / 2**30:.1f} GiB (the pool of "
+                                     f"{n('teacher_pool', config.teacher_pool)} and a round's new labels), more than "
+                                     f"this machine's {machine / 2**30:.1f} GiB: lower {n('teacher_pool')} or "
+                                     f"{n('teacher_labels')}")
     if config.teacher_labels < config.teacher_rounds:
         raise SettingError(lambda n: f"{n('teacher_labels', config.teacher_labels)} is fewer than one label a round "
                                      f"for {n('teacher_rounds', config.teacher_rounds)}: give at least as many "
                                      "labels as rounds")
+
+
+def label_memory(config) -> int:
+    """Bytes the labels hold at their most, before any is made: the pool, a round's new labels
+    and the two joined, at :class:`Labels`' own types (float16 observations, a mask byte and a
+    float32 value an action, the action), for the largest observation of the run's boards."""
+    import numpy as np
+
+    from atlatl_marl import observations as obs_module
+    from atlatl_marl.engine.rules import NUM_ACTIONS_RING2
+    from atlatl_marl.engine.source import ScenarioSource
+
+    sources = ([ScenarioSource.of(scenario=config.scenario)] if config.scenario is not None else
+               [ScenarioSource.of(size=side) for side in (config.sizes or (config.size,))])
+    shape = obs_module.OBSERVATIONS[config.obs][1]
+    numbers = max(int(np.prod(shape(source.game_for(np.random.default_rng(0))))) for source in sources)
+    row = 2 * numbers + NUM_ACTIONS_RING2 * (1 + 4) + 8
+    per_round = -(-config.teacher_labels // max(1, config.teacher_rounds))
+    return (2 * min(config.teacher_pool, config.teacher_labels) + 2 * per_round) * row
+
+
+def physical_memory() -> int | None:
+    """This machine's memory in bytes (None where the system does not say)."""
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return None
 
 
 def sections(config) -> tuple:
