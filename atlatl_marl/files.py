@@ -15,6 +15,7 @@ never a torn one, and two writers never share a temporary file.
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import math
@@ -313,7 +314,15 @@ def atomic_write(path: str | os.PathLike, write: Callable[[IO[bytes]], None]) ->
         if mode is not None:
             os.fchmod(fd, mode)
         with os.fdopen(fd, "wb") as f:
-            write(f)
+            kept = _KeptWriteError(f)
+            try:
+                write(kept)
+            except Exception as exc:
+                if kept.error is not None:  # the disk's own error, not what a writer made of it
+                    raise kept.error from None
+                if isinstance(exc, RuntimeError) and _disk_full(folder):  # a short write on a full disk
+                    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), path) from None
+                raise
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
@@ -323,6 +332,39 @@ def atomic_write(path: str | os.PathLike, write: Callable[[IO[bytes]], None]) ->
         except OSError:
             pass
         raise
+
+
+#: Free bytes below which a folder's disk counts as full when a writer failed there.
+FULL_DISK_BYTES = 1 << 20
+
+
+def _disk_full(folder: str) -> bool:
+    try:
+        info = os.statvfs(folder)
+    except (OSError, AttributeError):
+        return False
+    return info.f_bavail * info.f_frsize < FULL_DISK_BYTES
+
+
+class _KeptWriteError:
+    """The file a writer is handed, keeping the OSError of a failed write: torch's zip writer
+    turns a failed or short write into ``RuntimeError: ... unexpected pos``, which no caller can
+    tell from a bug; :func:`atomic_write` raises the OSError itself instead (or ENOSPC, for a
+    short write where the disk has no room left)."""
+
+    def __init__(self, f):
+        self._f = f
+        self.error: OSError | None = None
+
+    def write(self, data):
+        try:
+            return self._f.write(data)
+        except OSError as exc:
+            self.error = exc
+            raise
+
+    def __getattr__(self, name):
+        return getattr(self._f, name)
 
 
 def _new_temporary(folder: str, base: str) -> tuple[int, str]:

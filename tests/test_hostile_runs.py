@@ -445,3 +445,34 @@ def test_pit_record_on_a_small_disk_stops_before_playing(tmp_path, capsys, monke
     err = capsys.readouterr().err
     assert "cannot record games in" in err and "MB are free" in err and err.count("\n") == 1
     assert not played
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A real file system of 256 KiB (tmpfs, mounted for the test; root only), so that a write
+    fails as it does on a full disk, inside torch's own zip writer too."""
+    mount = tmp_path / "small-disk"
+    mount.mkdir()
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(mount)], capture_output=True)
+    if done.returncode != 0:
+        pytest.skip(f"cannot mount a small tmpfs here: {done.stderr.decode(errors='replace').strip()[:200]}")
+    try:
+        yield mount
+    finally:
+        subprocess.run(["umount", "-l", str(mount)], capture_output=True)
+
+
+def test_a_disk_that_fills_during_the_teacher_checkpoint_is_one_line(small_disk):
+    """The default preset saves through the teacher's checkpoint, where torch's zip writer turned
+    the full disk into ``RuntimeError: [enforce fail at inline_container.cc:672] unexpected pos``
+    and the run ended in a traceback."""
+    from atlatl_marl.learn.config import TrainConfig
+    from atlatl_marl.learn.train import train
+
+    config = TrainConfig(out=str(small_disk / "run"), size=3, teacher="flat-mc:rollouts=2", teacher_labels=120,
+                         teacher_rounds=2, teacher_updates=5, teacher_workers=0, eval_games=0, progress=False,
+                         tensorboard=False, threads=1)
+    assert config.preset == "search"  # the default preset
+    with pytest.raises(UsageError) as info:
+        train(config)
+    assert "No space left on device" in one_line(info.value) and "--resume" in str(info.value)
