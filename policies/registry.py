@@ -232,6 +232,14 @@ MCTS_OPTIONS = (
     Option("nodes", int, DEFAULT_NODES, "the most tree nodes kept (memory: about 50 bytes a node)", 2, MAX_NODES),
 )
 
+BEST_RESPONSE_OPTIONS = (
+    Option("opponent", str, "pass-agg", "the rule the solver answers (optimal: both sides optimal, the minimax "
+                                        "value)", choices=("pass-agg", "shootback", "passive", "optimal")),
+    Option("memory", float, 256.0, "the transposition table's memory bound in MiB", 1, 1e6),
+    Option("seconds", float, None, "a time budget per decision; when spent the move is chosen on bounds", 0.001,
+           1e6),
+)
+
 
 def _one_budget(values: dict, given: set) -> None:
     if "ms" in given and "rollouts" in given:
@@ -260,6 +268,9 @@ def _register_builtins() -> None:
     register("mcts", "policies.search:UCTSearch", options=MCTS_OPTIONS, check=_one_budget,
              summary="Atlatl's UCT search over both factions' faction-level actions; plays the best "
                      "line while on move")
+    register("best-response", "policies.exact:BestResponse", options=BEST_RESPONSE_OPTIONS,
+             summary="the exact solver's optimal move: the best response to a built-in rule (its fire-target "
+                     "draws averaged), or minimax play (opponent=optimal); small boards")
     for prefix in ("model", "dqn"):
         _ENTRIES[prefix] = PolicyEntry(prefix, "atlatl_marl.learn.model_policy:make_model_policy",
                                        "a trained model file (DQN or PPO), loaded without running code "

@@ -1,0 +1,666 @@
+"""The exact solver: blue's (or red's) exact best response to a built-in policy, and the minimax value.
+
+Atlatl's combat is deterministic, so against a fixed rule such as Pass-Agg the only chance left
+is the rule's uniform choice among fire targets. The best response is then an expectimax:
+
+* the solver's faction (``me``) maximises its side of the score over its decisions;
+* the opponent's decisions are its rule (``pass_agg_decision``, ``shootback_decision``, or a
+  skip for ``passive``), applied one unit on move at a time as the env asks them, skips and
+  re-asks included; where the rule draws among ``n`` fire targets (``draw_integer(rng, 0, n)``
+  with ``n > 1``) the ``n`` outcomes are averaged with weight ``1 / n`` each, in the order the
+  rule lists them. None of these rules keeps memory between decisions, so a position (the
+  engine's ``GameDynamic``) is the whole key;
+* with ``opponent="optimal"`` both factions optimise: the minimax value, as Atlatl's
+  ``server/solver.py`` computes it.
+
+**Actions.** The solver's faction decides with the search's faction-level actions
+(``policies.search.faction_actions`` / ``apply_faction_action``: pass, or one unit's move or fire
+for every unit that can still act and has not been skipped). Skipping units one decision at a
+time and then acting with a later unit ends in the same position as that unit's faction-level
+action, and skipping every unit is the pass, so the faction-level tree reaches exactly the
+positions the env's unit-level skips reach, without the intermediate skip positions; a test
+checks it against a unit-level brute force in plain Python. The opponent's rule runs unit by
+unit on the engine's own ``apply_decision``.
+
+**Values.** A node's value is the expected change of blue's score from that position to the
+end: the rules never read the score, so positions that differ only in the score share an entry,
+and the expected final score is ``score + value``.
+
+**The table.** A fixed-size open-addressing hash table over a 64-bit hash of the position's full
+key, stored whole beside it and compared word by word on every hit, so a hash collision can never
+return another position's value. A key is, in 64-bit words: each unit's strength (its float64
+bits; 0 once off the map), four units' ``hex + 1``, ``done`` and ``skipped`` flags a word, the
+phases complete and the faction on move, and two bits of owner a city, 32 cities a word (the unit
+on move follows from these). An entry costs ``8 * (words + 2)`` bytes (key, hash, value); the
+capacity is the largest power of two whose entries fit in ``memory_mb``. Only exact values are
+stored. A probe looks at 32 slots from the hash's home; when none is free or the same position,
+the home slot's entry is overwritten (counted as an eviction): the table then acts as a cache,
+and every value it returns is still exact, the search just repeats work.
+
+**Bounds.** With a node or time budget, a position reached after the budget is spent is not
+searched: it returns the rules' static bounds on what the score can still change (each side's
+strength plus one shot a unit, times the loss penalty for blue's, and the city score of every
+phase left), and the bounds propagate up (max of the lows and of the highs, the mean of each at
+a chance node). A result is exact only when nothing was cut; otherwise the solver says so and
+returns ``[low, high]``, which holds the exact value, never a number in its place.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from atlatl_marl.engine.compile import kernel
+from atlatl_marl.engine.game import GameState
+from atlatl_marl.engine.rules import (BLUE, CLOCK_FACTION, CLOCK_ON_MOVE, CLOCK_PHASES, DAMAGE_SCALE, FIREPOWER,
+                                      SKIP, TERRAIN_DAMAGE, action_towards, apply_decision, fire_targets)
+from atlatl_marl.engine.state import GameDynamic, copy_dynamic
+
+from .base import SeededPolicy
+from .kinds import PASS_AGG, PASSIVE, SHOOTBACK
+from .pass_agg import pass_agg_decision
+from .search import PASS, apply_faction_action, faction_actions
+from .simple_ais import shootback_decision
+
+#: The opponent ``optimal``: both factions optimise (the minimax value).
+OPTIMAL = -2
+#: The opponents the solver plays against, by name: rules whose only chance is a uniform draw
+#: among fire targets, and ``optimal``.
+OPPONENTS = {"pass-agg": PASS_AGG, "shootback": SHOOTBACK, "passive": PASSIVE, "optimal": OPTIMAL}
+#: Slots a probe looks at before it overwrites the home slot.
+PROBES = 32
+#: ``stats`` entries.
+NODES, STORED, EVICTIONS, HITS, CUT, DEEPEST = range(6)
+DEFAULT_MEMORY_MB = 256
+
+_M0 = np.uint64(0x9E3779B97F4A7C15)
+_M1 = np.uint64(0xBF58476D1CE4E5B9)
+_M2 = np.uint64(0x94D049BB133111EB)
+_S30, _S27, _S31 = np.uint64(30), np.uint64(27), np.uint64(31)
+_ONE = np.uint64(1)
+_LARGEST_HIT_PER_STRENGTH = float(FIREPOWER.max()) * float(TERRAIN_DAMAGE.max()) * DAMAGE_SCALE
+
+
+class Table(NamedTuple):
+    """The transposition table (see the module docstring)."""
+
+    keys: np.ndarray  # uint64 (capacity, words)
+    hashes: np.ndarray  # uint64 (capacity,): 0 for an empty slot
+    values: np.ndarray  # float64 (capacity, 2): bounds [low, high] on the value to go (equal: exact)
+    stats: np.ndarray  # int64 (6,): NODES, STORED, EVICTIONS, HITS, CUT, DEEPEST
+
+
+class Stack(NamedTuple):
+    """One position a search depth, and each depth's work rows."""
+
+    strength: np.ndarray  # float64 (depth, units)
+    strength_bits: np.ndarray  # uint64 (depth, units): the same memory
+    hex: np.ndarray  # int32 (depth, units)
+    alive: np.ndarray  # bool (depth, units)
+    done: np.ndarray
+    skipped: np.ndarray
+    occupant: np.ndarray  # int32 (depth, hexes)
+    city_owner: np.ndarray  # int8 (depth, hexes)
+    clock: np.ndarray  # int64 (depth, 3)
+    score: np.ndarray  # float64 (depth, 1)
+    codes: np.ndarray  # int64 (depth, units * actions + 1)
+    key: np.ndarray  # uint64 (depth, words)
+
+
+class Budget(NamedTuple):
+    """A solve's budget. The kernels run without the GIL, so a timer thread ends a timed solve by
+    setting ``cut`` (read at every node); numba has no clock of its own to look at."""
+
+    limits: np.ndarray  # float64 (1,): the most nodes (inf: none)
+    cut: np.ndarray  # bool (1,): the budget is spent
+
+
+def key_words(units: int, cities: int) -> int:
+    """How many 64-bit words a position's key takes."""
+    return units + (units + 3) // 4 + 1 + (cities + 31) // 32
+
+
+def entry_bytes(units: int, cities: int) -> int:
+    return 8 * (key_words(units, cities) + 3)
+
+
+def new_table(units: int, cities: int, memory_mb: float) -> Table:
+    """A table whose entries fit in ``memory_mb`` mebibytes (a power-of-two capacity)."""
+    words = key_words(units, cities)
+    most = int(memory_mb * 2 ** 20) // entry_bytes(units, cities)
+    if most < 1024:
+        raise ValueError(f"memory_mb={memory_mb} holds fewer than 1024 positions of this game")
+    capacity = 1 << (most.bit_length() - 1)
+    return Table(np.zeros((capacity, words), np.uint64), np.zeros(capacity, np.uint64), np.zeros((capacity, 2)),
+                 np.zeros(6, np.int64))
+
+
+def new_stack(depth: int, units: int, hexes: int, num_actions: int, words: int) -> Stack:
+    strength = np.zeros((depth, units))
+    return Stack(strength, strength.view(np.uint64), np.zeros((depth, units), np.int32),
+                 np.zeros((depth, units), np.bool_), np.zeros((depth, units), np.bool_),
+                 np.zeros((depth, units), np.bool_), np.zeros((depth, hexes), np.int32),
+                 np.zeros((depth, hexes), np.int8), np.zeros((depth, 3), np.int64), np.zeros((depth, 1)),
+                 np.zeros((depth, units * num_actions + 1), np.int64), np.zeros((depth, words), np.uint64))
+
+
+@kernel(allocates=False)  # its views go only to kernels that count no references either
+def _level(stack, d):
+    return GameDynamic(stack.strength[d], stack.hex[d], stack.alive[d], stack.done[d], stack.skipped[d],
+                       stack.occupant[d], stack.city_owner[d], stack.clock[d], stack.score[d])
+
+
+@kernel(allocates=False)
+def _mix(z):
+    z = (z ^ (z >> _S30)) * _M1
+    z = (z ^ (z >> _S27)) * _M2
+    return z ^ (z >> _S31)
+
+
+@kernel(allocates=False)
+def position_key(static, stack, d):
+    """Write the key of depth ``d``'s position into ``stack.key[d]``; return its hash (never 0)."""
+    key = stack.key[d]
+    key[:] = 0
+    units = static.unit_faction.shape[0]
+    bits = stack.strength_bits[d]
+    unit_hex, done, skipped = stack.hex[d], stack.done[d], stack.skipped[d]
+    for u in range(units):
+        if unit_hex[u] >= 0:
+            key[u] = bits[u]
+        packed = np.uint64((unit_hex[u] + 1) * 4 + done[u] * 2 + skipped[u])
+        key[units + u // 4] |= packed << np.uint64(16 * (u % 4))
+    w = units + (units + 3) // 4
+    clock = stack.clock[d]
+    key[w] = np.uint64(clock[CLOCK_PHASES] * 2 + clock[CLOCK_FACTION])
+    owner = stack.city_owner[d]
+    cities = static.city_hexes
+    for c in range(cities.shape[0]):
+        key[w + 1 + c // 32] |= np.uint64(owner[cities[c]] + 1) << np.uint64(2 * (c % 32))
+    h = _M0
+    for i in range(key.shape[0]):
+        h = _mix(h ^ key[i])
+    return h | _ONE
+
+
+@kernel(allocates=False)
+def _find(table, key, h):
+    """The slot holding ``key`` (hash ``h``), or -1."""
+    capacity = table.hashes.shape[0]
+    home = np.int64(h & np.uint64(capacity - 1))
+    for p in range(PROBES):
+        slot = (home + p) & (capacity - 1)
+        stored = table.hashes[slot]
+        if stored == 0:
+            return -1
+        if stored == h:
+            same = True
+            for i in range(key.shape[0]):
+                if table.keys[slot, i] != key[i]:
+                    same = False
+                    break
+            if same:
+                return slot
+    return -1
+
+
+@kernel(allocates=False)
+def _store(table, key, h, low, high):
+    capacity = table.hashes.shape[0]
+    home = np.int64(h & np.uint64(capacity - 1))
+    target = home
+    for p in range(PROBES):
+        slot = (home + p) & (capacity - 1)
+        if table.hashes[slot] == 0:
+            target = slot
+            break
+        if p == PROBES - 1:
+            table.stats[EVICTIONS] += 1
+    for i in range(key.shape[0]):
+        table.keys[target, i] = key[i]
+    table.hashes[target] = h
+    table.values[target, 0] = low
+    table.values[target, 1] = high
+    table.stats[STORED] += 1
+
+
+@kernel(allocates=False)
+def static_bounds(static, dynamic):
+    """Bounds ``(low, high)`` on how much blue's score can still change from ``dynamic``, from the
+    scoring rules alone (``atlatl_marl.engine.game.score_change_range``'s rule)."""
+    blue = 0.0
+    red = 0.0
+    strongest = 0.0
+    n_blue = 0
+    n_red = 0
+    for u in range(static.unit_faction.shape[0]):
+        if dynamic.unit_alive[u]:
+            s = dynamic.unit_strength[u]
+            strongest = max(strongest, s)
+            if static.unit_faction[u] == BLUE:
+                blue += s
+                n_blue += 1
+            else:
+                red += s
+                n_red += 1
+    shot = strongest * _LARGEST_HIT_PER_STRENGTH
+    blue_reach = blue + n_blue * shot
+    red_reach = red + n_red * shot
+    cities = abs(static.city_score_each * static.city_hexes.shape[0]) * (static.max_phases - dynamic.clock[CLOCK_PHASES])
+    penalty = static.loss_penalty
+    return min(0.0, penalty) * blue_reach - cities, red_reach + max(0.0, penalty) * blue_reach + cities
+
+
+@kernel(allocates=False)
+def opponent_outcomes(kind, static, dynamic, rng, out, scratch):
+    """The rule ``kind``'s decisions about the unit on move, each of weight ``1 / count``, into
+    ``out``; returns their count. The rules' only draw is among several fire targets, listed in
+    ``fire_targets``'s order (the order the rule draws from)."""
+    if kind == PASSIVE:
+        out[0] = SKIP
+        return 1
+    u = dynamic.clock[CLOCK_ON_MOVE]
+    n = fire_targets(u, static.unit_type, static.unit_faction, dynamic.unit_hex, static.action_hexes,
+                     dynamic.occupant, static.distance, scratch[0])
+    if n > 1:
+        here = dynamic.unit_hex[u]
+        for k in range(n):
+            out[k] = action_towards(here, dynamic.unit_hex[scratch[0, k]], static.action_hexes, static.num_actions)
+        return n
+    if kind == SHOOTBACK:  # with at most one target the rule draws nothing
+        out[0] = shootback_decision(static, dynamic, rng, scratch)
+    else:
+        out[0] = pass_agg_decision(static, dynamic, rng, scratch)
+    return 1
+
+
+@kernel(allocates=False)
+def _over_budget(table, budget):
+    if budget.cut[0]:
+        return True
+    if table.stats[NODES] >= budget.limits[0]:
+        budget.cut[0] = True
+    return budget.cut[0]
+
+
+class Frames(NamedTuple):
+    """What the search keeps of each depth's node while it visits the node's children."""
+
+    low: np.ndarray  # float64 (depth,): the bounds so far
+    high: np.ndarray
+    alpha: np.ndarray  # float64 (depth,): the window
+    beta: np.ndarray
+    known_low: np.ndarray  # float64 (depth,): the table's bounds on entering
+    known_high: np.ndarray
+    delta: np.ndarray  # float64 (depth,): the score the current child's decision made
+    child: np.ndarray  # int64 (depth,): the current child
+    count: np.ndarray  # int64 (depth,): how many children
+    slot: np.ndarray  # int64 (depth,): the node's table slot, -1: none yet
+    node: np.ndarray  # int64 (depth,): RULE, MAX or MIN
+    hash: np.ndarray  # uint64 (depth,)
+
+
+def new_frames(depth: int) -> Frames:
+    return Frames(*(np.zeros(depth) for _ in range(7)), *(np.zeros(depth, np.int64) for _ in range(4)),
+                  np.zeros(depth, np.uint64))
+
+
+RULE, MAX, MIN = 0, 1, 2
+_ENTER, _RETURN, _NEXT = 0, 1, 2
+
+
+@kernel(allocates=False)
+def solve_root(static, stack, frames, alpha, beta, me, kind, table, budget, rng, outcomes, mask, scratch):
+    """``(low, high)``, bounds on the value to go (blue's side) of the position at depth 0 of
+    ``stack``, with the faction ``me`` optimising and the other playing rule ``kind`` (or
+    optimising, ``OPTIMAL``); exact when ``low == high``.
+
+    A depth-first search with an explicit stack (numba's cache cannot keep a recursive kernel).
+    ``(alpha, beta)`` is the window of values that matter (alpha-beta): a maximising node whose
+    ``low`` reaches ``beta`` stops and answers ``[low, its static high]``, a minimising one whose
+    ``high`` falls to ``alpha`` answers ``[its static low, high]``; both are bounds, the table
+    keeps them as such, and no window makes a bound wrong. A rule's node averages its outcomes,
+    each searched over the whole window."""
+    depth = stack.clock.shape[0]
+    stats = table.stats
+    d = 0
+    frames.alpha[0] = alpha
+    frames.beta[0] = beta
+    step = _ENTER
+    rlo = 0.0
+    rhi = 0.0
+    while True:
+        if step == _ENTER:
+            dyn = _level(stack, d)
+            if dyn.clock[CLOCK_ON_MOVE] < 0:
+                rlo = 0.0
+                rhi = 0.0
+                step = _RETURN
+                continue
+            if d + 1 >= depth or _over_budget(table, budget):
+                stats[CUT] += 1
+                rlo, rhi = static_bounds(static, dyn)
+                step = _RETURN
+                continue
+            stats[NODES] += 1
+            if d > stats[DEEPEST]:
+                stats[DEEPEST] = d
+            h = position_key(static, stack, d)
+            slot = _find(table, stack.key[d], h)
+            known_low = -math.inf
+            known_high = math.inf
+            if slot >= 0:
+                stats[HITS] += 1
+                known_low = table.values[slot, 0]
+                known_high = table.values[slot, 1]
+                if known_low == known_high or known_low >= frames.beta[d] or known_high <= frames.alpha[d]:
+                    rlo = known_low
+                    rhi = known_high
+                    step = _RETURN
+                    continue
+                frames.alpha[d] = max(frames.alpha[d], known_low)
+                frames.beta[d] = min(frames.beta[d], known_high)
+            frames.hash[d] = h
+            frames.slot[d] = slot
+            frames.known_low[d] = known_low
+            frames.known_high[d] = known_high
+            frames.child[d] = 0
+            faction = dyn.clock[CLOCK_FACTION]
+            if kind != OPTIMAL and faction != me:  # the rule decides: average its draws
+                frames.node[d] = RULE
+                frames.count[d] = opponent_outcomes(kind, static, dyn, rng, outcomes[d], scratch)
+                frames.low[d] = 0.0
+                frames.high[d] = 0.0
+            else:
+                frames.node[d] = MAX if faction == BLUE else MIN
+                frames.count[d] = faction_actions(static, dyn, stack.codes[d], mask, scratch)
+                start = -math.inf if faction == BLUE else math.inf
+                frames.low[d] = start
+                frames.high[d] = start
+            step = _NEXT
+            continue
+        if step == _RETURN:
+            if d == 0:
+                return rlo, rhi
+            d -= 1
+            delta = frames.delta[d]
+            k = frames.child[d]
+            node = frames.node[d]
+            more = k + 1 < frames.count[d]
+            if node == RULE:
+                frames.low[d] += delta + rlo
+                frames.high[d] += delta + rhi
+            elif node == MAX:
+                frames.low[d] = max(frames.low[d], delta + rlo)
+                frames.high[d] = max(frames.high[d], delta + rhi)
+                if more and frames.low[d] >= frames.beta[d]:  # the rest could only raise it: bounds
+                    frames.high[d] = max(frames.high[d], static_bounds(static, _level(stack, d))[1])
+                    k = frames.count[d]
+            else:
+                frames.low[d] = min(frames.low[d], delta + rlo)
+                frames.high[d] = min(frames.high[d], delta + rhi)
+                if more and frames.high[d] <= frames.alpha[d]:
+                    frames.low[d] = min(frames.low[d], static_bounds(static, _level(stack, d))[0])
+                    k = frames.count[d]
+            frames.child[d] = k + 1
+            step = _NEXT
+            continue
+        # _NEXT: the node's next child, or its answer
+        k = frames.child[d]
+        node = frames.node[d]
+        if k < frames.count[d]:
+            dyn = _level(stack, d)
+            child = _level(stack, d + 1)
+            copy_dynamic(child, dyn)
+            if node == RULE:
+                apply_decision(outcomes[d, k], static, child, scratch)
+            else:
+                apply_faction_action(stack.codes[d, k], static, child, scratch)
+            delta = child.score[0] - dyn.score[0]
+            frames.delta[d] = delta
+            if node == RULE:
+                frames.alpha[d + 1] = -math.inf
+                frames.beta[d + 1] = math.inf
+            elif node == MAX:
+                frames.alpha[d + 1] = max(frames.alpha[d], frames.low[d]) - delta
+                frames.beta[d + 1] = frames.beta[d] - delta
+            else:
+                frames.alpha[d + 1] = frames.alpha[d] - delta
+                frames.beta[d + 1] = min(frames.beta[d], frames.high[d]) - delta
+            d += 1
+            step = _ENTER
+            continue
+        low = frames.low[d]
+        high = frames.high[d]
+        if node == RULE and frames.count[d] > 1:
+            low /= frames.count[d]
+            high /= frames.count[d]
+        low = max(low, frames.known_low[d])  # both are bounds on the same value
+        high = min(high, frames.known_high[d])
+        slot = frames.slot[d]
+        if slot >= 0:  # the children wrote deeper rows only: stack.key[d] is still this position's
+            table.values[slot, 0] = low
+            table.values[slot, 1] = high
+        else:
+            _store(table, stack.key[d], frames.hash[d], low, high)
+        rlo = low
+        rhi = high
+        step = _RETURN
+
+
+@kernel(allocates=False)
+def solve_from(static, root, stack, frames, me, kind, table, budget, rng, outcomes, mask, scratch):
+    """``solve_root`` of the position ``root``, the whole window."""
+    copy_dynamic(_level(stack, 0), root)
+    return solve_root(static, stack, frames, -math.inf, math.inf, me, kind, table, budget, rng, outcomes, mask,
+                      scratch)
+
+
+@kernel(allocates=False)
+def action_values(static, root, stack, frames, me, kind, table, budget, rng, outcomes, mask, scratch, codes, low,
+                  high):
+    """Each faction-level action of the faction on move at ``root``: its code into ``codes`` and
+    the expected final score after it (blue's side) as ``[low[k], high[k]]``; returns the count."""
+    top = _level(stack, 0)
+    copy_dynamic(top, root)
+    n = faction_actions(static, top, codes, mask, scratch)
+    for k in range(n):
+        copy_dynamic(top, root)
+        apply_faction_action(codes[k], static, top, scratch)
+        score = top.score[0]
+        lo, hi = solve_root(static, stack, frames, -math.inf, math.inf, me, kind, table, budget, rng, outcomes, mask,
+                            scratch)
+        low[k] = score + lo
+        high[k] = score + hi
+    return n
+
+
+# -- Python faces ---------------------------------------------------------------------------------
+
+@dataclass
+class Solution:
+    """What a solve found: the expected final score (blue's side), exact or as bounds."""
+
+    value: float | None  # the exact expected final score; None when the budget cut the search
+    low: float  # always holds the exact value: low <= value <= high
+    high: float
+    exact: bool
+    seconds: float
+    nodes: int  # positions expanded by this solve
+    stored: int  # positions in the table (all solves of this solver)
+    evictions: int  # entries overwritten because their probe window was full
+    table_bytes: int  # the table's memory bound
+
+    def __str__(self) -> str:
+        if self.exact:
+            return f"exact {self.value:+.4f} ({self.nodes:,} nodes, {self.seconds:.3f} s)"
+        return f"not exact (budget spent): in [{self.low:+.4f}, {self.high:+.4f}] ({self.nodes:,} nodes)"
+
+
+def _opponent_kind(opponent: str) -> int:
+    if opponent not in OPPONENTS:
+        raise ValueError(f"unknown opponent {opponent!r}; choose one of: {', '.join(OPPONENTS)}")
+    return OPPONENTS[opponent]
+
+
+class ExactSolver:
+    """The exact solver of one game (``Game``) for the faction ``me`` against ``opponent``; its
+    table persists between solves of the same game, so solving again from a later position of a
+    solved game is a few lookups."""
+
+    def __init__(self, game, me: int = BLUE, opponent: str = "pass-agg", memory_mb: float = DEFAULT_MEMORY_MB):
+        self.game = game
+        self.me = int(me)
+        self.opponent = opponent
+        self.kind = _opponent_kind(opponent)
+        units, hexes, actions = game.num_units, game.grid.size, game.num_actions
+        cities = int(game.city_hexes.shape[0])
+        self.table = new_table(units, cities, memory_mb)
+        self.table_bytes = int(self.table.keys.nbytes + self.table.hashes.nbytes + self.table.values.nbytes)
+        # a faction-level decision acts with a unit or ends the phase; the rules' decisions
+        # between two of them are at most a skip and an act per unit, re-asked after each act
+        depth = game.max_phases * (units + 1) * (units + 2) + 4
+        self.stack = new_stack(depth, units, hexes, actions, key_words(units, cities))
+        self.outcomes = np.zeros((depth, actions), np.int64)
+        self.frames = new_frames(depth)
+        self.mask = np.zeros(actions, np.int8)
+        self.scratch = np.zeros((2, hexes), np.int64)
+        self.codes = np.zeros(units * actions + 1, np.int64)
+        self.low = np.zeros(units * actions + 1)
+        self.high = np.zeros(units * actions + 1)
+        self.rng = np.random.default_rng(0)  # never drawn from: the rules draw only where the solver averages
+
+    def clear(self) -> None:
+        """Forget every position (a new game with other rules, the same shapes)."""
+        self.table.hashes[:] = 0
+        self.table.stats[:] = 0
+
+    def _run(self, fn, args, seconds: float | None, nodes: int | None):
+        """``fn(*args[:7], budget, *args[7:])`` under a budget of ``seconds`` and ``nodes``."""
+        most = math.inf if nodes is None else float(int(self.table.stats[NODES]) + nodes)
+        budget = Budget(np.array([most]), np.zeros(1, np.bool_))
+        timer = None
+        if seconds is not None:
+            timer = threading.Timer(float(seconds), budget.cut.__setitem__, (0, True))
+            timer.start()
+        try:
+            with np.errstate(over="ignore"):  # interpreted, the hash's multiplications wrap as numba's do
+                return fn(*args[:7], budget, *args[7:])
+        finally:
+            if timer is not None:
+                timer.cancel()
+
+    def solve(self, state: GameState, seconds: float | None = None, nodes: int | None = None) -> Solution:
+        """The expected final score from ``state`` (blue's side) under optimal play of ``me``."""
+        stats = self.table.stats
+        nodes_before = int(stats[NODES])
+        start = time.perf_counter()
+        low, high = self._run(solve_from, (self.game.static, state.dynamic, self.stack, self.frames, self.me, self.kind,
+                                           self.table, self.rng, self.outcomes, self.mask, self.scratch),
+                              seconds, nodes)
+        exact = low == high
+        seconds_taken = time.perf_counter() - start
+        score = state.score
+        return Solution(score + low if exact else None, score + low, score + high, bool(exact), seconds_taken,
+                        int(stats[NODES]) - nodes_before, int(stats[STORED]), int(stats[EVICTIONS]), self.table_bytes)
+
+    def action_values(self, state: GameState, seconds: float | None = None, nodes: int | None = None):
+        """The faction-level actions at ``state`` and the expected final score after each:
+        ``[(code, low, high, exact), ...]`` (``policies.search`` codes: ``PASS`` or
+        ``unit * num_actions + action``)."""
+        n = self._run(action_values, (self.game.static, state.dynamic, self.stack, self.frames, self.me, self.kind, self.table,
+                                      self.rng, self.outcomes, self.mask, self.scratch, self.codes, self.low,
+                                      self.high), seconds, nodes)
+        return [(int(self.codes[k]), float(self.low[k]), float(self.high[k]), bool(self.low[k] == self.high[k]))
+                for k in range(n)]
+
+    def best_code(self, state: GameState, seconds: float | None = None) -> tuple[int, bool]:
+        """The best faction-level action for the faction on move (the first on ties) and whether
+        its choice is exact; with a spent budget, the best by the middle of its bounds."""
+        values = self.action_values(state, seconds=seconds)
+        side = 1.0 if state.faction_on_move == BLUE else -1.0
+        best, best_value, exact = PASS, -math.inf, True
+        for code, low, high, ex in values:
+            v = side * (low if ex else (low + high) / 2)
+            exact = exact and ex
+            if v > best_value:
+                best, best_value = code, v
+        return best, exact
+
+
+def same_static(a, b) -> bool:
+    """Whether two games' static tuples hold the same rules (the solver's positions then mean the same)."""
+    return all(np.array_equal(x, y) if isinstance(x, np.ndarray) else x == y for x, y in zip(a, b))
+
+
+def same_shapes(a, b) -> bool:
+    """Whether a solver's arrays for game ``a`` fit game ``b``."""
+    return (a.num_units, a.grid.size, a.max_phases, a.num_actions, a.city_hexes.shape) == \
+        (b.num_units, b.grid.size, b.max_phases, b.num_actions, b.city_hexes.shape)
+
+
+def solve(state: GameState, opponent: str = "pass-agg", me: int = BLUE, memory_mb: float = DEFAULT_MEMORY_MB,
+          seconds: float | None = None, nodes: int | None = None) -> Solution:
+    """Blue's exact expected final score from ``state`` with faction ``me`` playing its best
+    response to ``opponent`` (``pass-agg``, ``shootback``, ``passive``), or the minimax value
+    (``opponent="optimal"``). With ``seconds`` or ``nodes``, a spent budget gives bounds."""
+    return ExactSolver(state.game, me, opponent, memory_mb).solve(state, seconds=seconds, nodes=nodes)
+
+
+def code_to_action(code: int, state: GameState) -> int:
+    """The unit-level decision that plays the faction-level action ``code`` at ``state``: skip
+    the units before its unit (and every unit for a pass), then act with it."""
+    if code == PASS:
+        return SKIP
+    unit, action = divmod(code, state.game.num_actions)
+    return SKIP if state.unit_on_move < unit else action
+
+
+class BestResponse(SeededPolicy):
+    """``best-response:opponent=NAME,memory=MB,seconds=S``: plays the solver's optimal move for
+    the faction on move, against ``opponent``'s rule (or optimal play)."""
+
+    fast_kind = None
+
+    def __init__(self, opponent: str = "pass-agg", memory: float = DEFAULT_MEMORY_MB, seconds: float | None = None,
+                 seed=None):
+        super().__init__(seed)
+        _opponent_kind(opponent)
+        self.opponent = opponent
+        self.memory_mb = float(memory)
+        self.seconds = None if seconds is None else float(seconds)
+        self.name = f"best-response:opponent={opponent}"
+        self._solver: ExactSolver | None = None
+        self.inexact_decisions = 0  # decisions taken on bounds (a spent budget)
+
+    def solver_for(self, state: GameState) -> ExactSolver:
+        """The solver of this state's game: the last one, table and all, when the game's static
+        part is the same (another board of the same map and roster shares its positions), its
+        arrays with an empty table when only the shapes agree, else a new one."""
+        me, solver = state.faction_on_move, self._solver
+        if solver is not None and solver.me == me:
+            if solver.game is state.game or same_static(solver.game.static, state.game.static):
+                solver.game = state.game
+                return solver
+            if same_shapes(solver.game, state.game):
+                solver.game = state.game
+                solver.clear()
+                return solver
+        solver = self._solver = ExactSolver(state.game, me, self.opponent, self.memory_mb)
+        return solver
+
+    def act(self, state: GameState) -> int:
+        solver = self.solver_for(state)
+        code, exact = solver.best_code(state, seconds=self.seconds)
+        if not exact:
+            self.inexact_decisions += 1
+        return code_to_action(code, state)
+
+
+__all__ = ["BestResponse", "ExactSolver", "Solution", "solve", "code_to_action", "OPPONENTS", "key_words",
+           "entry_bytes", "static_bounds", "opponent_outcomes", "solve_root"]
