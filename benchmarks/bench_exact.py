@@ -1,0 +1,237 @@
+"""The exact solver's figures: the optimum against Pass-Agg, its played mean, time and memory.
+
+``generated``: the games of ``atlatl pit --size L --games N --seed S`` (game ``i`` is
+``start_game``'s, its board and generator). Each board is solved exactly (the expected final
+score of blue's best response to Pass-Agg), then the game is played by ``best-response`` against
+Pass-Agg from the game's generator, as ``atlatl pit --blue best-response --red pass-agg`` plays
+it. The games are taken grouped by the board's static part (map, roster, scoring) so that one
+table serves every board of a group (their positions mean the same); the figures do not depend
+on the order. ``--cold`` gives each board its own empty table instead: the per-board time and
+memory.
+
+``files``: each scenario file solved from a cold table within ``--seconds``; the optimum and,
+where it solved, its played mean over ``--games`` games of seed ``--seed``.
+
+``minimax``: the minimax value of each file by this solver (``opponent=optimal``) and by the
+Atlatl engine's own ``server/solver.py`` (``minimax(game, alphaBeta=True)``, run in a
+subprocess with a time limit), with the time of both.
+
+Seconds are wall time of the solve alone; memory is the table's bound, the bytes of the
+positions it holds, and the process's peak resident memory (``ru_maxrss``).
+
+    python benchmarks/bench_exact.py generated --size 3 --games 10000 --seed 2026 --out FILE
+    python benchmarks/bench_exact.py generated --size 4 --games 100 --seed 2026 --cold --seconds 3600 --out FILE
+    python benchmarks/bench_exact.py files --dir tests/data/scenarios --seconds 600 --games 1000 --out FILE
+    python benchmarks/bench_exact.py minimax --atlatl ATLATL_DIR --seconds 600 FILE.scn ... --out FILE
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import resource
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+from atlatl_marl.engine.game import Game  # noqa: E402
+from atlatl_marl.engine.scenario import load_scenario  # noqa: E402
+from atlatl_marl.engine.source import ScenarioSource  # noqa: E402
+from atlatl_marl.play.games import play_game, start_game  # noqa: E402
+from policies.exact import BestResponse, ExactSolver, entry_bytes  # noqa: E402
+from policies.pass_agg import PassAgg  # noqa: E402
+
+
+def peak_mib() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def static_key(game: Game) -> tuple:
+    return tuple(x.tobytes() if isinstance(x, np.ndarray) else x for x in game.static)
+
+
+def summary(values) -> dict:
+    a = np.asarray(values, dtype=float)
+    return {"mean": float(a.mean()), "sem": float(a.std(ddof=1) / math.sqrt(a.size)) if a.size > 1 else 0.0,
+            "games": int(a.size)}
+
+
+def board_row(i: int, game: Game, sol, stored_before: int) -> dict:
+    per_entry = entry_bytes(game.num_units, int(game.city_hexes.shape[0]))
+    return {"game": i, "units": game.num_units, "exact": sol.exact, "value": sol.value, "low": sol.low,
+            "high": sol.high, "seconds": sol.seconds, "nodes": sol.nodes, "positions": sol.stored - stored_before,
+            "positions_bytes": (sol.stored - stored_before) * per_entry, "evictions": sol.evictions,
+            "table_bytes": sol.table_bytes, "peak_mib": peak_mib()}
+
+
+def run_generated(args) -> dict:
+    source = ScenarioSource.of(size=args.size)
+    indices = range(args.first, args.first + args.games)
+    groups: dict = {}
+    for i in indices:  # drawing a board costs microseconds: group first, play in groups
+        game, _ = start_game(source, args.seed, i)
+        groups.setdefault(static_key(game), []).append(i)
+    rows = {}
+    started = time.perf_counter()
+    for members in groups.values():
+        blue = BestResponse(memory=args.memory, seconds=None)
+        red = PassAgg()
+        for i in members:
+            game, rng = start_game(source, args.seed, i)
+            state = game.new_initial_state()
+            if args.cold:
+                blue._solver = None
+            solver = blue.solver_for(state)
+            before = solver.table.stats[1] if not args.cold else 0
+            sol = solver.solve(state, seconds=args.seconds)
+            row = board_row(i, game, sol, int(before))
+            if sol.exact and not args.no_play:
+                blue.reset(rng)
+                red.reset(rng)
+                row["played"] = play_game(game.new_initial_state(), blue, red).score
+            rows[i] = row
+            if args.verbose:
+                print(json.dumps(row), flush=True)
+    ordered = [rows[i] for i in indices]
+    solved = [r for r in ordered if r["exact"]]
+    out = {"command": "generated", "size": args.size, "seed": args.seed, "first": args.first, "games": args.games,
+           "cold": args.cold, "memory_mb": args.memory, "seconds_limit": args.seconds,
+           "boards": len({tuple(sorted(g)) for g in groups.values()}), "static_groups": len(groups),
+           "solved": len(solved), "wall_s": time.perf_counter() - started, "peak_mib": peak_mib()}
+    if solved:
+        out["optimum"] = summary([r["value"] for r in solved])
+        if "played" in solved[0]:
+            out["played"] = summary([r["played"] for r in solved])
+            diff = np.array([r["played"] - r["value"] for r in solved])
+            out["played_minus_optimum"] = summary(diff)
+        secs = np.array([r["seconds"] for r in solved])
+        out["seconds_per_board"] = {"mean": float(secs.mean()), "median": float(np.median(secs)),
+                                    "max": float(secs.max()), "total": float(secs.sum())}
+        pos = np.array([r["positions_bytes"] for r in solved])
+        out["positions_mib_per_board"] = {"mean": float(pos.mean()) / 2 ** 20, "max": float(pos.max()) / 2 ** 20}
+    out["rows"] = ordered
+    return out
+
+
+def run_files(args) -> dict:
+    names = sorted(f for f in os.listdir(args.dir) if f.endswith(".scn"))
+    results = []
+    for name in names:
+        path = os.path.join(args.dir, name)
+        game = Game(load_scenario(path))
+        solver = ExactSolver(game, opponent=args.opponent, memory_mb=args.memory)
+        sol = solver.solve(game.new_initial_state(), seconds=args.seconds)
+        row = {"file": name, "units": game.num_units, "hexes": game.grid.size, "max_phases": game.max_phases,
+               **{k: v for k, v in board_row(0, game, sol, 0).items() if k != "game"}}
+        if sol.exact and args.games and args.opponent != "optimal":
+            blue = BestResponse(opponent=args.opponent, memory=args.memory)
+            blue._solver = solver
+            red = PassAgg()
+            scores = []
+            source = ScenarioSource.of(scenario=path)
+            for i in range(args.games):
+                g, rng = start_game(source, args.seed, i)
+                blue.reset(rng)
+                red.reset(rng)
+                scores.append(play_game(g.new_initial_state(), blue, red).score)
+            row["played"] = summary(scores)
+        results.append(row)
+        print(json.dumps(row), flush=True)
+    return {"command": "files", "opponent": args.opponent, "seconds_limit": args.seconds, "memory_mb": args.memory,
+            "games": args.games, "seed": args.seed, "results": results}
+
+
+ATLATL_SOLVE = r"""
+import json, os, resource, sys, time
+server = os.path.join(sys.argv[1], "server")
+sys.path.insert(0, server)
+import solver as atlatl_solver
+from game import Game, statePlusParamHashKey
+scenario = json.load(open(sys.argv[2]))
+game = Game(scenario)
+out = sys.stdout
+sys.stdout = open(os.devnull, "w")  # its progress lines
+start = time.perf_counter()
+memo = atlatl_solver.minimax(game, alphaBeta=True)
+seconds = time.perf_counter() - start
+value = memo[statePlusParamHashKey(game.initial_state(), scenario)]
+sys.stdout = out
+print(json.dumps({"value": value, "seconds": seconds, "positions": len(memo),
+                  "peak_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+"""
+
+
+def run_minimax(args) -> dict:
+    results = []
+    for path in args.files:
+        game = Game(load_scenario(path))
+        solver = ExactSolver(game, opponent="optimal", memory_mb=args.memory)
+        sol = solver.solve(game.new_initial_state(), seconds=args.seconds)
+        row = {"file": os.path.basename(path), "units": game.num_units,
+               "ours": {k: v for k, v in board_row(0, game, sol, 0).items() if k != "game"}}
+        if args.atlatl:
+            try:
+                done = subprocess.run([sys.executable, "-c", ATLATL_SOLVE, args.atlatl, path], capture_output=True,
+                                      text=True, timeout=args.atlatl_seconds)
+                lines = done.stdout.strip().splitlines()
+                row["atlatl"] = json.loads(lines[-1]) if done.returncode == 0 and lines else \
+                    {"error": (done.stderr.strip().splitlines() or ["?"])[-1]}
+            except subprocess.TimeoutExpired:
+                row["atlatl"] = {"timeout_s": args.atlatl_seconds}
+            a = row["atlatl"]
+            if "value" in a and sol.exact:
+                row["equal"] = a["value"] == sol.value
+                row["speed_ratio"] = a["seconds"] / max(sol.seconds, 1e-9)
+        results.append(row)
+        print(json.dumps(row), flush=True)
+    return {"command": "minimax", "seconds_limit": args.seconds, "atlatl_seconds_limit": args.atlatl_seconds,
+            "results": results}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    g = sub.add_parser("generated")
+    g.add_argument("--size", type=int, default=3)
+    g.add_argument("--games", type=int, default=10000)
+    g.add_argument("--first", type=int, default=0)
+    g.add_argument("--seed", type=int, default=2026)
+    g.add_argument("--memory", type=float, default=1024.0, help="the table's bound in MiB")
+    g.add_argument("--seconds", type=float, default=None, help="a time limit per board")
+    g.add_argument("--cold", action="store_true", help="an empty table for every board")
+    g.add_argument("--no-play", action="store_true", help="solve only")
+    g.add_argument("--verbose", action="store_true")
+    f = sub.add_parser("files")
+    f.add_argument("--dir", default="tests/data/scenarios")
+    f.add_argument("--opponent", default="pass-agg")
+    f.add_argument("--seconds", type=float, default=600.0)
+    f.add_argument("--memory", type=float, default=2048.0)
+    f.add_argument("--games", type=int, default=1000)
+    f.add_argument("--seed", type=int, default=2026)
+    m = sub.add_parser("minimax")
+    m.add_argument("files", nargs="+")
+    m.add_argument("--atlatl", default=None, help="an Atlatl checkout (its server/ folder is imported)")
+    m.add_argument("--seconds", type=float, default=600.0)
+    m.add_argument("--atlatl-seconds", type=float, default=600.0)
+    m.add_argument("--memory", type=float, default=2048.0)
+    for p in (g, f, m):
+        p.add_argument("--out", default=None)
+    args = parser.parse_args(argv)
+    result = {"generated": run_generated, "files": run_files, "minimax": run_minimax}[args.command](args)
+    text = json.dumps(result, indent=1)
+    if args.out:
+        with open(args.out, "w") as handle:
+            handle.write(text + "\n")
+    else:
+        print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
