@@ -49,7 +49,21 @@ from policies.pass_agg import PassAgg  # noqa: E402
 
 
 def peak_mib() -> float:
+    """This process's peak resident memory (VmHWM: unlike ``ru_maxrss`` it starts afresh at exec)."""
+    try:
+        with open("/proc/self/status") as handle:
+            for line in handle:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def warm_up(game: Game, opponent: str) -> None:
+    """Load the solver's compiled code for this game's types (from numba's cache, or compiled
+    now): seconds the first time, which no solve's time should count."""
+    ExactSolver(game, opponent=opponent, memory_mb=1).solve(game.new_initial_state(), nodes=1)
 
 
 def static_key(game: Game) -> tuple:
@@ -65,7 +79,7 @@ def summary(values) -> dict:
 def board_row(i: int, game: Game, sol, stored_before: int) -> dict:
     per_entry = entry_bytes(game.num_units, int(game.city_hexes.shape[0]))
     return {"game": i, "units": game.num_units, "exact": sol.exact, "value": sol.value, "low": sol.low,
-            "high": sol.high, "seconds": sol.seconds, "nodes": sol.nodes, "positions": sol.stored - stored_before,
+            "high": sol.high, "seconds": sol.seconds, "cpu_seconds": sol.cpu_seconds, "nodes": sol.nodes, "positions": sol.stored - stored_before,
             "positions_bytes": (sol.stored - stored_before) * per_entry, "evictions": sol.evictions,
             "table_bytes": sol.table_bytes, "peak_mib": peak_mib()}
 
@@ -78,6 +92,7 @@ def run_generated(args) -> dict:
         game, _ = start_game(source, args.seed, i)
         groups.setdefault(static_key(game), []).append(i)
     rows = {}
+    warm_up(start_game(source, args.seed, args.first)[0], "pass-agg")
     started = time.perf_counter()
     for members in groups.values():
         blue = BestResponse(memory=args.memory, seconds=None)
@@ -110,9 +125,10 @@ def run_generated(args) -> dict:
             out["played"] = summary([r["played"] for r in solved])
             diff = np.array([r["played"] - r["value"] for r in solved])
             out["played_minus_optimum"] = summary(diff)
-        secs = np.array([r["seconds"] for r in solved])
-        out["seconds_per_board"] = {"mean": float(secs.mean()), "median": float(np.median(secs)),
-                                    "max": float(secs.max()), "total": float(secs.sum())}
+        for field in ("seconds", "cpu_seconds"):
+            secs = np.array([r[field] for r in solved])
+            out[field + "_per_board"] = {"mean": float(secs.mean()), "median": float(np.median(secs)),
+                                         "max": float(secs.max()), "total": float(secs.sum())}
         pos = np.array([r["positions_bytes"] for r in solved])
         out["positions_mib_per_board"] = {"mean": float(pos.mean()) / 2 ** 20, "max": float(pos.max()) / 2 ** 20}
     out["rows"] = ordered
@@ -125,6 +141,7 @@ def run_files(args) -> dict:
     for name in names:
         path = os.path.join(args.dir, name)
         game = Game(load_scenario(path))
+        warm_up(game, args.opponent)
         solver = ExactSolver(game, opponent=args.opponent, memory_mb=args.memory)
         sol = solver.solve(game.new_initial_state(), seconds=args.seconds)
         row = {"file": name, "units": game.num_units, "hexes": game.grid.size, "max_phases": game.max_phases,
@@ -148,7 +165,7 @@ def run_files(args) -> dict:
 
 
 ATLATL_SOLVE = r"""
-import json, os, resource, sys, time
+import json, os, sys, time
 server = os.path.join(sys.argv[1], "server")
 sys.path.insert(0, server)
 import solver as atlatl_solver
@@ -158,12 +175,14 @@ game = Game(scenario)
 out = sys.stdout
 sys.stdout = open(os.devnull, "w")  # its progress lines
 start = time.perf_counter()
+cpu = time.process_time()
 memo = atlatl_solver.minimax(game, alphaBeta=True)
 seconds = time.perf_counter() - start
+cpu = time.process_time() - cpu
 value = memo[statePlusParamHashKey(game.initial_state(), scenario)]
 sys.stdout = out
-print(json.dumps({"value": value, "seconds": seconds, "positions": len(memo),
-                  "peak_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+peak = [int(line.split()[1]) / 1024 for line in open("/proc/self/status") if line.startswith("VmHWM:")]
+print(json.dumps({"value": value, "seconds": seconds, "cpu_seconds": cpu, "positions": len(memo), "peak_mib": peak[0]}))
 """
 
 
@@ -171,6 +190,7 @@ def run_minimax(args) -> dict:
     results = []
     for path in args.files:
         game = Game(load_scenario(path))
+        warm_up(game, "optimal")
         solver = ExactSolver(game, opponent="optimal", memory_mb=args.memory)
         sol = solver.solve(game.new_initial_state(), seconds=args.seconds)
         row = {"file": os.path.basename(path), "units": game.num_units,
@@ -188,6 +208,7 @@ def run_minimax(args) -> dict:
             if "value" in a and sol.exact:
                 row["equal"] = a["value"] == sol.value
                 row["speed_ratio"] = a["seconds"] / max(sol.seconds, 1e-9)
+                row["cpu_speed_ratio"] = a["cpu_seconds"] / max(sol.cpu_seconds, 1e-9)
         results.append(row)
         print(json.dumps(row), flush=True)
     return {"command": "minimax", "seconds_limit": args.seconds, "atlatl_seconds_limit": args.atlatl_seconds,

@@ -77,6 +77,8 @@ PROBES = 32
 #: ``stats`` entries.
 NODES, STORED, EVICTIONS, HITS, CUT, DEEPEST = range(6)
 DEFAULT_MEMORY_MB = 256
+#: A new table's capacity; it grows fourfold whenever half full, up to the memory bound.
+FIRST_CAPACITY = 1 << 14
 
 _M0 = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -116,8 +118,9 @@ class Budget(NamedTuple):
     """A solve's budget. The kernels run without the GIL, so a timer thread ends a timed solve by
     setting ``cut`` (read at every node); numba has no clock of its own to look at."""
 
-    limits: np.ndarray  # float64 (1,): the most nodes (inf: none)
-    cut: np.ndarray  # bool (1,): the budget is spent
+    limits: np.ndarray  # float64 (2,): the most nodes, the most stored entries before growing (inf: none)
+    cut: np.ndarray  # bool (1,): the budget is spent, or the table is to grow
+    grow: np.ndarray  # bool (1,): the search stopped for the table to grow
 
 
 def key_words(units: int, cities: int) -> int:
@@ -129,15 +132,29 @@ def entry_bytes(units: int, cities: int) -> int:
     return 8 * (key_words(units, cities) + 3)
 
 
-def new_table(units: int, cities: int, memory_mb: float) -> Table:
-    """A table whose entries fit in ``memory_mb`` mebibytes (a power-of-two capacity)."""
-    words = key_words(units, cities)
+def largest_capacity(units: int, cities: int, memory_mb: float) -> int:
+    """The largest power-of-two capacity whose entries fit in ``memory_mb`` mebibytes."""
     most = int(memory_mb * 2 ** 20) // entry_bytes(units, cities)
     if most < 1024:
         raise ValueError(f"memory_mb={memory_mb} holds fewer than 1024 positions of this game")
-    capacity = 1 << (most.bit_length() - 1)
+    return 1 << (most.bit_length() - 1)
+
+
+def new_table(units: int, cities: int, capacity: int) -> Table:
+    words = key_words(units, cities)
     return Table(np.zeros((capacity, words), np.uint64), np.zeros(capacity, np.uint64), np.zeros((capacity, 2)),
                  np.zeros(6, np.int64))
+
+
+@kernel(allocates=False)
+def rehash(old, new):
+    """Every entry of ``old`` into the larger ``new``; its counters carried over."""
+    for i in range(old.stats.shape[0]):
+        new.stats[i] = old.stats[i]
+    new.stats[STORED] = 0
+    for slot in range(old.hashes.shape[0]):
+        if old.hashes[slot] != 0:
+            _store(new, old.keys[slot], old.hashes[slot], old.values[slot, 0], old.values[slot, 1])
 
 
 def new_stack(depth: int, units: int, hexes: int, num_actions: int, words: int) -> Stack:
@@ -285,6 +302,9 @@ def _over_budget(table, budget):
         return True
     if table.stats[NODES] >= budget.limits[0]:
         budget.cut[0] = True
+    elif table.stats[STORED] >= budget.limits[1]:  # half full and allowed to grow: grow first
+        budget.cut[0] = True
+        budget.grow[0] = True
     return budget.cut[0]
 
 
@@ -490,7 +510,8 @@ class Solution:
     low: float  # always holds the exact value: low <= value <= high
     high: float
     exact: bool
-    seconds: float
+    seconds: float  # wall time
+    cpu_seconds: float  # this process's CPU time over the solve (the machine's load left out)
     nodes: int  # positions expanded by this solve
     stored: int  # positions in the table (all solves of this solver)
     evictions: int  # entries overwritten because their probe window was full
@@ -520,8 +541,10 @@ class ExactSolver:
         self.kind = _opponent_kind(opponent)
         units, hexes, actions = game.num_units, game.grid.size, game.num_actions
         cities = int(game.city_hexes.shape[0])
-        self.table = new_table(units, cities, memory_mb)
-        self.table_bytes = int(self.table.keys.nbytes + self.table.hashes.nbytes + self.table.values.nbytes)
+        self.units, self.cities = units, cities
+        self.capacity = largest_capacity(units, cities, memory_mb)
+        self.table_bytes = self.capacity * entry_bytes(units, cities)  # the bound
+        self.table = new_table(units, cities, min(self.capacity, FIRST_CAPACITY))
         # a faction-level decision acts with a unit or ends the phase; the rules' decisions
         # between two of them are at most a skip and an act per unit, re-asked after each act
         depth = game.max_phases * (units + 1) * (units + 2) + 4
@@ -537,20 +560,36 @@ class ExactSolver:
 
     def clear(self) -> None:
         """Forget every position (a new game with other rules, the same shapes)."""
-        self.table.hashes[:] = 0
-        self.table.stats[:] = 0
+        self.table = new_table(self.units, self.cities, min(self.capacity, FIRST_CAPACITY))
 
-    def _run(self, fn, args, seconds: float | None, nodes: int | None):
-        """``fn(*args[:7], budget, *args[7:])`` under a budget of ``seconds`` and ``nodes``."""
+    def _grow(self) -> None:
+        """Four times the table (up to the bound), its entries rehashed: a table starts small
+        because the memory it touches costs time, however sparsely (the system zeroes whole pages)."""
+        bigger = new_table(self.units, self.cities, min(self.capacity, 4 * self.table.hashes.shape[0]))
+        rehash(self.table, bigger)
+        self.table = bigger
+
+    def _run(self, fn, head, tail, seconds: float | None, nodes: int | None):
+        """``fn(*head, table, budget, *tail)`` under a budget of ``seconds`` and ``nodes``, the
+        table grown (and the search run again, what it stored kept) whenever it is half full."""
         most = math.inf if nodes is None else float(int(self.table.stats[NODES]) + nodes)
-        budget = Budget(np.array([most]), np.zeros(1, np.bool_))
+        budget = Budget(np.array([most, math.inf]), np.zeros(1, np.bool_), np.zeros(1, np.bool_))
         timer = None
         if seconds is not None:
             timer = threading.Timer(float(seconds), budget.cut.__setitem__, (0, True))
             timer.start()
         try:
             with np.errstate(over="ignore"):  # interpreted, the hash's multiplications wrap as numba's do
-                return fn(*args[:7], budget, *args[7:])
+                while True:
+                    size = self.table.hashes.shape[0]
+                    budget.limits[1] = size // 2 if size < self.capacity else math.inf
+                    result = fn(*head, self.table, budget, *tail)
+                    if not budget.grow[0]:
+                        return result
+                    budget.grow[0] = False
+                    if timer is None or timer.is_alive():
+                        budget.cut[0] = False
+                    self._grow()
         finally:
             if timer is not None:
                 timer.cancel()
@@ -560,22 +599,24 @@ class ExactSolver:
         stats = self.table.stats
         nodes_before = int(stats[NODES])
         start = time.perf_counter()
-        low, high = self._run(solve_from, (self.game.static, state.dynamic, self.stack, self.frames, self.me, self.kind,
-                                           self.table, self.rng, self.outcomes, self.mask, self.scratch),
-                              seconds, nodes)
+        cpu_start = time.process_time()
+        low, high = self._run(solve_from, (self.game.static, state.dynamic, self.stack, self.frames, self.me,
+                                           self.kind), (self.rng, self.outcomes, self.mask, self.scratch), seconds, nodes)
         exact = low == high
         seconds_taken = time.perf_counter() - start
+        cpu_taken = time.process_time() - cpu_start
+        stats = self.table.stats  # the table may have grown
         score = state.score
-        return Solution(score + low if exact else None, score + low, score + high, bool(exact), seconds_taken,
+        return Solution(score + low if exact else None, score + low, score + high, bool(exact), seconds_taken, cpu_taken,
                         int(stats[NODES]) - nodes_before, int(stats[STORED]), int(stats[EVICTIONS]), self.table_bytes)
 
     def action_values(self, state: GameState, seconds: float | None = None, nodes: int | None = None):
         """The faction-level actions at ``state`` and the expected final score after each:
         ``[(code, low, high, exact), ...]`` (``policies.search`` codes: ``PASS`` or
         ``unit * num_actions + action``)."""
-        n = self._run(action_values, (self.game.static, state.dynamic, self.stack, self.frames, self.me, self.kind, self.table,
-                                      self.rng, self.outcomes, self.mask, self.scratch, self.codes, self.low,
-                                      self.high), seconds, nodes)
+        n = self._run(action_values, (self.game.static, state.dynamic, self.stack, self.frames, self.me, self.kind),
+                      (self.rng, self.outcomes, self.mask, self.scratch, self.codes, self.low, self.high), seconds,
+                      nodes)
         return [(int(self.codes[k]), float(self.low[k]), float(self.high[k]), bool(self.low[k] == self.high[k]))
                 for k in range(n)]
 
