@@ -104,7 +104,7 @@ def run_generated(args) -> dict:
                 blue._solver = None
             solver = blue.solver_for(state)
             before = solver.table.stats[1] if not args.cold else 0
-            sol = solver.solve(state, seconds=args.seconds)
+            sol = solver.solve(state, seconds=args.seconds, cpu_seconds=args.cpu_seconds)
             row = board_row(i, game, sol, int(before))
             if sol.exact and not args.no_play:
                 blue.reset(rng)
@@ -117,6 +117,7 @@ def run_generated(args) -> dict:
     solved = [r for r in ordered if r["exact"]]
     out = {"command": "generated", "size": args.size, "seed": args.seed, "first": args.first, "games": args.games,
            "cold": args.cold, "memory_mb": args.memory, "seconds_limit": args.seconds,
+           "cpu_seconds_limit": args.cpu_seconds,
            "boards": len({tuple(sorted(g)) for g in groups.values()}), "static_groups": len(groups),
            "solved": len(solved), "wall_s": time.perf_counter() - started, "peak_mib": peak_mib()}
     if solved:
@@ -143,7 +144,7 @@ def run_files(args) -> dict:
         game = Game(load_scenario(path))
         warm_up(game, args.opponent)
         solver = ExactSolver(game, opponent=args.opponent, memory_mb=args.memory)
-        sol = solver.solve(game.new_initial_state(), seconds=args.seconds)
+        sol = solver.solve(game.new_initial_state(), seconds=args.seconds, cpu_seconds=args.cpu_seconds)
         row = {"file": name, "units": game.num_units, "hexes": game.grid.size, "max_phases": game.max_phases,
                **{k: v for k, v in board_row(0, game, sol, 0).items() if k != "game"}}
         if sol.exact and args.games and args.opponent != "optimal":
@@ -160,7 +161,8 @@ def run_files(args) -> dict:
             row["played"] = summary(scores)
         results.append(row)
         print(json.dumps(row), flush=True)
-    return {"command": "files", "opponent": args.opponent, "seconds_limit": args.seconds, "memory_mb": args.memory,
+    return {"command": "files", "opponent": args.opponent, "seconds_limit": args.seconds,
+            "cpu_seconds_limit": args.cpu_seconds, "memory_mb": args.memory,
             "games": args.games, "seed": args.seed, "results": results}
 
 
@@ -192,7 +194,7 @@ def run_minimax(args) -> dict:
         game = Game(load_scenario(path))
         warm_up(game, "optimal")
         solver = ExactSolver(game, opponent="optimal", memory_mb=args.memory)
-        sol = solver.solve(game.new_initial_state(), seconds=args.seconds)
+        sol = solver.solve(game.new_initial_state(), seconds=args.seconds, cpu_seconds=args.cpu_seconds)
         row = {"file": os.path.basename(path), "units": game.num_units,
                "ours": {k: v for k, v in board_row(0, game, sol, 0).items() if k != "game"}}
         if args.atlatl:
@@ -211,7 +213,7 @@ def run_minimax(args) -> dict:
                 row["cpu_speed_ratio"] = a["cpu_seconds"] / max(sol.cpu_seconds, 1e-9)
         results.append(row)
         print(json.dumps(row), flush=True)
-    return {"command": "minimax", "seconds_limit": args.seconds, "atlatl_seconds_limit": args.atlatl_seconds,
+    return {"command": "minimax", "seconds_limit": args.seconds, "cpu_seconds_limit": args.cpu_seconds, "atlatl_seconds_limit": args.atlatl_seconds,
             "results": results}
 
 
@@ -243,6 +245,8 @@ def main(argv=None) -> int:
     m.add_argument("--memory", type=float, default=2048.0)
     for p in (g, f, m):
         p.add_argument("--out", default=None)
+        p.add_argument("--cpu-seconds", type=float, default=None,
+                       help="a limit in this process's CPU time per board (the machine's load left out)")
     args = parser.parse_args(argv)
     result = {"generated": run_generated, "files": run_files, "minimax": run_minimax}[args.command](args)
     text = json.dumps(result, indent=1)

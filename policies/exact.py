@@ -88,6 +88,29 @@ _ONE = np.uint64(1)
 _LARGEST_HIT_PER_STRENGTH = float(FIREPOWER.max()) * float(TERRAIN_DAMAGE.max()) * DAMAGE_SCALE
 
 
+class _Watch(threading.Thread):
+    """Ends a solve (sets ``cut``) once ``wall`` seconds or ``cpu`` seconds of this process's CPU
+    time have passed; the kernel reads ``cut`` at every node, and runs without the GIL."""
+
+    def __init__(self, cut: np.ndarray, wall: float | None, cpu: float | None):
+        super().__init__(daemon=True)
+        self.cut, self.wall, self.cpu = cut, wall, cpu
+        self.done = threading.Event()
+        self.spent = False
+        self.wall_start, self.cpu_start = time.perf_counter(), time.process_time()
+
+    def over(self) -> bool:
+        return (self.wall is not None and time.perf_counter() - self.wall_start >= self.wall) or \
+            (self.cpu is not None and time.process_time() - self.cpu_start >= self.cpu)
+
+    def run(self) -> None:
+        while not self.over():
+            if self.done.wait(0.005):
+                return
+        self.spent = True
+        self.cut[0] = True
+
+
 class Table(NamedTuple):
     """The transposition table (see the module docstring)."""
 
@@ -115,8 +138,8 @@ class Stack(NamedTuple):
 
 
 class Budget(NamedTuple):
-    """A solve's budget. The kernels run without the GIL, so a timer thread ends a timed solve by
-    setting ``cut`` (read at every node); numba has no clock of its own to look at."""
+    """A solve's budget. The kernels run without the GIL, so a watching thread ends a timed solve
+    by setting ``cut`` (read at every node); numba has no clock of its own to look at."""
 
     limits: np.ndarray  # float64 (2,): the most nodes, the most stored entries before growing (inf: none)
     cut: np.ndarray  # bool (1,): the budget is spent, or the table is to grow
@@ -569,15 +592,15 @@ class ExactSolver:
         rehash(self.table, bigger)
         self.table = bigger
 
-    def _run(self, fn, head, tail, seconds: float | None, nodes: int | None):
-        """``fn(*head, table, budget, *tail)`` under a budget of ``seconds`` and ``nodes``, the
-        table grown (and the search run again, what it stored kept) whenever it is half full."""
+    def _run(self, fn, head, tail, seconds: float | None, nodes: int | None, cpu_seconds: float | None = None):
+        """``fn(*head, table, budget, *tail)`` under a budget of ``seconds`` (wall), ``cpu_seconds``
+        (this process's CPU time) and ``nodes``, the table grown (and the search run again, what
+        it stored kept) whenever it is half full."""
         most = math.inf if nodes is None else float(int(self.table.stats[NODES]) + nodes)
         budget = Budget(np.array([most, math.inf]), np.zeros(1, np.bool_), np.zeros(1, np.bool_))
-        timer = None
-        if seconds is not None:
-            timer = threading.Timer(float(seconds), budget.cut.__setitem__, (0, True))
-            timer.start()
+        watch = _Watch(budget.cut, seconds, cpu_seconds) if seconds is not None or cpu_seconds is not None else None
+        if watch is not None:
+            watch.start()
         try:
             with np.errstate(over="ignore"):  # interpreted, the hash's multiplications wrap as numba's do
                 while True:
@@ -587,21 +610,24 @@ class ExactSolver:
                     if not budget.grow[0]:
                         return result
                     budget.grow[0] = False
-                    if timer is None or timer.is_alive():
+                    if watch is None or not watch.spent:
                         budget.cut[0] = False
                     self._grow()
         finally:
-            if timer is not None:
-                timer.cancel()
+            if watch is not None:
+                watch.done.set()
+                watch.join()
 
-    def solve(self, state: GameState, seconds: float | None = None, nodes: int | None = None) -> Solution:
+    def solve(self, state: GameState, seconds: float | None = None, nodes: int | None = None,
+              cpu_seconds: float | None = None) -> Solution:
         """The expected final score from ``state`` (blue's side) under optimal play of ``me``."""
         stats = self.table.stats
         nodes_before = int(stats[NODES])
         start = time.perf_counter()
         cpu_start = time.process_time()
         low, high = self._run(solve_from, (self.game.static, state.dynamic, self.stack, self.frames, self.me,
-                                           self.kind), (self.rng, self.outcomes, self.mask, self.scratch), seconds, nodes)
+                                           self.kind), (self.rng, self.outcomes, self.mask, self.scratch), seconds, nodes,
+                              cpu_seconds)
         exact = low == high
         seconds_taken = time.perf_counter() - start
         cpu_taken = time.process_time() - cpu_start
@@ -646,11 +672,13 @@ def same_shapes(a, b) -> bool:
 
 
 def solve(state: GameState, opponent: str = "pass-agg", me: int = BLUE, memory_mb: float = DEFAULT_MEMORY_MB,
-          seconds: float | None = None, nodes: int | None = None) -> Solution:
+          seconds: float | None = None, nodes: int | None = None, cpu_seconds: float | None = None) -> Solution:
     """Blue's exact expected final score from ``state`` with faction ``me`` playing its best
     response to ``opponent`` (``pass-agg``, ``shootback``, ``passive``), or the minimax value
-    (``opponent="optimal"``). With ``seconds`` or ``nodes``, a spent budget gives bounds."""
-    return ExactSolver(state.game, me, opponent, memory_mb).solve(state, seconds=seconds, nodes=nodes)
+    (``opponent="optimal"``). With ``seconds`` (wall), ``cpu_seconds`` or ``nodes``, a spent budget
+    gives bounds."""
+    return ExactSolver(state.game, me, opponent, memory_mb).solve(state, seconds=seconds, nodes=nodes,
+                                                                  cpu_seconds=cpu_seconds)
 
 
 def code_to_action(code: int, state: GameState) -> int:
