@@ -88,9 +88,11 @@ def run_generated(args) -> dict:
     source = ScenarioSource.of(size=args.size)
     indices = range(args.first, args.first + args.games)
     groups: dict = {}
+    boards = set()
     for i in indices:  # drawing a board costs microseconds: group first, play in groups
         game, _ = start_game(source, args.seed, i)
         groups.setdefault(static_key(game), []).append(i)
+        boards.add((static_key(game), tuple(u.hex for u in game.scenario.units)))
     rows = {}
     warm_up(start_game(source, args.seed, args.first)[0], "pass-agg")
     started = time.perf_counter()
@@ -118,7 +120,7 @@ def run_generated(args) -> dict:
     out = {"command": "generated", "size": args.size, "seed": args.seed, "first": args.first, "games": args.games,
            "cold": args.cold, "memory_mb": args.memory, "seconds_limit": args.seconds,
            "cpu_seconds_limit": args.cpu_seconds,
-           "boards": len({tuple(sorted(g)) for g in groups.values()}), "static_groups": len(groups),
+           "boards": len(boards), "static_groups": len(groups),
            "solved": len(solved), "wall_s": time.perf_counter() - started, "peak_mib": peak_mib()}
     if solved:
         out["optimum"] = summary([r["value"] for r in solved])
@@ -141,7 +143,12 @@ def run_files(args) -> dict:
     results = []
     for name in names:
         path = os.path.join(args.dir, name)
-        game = Game(load_scenario(path))
+        try:
+            game = Game(load_scenario(path))
+        except ValueError as exc:  # a file this engine does not model (say, a terrain it lacks)
+            results.append({"file": name, "error": str(exc)})
+            print(json.dumps(results[-1]), flush=True)
+            continue
         warm_up(game, args.opponent)
         solver = ExactSolver(game, opponent=args.opponent, memory_mb=args.memory)
         sol = solver.solve(game.new_initial_state(), seconds=args.seconds, cpu_seconds=args.cpu_seconds)
