@@ -12,6 +12,8 @@ memory.
 ``files``: each scenario file solved from a cold table within ``--seconds``; the optimum and,
 where it solved, its played mean over ``--games`` games of seed ``--seed``.
 
+``gaps``: each side's Pass-Agg against the minimax value (both best responses and the value).
+
 ``minimax``: the minimax value of each file by this solver (``opponent=optimal``) and by the
 Atlatl engine's own ``server/solver.py`` (``minimax(game, alphaBeta=True)``, run in a
 subprocess with a time limit), with the time of both.
@@ -23,6 +25,7 @@ positions it holds, and the process's peak resident memory (``ru_maxrss``).
     python benchmarks/bench_exact.py generated --size 4 --games 100 --seed 2026 --cold --seconds 3600 --out FILE
     python benchmarks/bench_exact.py files --dir tests/data/scenarios --seconds 600 --games 1000 --out FILE
     python benchmarks/bench_exact.py minimax --atlatl ATLATL_DIR --seconds 600 FILE.scn ... --out FILE
+    python benchmarks/bench_exact.py gaps --cpu-seconds 120 FILE.scn ... --out FILE
 """
 
 from __future__ import annotations
@@ -224,6 +227,29 @@ def run_minimax(args) -> dict:
             "results": results}
 
 
+def run_gaps(args) -> dict:
+    """Each side's Pass-Agg against the minimax value: the value, blue's best response to red's
+    Pass-Agg (what red's Pass-Agg concedes) and red's best response to blue's Pass-Agg (the
+    least blue's Pass-Agg can be held to)."""
+    from atlatl_marl.engine.rules import BLUE, RED
+
+    results = []
+    for path in args.files:
+        game = Game(load_scenario(path))
+        state = game.new_initial_state()
+        row = {"file": os.path.basename(path)}
+        for name, opponent, me in (("minimax", "optimal", BLUE), ("blue_best_vs_red_pass_agg", "pass-agg", BLUE),
+                                   ("red_best_vs_blue_pass_agg", "pass-agg", RED)):
+            warm_up(game, opponent)
+            sol = ExactSolver(game, me=me, opponent=opponent, memory_mb=args.memory).solve(
+                state, seconds=args.seconds, cpu_seconds=args.cpu_seconds)
+            row[name] = sol.value if sol.exact else [sol.low, sol.high]
+            row[name + "_cpu_s"] = sol.cpu_seconds
+        results.append(row)
+        print(json.dumps(row), flush=True)
+    return {"command": "gaps", "results": results}
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -250,12 +276,17 @@ def main(argv=None) -> int:
     m.add_argument("--seconds", type=float, default=600.0)
     m.add_argument("--atlatl-seconds", type=float, default=600.0)
     m.add_argument("--memory", type=float, default=2048.0)
-    for p in (g, f, m):
+    gp = sub.add_parser("gaps")
+    gp.add_argument("files", nargs="+")
+    gp.add_argument("--seconds", type=float, default=None)
+    gp.add_argument("--memory", type=float, default=512.0)
+    for p in (g, f, m, gp):
         p.add_argument("--out", default=None)
         p.add_argument("--cpu-seconds", type=float, default=None,
                        help="a limit in this process's CPU time per board (the machine's load left out)")
     args = parser.parse_args(argv)
-    result = {"generated": run_generated, "files": run_files, "minimax": run_minimax}[args.command](args)
+    result = {"generated": run_generated, "files": run_files, "minimax": run_minimax,
+              "gaps": run_gaps}[args.command](args)
     text = json.dumps(result, indent=1)
     if args.out:
         with open(args.out, "w") as handle:
