@@ -89,7 +89,8 @@ def board_row(i: int, game: Game, sol, stored_before: int) -> dict:
 
 def run_generated(args) -> dict:
     source = ScenarioSource.of(size=args.size)
-    indices = range(args.first, args.first + args.games)
+    indices = [int(i) for i in args.indices.split(",")] if args.indices else \
+        list(range(args.first, args.first + args.games))
     groups: dict = {}
     boards = set()
     for i in indices:  # drawing a board costs microseconds: group first, play in groups
@@ -97,7 +98,7 @@ def run_generated(args) -> dict:
         groups.setdefault(static_key(game), []).append(i)
         boards.add((static_key(game), tuple(u.hex for u in game.scenario.units)))
     rows = {}
-    warm_up(start_game(source, args.seed, args.first)[0], "pass-agg")
+    warm_up(start_game(source, args.seed, indices[0])[0], "pass-agg")
     started = time.perf_counter()
     for members in groups.values():
         blue = BestResponse(memory=args.memory, seconds=None)
@@ -120,7 +121,7 @@ def run_generated(args) -> dict:
                 print(json.dumps(row), flush=True)
     ordered = [rows[i] for i in indices]
     solved = [r for r in ordered if r["exact"]]
-    out = {"command": "generated", "size": args.size, "seed": args.seed, "first": args.first, "games": args.games,
+    out = {"command": "generated", "size": args.size, "seed": args.seed, "first": args.first, "games": len(indices),
            "cold": args.cold, "memory_mb": args.memory, "seconds_limit": args.seconds,
            "cpu_seconds_limit": args.cpu_seconds,
            "boards": len(boards), "static_groups": len(groups),
@@ -257,6 +258,7 @@ def main(argv=None) -> int:
     g.add_argument("--size", type=int, default=3)
     g.add_argument("--games", type=int, default=10000)
     g.add_argument("--first", type=int, default=0)
+    g.add_argument("--indices", default=None, help="these games only (comma-separated), instead of --first/--games")
     g.add_argument("--seed", type=int, default=2026)
     g.add_argument("--memory", type=float, default=1024.0, help="the table's bound in MiB")
     g.add_argument("--seconds", type=float, default=None, help="a time limit per board")
