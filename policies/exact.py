@@ -26,23 +26,27 @@ unit on the engine's own ``apply_decision``.
 end: the rules never read the score, so positions that differ only in the score share an entry,
 and the expected final score is ``score + value``.
 
-**The table.** A fixed-size open-addressing hash table over a 64-bit hash of the position's full
-key, stored whole beside it and compared word by word on every hit, so a hash collision can never
+**The table.** An open-addressing hash table over a 64-bit hash of the position's full key,
+stored whole beside it and compared word by word on every hit, so a hash collision can never
 return another position's value. A key is, in 64-bit words: each unit's strength (its float64
 bits; 0 once off the map), four units' ``hex + 1``, ``done`` and ``skipped`` flags a word, the
 phases complete and the faction on move, and two bits of owner a city, 32 cities a word (the unit
-on move follows from these). An entry costs ``8 * (words + 2)`` bytes (key, hash, value); the
-capacity is the largest power of two whose entries fit in ``memory_mb``. Only exact values are
-stored. A probe looks at 32 slots from the hash's home; when none is free or the same position,
-the home slot's entry is overwritten (counted as an eviction): the table then acts as a cache,
-and every value it returns is still exact, the search just repeats work.
+on move follows from these). An entry costs ``8 * (words + 3)`` bytes (key, hash, two bounds).
+The memory bound is ``memory_mb``: the largest power-of-two capacity whose entries fit in it. A
+table starts at ``FIRST_CAPACITY`` entries and grows fourfold (the search stops, the entries are
+rehashed, the search resumes with them) whenever half full, up to the bound. A probe looks at 32
+slots from the hash's home; when none is free or the same position, the home slot's entry is
+overwritten (counted in ``evictions``): the table then acts as a cache, and every bound it
+returns is still true, the search just repeats work. A full table never makes a result inexact.
 
-**Bounds.** With a node or time budget, a position reached after the budget is spent is not
-searched: it returns the rules' static bounds on what the score can still change (each side's
-strength plus one shot a unit, times the loss penalty for blue's, and the city score of every
-phase left), and the bounds propagate up (max of the lows and of the highs, the mean of each at
-a chance node). A result is exact only when nothing was cut; otherwise the solver says so and
-returns ``[low, high]``, which holds the exact value, never a number in its place.
+**Bounds, never a wrong number.** Every node answers bounds ``[low, high]`` on its value, exact
+when they are equal, and the table keeps them as bounds. With a node or time budget, a position
+reached after the budget is spent is not searched: it answers the rules' static bounds on what
+the score can still change (each side's strength plus one shot a unit, times the loss penalty
+for blue's, and the city score of every phase left), and the bounds propagate up (max, or min,
+of the lows and of the highs; the mean of each at a rule's node). The minimax search is
+alpha-beta over the same bounds (see ``solve_root``). A spent budget is said (``Solution.exact``
+False, ``value`` None) and gives ``[low, high]``, which holds the exact value.
 """
 
 from __future__ import annotations
