@@ -78,6 +78,13 @@ def test_best_json_figures_are_those_of_the_evaluation_files_it_names():
             assert measured["scenario"] == f"L={level}" and measured["red"] == "pass-agg", (level, role)
             assert (figure["games"], figure["seed"]) == (measured["games"], measured["seed"]), (level, role)
             assert figure["score"] == round(measured["mean"], 1) and figure["sem"] == round(measured["sem"], 1)
+        if "optimum" in entry:  # the solved ceiling: the exact expectation over the same games
+            with open(os.path.join(REPO, entry["optimum"]["eval"]), encoding="utf-8") as f:
+                solved = json.load(f)
+            assert (solved["size"], solved["seed"], solved["games"]) == (int(level), entry["student"]["seed"],
+                                                                         entry["student"]["games"])
+            assert entry["optimum"]["score"] == round(solved["optimum"]["mean"], 1)
+            assert entry["optimum"]["score"] >= entry["student"]["score"]
         assert entry["pass_agg"]["seed"] == entry["student"]["seed"]
         assert entry["pass_agg"]["games"] == entry["student"]["games"]
         model = entry["student"]["model"]
@@ -108,6 +115,9 @@ def test_the_readme_results_table_is_best_json():
         assert (spec, float(strongest)) == (entry["strongest"]["spec"], entry["strongest"]["score"])
         assert int(games.replace(",", "")) == entry["strongest"]["games"]
         assert entry["student"]["model"] == f"docs/results/{folder}/model.pt"
+    ceilings = re.findall(r"^\| (\d+) \| \*\*ceiling\*\*: .*?\(`([^`]+)`\), ([+-][\d.]+) on the same games", section, re.M)
+    assert ceilings == [(level, entry["optimum"]["spec"], f"{entry['optimum']['score']:+.1f}")
+                        for level, entry in levels.items() if "optimum" in entry]
     commands = re.findall(r"^\| ([\d.]+) \| `(atlatl train [^`]+)` \| ([\d.]+)", section, re.M)
     assert commands, "the table of training commands"
     for level, command, minutes in commands:
