@@ -38,6 +38,7 @@ import numpy as np
 
 from atlatl_marl.learn import dqn
 from atlatl_marl.learn.algorithms import MAX_STEPS, Algorithm, ReturnSettings, register_algorithm
+from atlatl_marl.errors import AtlatlError
 from atlatl_marl.settings import SettingError, setting
 from atlatl_marl.split import split_evenly
 
@@ -467,7 +468,11 @@ def check(config) -> None:
     if config.frame_stack != 1 or not config.teacher_labels:
         raise SettingError(lambda n: f"{n('teacher')} fits a DQN's Q-network to labels: it needs "
                                      f"{n('frame_stack', 1)} and {n('teacher_labels')} above 0")
-    need, machine = label_memory(config), physical_memory()
+    try:
+        need = label_memory(config)
+    except AtlatlError:  # a scenario file that cannot be read: the run says so when it loads it
+        need = 0
+    machine = physical_memory()
     if machine and need > machine:
         raise SettingError(lambda n: f"the teacher's labels would take about {need / 2**30:.1f} GiB (the pool of "
                                      f"{n('teacher_pool', config.teacher_pool)} and a round's new labels), more than "
