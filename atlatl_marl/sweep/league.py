@@ -117,13 +117,17 @@ def _model_digest(spec: str) -> str | None:
     return file_digest(path) if os.path.isfile(path) else None
 
 
+#: What a cell records about how it was made (:func:`expected_meta`), in this order.
+CELL_META_KEYS = ("blue", "red", "scenario", "scenario_sha256", "games", "seed", "blue_model_sha256",
+                  "red_model_sha256")
+
+
 def expected_meta(config: LeagueConfig, blue: str, red: str) -> dict:
     """What a cell of this league records about how it was made: a scenario file by its content
     (two files of one name are two scenarios), a model by its file's."""
     scenario_digest = file_digest(config.scenario) if config.scenario and os.path.isfile(config.scenario) else None
-    return {"blue": blue, "red": red, "scenario": config.source().describe(), "scenario_sha256": scenario_digest,
-            "games": int(config.games), "seed": int(config.seed), "blue_model_sha256": _model_digest(blue),
-            "red_model_sha256": _model_digest(red)}
+    return dict(zip(CELL_META_KEYS, (blue, red, config.source().describe(), scenario_digest, int(config.games),
+                                     int(config.seed), _model_digest(blue), _model_digest(red)), strict=True))
 
 
 def _cell_path(config: LeagueConfig, blue: str, red: str) -> str:
@@ -167,23 +171,24 @@ def read_cell_meta(path: str, max_games: int) -> tuple[dict, bytes]:
             meta = strict_loads(str(meta_array))
     except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError, RecursionError) as exc:
         raise CellError(f"{name}: not a readable league cell ({type(exc).__name__})") from None
-    if not isinstance(meta, dict) or not set(expected_meta_keys()) <= set(meta):
-        raise CellError(f"{name}: its meta is not an object with the keys {', '.join(expected_meta_keys())}")
+    if not isinstance(meta, dict) or not set(CELL_META_KEYS) <= set(meta):
+        raise CellError(f"{name}: its meta is not an object with the keys {', '.join(CELL_META_KEYS)}")
     return meta, raw
-
-
-def expected_meta_keys() -> tuple:
-    return ("blue", "red", "scenario", "scenario_sha256", "games", "seed", "blue_model_sha256", "red_model_sha256")
 
 
 def read_cell(path: str, max_games: int = 10**8) -> tuple[np.ndarray, dict]:
     """A cell's scores and meta, checked against each other: the scores one finite number a game,
     exactly as many as the meta's ``games``. CellError in one line otherwise."""
+    meta, raw = read_cell_meta(path, max_games)
+    return _checked_scores(path, meta, raw, max_games), meta
+
+
+def _checked_scores(path: str, meta: dict, raw: bytes, max_games: int) -> np.ndarray:
+    """The scores of the cell ``raw`` (read by :func:`read_cell_meta`), checked against ``meta``."""
     import io
 
     from atlatl_marl.files import display_name
 
-    meta, raw = read_cell_meta(path, max_games)
     name = display_name(path)
     games = meta.get("games")
     if isinstance(games, bool) or not isinstance(games, int) or not 1 <= games <= max_games:
@@ -195,7 +200,7 @@ def read_cell(path: str, max_games: int = 10**8) -> tuple[np.ndarray, dict]:
     scores = scores.astype(np.float64)
     if not np.all(np.isfinite(scores)):
         raise CellError(f"{name}: a score is not a finite number")
-    return scores, meta
+    return scores
 
 
 def play_cell(task) -> tuple[str, str, float]:
@@ -221,11 +226,11 @@ def stale_cell(config: LeagueConfig, blue: str, red: str) -> list[str]:
     if not os.path.lexists(path):
         return []
     try:
-        saved, _ = read_cell_meta(path, config.games)
+        saved, raw = read_cell_meta(path, config.games)
         expected = expected_meta(config, blue, red)
         diff = [f"{k}={shown(saved.get(k))} (this league: {shown(v)})" for k, v in expected.items() if saved.get(k) != v]
         if not diff:
-            read_cell(path, config.games)
+            _checked_scores(path, saved, raw, config.games)  # the file read once
     except CellError as exc:
         return [f"it is damaged ({str(exc).splitlines()[0]})"]
     return diff
