@@ -100,6 +100,15 @@ MAX_EVAL_GAMES = 10**7
 #: the 2^32 that SB3's and numpy's legacy seeding accept.
 MAX_SEED = 2**31 - 1
 
+def mixed_name(levels, separator: str = "_") -> str:
+    """``6-12`` for the levels 6..12, else the levels joined by ``separator`` (``6_8_10``, how a
+    mixed model's folder names them; ``,`` for a command line, as :func:`parse_sizes` reads it)."""
+    levels = sorted(levels)
+    if levels == list(range(levels[0], levels[-1] + 1)):
+        return f"{levels[0]}-{levels[-1]}"
+    return separator.join(map(str, levels))
+
+
 def parse_sizes(text: str) -> tuple:
     """``"3-12"``, ``"3,5,8"``, ``"3..5 8"``: the sorted board sizes named."""
     out = []

@@ -62,7 +62,7 @@ def training_command(folder: str) -> str | None:
     again: its board and observation, then every option whose value differs from what its
     preset gives. None where it has no run.json this version reads."""
     from atlatl_marl.learn.checkpoints import RUN_FILE, read_run_config
-    from atlatl_marl.learn.config import TrainConfig
+    from atlatl_marl.learn.config import TrainConfig, mixed_name
 
     if not os.path.isfile(os.path.join(REPO_ROOT, folder, RUN_FILE)):
         return None
@@ -75,7 +75,8 @@ def training_command(folder: str) -> str | None:
     words = ["atlatl", "train"]
     words += ["--scenario", str(config.scenario)] if config.scenario else ["--size", str(config.size)]
     if config.sizes:
-        words += ["--mixed-sizes", _sizes_text(config.sizes)]
+        sizes = list(config.sizes)
+        words += ["--mixed-sizes", mixed_name(sizes, ",") if len(sizes) > 1 else str(sizes[0])]
     words += ["--obs", config.obs]
     if config.preset != base_preset():
         words += ["--preset", config.preset]
@@ -101,13 +102,6 @@ def base_preset() -> str:
     from atlatl_marl.settings import field_default
 
     return field_default(TrainConfig, "preset")
-
-
-def _sizes_text(sizes) -> str:
-    sizes = list(sizes)
-    if sizes == list(range(sizes[0], sizes[-1] + 1)) and len(sizes) > 1:
-        return f"{sizes[0]}-{sizes[-1]}"
-    return ",".join(map(str, sizes))
 
 
 def _value_text(value) -> str:

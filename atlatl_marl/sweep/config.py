@@ -16,7 +16,7 @@ from dataclasses import dataclass, fields
 
 from atlatl_marl.errors import UsageError
 from atlatl_marl.learn.algorithms import sweep_algorithm_names
-from atlatl_marl.learn.config import TrainConfig, parse_sizes
+from atlatl_marl.learn.config import TrainConfig, mixed_name, parse_sizes
 from atlatl_marl.play.pit import MAX_WORKERS
 from atlatl_marl.settings import check_settings, derived, setting
 
@@ -174,15 +174,6 @@ class SweepConfig:
 
 
 # --- cells ----------------------------------------------------------------------------------------
-
-def mixed_name(levels, separator: str = "_") -> str:
-    """``6-12`` for the levels 6..12, else the levels joined by ``separator`` (``6_8_10``, how a
-    mixed model's folder names them; ``,`` for a command line)."""
-    levels = sorted(levels)
-    if levels == list(range(levels[0], levels[-1] + 1)):
-        return f"{levels[0]}-{levels[-1]}"
-    return separator.join(map(str, levels))
-
 
 def mixed_level(config: SweepConfig) -> int:
     """The level that stands for the one mixed-size local model among the cells (the middle one:
