@@ -280,6 +280,21 @@ BEST_RESPONSE_OPTIONS = (
 )
 
 
+AZ_OPTIONS = (
+    Option("model", str, None, "the network that guides the search: a model file, or a committed model's name "
+                               "(best-L5; `atlatl models`)"),
+    Option("sims", int, 32, "simulations a decision (each one leaf, one row of a batched forward pass)", 1,
+           100_000),
+    Option("rollouts", int, 0, "compiled play-outs from each leaf, their mean its value (0: the network's "
+                               "value head alone)", 0, 10_000),
+    Option("mix", float, None, "the play-outs' share of a leaf's value beside the value head's (default: 1 with "
+                               "rollouts, else 0)", 0, 1),
+    Option("c", float, 1.25, "the PUCT constant, for values scaled to -1..1 by half the score range", 0, 1e6),
+    Option("temperature", float, 1.0, "the softmax temperature of the network's outputs as priors", 1e-3, 1e3),
+    Option("rollout", str, "pass-agg", ROLLOUT_HELP, choices=tuple(ROLLOUT_KINDS)),
+)
+
+
 def _one_budget(values: dict, given: set) -> None:
     if "ms" in given and "rollouts" in given:
         raise ValueError("mcts: give rollouts= or ms=, not both (ms= is a time budget per search)")
@@ -310,6 +325,10 @@ def _register_builtins() -> None:
     register("best-response", "policies.search.exact:BestResponse", options=BEST_RESPONSE_OPTIONS,
              summary="the exact solver's optimal move: the best response to a built-in rule (its fire-target "
                      "draws averaged), or minimax play (opponent=optimal); small boards")
+    register("az", "atlatl_marl.learn.network_evaluator:make_az_policy", options=AZ_OPTIONS, batched=True,
+             summary="a network-guided search: PUCT over the env's decisions with a model's priors, each leaf "
+                     "valued by its value head and/or play-outs; the searches of many games run in lockstep, "
+                     "one forward pass for all their leaves (docs/search.md)")
     for prefix in ("model", "dqn"):
         _ENTRIES[prefix] = PolicyEntry(prefix, "atlatl_marl.learn.model_policy:make_model_policy",
                                        "a trained model file (DQN or PPO), loaded without running code "

@@ -49,6 +49,11 @@ ACTION_COUNTS = (NUM_ACTIONS_RING1, NUM_ACTIONS_RING2)
 MAX_ACTIONS = NUM_ACTIONS_RING2
 CONFIG_KEYS = ("algo", "observation", "obs_shape", "frame_stack", "n_actions", "net", "net_arch",
                "activation", "extractor_kwargs", "masked", "interface")
+#: Keys a config may hold besides those: ``value_head``, ``{"hidden": [widths], "scale": x}``, the
+#: policy-value network's value head (see :class:`~atlatl_marl.learn.nets.ActionValueNet`).
+OPTIONAL_CONFIG_KEYS = ("value_head",)
+#: Largest value scale a file may give (a score unit: the largest board's score range is far less).
+MAX_VALUE_SCALE = 1e9
 
 
 class ModelError(AtlatlError, ValueError):
@@ -63,7 +68,7 @@ def save_model(path: str | os.PathLike, state_dict: dict, config: dict) -> None:
     if missing:
         raise ValueError(f"model config lacks {missing}")
     payload = {"format": MODEL_FORMAT, "format_version": MODEL_FORMAT_VERSION,
-               "config": {k: config[k] for k in CONFIG_KEYS},
+               "config": {k: config[k] for k in CONFIG_KEYS + OPTIONAL_CONFIG_KEYS if k in config},
                "state_dict": {k: v.detach().cpu() for k, v in state_dict.items()}}
     atomic_write(path, lambda f: torch.save(payload, f))
 
@@ -115,6 +120,18 @@ def _check_config(config, where: str) -> dict:
         if not _bounded_int(value, *bounds[key]):
             raise ModelError(f"{where}: bad extractor_kwargs.{key} {shown(value)} (an integer in "
                              f"{bounds[key][0]}..{bounds[key][1]})")
+    extra = sorted(set(config) - set(CONFIG_KEYS) - set(OPTIONAL_CONFIG_KEYS))
+    if extra:
+        raise ModelError(f"{where}: unknown model config key {shown(extra[0])}")
+    head = config.get("value_head")
+    if head is not None:
+        hidden, scale = (head.get("hidden"), head.get("scale")) if isinstance(head, dict) else (None, None)
+        if (not isinstance(head, dict) or set(head) != {"hidden", "scale"} or not isinstance(hidden, list)
+                or len(hidden) > MAX_HEAD_LAYERS or not all(_bounded_int(a, 1, MAX_LAYER_WIDTH) for a in hidden)
+                or isinstance(scale, bool) or not isinstance(scale, (int, float))
+                or not 0 < scale <= MAX_VALUE_SCALE):
+            raise ModelError(f"{where}: bad value_head {shown(head)} (hidden: at most {MAX_HEAD_LAYERS} layers of "
+                             f"1..{MAX_LAYER_WIDTH}; scale: a number in (0, {MAX_VALUE_SCALE:g}])")
     return config
 
 
@@ -151,8 +168,10 @@ def build_network(config: dict):
     from atlatl_marl.learn.nets import ActionValueNet
 
     space = spaces.Box(-np.inf, np.inf, shape=tuple(config["obs_shape"]), dtype=np.float32)
+    head = config.get("value_head")
     return ActionValueNet(space, config["net"], config["n_actions"], config["net_arch"],
-                          config["activation"], config["extractor_kwargs"])
+                          config["activation"], config["extractor_kwargs"],
+                          value_hidden=None if head is None else head["hidden"])
 
 
 def load_model(path: str | os.PathLike, device: str = "cpu"):
@@ -200,6 +219,8 @@ def _probe(net, config: dict, where: str, device: str) -> None:
                          *(torch.randint(0, 2, shape, generator=generator).float() for _ in range(PROBE_BATCH - 2))])
     with torch.no_grad():
         out = net(batch.to(device))
+        if getattr(net, "v_net", None) is not None:
+            out = torch.cat([out, net.policy_value(batch.to(device))[1][:, None]], dim=1)
     if not bool(torch.isfinite(out).all()):
         raise ModelError(f"{where}: the network gives non-finite Q-values (NaN or infinity) on a probe batch: "
                          "its weights overflow")

@@ -168,17 +168,29 @@ def mlp(in_features: int, hidden: list[int] | tuple[int, ...], out_features: int
 
 
 class ActionValueNet(nn.Module):
-    """Extractor plus head: one score per action (Q-values for DQN, logits for PPO).
+    """Extractor plus head: one score per action (Q-values for DQN, logits for PPO), and with
+    ``value_hidden`` a value head beside it on the same features (a policy-value network).
 
     Its state dict keys (``features_extractor.*``, ``q_net.*``) are those of SB3's DQN
-    ``QNetwork``, so a trained DQN's ``q_net`` loads as it is.
+    ``QNetwork``, so a trained DQN's ``q_net`` loads as it is; the value head's are ``v_net.*``.
+    ``forward`` gives the action scores alone, so a policy-value network plays as any model.
     """
 
     def __init__(self, observation_space, net: str, n_actions: int, net_arch=(64, 64),
-                 activation: str = "relu", extractor_kwargs: dict | None = None):
+                 activation: str = "relu", extractor_kwargs: dict | None = None,
+                 value_hidden: list[int] | tuple[int, ...] | None = None):
         super().__init__()
         self.features_extractor = NETS[net](observation_space, **(extractor_kwargs or {}))
         self.q_net = mlp(self.features_extractor.features_dim, list(net_arch), n_actions, activation)
+        self.v_net = None if value_hidden is None else mlp(self.features_extractor.features_dim,
+                                                           list(value_hidden), 1, activation)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return self.q_net(self.features_extractor(obs))
+
+    def policy_value(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The action scores and the value head's output ``(batch,)``, from one pass of the extractor."""
+        if self.v_net is None:
+            raise ValueError("this network has no value head")
+        features = self.features_extractor(obs)
+        return self.q_net(features), self.v_net(features).squeeze(-1)

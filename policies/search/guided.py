@@ -1,0 +1,311 @@
+"""A search guided by an evaluator's priors and values, many games' trees in lockstep (``az``).
+
+The tree is over the env's own decisions, one a node: a node's children are the legal actions
+of the unit on move there (blue's or red's), and a decision with one legal action is played
+through, not stored. Each simulation
+
+1. descends from the root by PUCT, ``mean + c * scale * prior * sqrt(N) / (1 + n)``, each
+   child's mean taken from the side of the faction that chose it; an unvisited child's mean is
+   its parent's (first-play urgency as in Leela Zero, which does not favour either side);
+2. asks the Python evaluator (:class:`~.evaluators.Evaluator`) for the leaf's priors and value:
+   the leaves of all the trees in one call, so that a network scores them in one forward pass;
+3. expands the leaf with all its children at once, and backs up its value: the evaluator's,
+   or the mean of ``rollouts`` compiled play-outs from the leaf, or ``mix`` of the two (the
+   play-out's share), as Atlatl's AlphaZero adapter adds a Pass-Agg play-out to the network's
+   value.
+
+``scale`` is half the game's score range (:func:`~.tree.merit_of` times sqrt 2, over 2), so
+that ``c`` means what it means for values in -1..1. The decision is the root's most visited
+child, the higher mean on ties. Every search draws from a generator seeded by the policy's seed
+and the position itself, so a game searched alone and in a batch of many gets the same
+decisions, and the searches of a batch do not depend on one another.
+"""
+
+from __future__ import annotations
+
+import math
+import zlib
+from typing import NamedTuple, Sequence
+
+import numpy as np
+
+from atlatl_marl.engine.compile import kernel
+from atlatl_marl.engine.game import GameState
+from atlatl_marl.engine.rules import BLUE, CLOCK_ON_MOVE, apply_decision, legal_action_mask
+from atlatl_marl.engine.state import copy_dynamic
+
+from .evaluators import Evaluator, Leaf, new_play_out, position_value
+from .actions import new_moves
+from .policy import check_count, check_rollout
+from .tree import backup, expand, merit_of, new_tree
+
+#: The most simulations a search may run, and the most play-outs a leaf.
+MAX_SIMULATIONS = 100_000
+MAX_LEAF_ROLLOUTS = 10_000
+
+
+@kernel(allocates=False)
+def play_forced(static, work, mask, scratch):
+    """Play the decisions of ``work`` that have only one legal action, until one has a choice
+    or the game is over."""
+    while work.clock[CLOCK_ON_MOVE] >= 0:
+        legal_action_mask(static, work, mask, scratch)
+        only = -1
+        count = 0
+        for a in range(mask.shape[0]):
+            if mask[a]:
+                count += 1
+                only = a
+        if count != 1:
+            return
+        apply_decision(only, static, work, scratch)
+
+
+@kernel(allocates=False)
+def _guided_child(tree, node, c):
+    """``node``'s child of highest PUCT merit (the first on ties); unvisited children count at
+    their parent's mean from their own side."""
+    sqrt_visits = math.sqrt(tree.visits[node])
+    parent_mean = 0.0
+    if tree.visits[node] > 0:
+        parent_mean = tree.side[node] * tree.total[node] / tree.visits[node]  # blue's side
+    best_child = -1
+    best = -math.inf
+    child = tree.first_child[node]
+    while child >= 0:
+        visits = tree.visits[child]
+        mean = tree.total[child] / visits if visits > 0 else tree.side[child] * parent_mean
+        merit = mean + c * tree.prior[child] * sqrt_visits / (1 + visits)
+        if merit > best:
+            best = merit
+            best_child = child
+        child = tree.next_sibling[child]
+    return best_child
+
+
+@kernel(allocates=False)
+def guided_descend(static, root, work, tree, c, mask, scratch):
+    """Copy the root position into ``work`` and descend by PUCT to a node without children,
+    applying each decision (and the forced ones after it); return that node."""
+    copy_dynamic(work, root)
+    node = 0
+    while work.clock[CLOCK_ON_MOVE] >= 0 and tree.children[node] > 0:
+        node = _guided_child(tree, node, c)
+        apply_decision(tree.action[node], static, work, scratch)
+        play_forced(static, work, mask, scratch)
+    return node
+
+
+@kernel(allocates=False)
+def legal_codes(static, work, mask, scratch, codes):
+    """The legal actions of ``work``'s unit on move into ``codes``; how many."""
+    legal_action_mask(static, work, mask, scratch)
+    n = 0
+    for a in range(mask.shape[0]):
+        if mask[a]:
+            codes[n] = a
+            n += 1
+    return n
+
+
+@kernel(allocates=False)
+def mean_play_out(evaluator, static, leaf, work, rng, moves, rollouts):
+    """The mean of ``rollouts`` compiled play-outs (blue's final score) from ``leaf``."""
+    total = 0.0
+    for _ in range(rollouts):
+        copy_dynamic(work, leaf)
+        total += position_value(evaluator, static, work, rng, moves)
+    return total / rollouts
+
+
+class RootResult(NamedTuple):
+    """What one search found at its root, over the action space of the unit on move."""
+
+    action: int  # the decision: the most visited child, the higher mean on ties
+    visits: np.ndarray  # int64: each action's visits (0: illegal or unvisited)
+    means: np.ndarray  # float64: each visited action's mean for the faction on move (NaN: not visited)
+    value: float  # the root's mean for the faction on move
+    priors: np.ndarray  # float64: the evaluator's prior of each legal action (0 elsewhere)
+
+
+class _Search:
+    """One tree of a lockstep batch: its root, work position, generator and arrays."""
+
+    def __init__(self, state: GameState, capacity: int, rng: np.random.Generator, c: float, space):
+        self.root, self.rng, self.space = state, rng, space
+        self.tree = new_tree(capacity)
+        self.tree.size[0] = 0
+        self.leaf = state.clone()
+        game = state.game
+        self.c = c * merit_of(game.static, game.new_initial_state().dynamic, float(game.city_score)) \
+            * math.sqrt(2.0) / 2.0
+        self.codes = np.empty(game.num_actions, np.int64)
+        from .tree import tree_start
+
+        tree_start(self.tree, -1)
+
+
+class _Space:
+    """Work arrays of one game's shapes, shared by the trees of a batch (used one at a time)."""
+
+    def __init__(self, game, rollout: int):
+        self.game = game
+        self.moves = new_moves(game)
+        self.play_out = new_play_out(rollout)
+        self.work = game.new_initial_state().dynamic
+        self.mask = np.zeros(game.num_actions, np.int8)
+        self.scratch = np.zeros((2, game.grid.size), np.int64)
+
+
+class GuidedSearch:
+    """``az``: PUCT over the env's decisions with an evaluator's priors and values (see the
+    module's docstring); ``act_batch`` searches many positions in lockstep."""
+
+    def __init__(self, evaluator: Evaluator, sims: int = 32, rollouts: int = 0, mix: float | None = None,
+                 c: float = 1.25, rollout: str = "pass-agg", seed=None, name: str | None = None):
+        self.evaluator = evaluator
+        self.sims = check_count("sims", sims, 1, MAX_SIMULATIONS)
+        self.rollouts = check_count("rollouts", rollouts, 0, MAX_LEAF_ROLLOUTS)
+        if not (isinstance(c, (int, float)) and 0 <= c < math.inf):
+            raise ValueError(f"c must be a finite number >= 0, got {c!r}")
+        self.c = float(c)
+        if mix is None:
+            mix = 1.0 if self.rollouts else 0.0
+        if not (isinstance(mix, (int, float)) and 0.0 <= mix <= 1.0):
+            raise ValueError(f"mix must be a number in 0..1, got {mix!r}")
+        if mix > 0 and not self.rollouts:
+            raise ValueError("mix > 0 takes the play-outs' share of a leaf's value: it needs rollouts >= 1")
+        self.mix = float(mix)
+        self.rollout_name, self.rollout = rollout, check_rollout(rollout)
+        self.name = name or f"az:sims={self.sims},rollouts={self.rollouts}"
+        self._seed = 0
+        self.reset(seed)
+        self._spaces: dict[int, _Space] = {}
+        self.searches = 0
+        self.simulations_run = 0
+        self.rollouts_run = 0
+
+    def reset(self, seed=None) -> None:
+        """A new seed for the searches' generators (None keeps the one it has)."""
+        if seed is None:
+            return
+        if isinstance(seed, np.random.Generator):
+            seed = int(seed.integers(2**63))
+        elif isinstance(seed, np.random.SeedSequence):
+            seed = int(seed.generate_state(2, np.uint64)[0])
+        self._seed = int(seed) % 2**64
+
+    def _space(self, game) -> _Space:
+        space = self._spaces.get(id(game))
+        if space is None or space.game is not game:
+            if len(self._spaces) > 64:
+                self._spaces.clear()
+            space = self._spaces[id(game)] = _Space(game, self.rollout)
+        return space
+
+    def position_rng(self, state: GameState) -> np.random.Generator:
+        """The generator of a search from ``state``: the policy's seed and the position."""
+        digest = 0
+        for array in state.dynamic:
+            digest = zlib.crc32(np.ascontiguousarray(array).tobytes(), digest)
+        return np.random.default_rng([self._seed, digest, state.game.num_units, state.game.grid.size])
+
+    def search_batch(self, states: Sequence[GameState]) -> list[RootResult]:
+        """Search every state (each with a unit on move) for ``sims`` simulations, in lockstep."""
+        searches = []
+        for state in states:
+            if state.unit_on_move < 0:
+                raise ValueError("the game is over: no unit is on move")
+            capacity = (self.sims + 1) * state.game.num_actions + 1
+            searches.append(_Search(state, capacity, self.position_rng(state), self.c, self._space(state.game)))
+        for _ in range(self.sims):
+            self._simulate(searches)
+        self.searches += len(searches)
+        return [self._result(s) for s in searches]
+
+    def _simulate(self, searches: list[_Search]) -> None:
+        leaves, asked = [], []
+        for s in searches:
+            static, sp = s.root.game.static, s.space
+            node = s.root.run(guided_descend, static, s.root.dynamic, s.leaf.dynamic, s.tree, s.c, sp.mask,
+                              sp.scratch)
+            n = 0
+            if s.leaf.unit_on_move >= 0:
+                n = s.root.run(legal_codes, static, s.leaf.dynamic, sp.mask, sp.scratch, s.codes)
+                asked.append(len(leaves))
+            leaves.append((node, n))
+        values = np.array([s.leaf.score for s in searches], np.float64)  # a terminal's: its final score
+        if asked:
+            batch = [Leaf(searches[i].leaf.clone(), searches[i].codes[:leaves[i][1]].copy(), searches[i].rng)
+                     for i in asked]
+            estimates, priors = self.evaluator.evaluate(batch)
+            if priors is None:
+                raise ValueError("the az search needs an evaluator that gives priors")
+            for j, i in enumerate(asked):
+                s, (node, n) = searches[i], leaves[i]
+                value = float(estimates[j]) if estimates is not None else math.nan
+                if self.rollouts:
+                    sp = s.space
+                    played = s.root.run(mean_play_out, sp.play_out, s.root.game.static, s.leaf.dynamic, sp.work,
+                                        s.rng, sp.moves, self.rollouts)
+                    self.rollouts_run += self.rollouts
+                    value = played if self.mix == 1.0 else (1.0 - self.mix) * value + self.mix * played
+                if not math.isfinite(value):
+                    raise ValueError("the evaluator gave no finite value for a leaf: give the search rollouts= "
+                                     "(play-outs) or an evaluator with values")
+                values[i] = value
+                expand(s.tree, node, s.leaf.dynamic, s.codes, n, np.asarray(priors[j], np.float64))
+        for s, (node, _), value in zip(searches, leaves, values):
+            backup(s.tree, node, float(value))
+        self.simulations_run += len(searches)
+
+    def _result(self, s: _Search) -> RootResult:
+        tree, actions = s.tree, s.root.game.num_actions
+        visits = np.zeros(actions, np.int64)
+        means = np.full(actions, np.nan)
+        priors = np.zeros(actions)
+        child = int(tree.first_child[0])
+        while child >= 0:
+            a = int(tree.action[child])
+            visits[a] = tree.visits[child]
+            priors[a] = tree.prior[child]
+            if visits[a]:
+                means[a] = tree.total[child] / tree.visits[child]
+            child = int(tree.next_sibling[child])
+        side = 1.0 if s.root.faction_on_move == BLUE else -1.0
+        value = side * tree.total[0] / max(1, tree.visits[0]) * tree.side[0]
+        if not visits.any():  # one simulation: the root expanded, no child visited yet
+            action = int(np.argmax(np.where(priors > 0, priors, -1.0)))
+        else:
+            ranked = np.lexsort((-np.nan_to_num(means, nan=-np.inf), -visits))
+            action = int(ranked[0])
+        return RootResult(action, visits, means, float(value), priors)
+
+    # -- the policy protocol ------------------------------------------------------------------
+
+    def act_batch(self, states: Sequence[GameState]) -> list[int]:
+        return [r.action for r in self.search_batch(states)]
+
+    def act(self, state: GameState) -> int:
+        return self.act_batch([state])[0]
+
+    def act_with_values(self, state: GameState) -> tuple[int, np.ndarray]:
+        """The decision and each action's value for the faction on move, for a teacher's labels:
+        a visited action's mean, an unvisited legal one the root's mean (the completed values of
+        Gumbel MuZero, with the root's mean for the mixed value), -inf where illegal."""
+        result = self.search_batch([state])[0]
+        return result.action, completed_values(result, state.legal_action_mask())
+
+    def __repr__(self) -> str:
+        return f"GuidedSearch({self.name!r})"
+
+
+def completed_values(result: RootResult, mask: np.ndarray) -> np.ndarray:
+    """``result``'s means for the legal actions, the root's mean where an action was not
+    visited, -inf where it is illegal."""
+    values = np.where(np.isnan(result.means), result.value, result.means)
+    return np.where(np.asarray(mask).astype(bool), values, -np.inf)
+
+
+__all__ = ["GuidedSearch", "MAX_LEAF_ROLLOUTS", "MAX_SIMULATIONS", "RootResult", "completed_values",
+           "guided_descend", "legal_codes", "mean_play_out", "play_forced"]

@@ -1,0 +1,171 @@
+"""The network-guided search (``az``): legal on every board, the same decisions batched as alone,
+its tree's statistics, its spec, and a policy-value network's file."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from atlatl_marl.engine.game import Game
+from atlatl_marl.engine.scenario import generate
+from atlatl_marl.learn.model_file import ModelError, build_network, load_model, save_model
+from atlatl_marl.learn.network_evaluator import NetworkEvaluator
+from policies import is_model_name, make_policy
+from policies.search.guided import GuidedSearch
+from test_properties import mixed_scenarios, random_scenarios
+from test_search import SAMPLES, one_shot_scenario, play_checked
+
+LOCAL_CONFIG = {"algo": "teacher", "observation": "local", "obs_shape": [18, 7, 7], "frame_stack": 1,
+                "n_actions": 7, "net": "small", "net_arch": [16], "activation": "relu", "extractor_kwargs":
+                {"channels": 8, "layers": 1, "features_dim": 32}, "masked": True, "interface": "free"}
+
+
+def network(actions: int = 7, value: bool = False, seed: int = 0):
+    """A small untrained local network (with a value head when ``value``) and its config."""
+    config = {**LOCAL_CONFIG, "n_actions": actions}
+    if value:
+        config["value_head"] = {"hidden": [16], "scale": 100.0}
+    torch.manual_seed(seed)
+    net = build_network(config).eval()
+    return net, config
+
+
+def search(actions: int = 7, value: bool = False, **options) -> GuidedSearch:
+    net, config = network(actions, value)
+    return GuidedSearch(NetworkEvaluator(net, config), **options)
+
+
+def positions(count: int, size: int = 4, seed: int = 0):
+    """Positions with a choice, from games of Pass-Agg against itself."""
+    out = []
+    rng = np.random.default_rng(seed)
+    players = (make_policy("pass-agg", seed=1), make_policy("pass-agg", seed=2))
+    board = 0
+    while len(out) < count:
+        state = Game(generate(size, board)).new_initial_state()
+        board += 1
+        while state.unit_on_move >= 0 and len(out) < count:
+            if state.legal_action_mask().sum() > 1 and rng.random() < 0.3:
+                out.append(state.clone())
+            state.apply_action(players[state.faction_on_move].act(state))
+    return out
+
+
+@pytest.mark.parametrize("value, rollouts", [(False, 2), (True, 0), (True, 1)])
+def test_a_batch_of_searches_decides_as_each_search_alone(value, rollouts):
+    states = positions(12)
+    options = dict(sims=12, rollouts=rollouts, seed=5)
+    together = search(value=value, **options).search_batch(states)
+    for state, batched in zip(states, together):
+        alone = search(value=value, **options).search_batch([state])[0]
+        assert alone.action == batched.action
+        np.testing.assert_array_equal(alone.visits, batched.visits)
+        # a value head's float32 sums may differ in their last bits with the batch's size
+        np.testing.assert_allclose(alone.means, batched.means, rtol=1e-6)
+    # and another seed draws other play-outs
+    if rollouts:
+        other = search(value=value, **{**options, "seed": 6}).search_batch(states)
+        assert any(not np.array_equal(a.means, b.means, equal_nan=True) for a, b in zip(together, other))
+
+
+def test_the_root_counts_every_simulation_and_only_legal_actions():
+    state = positions(1, size=5)[0]
+    result = search(sims=40, rollouts=1, seed=0).search_batch([state])[0]
+    legal = state.legal_action_mask().astype(bool)
+    assert result.visits.sum() == 40 - 1  # the first simulation expands the root
+    assert not result.visits[~legal].any() and result.priors[legal].sum() == pytest.approx(1.0)
+    assert result.action == int(np.argmax(result.visits)) or result.visits[result.action] == result.visits.max()
+    assert legal[result.action]
+
+
+def test_the_search_takes_the_shot_that_scores():
+    """One blue unit beside one red one: firing wins the game; the untrained network's priors
+    are near uniform, the play-outs find the shot."""
+    state = Game(one_shot_scenario()).new_initial_state()
+    fire = state.action_towards(0, int(state.unit_hex[1]))
+    assert search(sims=30, rollouts=4, seed=1).act(state) == fire
+
+
+def test_a_search_without_play_outs_needs_a_value_head():
+    net, config = network()
+    policy = GuidedSearch(NetworkEvaluator(net, config), sims=4, rollouts=0)
+    with pytest.raises(ValueError, match="no finite value"):
+        policy.act(positions(1)[0])
+    with pytest.raises(ValueError, match="mix > 0"):
+        GuidedSearch(NetworkEvaluator(net, config), rollouts=0, mix=0.5)
+
+
+def test_the_value_head_values_a_leaf_as_the_score_plus_its_estimate_from_the_side_on_move():
+    from policies.search.evaluators import Leaf
+
+    net, config = network(value=True)
+    evaluator = NetworkEvaluator(net, config)
+    states = positions(6)
+    values, priors = evaluator.evaluate([Leaf(s, np.flatnonzero(s.legal_action_mask()), None) for s in states])
+    for state, value in zip(states, values):
+        frame = torch.from_numpy(evaluator._observe(state, state.faction_on_move)[None].astype(np.float32))
+        with torch.no_grad():
+            estimate = float(net.policy_value(frame)[1][0]) * 100.0
+        side = 1.0 if state.faction_on_move == 0 else -1.0
+        assert value == pytest.approx(state.score + side * estimate, rel=1e-5, abs=1e-4)
+    assert all(p.sum() == pytest.approx(1.0) for p in priors)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenario=st.one_of(random_scenarios, mixed_scenarios(), st.sampled_from(SAMPLES)),
+       other=st.sampled_from(["pass-agg", "random", "shootback"]), side=st.sampled_from([0, 1]),
+       value=st.booleans(), seed=st.integers(0, 2**32 - 1))
+def test_the_guided_search_is_legal_on_every_board_and_sample_file(scenario, other, side, value, seed):
+    game = Game(scenario)
+    policy = search(game.num_actions, value, sims=3, rollouts=0 if value else 1, seed=seed)
+    opponent = make_policy(other, seed=seed)
+    players = (policy, opponent) if side == 0 else (opponent, policy)
+    play_checked(game.new_initial_state(), players)
+
+
+def test_the_az_spec_plays_a_committed_model_and_answers_in_batches():
+    assert is_model_name("az:model=best-L3,sims=4,rollouts=1")
+    policy = make_policy("az:model=best-L3,sims=4,rollouts=1")
+    assert policy.name == "az:model=best-L3,sims=4,rollouts=1"
+    states = positions(3, size=3)
+    assert len(policy.act_batch(states)) == 3
+    with pytest.raises(ValueError, match="no value head"):
+        make_policy("az:model=best-L3,sims=4")
+    with pytest.raises(ValueError, match="needs a model"):
+        make_policy("az:sims=4,rollouts=1")
+
+
+def test_pit_plays_the_az_spec_the_same_in_lockstep_batches_of_any_size():
+    from atlatl_marl.play import ScenarioSource
+    from atlatl_marl.play.batched import pit_batched
+
+    spec = "az:model=best-L3,sims=6,rollouts=1"
+    source = ScenarioSource.of(size=3)
+    one = pit_batched(spec, "pass-agg", source, 6, seed=3, batch=1, progress=False)
+    six = pit_batched(spec, "pass-agg", source, 6, seed=3, batch=6, progress=False)
+    np.testing.assert_array_equal(one.scores, six.scores)
+
+
+def test_a_policy_value_model_file_round_trips_and_a_bad_value_head_is_refused(tmp_path):
+    net, config = network(value=True)
+    path = tmp_path / "pv.pt"
+    save_model(path, net.state_dict(), config)
+    loaded, loaded_config = load_model(path)
+    assert loaded_config["value_head"] == config["value_head"]
+    x = torch.rand(3, 18, 7, 7)
+    with torch.no_grad():
+        for a, b in zip(net.policy_value(x), loaded.policy_value(x)):
+            torch.testing.assert_close(a, b)
+    for bad in ({"hidden": [16], "scale": -1.0}, {"hidden": [16]}, {"hidden": "16", "scale": 1.0},
+                {"hidden": [16], "scale": float("inf")}):
+        save_model(path, net.state_dict(), {**config, "value_head": bad})
+        with pytest.raises(ModelError, match="bad value_head"):
+            load_model(path)
+    # a value head the weights do not have
+    plain, plain_config = network()
+    save_model(path, plain.state_dict(), {**plain_config, "value_head": {"hidden": [16], "scale": 1.0}})
+    with pytest.raises(ModelError, match="missing"):
+        load_model(path)
