@@ -169,3 +169,16 @@ def test_a_policy_value_model_file_round_trips_and_a_bad_value_head_is_refused(t
     save_model(path, plain.state_dict(), {**plain_config, "value_head": {"hidden": [16], "scale": 1.0}})
     with pytest.raises(ModelError, match="missing"):
         load_model(path)
+
+
+def test_a_league_cell_records_the_model_an_az_spec_or_a_named_model_plays():
+    from atlatl_marl.files import file_digest
+    from atlatl_marl.learn.zoo import resolve_model_name
+    from atlatl_marl.sweep.league import _model_digest, model_file_of
+
+    path = resolve_model_name("best-L3")
+    for spec in ("az:model=best-L3,sims=4,rollouts=1", f"az:model={path},rollouts=2", "model:best-L3",
+                 f"model:{path}"):
+        assert model_file_of(spec) == path
+        assert _model_digest(spec) == file_digest(path)
+    assert model_file_of("flat-mc:rollouts=2") is None and _model_digest("pass-agg") is None

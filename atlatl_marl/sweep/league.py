@@ -108,13 +108,30 @@ def cell_file(blue: str, red: str) -> str:
     return f"{slug(blue)}__{slug(red)}__{digest}.npz"
 
 
-def _model_digest(spec: str) -> str | None:
-    from policies import is_model_name
+def model_file_of(spec: str) -> str | None:
+    """The model file a spec plays (``model:PATH``, ``dqn:PATH``, ``az:model=PATH,...``; a committed
+    model's name resolved), None for a policy that reads none."""
+    from atlatl_marl.learn.zoo import resolve_model_name
+    from policies import is_model_name, parse_spec
 
     if not is_model_name(spec):
         return None
-    path = spec.partition(":")[2]
-    return file_digest(path) if os.path.isfile(path) else None
+    try:
+        entry, arguments = parse_spec(spec)
+    except ValueError:
+        return None
+    path = arguments if entry.argument else arguments.get("model")
+    if not path:
+        return None
+    try:
+        return resolve_model_name(path)
+    except UsageError:  # an unknown name: the policy says so when it is built
+        return path
+
+
+def _model_digest(spec: str) -> str | None:
+    path = model_file_of(spec)
+    return file_digest(path) if path is not None and os.path.isfile(path) else None
 
 
 #: What a cell records about how it was made (:func:`expected_meta`), in this order.

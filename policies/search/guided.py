@@ -31,6 +31,7 @@ import numpy as np
 
 from atlatl_marl.engine.compile import kernel
 from atlatl_marl.engine.game import GameState
+from atlatl_marl.engine.random_stream import GeneratorStream, as_stream
 from atlatl_marl.engine.rules import BLUE, CLOCK_ON_MOVE, apply_decision, legal_action_mask
 from atlatl_marl.engine.state import copy_dynamic
 
@@ -118,6 +119,12 @@ def mean_play_out(evaluator, static, leaf, work, rng, moves, rollouts):
     return total / rollouts
 
 
+@kernel(allocates=False)
+def mean_play_out_on_stream(evaluator, static, leaf, work, stream, moves, rollouts):
+    """``mean_play_out`` drawing from the generator state ``stream`` (see ``GeneratorStream``)."""
+    return mean_play_out(evaluator, static, leaf, work, as_stream(stream), moves, rollouts)
+
+
 class RootResult(NamedTuple):
     """What one search found at its root, over the action space of the unit on move."""
 
@@ -133,6 +140,9 @@ class _Search:
 
     def __init__(self, state: GameState, capacity: int, rng: np.random.Generator, c: float, space):
         self.root, self.rng, self.space = state, rng, space
+        # the play-outs draw from the generator's state as compiled code reads it (much faster
+        # than a Generator handed to a kernel); the search's generator is not drawn from after
+        self.stream = GeneratorStream().take(rng).copy()
         self.tree = new_tree(capacity)
         self.tree.size[0] = 0
         self.leaf = state.clone()
@@ -246,8 +256,8 @@ class GuidedSearch:
                 value = float(estimates[j]) if estimates is not None else math.nan
                 if self.rollouts:
                     sp = s.space
-                    played = s.root.run(mean_play_out, sp.play_out, s.root.game.static, s.leaf.dynamic, sp.work,
-                                        s.rng, sp.moves, self.rollouts)
+                    played = s.root.run(mean_play_out_on_stream, sp.play_out, s.root.game.static, s.leaf.dynamic,
+                                        sp.work, s.stream, sp.moves, self.rollouts)
                     self.rollouts_run += self.rollouts
                     value = played if self.mix == 1.0 else (1.0 - self.mix) * value + self.mix * played
                 if not math.isfinite(value):
@@ -308,4 +318,4 @@ def completed_values(result: RootResult, mask: np.ndarray) -> np.ndarray:
 
 
 __all__ = ["GuidedSearch", "MAX_LEAF_ROLLOUTS", "MAX_SIMULATIONS", "RootResult", "completed_values",
-           "guided_descend", "legal_codes", "mean_play_out", "play_forced"]
+           "guided_descend", "legal_codes", "mean_play_out", "mean_play_out_on_stream", "play_forced"]
