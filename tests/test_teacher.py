@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import time
 
 import numpy as np
 import pytest
@@ -80,6 +81,27 @@ def test_the_labels_are_the_same_whatever_the_worker_count():
     finally:
         pool.close()
     assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(alone, together)) and seconds > 0
+
+
+def test_a_deadline_cuts_a_chunk_to_the_first_of_its_labels_and_changes_nothing_else(monkeypatch):
+    """A chunk past its deadline keeps the labels it has, the first of those the uncut chunk of
+    the same seed gives; a chunk that ends before its deadline is the chunk without one, and the
+    round's seeds do not depend on the deadline (the committed results reproduce)."""
+    config = TrainConfig(out="x", **QUICK)
+    assert [t.seed for t in round_tasks(config, ENV, 1, 120, None, None, time.time())] == \
+        [t.seed for t in round_tasks(config, ENV, 1, 120, None, None)]
+    full = label_games(LabelTask(ENV, "flat-mc:rollouts=2", 200, 5, None, None))
+    far = label_games(LabelTask(ENV, "flat-mc:rollouts=2", 200, 5, None, None, time.time() + 3600))
+    assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(full, far))
+    started = time.perf_counter()
+    past = label_games(LabelTask(ENV, "flat-mc:rollouts=2", 10**6, 5, None, None, time.time() - 1))
+    assert past.rows == 0 and past.observations.shape[1:] == full.observations.shape[1:]
+    assert past.values.shape == (0, full.values.shape[1])
+    assert time.perf_counter() - started < 5  # not a million labels
+    calls = []  # the check before the chunk begins, then one before each of the teacher's decisions
+    monkeypatch.setattr(LabelTask, "past_deadline", lambda self: calls.append(1) or len(calls) > 51)
+    cut = label_games(LabelTask(ENV, "flat-mc:rollouts=2", 200, 5, None, None, 0.0))
+    assert cut.rows == 50 and all(np.array_equal(a, b[:50], equal_nan=True) for a, b in zip(cut, full))
 
 
 def test_mixed_sizes_share_each_round_evenly():
@@ -208,6 +230,77 @@ def test_a_killed_teacher_run_resumes_after_its_last_round(tmp_path, monkeypatch
     assert meta["resumes"] == 1 and [e["round"] for e in meta["evaluations"]] == [1, 2, 3]
     assert len(submitted) == 1  # only the third round was collected again
     assert meta["teacher"]["labels"] == 180  # and the labels count the run's earlier parts too
+
+
+def test_a_round_cut_at_the_time_limit_counts_as_done_with_the_labels_it_kept(tmp_path, monkeypatch, capsys):
+    """The limit comes while round 1 of 3 collects: the round is fitted on the labels it kept,
+    counted with exactly those, evaluated, checkpointed, and the run stops at the limit; a resume
+    goes on from round 2, and counts the labels of both parts."""
+    config = TrainConfig(out=str(tmp_path / "cut"), **{**QUICK, "teacher_rounds": 3, "teacher_labels": 240})
+    real = LabelTask.past_deadline
+    calls = []
+    monkeypatch.setattr(LabelTask, "past_deadline", lambda self: calls.append(1) or len(calls) > 31)
+    meta = train(config).metadata
+    kept = meta["teacher"]["labels"]
+    assert 0 < kept < 80 and meta["teacher"]["rounds"] == 1 and meta["stopped_at_time_limit"]
+    assert meta["teacher"]["pool"] == kept and [e["round"] for e in meta["evaluations"]] == [1]
+    err = capsys.readouterr().err
+    assert f"teacher round 1/3: {kept} labels, pool {kept}" in err
+    assert f"cut at the --max-minutes limit with {kept} of its 80 labels" in err
+    assert f"teacher: stopped at the --max-minutes limit after 1 of 3 rounds, {kept} labels in all" in err
+    monkeypatch.setattr(LabelTask, "past_deadline", real)
+    meta = train(config, resume=True).metadata
+    assert meta["teacher"]["rounds"] == 3 and meta["teacher"]["labels"] == kept + 160
+    assert [e["round"] for e in meta["evaluations"]] == [1, 2, 3] and not meta["stopped_at_time_limit"]
+
+
+def test_a_round_cut_before_its_first_label_is_not_counted_and_a_resume_collects_it_whole(tmp_path, monkeypatch,
+                                                                                           capsys):
+    """The limit comes before round 1 has a label: nothing is fitted or counted, the checkpoint
+    keeps the time spent, and a resume plays the run as if it had not been cut (the teacher
+    plays round 1, with the same seeds: the same evaluations as an uncut run)."""
+    uncut = train(TrainConfig(out=str(tmp_path / "uncut"), **QUICK)).metadata
+    config = TrainConfig(out=str(tmp_path / "cut"), **QUICK)
+    real = LabelTask.past_deadline
+    monkeypatch.setattr(LabelTask, "past_deadline", lambda self: True)
+    meta = train(config).metadata
+    assert meta["teacher"]["rounds"] == 0 and meta["teacher"]["labels"] == 0 and meta["stopped_at_time_limit"]
+    assert "teacher round 1/2: cut at the --max-minutes limit before its first label, not counted" in \
+        capsys.readouterr().err
+    monkeypatch.setattr(LabelTask, "past_deadline", real)
+    meta = train(config, resume=True).metadata
+    assert meta["resumes"] == 1 and meta["teacher"]["rounds"] == 2 and meta["teacher"]["labels"] == 240
+    assert [(e["round"], e["mean"]) for e in meta["evaluations"]] == \
+        [(e["round"], e["mean"]) for e in uncut["evaluations"]]
+
+
+@pytest.mark.parametrize("workers,minutes,labels", [
+    (0, 0.05, 40_000), (1, 0.15, 80_000)])
+def test_max_minutes_cuts_the_collection_keeps_its_labels_and_says_it_stopped(tmp_path, capsys, workers, minutes,
+                                                                             labels):
+    """Hardening round 3, item 11: ``--max-minutes 0.2`` ran a whole round of the teacher past
+    its limit (176 s; 56 s here at L = 5). Rounds whose collection takes about 20 s (at L = 3,
+    about 900 flat-mc:rollouts=32 labels a second in one process) under a limit of 3 s (9 s with
+    a spawned worker, which must start within it): the collection stops at the limit, the round
+    is fitted on what it kept, and the run says it stopped, within a few seconds of the limit."""
+    from atlatl_marl.cli import main
+
+    label_games(LabelTask(ENV, "flat-mc:rollouts=32", 1, 0, None, None))  # compiled before the clock starts
+    out = str(tmp_path / "run")
+    started = time.perf_counter()
+    assert main(["train", "--size", "3", "--teacher", "flat-mc:rollouts=32", "--teacher-labels", str(labels),
+                 "--teacher-rounds", "2", "--teacher-updates", "50", "--teacher-workers", str(workers),
+                 "--eval-games", "4", "--no-progress", "--no-tensorboard", "--threads", "1", "--out", out,
+                 "--max-minutes", str(minutes)]) == 0
+    took = time.perf_counter() - started
+    captured = capsys.readouterr()
+    meta = json.load(open(os.path.join(out, METADATA_FILE)))
+    kept = meta["teacher"]["labels"]
+    assert 0 < kept < labels // 2 and meta["teacher"]["rounds"] == 1 and meta["stopped_at_time_limit"]
+    assert f"cut at the --max-minutes limit with {kept:,} of its {labels // 2:,} labels" in captured.err
+    assert (f"stopped at the --max-minutes limit ({minutes:g} min for the whole run) after 1 of 2 teacher rounds"
+            in captured.out)
+    assert meta["wall_seconds"] < 60 * minutes + 10 and took < 60 * minutes + 30, (meta["wall_seconds"], took)
 
 
 def test_the_running_mean_of_networks_is_the_mean_of_their_weights():
@@ -393,7 +486,9 @@ def test_a_run_stopped_at_its_time_limit_goes_on_only_when_given_more_minutes(tm
     assert main(["train", *options, "--out", out, "--max-minutes", "0.0001"]) == 0
     printed = capsys.readouterr().out
     assert "trained teacher" in printed and "stopped at the --max-minutes limit" in printed
-    assert "1 of 3 teacher rounds" in printed and "--resume" in printed
+    assert "of 3 teacher rounds" in printed and "--resume" in printed
+    first_part = json.load(open(os.path.join(out, METADATA_FILE)))["teacher"]  # round 1 cut, kept or not counted
+    assert first_part["rounds"] <= 1 and first_part["labels"] <= 80
     model = os.path.join(out, "model.pt")
     first = open(model, "rb").read()
     assert main(["train", "--resume", "--out", out]) == 2
@@ -404,7 +499,8 @@ def test_a_run_stopped_at_its_time_limit_goes_on_only_when_given_more_minutes(tm
     printed = capsys.readouterr().out
     assert "stopped with its work done: 3 of 3 teacher rounds" in printed
     meta = json.load(open(os.path.join(out, METADATA_FILE)))
-    assert meta["resumes"] == 1 and meta["teacher"]["rounds"] == 3 and meta["teacher"]["labels"] == 240
+    assert meta["resumes"] == 1 and meta["teacher"]["rounds"] == 3
+    assert meta["teacher"]["labels"] == first_part["labels"] + 80 * (3 - first_part["rounds"])
     assert [e["round"] for e in meta["evaluations"]] == [1, 2, 3] and not meta["stopped_at_time_limit"]
     done = open(model, "rb").read()
     assert main(["train", "--resume", "--out", out, "--max-minutes", "90"]) == 0

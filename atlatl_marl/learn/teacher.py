@@ -72,6 +72,8 @@ TEACHER_BATCH = 256
 TEACHER_LEARNING_RATE = 1e-3
 #: The regression's unit: the spread of the teacher's centred values over the first round.
 MIN_VALUE_SPREAD = 1e-3
+#: Minibatches between the fit's checks of the time limit (100 at L = 5 took 5.6 s on 2 cores).
+STOP_CHECK_EVERY = 10
 
 
 @dataclass(kw_only=True)
@@ -161,6 +163,12 @@ class LabelTask:
     seed: int
     network: dict | None  # the model-file config of the learner's network; None: the teacher plays
     weights: dict | None  # its state dict as numpy arrays
+    #: ``time.time()`` (a clock spawned workers share) at which collection stops and keeps the
+    #: labels it has (None: no limit); it changes nothing in a chunk that ends before it
+    deadline: float | None = None
+
+    def past_deadline(self) -> bool:
+        return self.deadline is not None and time.time() >= self.deadline
 
 
 def _teacher_decision(teacher, state):
@@ -174,7 +182,9 @@ def _teacher_decision(teacher, state):
 def label_games(task: LabelTask) -> Labels:
     """Play the learner's env from ``task.seed`` until ``task.labels`` decisions with a choice are
     labelled by the teacher; the decisions played are the learner network's greedy ones, or the
-    teacher's when there is no network yet.
+    teacher's when there is no network yet. Past ``task.deadline`` (checked before each of the
+    teacher's decisions) it stops and returns the labels it has, fewer than ``task.labels``: the
+    first of those an uncut chunk of the same seed gives.
 
     :data:`GAMES_AT_ONCE` games are played side by side (game ``g`` seeded ``task.seed + g``), so
     the network decides for all of them in one forward pass: one position at a time, its forward
@@ -182,6 +192,9 @@ def label_games(task: LabelTask) -> Labels:
     from atlatl_marl.envs.single_agent import SingleAgentEnv
     from policies import make_policy
 
+    envs = [SingleAgentEnv(**task.env_kwargs) for _ in range(GAMES_AT_ONCE)]
+    if task.past_deadline():  # a chunk that starts after the limit (a worker slow to start)
+        return Labels.empty(envs[0].observation_space.shape, envs[0].action_space.n)
     net = None
     if task.network is not None:
         import torch
@@ -191,7 +204,6 @@ def label_games(task: LabelTask) -> Labels:
         net = build_network(task.network)
         net.load_state_dict({k: torch.as_tensor(v) for k, v in task.weights.items()})
         net.eval()
-    envs = [SingleAgentEnv(**task.env_kwargs) for _ in range(GAMES_AT_ONCE)]
     teachers = [make_policy(task.teacher, seed=task.seed + g) for g in range(GAMES_AT_ONCE)]
     n_actions = envs[0].action_space.n
     observations = np.empty((task.labels, *envs[0].observation_space.shape), np.float16)
@@ -204,7 +216,8 @@ def label_games(task: LabelTask) -> Labels:
         teacher.reset(task.seed + g)
     games = GAMES_AT_ONCE  # games started
     k = 0
-    while k < task.labels:
+    cut = False
+    while k < task.labels and not cut:
         played = np.empty(GAMES_AT_ONCE, np.int64)
         asked = []  # games whose decision is the network's
         for g, (env, teacher) in enumerate(zip(envs, teachers)):
@@ -213,6 +226,9 @@ def label_games(task: LabelTask) -> Labels:
             if mask.sum() == 1 or k >= task.labels:  # no choice: nothing to learn, nothing to ask
                 played[g] = int(np.argmax(mask))
                 continue
+            if task.past_deadline():
+                cut = True
+                break
             action, teacher_values = _teacher_decision(teacher, env.game_state)
             observations[k], masks[k], actions[k] = obs, mask, action
             if teacher_values is not None:
@@ -220,6 +236,8 @@ def label_games(task: LabelTask) -> Labels:
             k += 1
             played[g] = action
             asked.append(g)
+        if cut:
+            break
         if net is not None and asked:
             played[asked] = _greedy(net, np.stack([current[g][0] for g in asked]),
                                     np.stack([current[g][1]["action_mask"] for g in asked]))
@@ -230,7 +248,15 @@ def label_games(task: LabelTask) -> Labels:
                 teacher.reset(task.seed + games)
                 games += 1
             current[g] = (obs, info)
+    if k < task.labels:
+        return Labels(observations[:k], masks[:k], actions[:k], values[:k])
     return Labels(observations, masks, actions, values)
+
+
+def wall_deadline(state) -> float | None:
+    """The run's deadline (``state.deadline``, on ``time.perf_counter()``'s clock) as a
+    ``time.time()``, which means the same in spawned workers; None: no limit."""
+    return None if state.deadline is None else time.time() + (state.deadline - time.perf_counter())
 
 
 def _greedy(net, obs, masks, device="cpu") -> np.ndarray:
@@ -296,9 +322,11 @@ def _join(parts: list[tuple[Labels, float]]) -> tuple[Labels, float]:
     return Labels(*(np.concatenate(arrays) for arrays in zip(*(p[0] for p in parts)))), sum(p[1] for p in parts)
 
 
-def round_tasks(config, env_kwargs: dict, round_index: int, labels: int, network, weights) -> list[LabelTask]:
-    """The chunks of one round of collection (their seeds depend only on the run and round); with
-    mixed sizes, the chunks take the sizes in turn, as many labels of each."""
+def round_tasks(config, env_kwargs: dict, round_index: int, labels: int, network, weights,
+                deadline: float | None = None) -> list[LabelTask]:
+    """The chunks of one round of collection (their seeds depend only on the run and round, not
+    on ``deadline``, the ``time.time()`` at which they stop); with mixed sizes, the chunks take
+    the sizes in turn, as many labels of each."""
 
     sizes = tuple(config.sizes or ())
     chunks = -(-CHUNKS_PER_ROUND // len(sizes)) * len(sizes) if sizes else CHUNKS_PER_ROUND
@@ -307,7 +335,8 @@ def round_tasks(config, env_kwargs: dict, round_index: int, labels: int, network
     for i, n in enumerate(split_evenly(labels, chunks)):
         kwargs = env_kwargs if not sizes else {**env_kwargs, "size": sizes[i % len(sizes)]}
         if n:
-            tasks.append(LabelTask(kwargs, config.teacher, n, base + ROUND_SEED_STRIDE * i, network, weights))
+            tasks.append(LabelTask(kwargs, config.teacher, n, base + ROUND_SEED_STRIDE * i, network, weights,
+                                   deadline))
     return tasks
 
 
@@ -379,7 +408,7 @@ class Fitter:
 
     def fit(self, pool: Labels, updates: int, stop: Callable[[], bool] = lambda: False) -> float:
         """``updates`` minibatches drawn from the pool (fewer if ``stop()`` turns true: it is asked
-        every 100); the mean loss."""
+        every :data:`STOP_CHECK_EVERY`); the mean loss."""
         import torch
 
         if not pool.rows or not updates:
@@ -390,7 +419,7 @@ class Fitter:
         self.q_net.train()
         losses = []
         for k in range(int(updates)):
-            if k % 100 == 99 and stop():
+            if k % STOP_CHECK_EVERY == STOP_CHECK_EVERY - 1 and stop():
                 break
             index = self.rng.integers(0, pool.rows, size=TEACHER_BATCH)
             obs = torch.as_tensor(pool.observations[index], device=self.device).float()
@@ -582,11 +611,16 @@ def learn_from_teacher(run) -> dict:
     fitted_once = start_round > 0  # the teacher plays until the network has been fitted once
 
     def submit(r: int):
-        """Start round ``r``'s collection (the next round's starts before this round's fit)."""
+        """Start round ``r``'s collection (the next round's starts before this round's fit); it
+        stops at the run's deadline."""
+        deadline = wall_deadline(state)
         if not fitted_once:
-            return collector.submit(round_tasks(config, run.env_kwargs, r, per_round[r], None, None))
+            return collector.submit(round_tasks(config, run.env_kwargs, r, per_round[r], None, None, deadline))
         weights = {k: v.detach().cpu().numpy() for k, v in inference_state_dict(model).items()}
-        return collector.submit(round_tasks(config, run.env_kwargs, r, per_round[r], network, weights))
+        return collector.submit(round_tasks(config, run.env_kwargs, r, per_round[r], network, weights, deadline))
+
+    def checkpoint() -> None:
+        run.checkpointer.save(model, state.saved(), tensors={AVERAGE_TENSORS: average.state_dict()})
 
     def end_with_mean() -> None:
         """The network becomes the mean; its own last weights are kept beside the model, so the
@@ -599,14 +633,23 @@ def learn_from_teacher(run) -> dict:
         for r in range(start_round, config.teacher_rounds):
             # collect: the round's labels, while the next round's collection starts
             labels, seconds = pending()
+            pending = None
             label_seconds += seconds
+            cut = labels.rows < per_round[r]  # the time limit came while it collected
+            if cut and not labels.rows:  # nothing to fit: not counted, and a resume collects it whole
+                state.teacher_label_seconds = label_seconds
+                state.stopped_at_time_limit = True
+                log(f"teacher round {r + 1}/{config.teacher_rounds}: cut at the --max-minutes limit before its "
+                    f"first label, not counted (a --resume collects it whole), {elapsed(state.wall_seconds())}")
+                checkpoint()  # the time spent, so that a resume knows it
+                break
             labelled += labels.rows
             agreement = regret = None
             if fitted_once:  # one forward pass over the new labels serves both
                 chosen = fitter.greedy(labels)
                 agreement, regret = fitter.agreement(labels, chosen), fitter.regret(labels, chosen)
             pool = pool.joined(labels, config.teacher_pool)
-            if r + 1 < config.teacher_rounds and not state.out_of_time():
+            if r + 1 < config.teacher_rounds and not cut and not state.out_of_time():
                 pending = submit(r + 1)
             # fit, and average the last rounds' networks
             loss = fitter.fit(pool, config.teacher_updates, state.out_of_time)
@@ -622,6 +665,8 @@ def learn_from_teacher(run) -> dict:
             # evaluate, log, record, checkpoint
             line = (f"teacher round {r + 1}/{config.teacher_rounds}: {labelled:,} labels, pool {pool.rows:,}, "
                     f"loss {loss:.3f}")
+            if cut:
+                line += f", cut at the --max-minutes limit with {labels.rows:,} of its {per_round[r]:,} labels"
             if agreement is not None:
                 line += f", agreement on new labels {agreement:.2f}"
             if regret is not None:
@@ -642,17 +687,29 @@ def learn_from_teacher(run) -> dict:
                     if value is not None:
                         writer.add_scalar(name, value, labelled)
                 writer.flush()
-            run.checkpointer.save(model, state.saved(), tensors={AVERAGE_TENSORS: average.state_dict()})
-            if state.out_of_time() and not last_round:
+            checkpoint()
+            if cut or (state.out_of_time() and not last_round):
                 state.stopped_at_time_limit = True
+                if pending is not None:  # the next round's collection, cut at the limit: dropped
+                    try:
+                        dropped = pending()[0].rows
+                    except Exception:  # noqa: BLE001 - its labels are dropped whatever became of them
+                        dropped = None
+                    if dropped != 0:
+                        log(f"teacher: the {'' if dropped is None else f'{dropped:,} '}labels of round {r + 2} "
+                            "collected before the limit are dropped (a --resume collects that round whole)")
                 break
     finally:
         collector.close()
         if writer is not None:
             writer.close()
     averaged = averaged_rounds(config, state.teacher_round)
-    if state.stopped_at_time_limit and averaged:
+    if state.stopped_at_time_limit:
+        log(f"teacher: stopped at the --max-minutes limit after {state.teacher_round} of {config.teacher_rounds} "
+            f"rounds, {labelled:,} labels in all, {elapsed(state.wall_seconds())}")
+    if state.stopped_at_time_limit and averaged and state.teacher_round < config.teacher_rounds:
         # the checkpoint keeps the network and its mean apart, for --resume; the model is the mean
+        # (a cut last round ended with it already)
         end_with_mean()
         log(f"teacher: stopped at the time limit; the model is the mean of the last {averaged} rounds' weights")
         if evaluate is not None:
