@@ -168,7 +168,8 @@ def test_agreement_and_regret_of_the_networks_choices():
         net.bias.zero_()
     fitter = Fitter(net, "cpu", 0, "soft")
     labels = Labels(np.eye(3, dtype=np.float16), np.array([[True, True, False], [True, True, False], [True] * 3]),
-                    np.array([1, 0, 2]), np.array([[4.0, 8.0, NAN], [1.0, 1.0, NAN], [NAN] * 3], np.float32))
+                    np.array([1, 0, 2]), np.array([[4.0, 8.0, NAN], [1.0, 1.0, NAN], [NAN] * 3], np.float32),
+                    np.zeros(3, np.float32))
     # chosen: 0 (the teacher named 1, worth 4 more), 1 (a tie: no regret), 2 (no values: not counted)
     assert fitter.agreement(labels) == pytest.approx(1 / 3)
     assert fitter.regret(labels) == pytest.approx(2.0)
@@ -180,7 +181,7 @@ def test_agreement_and_regret_of_the_networks_choices():
 
 def test_the_value_spread_is_that_of_centred_values():
     labels = Labels(np.zeros((2, 1), np.float16), np.array([[True, True], [True, True]]), np.zeros(2, np.int64),
-                    np.array([[0.0, 2.0], [10.0, 14.0]], np.float32))
+                    np.array([[0.0, 2.0], [10.0, 14.0]], np.float32), np.zeros(2, np.float32))
     assert value_spread(labels) == pytest.approx(np.std([-1.0, 1.0, -2.0, 2.0]))
     assert value_spread(labels._replace(values=np.full((2, 2), np.nan, np.float32))) == 1.0
 

@@ -25,6 +25,7 @@ from atlatl_marl.learn.dqn import DQN, MASKED_DQN, DQNSettings
 from atlatl_marl.learn.model_file import MAX_FRAME_STACK
 from atlatl_marl.learn.ppo import PPOSettings
 from atlatl_marl.learn.teacher import NO_TEACHER, TEACHER_ALGORITHM, TeacherSettings
+from atlatl_marl.learn.expert_iteration import ExpertIterationSettings
 from atlatl_marl.settings import SettingError, check_settings, setting
 
 VEC_ENVS = ("auto", "lockstep", "dummy")
@@ -231,11 +232,11 @@ def upgraded_settings(data: dict) -> dict:
 
 #: The algorithm sections TrainConfig takes in (a registered algorithm's own must be one of them,
 #: or hold only settings of these).
-SECTIONS = (ReturnSettings, DQNSettings, PPOSettings, TeacherSettings)
+SECTIONS = (ReturnSettings, DQNSettings, PPOSettings, TeacherSettings, ExpertIterationSettings)
 
 
 @dataclass(kw_only=True)
-class TrainConfig(TeacherSettings, PPOSettings, DQNSettings, ReturnSettings, CoreSettings):
+class TrainConfig(ExpertIterationSettings, TeacherSettings, PPOSettings, DQNSettings, ReturnSettings, CoreSettings):
     """Everything a run depends on (``run.json`` holds the core and its algorithm's sections).
     The fields are in the order the command line lists them."""
 

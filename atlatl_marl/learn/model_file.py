@@ -233,11 +233,16 @@ def model_config(config, model) -> dict:
     docstring); the activation and the masking are what the run's algorithm says of its network."""
     shape = [int(s) for s in model.observation_space.shape]
     algorithm = ALGORITHMS[config.algo]
-    return {"algo": config.algo, "observation": config.obs, "obs_shape": shape,
-            "frame_stack": int(config.frame_stack), "n_actions": int(model.action_space.n),
-            "net": config.net, "net_arch": [int(a) for a in config.net_arch],
-            "activation": algorithm.activation, "extractor_kwargs": {}, "masked": algorithm.masked,
-            "interface": config.interface}
+    out = {"algo": config.algo, "observation": config.obs, "obs_shape": shape,
+           "frame_stack": int(config.frame_stack), "n_actions": int(model.action_space.n),
+           "net": config.net, "net_arch": [int(a) for a in config.net_arch],
+           "activation": algorithm.activation, "extractor_kwargs": {}, "masked": algorithm.masked,
+           "interface": config.interface}
+    q_net = getattr(model, "q_net", None)
+    if getattr(q_net, "v_net", None) is not None:  # a policy-value network (expert iteration's)
+        scale = getattr(q_net, "value_scale", None)
+        out["value_head"] = {"hidden": [int(a) for a in q_net.value_hidden], "scale": 1.0 if scale is None else float(scale)}
+    return out
 
 
 def inference_state_dict(model) -> dict:

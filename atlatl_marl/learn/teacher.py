@@ -36,6 +36,7 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
+from atlatl_marl.engine.rules import BLUE
 from atlatl_marl.learn import dqn
 from atlatl_marl.learn.algorithms import MAX_STEPS, Algorithm, ReturnSettings, register_algorithm
 from atlatl_marl.errors import AtlatlError
@@ -43,6 +44,11 @@ from atlatl_marl.settings import SettingError, setting
 from atlatl_marl.split import split_evenly
 
 TEACHER_ALGORITHM = "teacher"
+#: The algorithms whose rounds are these (expert iteration's module adds itself).
+ALGORITHMS_WITH_A_TEACHER = {TEACHER_ALGORITHM}
+#: A collection task's teacher that is the learner network's own guided search (expert
+#: iteration, :mod:`atlatl_marl.learn.expert_iteration`), its ``az`` options after the prefix.
+SELF_GUIDED = "az-self:"
 #: The teacher setting that means none.
 NO_TEACHER = "none"
 #: How learning from a teacher fits the network (see :func:`teacher_loss`).
@@ -58,6 +64,8 @@ LAST_ROUND_MODEL_FILE = "last-round.pt"
 TEACHER_LOG = "TEACHER"
 #: The checkpoint's tensors that hold the running mean of the networks (--teacher-average).
 AVERAGE_TENSORS = "teacher_average"
+#: The checkpoint's tensor of a policy-value network's value unit (``value_scale_of``).
+VALUE_SCALE_TENSORS = "value_scale"
 
 #: How often a collection worker checks that the run's process is still there.
 PARENT_POLL_SECONDS = 1.0
@@ -115,7 +123,7 @@ class TeacherSettings:
 
     @staticmethod
     def learns_from_a_teacher(config) -> bool:
-        return config.algo == TEACHER_ALGORITHM
+        return config.algo in ALGORITHMS_WITH_A_TEACHER
 
     @staticmethod
     def check_section(config) -> None:
@@ -138,11 +146,18 @@ class Labels(NamedTuple):
     masks: np.ndarray  # bool (n, actions)
     actions: np.ndarray  # int64 (n,)
     values: np.ndarray  # float32 (n, actions): the teacher's value per legal action, NaN elsewhere or unknown
+    scores: np.ndarray  # float32 (n,): the score so far from the learner's side, where the value head's target starts
 
     @classmethod
     def empty(cls, obs_shape, actions: int) -> "Labels":
         return cls(np.empty((0, *obs_shape), np.float16), np.empty((0, actions), bool), np.empty(0, np.int64),
-                   np.empty((0, actions), np.float32))
+                   np.empty((0, actions), np.float32), np.empty(0, np.float32))
+
+    def value_targets(self) -> np.ndarray:
+        """The value head's target of each label: the teacher's value of its best action less the
+        score so far, both from the side on move (what the rest of the game adds, by the
+        teacher's reckoning); NaN where the teacher gave no values."""
+        return value_targets(self.values, self.scores)
 
     @property
     def rows(self) -> int:
@@ -169,6 +184,15 @@ class LabelTask:
 
     def past_deadline(self) -> bool:
         return self.deadline is not None and time.time() >= self.deadline
+
+
+def _shared_decisions(teacher, states) -> list:
+    """A guided search's decisions and completed values for many states, in one lockstep search."""
+    from policies.search.guided import completed_values
+
+    results = teacher.search_batch(states) if states else []
+    return [(r.action, np.where(np.isfinite(v := completed_values(r, s.legal_action_mask())), v, np.nan)
+             .astype(np.float32)) for r, s in zip(results, states)]
 
 
 def _teacher_decision(teacher, state):
@@ -204,16 +228,25 @@ def label_games(task: LabelTask) -> Labels:
         net = build_network(task.network)
         net.load_state_dict({k: torch.as_tensor(v) for k, v in task.weights.items()})
         net.eval()
-    teachers = [make_policy(task.teacher, seed=task.seed + g) for g in range(GAMES_AT_ONCE)]
+    if task.teacher.startswith(SELF_GUIDED):  # expert iteration: the network's own search, one for all games
+        from atlatl_marl.learn.expert_iteration import guided_teacher
+
+        shared = guided_teacher(task.network, net, task.teacher, seed=task.seed)
+        teachers = [shared] * GAMES_AT_ONCE
+    else:
+        shared = None
+        teachers = [make_policy(task.teacher, seed=task.seed + g) for g in range(GAMES_AT_ONCE)]
     n_actions = envs[0].action_space.n
     observations = np.empty((task.labels, *envs[0].observation_space.shape), np.float16)
     masks = np.empty((task.labels, n_actions), bool)
     actions = np.empty(task.labels, np.int64)
     values = np.full((task.labels, n_actions), np.nan, np.float32)
+    scores = np.empty(task.labels, np.float32)
     current = []  # (observation, info) of each side-by-side game
     for g, (env, teacher) in enumerate(zip(envs, teachers)):
         current.append(env.reset(seed=task.seed + g))
-        teacher.reset(task.seed + g)
+        if shared is None:
+            teacher.reset(task.seed + g)
     games = GAMES_AT_ONCE  # games started
     k = 0
     cut = False
@@ -229,13 +262,20 @@ def label_games(task: LabelTask) -> Labels:
             if task.past_deadline():
                 cut = True
                 break
-            action, teacher_values = _teacher_decision(teacher, env.game_state)
-            observations[k], masks[k], actions[k] = obs, mask, action
-            if teacher_values is not None:
-                values[k] = teacher_values
+            observations[k], masks[k] = obs, mask
+            state = envs[g].game_state
+            scores[k] = state.score if state.faction_on_move == BLUE else -state.score
             k += 1
-            played[g] = action
             asked.append(g)
+        # the teacher's decisions: one batched search for all the games, or each game's own teacher
+        decided = _shared_decisions(shared, [envs[g].game_state for g in asked]) if shared is not None else \
+            [_teacher_decision(teachers[g], envs[g].game_state) for g in asked]
+        for j, (g, (action, teacher_values)) in enumerate(zip(asked, decided)):
+            row = k - len(asked) + j
+            actions[row] = action
+            if teacher_values is not None:
+                values[row] = teacher_values
+            played[g] = action
         if cut:
             break
         if net is not None and asked:
@@ -245,12 +285,13 @@ def label_games(task: LabelTask) -> Labels:
             obs, _, terminated, truncated, info = env.step(int(played[g]))
             if terminated or truncated:
                 obs, info = env.reset(seed=task.seed + games)
-                teacher.reset(task.seed + games)
+                if shared is None:
+                    teacher.reset(task.seed + games)
                 games += 1
             current[g] = (obs, info)
     if k < task.labels:
-        return Labels(observations[:k], masks[:k], actions[:k], values[:k])
-    return Labels(observations, masks, actions, values)
+        return Labels(observations[:k], masks[:k], actions[:k], values[:k], scores[:k])
+    return Labels(observations, masks, actions, values, scores)
 
 
 def wall_deadline(state) -> float | None:
@@ -323,7 +364,7 @@ def _join(parts: list[tuple[Labels, float]]) -> tuple[Labels, float]:
 
 
 def round_tasks(config, env_kwargs: dict, round_index: int, labels: int, network, weights,
-                deadline: float | None = None) -> list[LabelTask]:
+                deadline: float | None = None, teacher: str | None = None) -> list[LabelTask]:
     """The chunks of one round of collection (their seeds depend only on the run and round, not
     on ``deadline``, the ``time.time()`` at which they stop); with mixed sizes, the chunks take
     the sizes in turn, as many labels of each."""
@@ -335,8 +376,8 @@ def round_tasks(config, env_kwargs: dict, round_index: int, labels: int, network
     for i, n in enumerate(split_evenly(labels, chunks)):
         kwargs = env_kwargs if not sizes else {**env_kwargs, "size": sizes[i % len(sizes)]}
         if n:
-            tasks.append(LabelTask(kwargs, config.teacher, n, base + ROUND_SEED_STRIDE * i, network, weights,
-                                   deadline))
+            tasks.append(LabelTask(kwargs, teacher or config.teacher, n, base + ROUND_SEED_STRIDE * i, network,
+                                   weights, deadline))
     return tasks
 
 
@@ -393,6 +434,32 @@ def teacher_loss(q, actions, masks, values, loss: str, spread: float, temperatur
     return total
 
 
+def value_targets(values: np.ndarray, scores: np.ndarray) -> np.ndarray:
+    """:meth:`Labels.value_targets` of these rows' values and scores."""
+    valued = np.isfinite(values).any(axis=1)
+    best = np.full(len(scores), np.nan, np.float32)
+    best[valued] = np.nanmax(values[valued], axis=1)
+    return best - scores
+
+
+def value_scale_of(labels: Labels) -> float:
+    """The value head's unit: the standard deviation of the first fit's value targets (at least 1
+    point), so that the head's outputs are about -1..1; the model file keeps it."""
+    targets = labels.value_targets()
+    targets = targets[np.isfinite(targets)]
+    return max(float(np.std(targets)), 1.0) if len(targets) else 1.0
+
+
+def value_loss(estimates, targets):
+    """Mean squared error of the value head over the rows with a target (0 with none)."""
+    import torch
+
+    known = torch.isfinite(targets)
+    if not bool(known.any()):
+        return estimates.sum() * 0.0
+    return ((estimates[known] - targets[known]) ** 2).mean()
+
+
 class Fitter:
     """The Q-network's optimiser over the label pool."""
 
@@ -403,6 +470,9 @@ class Fitter:
         self.optimizer = torch.optim.Adam(q_net.parameters(), lr=TEACHER_LEARNING_RATE)
         self.rng = np.random.default_rng(seed)
         self.spread: float | None = None
+        # a policy-value network (expert iteration's): its value head, fitted beside the policy
+        self.value_net = getattr(q_net, "v_net", None)
+        self.value_weight = float(getattr(q_net, "value_weight", 1.0))
         self.updates = 0
         self.seconds = 0.0
 
@@ -415,6 +485,8 @@ class Fitter:
             return float("nan")
         if self.spread is None:
             self.spread = value_spread(pool)
+        if self.value_net is not None and getattr(self.q_net, "value_scale", None) is None:
+            self.q_net.value_scale = value_scale_of(pool)
         started = time.perf_counter()
         self.q_net.train()
         losses = []
@@ -423,11 +495,19 @@ class Fitter:
                 break
             index = self.rng.integers(0, pool.rows, size=TEACHER_BATCH)
             obs = torch.as_tensor(pool.observations[index], device=self.device).float()
-            q = self.q_net(obs)
+            if self.value_net is None:
+                q = self.q_net(obs)
+            else:
+                features = self.q_net.extract_features(obs, self.q_net.features_extractor)
+                q = self.q_net.q_net(features)
             loss = teacher_loss(q, torch.as_tensor(pool.actions[index], device=self.device),
                                 torch.as_tensor(pool.masks[index], device=self.device),
                                 torch.as_tensor(pool.values[index], device=self.device), self.loss, self.spread,
                                 self.temperature)
+            if self.value_net is not None:
+                target = torch.as_tensor(value_targets(pool.values[index], pool.scores[index]) / self.q_net.value_scale,
+                                         device=self.device)
+                loss = loss + self.value_weight * value_loss(self.value_net(features).squeeze(-1), target)
             self.optimizer.zero_grad()
             loss.backward()
             self.optimizer.step()
@@ -527,7 +607,7 @@ def label_memory(config) -> int:
                [ScenarioSource.of(size=side) for side in (config.sizes or (config.size,))])
     shape = obs_module.OBSERVATIONS[config.obs][1]
     numbers = max(int(np.prod(shape(source.game_for(np.random.default_rng(0))))) for source in sources)
-    row = 2 * numbers + NUM_ACTIONS_RING2 * (1 + 4) + 8
+    row = 2 * numbers + NUM_ACTIONS_RING2 * (1 + 4) + 8 + 4
     per_round = -(-config.teacher_labels // max(1, config.teacher_rounds))
     return (2 * min(config.teacher_pool, config.teacher_labels) + 2 * per_round) * row
 
@@ -568,7 +648,7 @@ def run(run) -> dict:
     return {"warm_start": warm_start, "teacher": summary} if config.steps else {"teacher": summary}
 
 
-def learn_from_teacher(run) -> dict:
+def learn_from_teacher(run, guided: str | None = None) -> dict:
     """Fit the run's Q-network to ``config.teacher`` over ``config.teacher_rounds`` rounds (see
     the module's docstring), from the round after ``run.state.teacher_round`` (a resumed run's:
     its earlier labels are not kept, and collection goes on with the network as it was saved).
@@ -589,7 +669,6 @@ def learn_from_teacher(run) -> dict:
     evaluate = run.evaluate if config.eval_games else None
     start_round = state.teacher_round
     q_net = model.q_net
-    network = model_config(config, model)
     per_round = split_evenly(config.teacher_labels, config.teacher_rounds)
     fitter = Fitter(q_net, model.device, config.seed + ROUND_SEED_STRIDE * start_round, config.teacher_loss,
                     config.teacher_temperature)
@@ -599,6 +678,9 @@ def learn_from_teacher(run) -> dict:
     saved_average = (run.checkpointer.tensors or {}).get(AVERAGE_TENSORS) if run.latest is not None else None
     if saved_average:
         average.load_state_dict(saved_average)
+    saved_scale = (run.checkpointer.tensors or {}).get(VALUE_SCALE_TENSORS) if run.latest is not None else None
+    if saved_scale and getattr(q_net, "v_net", None) is not None:
+        q_net.value_scale = float(saved_scale["scale"])
     writer = None
     if run.tensorboard is not None:
         from torch.utils.tensorboard import SummaryWriter
@@ -617,15 +699,22 @@ def learn_from_teacher(run) -> dict:
         if not fitted_once:
             return collector.submit(round_tasks(config, run.env_kwargs, r, per_round[r], None, None, deadline))
         weights = {k: v.detach().cpu().numpy() for k, v in inference_state_dict(model).items()}
-        return collector.submit(round_tasks(config, run.env_kwargs, r, per_round[r], network, weights, deadline))
+        return collector.submit(round_tasks(config, run.env_kwargs, r, per_round[r], model_config(config, model),
+                                            weights, deadline, teacher=guided))
 
     def checkpoint() -> None:
-        run.checkpointer.save(model, state.saved(), tensors={AVERAGE_TENSORS: average.state_dict()})
+        import torch
+
+        tensors = {AVERAGE_TENSORS: average.state_dict()}
+        if getattr(q_net, "value_scale", None) is not None:
+            tensors[VALUE_SCALE_TENSORS] = {"scale": torch.tensor(float(q_net.value_scale), dtype=torch.float64)}
+        run.checkpointer.save(model, state.saved(), tensors=tensors)
 
     def end_with_mean() -> None:
         """The network becomes the mean; its own last weights are kept beside the model, so the
         two can be compared on the same games."""
-        save_model(os.path.join(config.out, LAST_ROUND_MODEL_FILE), inference_state_dict(model), network)
+        save_model(os.path.join(config.out, LAST_ROUND_MODEL_FILE), inference_state_dict(model),
+                   model_config(config, model))
         q_net.load_state_dict(average.state_dict())
 
     try:

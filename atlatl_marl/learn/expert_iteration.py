@@ -1,0 +1,148 @@
+"""Expert iteration (Anthony, Tian and Barber 2017): the network guides a search, the search labels
+the positions the network plays into, the next network is fitted to those labels, and so on.
+
+As an algorithm of the registry this module is ``expert-iteration``. Its rounds are the
+teacher's (:mod:`atlatl_marl.learn.teacher`: collect, label, fit, with the same labels, pool,
+loss, averaging, workers, checkpoints and ``--max-minutes``), with one difference: once the
+network has been fitted, the teacher is the network's own guided search
+(:class:`policies.search.guided.GuidedSearch` over :class:`~atlatl_marl.learn.network_evaluator.NetworkEvaluator`,
+the ``az`` spec's options in ``--guided-search``), built in each collection worker from the
+weights the round plays. Rounds 1 and 2 learn from ``--teacher`` (the search preset's flat
+Monte Carlo), since an untrained network guides nothing and round 2 is collected while round 1
+fits; the network of round ``r - 2`` guides round ``r``'s search from round 3 on.
+
+The labels of a guided round are the search's completed values (a visited action's mean, an
+unvisited one the root's mean) and its decision; the ``soft`` loss fits the softmax of those
+values, so the network moves towards the search's improved policy (Gumbel MuZero's target,
+with the root's mean for its mixed value).
+
+The network is a policy-value one: a value head beside the policy head, on the same features
+(:func:`build`), fitted by mean squared error onto each label's value target
+(:meth:`~atlatl_marl.learn.teacher.Labels.value_targets`: the teacher's value of its best action
+less the score so far, both from the side on move, so the head estimates what the rest of the
+game adds), in units of the first fit's spread of those targets (``value_scale`` in the model
+file). The guided search values its leaves by play-outs (``rollouts=``), by the head
+(``rollouts=0``), or by ``mix`` of the two.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from atlatl_marl.learn import teacher
+from atlatl_marl.learn.algorithms import Algorithm, register_algorithm
+from atlatl_marl.settings import SettingError, setting
+
+EXPERT_ITERATION = "expert-iteration"
+SELF_GUIDED = teacher.SELF_GUIDED
+DEFAULT_GUIDED_SEARCH = "sims=16,rollouts=4"
+
+
+def guided_options(text: str) -> dict:
+    """The ``az`` options of ``--guided-search`` (every one but ``model``), with their defaults;
+    ValueError in one line."""
+    from policies.registry import AZ_OPTIONS, parse_options
+
+    declared = tuple(o for o in AZ_OPTIONS if o.name != "model")
+    values, _ = parse_options("--guided-search", declared, text)
+    if values["mix"] is None:
+        values["mix"] = 1.0 if values["rollouts"] else 0.0
+    if values["mix"] > 0 and not values["rollouts"]:
+        raise ValueError("--guided-search: mix > 0 is the play-outs' share of a leaf's value: it needs rollouts >= 1")
+    return values
+
+
+#: The value head's hidden layers (on the extractor's features, beside the policy's head).
+VALUE_HIDDEN = (64,)
+
+
+@dataclass(kw_only=True)
+class ExpertIterationSettings:
+    """How the network's own search labels the rounds after its first fit."""
+
+    TITLE = "expert iteration (the network's own search teaches)"
+
+    value_weight: float = setting("--value-weight", default=1.0, minimum=0.0, maximum=1000.0, sweep=True,
+                                  hyperparameter=True,
+                                  help="the value head's share of the loss (mean squared error onto the "
+                                       "teacher's value of its best action less the score so far, in units of "
+                                       "the first round's spread); 0: the head is not fitted")
+
+    guided_search: str = setting("--guided-search", default=DEFAULT_GUIDED_SEARCH, sweep=True, metavar="OPTIONS",
+                                 hyperparameter=True,
+                                 help="the az search the network guides from round 3 on: its options, "
+                                      "as in az:... without model= (sims=N,rollouts=R,c=C,temperature=T)")
+
+    @staticmethod
+    def check_section(config) -> None:
+        if config.algo != EXPERT_ITERATION:
+            return
+        try:
+            options = guided_options(config.guided_search)
+        except ValueError as e:
+            reason = str(e)
+            raise SettingError(lambda n: reason) from None
+        if options["mix"] < 1.0 and config.value_weight == 0:
+            raise SettingError(lambda n: f"{n('guided_search', config.guided_search)} values the leaves by the value "
+                                         f"head, which {n('value_weight', 0)} does not fit")
+
+
+def guided_teacher(network_config: dict, net, spec: str, seed: int = 0):
+    """The teacher of a guided round: the network ``net`` (its model-file config
+    ``network_config``) guiding the search ``spec`` (:data:`SELF_GUIDED` and the options), its
+    searches seeded by ``seed`` and each position."""
+    from atlatl_marl.learn.network_evaluator import NetworkEvaluator
+    from policies.search.guided import GuidedSearch
+
+    options = guided_options(spec[len(SELF_GUIDED):])
+    evaluator = NetworkEvaluator(net, network_config, options.pop("temperature"))
+    return GuidedSearch(evaluator, name="az:model=self," + spec[len(SELF_GUIDED):], seed=seed, **options)
+
+
+def build(config, env, device: str, tensorboard: str | None = None):
+    """The teacher's network with a value head beside its policy head, on the same features
+    (in the acting network and its target copy, so checkpoints hold it and the average covers it)."""
+    from atlatl_marl.learn.nets import mlp
+
+    model = teacher.build(config, env, device, tensorboard)
+    for net in (model.q_net, model.q_net_target):
+        net.v_net = mlp(net.features_dim, list(VALUE_HIDDEN), 1).to(model.device)
+        net.value_hidden = list(VALUE_HIDDEN)
+        net.value_weight = float(config.value_weight)
+        net.value_scale = None
+    return model
+
+
+def sections(config) -> tuple:
+    return (teacher.TeacherSettings, ExpertIterationSettings)
+
+
+def run(run) -> dict:
+    return {"teacher": teacher.learn_from_teacher(run, guided=SELF_GUIDED + run.config.guided_search)}
+
+
+def describe(config) -> str:
+    return f"{EXPERT_ITERATION}: rounds 1-2 from {teacher.describe(config)[len('teacher '):]}, then the network's " \
+           f"own az search ({config.guided_search})"
+
+
+def summary(meta: dict) -> list:
+    lines = teacher.summary(meta)
+    return [line.replace(f"trained {teacher.TEACHER_ALGORITHM} ", f"trained {EXPERT_ITERATION} ", 1) for line in lines]
+
+
+def check(config) -> None:
+    if config.steps:
+        raise SettingError(lambda n: f"{n('algo', EXPERT_ITERATION)} learns in rounds only: give {n('steps', 0)}")
+    teacher.check(config)
+
+
+teacher.ALGORITHMS_WITH_A_TEACHER.add(EXPERT_ITERATION)
+register_algorithm(Algorithm(EXPERT_ITERATION, "expert iteration: the network's own guided search labels the rounds "
+                             "after the first (which learns from --teacher)", build=build, run=run,
+                             settings=ExpertIterationSettings, sections=sections, check=check, describe=describe,
+                             summary=summary, masked=True, in_sweeps=False))
+
+
+__all__ = ["DEFAULT_GUIDED_SEARCH", "EXPERT_ITERATION", "ExpertIterationSettings", "SELF_GUIDED", "guided_options",
+           "guided_teacher"]

@@ -1,0 +1,196 @@
+"""Expert iteration: the network's own search labels the rounds after the first, the value head's
+targets are what the docs say, a killed run resumes after its last round, and the settings that
+cannot work are one line."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from atlatl_marl.learn import expert_iteration
+from atlatl_marl.learn.config import TrainConfig
+from atlatl_marl.learn.model_file import build_network, inference_state_dict, load_model, model_config
+from atlatl_marl.learn.teacher import (SELF_GUIDED, Fitter, Labels, LabelTask, label_games, value_scale_of,
+                                       value_targets)
+from atlatl_marl.learn.train import build_model, make_training_env, train
+from atlatl_marl.settings import SettingError
+
+ENV = dict(size=3, learner="blue", opponent="pass-agg", observation="local", reward="paper", interface="paper")
+QUICK = dict(preset="search", algo="expert-iteration", size=3, teacher="flat-mc:rollouts=2", teacher_labels=180,
+             teacher_rounds=3, teacher_updates=10, teacher_workers=0, eval_games=6, progress=False,
+             tensorboard=False, threads=1, guided_search="sims=4,rollouts=1")
+
+
+def test_the_value_targets_are_the_best_value_less_the_score_so_far():
+    values = np.array([[10.0, 30.0, np.nan], [np.nan] * 3, [-5.0, -7.0, -6.0]], np.float32)
+    scores = np.array([4.0, 1.0, -2.0], np.float32)
+    targets = value_targets(values, scores)
+    np.testing.assert_allclose(targets[[0, 2]], [26.0, -3.0])
+    assert np.isnan(targets[1])  # no values: no target
+    labels = Labels(np.zeros((3, 1), np.float16), np.ones((3, 3), bool), np.zeros(3, np.int64), values, scores)
+    np.testing.assert_array_equal(labels.value_targets(), targets)
+    assert value_scale_of(labels) == pytest.approx(np.std([26.0, -3.0]))
+
+
+def test_the_labels_keep_the_score_so_far_from_the_learners_side():
+    """Each label's score is the learner's score at the decision: re-played from the same seeds,
+    the teacher's decisions reach the same scores."""
+    for learner in ("blue", "red"):
+        env = {**ENV, "learner": learner}
+        labels = label_games(LabelTask(env, "flat-mc:rollouts=2", 200, 7, None, None))
+        assert labels.scores.dtype == np.float32 and np.isfinite(labels.scores).all()
+        assert (labels.scores != 0).any()  # games go on past their first shots
+        # the best value is a final score from the same side: what is left to add is bounded by the game
+        targets = labels.value_targets()
+        assert np.isfinite(targets).all() and np.abs(targets).max() < 5000
+
+
+def _small_net(value: bool):
+    config = {"algo": "expert-iteration", "observation": "local", "obs_shape": [18, 7, 7], "frame_stack": 1,
+              "n_actions": 7, "net": "small", "net_arch": [16], "activation": "relu",
+              "extractor_kwargs": {"channels": 8, "layers": 1, "features_dim": 32}, "masked": True,
+              "interface": "paper"}
+    if value:
+        config["value_head"] = {"hidden": [16], "scale": 50.0}
+    torch.manual_seed(0)
+    return build_network(config).eval(), config
+
+
+def test_a_guided_round_labels_with_the_networks_own_search_and_its_completed_values():
+    net, config = _small_net(value=False)
+    weights = {k: v.numpy() for k, v in net.state_dict().items()}
+    task = LabelTask(ENV, SELF_GUIDED + "sims=6,rollouts=1", 60, 3, config, weights)
+    labels = label_games(task)
+    assert labels.rows == 60
+    legal = labels.masks
+    # every legal action has a value (a visited one's mean, else the root's), every illegal none
+    assert np.isfinite(labels.values[legal]).all() and np.isnan(labels.values[~legal]).all()
+    assert legal[np.arange(60), labels.actions].all()
+    again = label_games(task)  # the searches are seeded by the task and the positions
+    np.testing.assert_array_equal(labels.actions, again.actions)
+    np.testing.assert_array_equal(labels.values, again.values)
+
+
+def test_a_guided_round_can_value_its_leaves_by_the_value_head_alone():
+    net, config = _small_net(value=True)
+    weights = {k: v.numpy() for k, v in net.state_dict().items()}
+    labels = label_games(LabelTask(ENV, SELF_GUIDED + "sims=5,rollouts=0", 40, 3, config, weights))
+    assert labels.rows == 40 and np.isfinite(labels.values[labels.masks]).all()
+
+
+def test_the_fit_moves_the_value_head_onto_its_targets():
+    config = TrainConfig(out=None, **{**QUICK, "value_weight": 1.0})
+    env = make_training_env(config, 0)
+    model = build_model(config, env, "cpu")
+    q_net = model.q_net
+    labels = label_games(LabelTask(ENV, "flat-mc:rollouts=2", 300, 11, None, None))
+    fitter = Fitter(q_net, "cpu", 0, "soft")
+
+    def value_error():
+        obs = torch.as_tensor(labels.observations).float()
+        with torch.no_grad():
+            v = q_net.v_net(q_net.extract_features(obs, q_net.features_extractor)).squeeze(-1).numpy()
+        return float(np.mean((v * q_net.value_scale - labels.value_targets()) ** 2))
+
+    fitter.fit(labels, 1)
+    before = value_error()
+    fitter.fit(labels, 300)
+    assert value_error() < 0.7 * before
+    assert q_net.value_scale == pytest.approx(value_scale_of(labels))
+    env.close()
+
+
+def test_an_expert_iteration_run_guides_its_later_rounds_and_writes_a_policy_value_model(tmp_path):
+    import atlatl_marl.learn.teacher as teacher_module
+
+    teachers = []
+    real = teacher_module.round_tasks
+
+    def recorded(*args, **kwargs):
+        tasks = real(*args, **kwargs)
+        teachers.append(tasks[0].teacher)
+        return tasks
+
+    teacher_module.round_tasks = recorded
+    try:
+        result = train(TrainConfig(out=str(tmp_path / "run"), **QUICK))
+    finally:
+        teacher_module.round_tasks = real
+    # round 2 is collected while round 1 fits: the first network guides round 3
+    assert teachers == ["flat-mc:rollouts=2", "flat-mc:rollouts=2", SELF_GUIDED + "sims=4,rollouts=1"]
+    meta = result.metadata
+    assert meta["algo"] == "expert-iteration" and meta["teacher"]["rounds"] == 3
+    net, config = load_model(tmp_path / "run" / "model.pt")
+    head = config["value_head"]
+    assert head["hidden"] == list(expert_iteration.VALUE_HIDDEN) and head["scale"] > 1.0
+    # the model plays greedily as any model does, and guides an az search by its value head alone
+    from policies import make_policy
+    from atlatl_marl.play import ScenarioSource, pit
+
+    path = str(tmp_path / "run" / "model.pt")
+    assert pit(f"model:{path}", "pass-agg", ScenarioSource.of(size=3), 2, seed=1, progress=False).mean is not None
+    state = _first_state()
+    assert state.legal_action_mask()[make_policy(f"az:model={path},sims=3").act(state)]
+
+
+def _first_state():
+    from atlatl_marl.engine.game import Game
+    from atlatl_marl.engine.scenario import generate
+
+    return Game(generate(3, 0)).new_initial_state()
+
+
+def test_a_killed_expert_iteration_run_resumes_after_its_last_round(tmp_path, monkeypatch):
+    import atlatl_marl.learn.teacher as teacher_module
+
+    out = str(tmp_path / "run")
+    config = TrainConfig(out=out, **QUICK)
+    real = teacher_module.Fitter.fit
+    calls = []
+
+    def dies_in_the_third_fit(self, *args, **kwargs):
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(teacher_module.Fitter, "fit", dies_in_the_third_fit)
+    with pytest.raises(KeyboardInterrupt):
+        train(config)
+    monkeypatch.setattr(teacher_module.Fitter, "fit", real)
+    submitted = []
+    real_submit = teacher_module.Collector.submit
+    monkeypatch.setattr(teacher_module.Collector, "submit",
+                        lambda self, tasks: submitted.append(tasks[0].teacher) or real_submit(self, tasks))
+    meta = train(config, resume=True).metadata
+    assert meta["resumes"] == 1 and [e["round"] for e in meta["evaluations"]] == [1, 2, 3]
+    assert submitted == [SELF_GUIDED + "sims=4,rollouts=1"]  # only the third round, by the network's own search
+    assert meta["teacher"]["labels"] == 180
+    # the value head's unit came back from the checkpoint, not from the resumed round's labels
+    _, saved = load_model(tmp_path / "run" / "model.pt")
+    assert saved["value_head"]["scale"] > 1.0
+
+
+@pytest.mark.parametrize("settings, says", [
+    ({"guided_search": "sims=0"}, "sims"),
+    ({"guided_search": "model=x"}, "model"),
+    ({"guided_search": "rollouts=0,mix=0.5"}, "mix > 0"),
+    ({"guided_search": "rollouts=0", "value_weight": 0.0}, "value head"),
+    ({"steps": 100}, "rounds only"),
+])
+def test_expert_iteration_settings_that_cannot_work_are_one_line(settings, says):
+    with pytest.raises(SettingError, match=says):
+        TrainConfig(out=None, **{**QUICK, **settings})
+
+
+def test_model_config_of_a_policy_value_network_round_trips(tmp_path):
+    config = TrainConfig(out=None, **QUICK)
+    env = make_training_env(config, 0)
+    model = build_model(config, env, "cpu")
+    cfg = model_config(config, model)
+    assert cfg["value_head"] == {"hidden": list(expert_iteration.VALUE_HIDDEN), "scale": 1.0}
+    net = build_network(cfg)
+    net.load_state_dict(inference_state_dict(model))
+    assert net.v_net is not None
+    env.close()
