@@ -350,9 +350,10 @@ def test_a_run_averaging_its_last_rounds_ends_with_their_mean(tmp_path, monkeypa
     assert [e["round"] for e in meta["evaluations"]] == [1, 2, 3]
 
 
-def test_a_run_stopped_at_its_time_limit_ends_with_the_mean_so_far(tmp_path, monkeypatch):
+def test_a_run_stopped_at_its_time_limit_ends_with_the_mean_so_far(tmp_path, monkeypatch, capsys):
     """Stopped after round 3 of 4, averaging the last 3: the model is the mean of rounds 2 and 3,
-    evaluated once more, and the checkpoint keeps the network itself for --resume."""
+    evaluated once more, and the checkpoint keeps the network itself for --resume. Round 4's
+    collection, under way when the limit came, is dropped, and the log says so."""
     from atlatl_marl.learn.checkpoints import CHECKPOINT_DIR
     from atlatl_marl.learn.run_loop import RunState
 
@@ -362,7 +363,10 @@ def test_a_run_stopped_at_its_time_limit_ends_with_the_mean_so_far(tmp_path, mon
     result = train(config)
     meta = result.metadata
     assert meta["stopped_at_time_limit"] and meta["teacher"]["rounds"] == 3
-    assert meta["teacher"]["averaged_rounds"] == 2
+    assert meta["teacher"]["labels"] == 180 and meta["teacher"]["averaged_rounds"] == 2
+    err = capsys.readouterr().err
+    assert "teacher: the 60 labels of round 4 collected before the limit are dropped" in err
+    assert "teacher: stopped at the --max-minutes limit after 3 of 4 rounds, 180 labels in all" in err
     assert [e.get("phase") for e in meta["evaluations"]] == ["teacher"] * 3 + ["teacher-average"]
     assert meta["final_evaluation"] == meta["evaluations"][-1]
     model = torch.load(result.model_path, weights_only=True)["state_dict"]
