@@ -194,3 +194,12 @@ def test_model_config_of_a_policy_value_network_round_trips(tmp_path):
     net.load_state_dict(inference_state_dict(model))
     assert net.v_net is not None
     env.close()
+
+
+def test_the_summary_names_the_algorithm_and_its_search():
+    meta = {"net": "small", "obs": "local", "steps": 0,
+            "teacher": {"teacher": "flat-mc:rollouts=32", "labels": 10, "labels_per_second": 1.0, "rounds": 3,
+                        "updates": 30, "guided_search": "sims=4,rollouts=1"}}
+    (line,) = expert_iteration.summary(meta)
+    assert line.startswith("trained expert-iteration (small net, local obs), its own az search (sims=4,rollouts=1) "
+                           "after learning from flat-mc:rollouts=32")

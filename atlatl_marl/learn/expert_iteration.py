@@ -118,7 +118,8 @@ def sections(config) -> tuple:
 
 
 def run(run) -> dict:
-    return {"teacher": teacher.learn_from_teacher(run, guided=SELF_GUIDED + run.config.guided_search)}
+    summary = teacher.learn_from_teacher(run, guided=SELF_GUIDED + run.config.guided_search)
+    return {"teacher": {**summary, "guided_search": run.config.guided_search, "value_weight": run.config.value_weight}}
 
 
 def describe(config) -> str:
@@ -128,7 +129,14 @@ def describe(config) -> str:
 
 def summary(meta: dict) -> list:
     lines = teacher.summary(meta)
-    return [line.replace(f"trained {teacher.TEACHER_ALGORITHM} ", f"trained {EXPERT_ITERATION} ", 1) for line in lines]
+    guided = (meta.get("teacher") or {}).get("guided_search")
+    out = []
+    for line in lines:
+        line = line.replace(f"trained {teacher.TEACHER_ALGORITHM} ", f"trained {EXPERT_ITERATION} ", 1)
+        if guided:
+            line = line.replace(", learning from ", f", its own az search ({guided}) after learning from ", 1)
+        out.append(line)
+    return out
 
 
 def check(config) -> None:
