@@ -255,14 +255,23 @@ ROLLOUT_HELP = ("the play-out policy for both sides: random = Atlatl's UCT rollo
                 "the faction's legal actions, pass included), random-actor = the random policy, or a "
                 "built-in policy's name")
 
+#: What a search's work per decision is bounded by, and when Ctrl-C is seen (docs/reliability.md).
+SEARCH_BOUND_HELP = ("one decision works at most {bound} steps (a step: a selection, a play-out's start or one "
+                     "of its decisions; 1-2 us at L = 8, about 8 us on the largest board), in compiled calls of "
+                     "about 5 ms each, between which Ctrl-C is seen; as the lockstep env's opponent (a compiled "
+                     "loop) a decision runs whole, and Ctrl-C waits for the env's step")
 FLAT_MC_OPTIONS = (
-    Option("rollouts", int, 32, "play-outs of each legal action", 1, MAX_ROLLOUTS),
+    Option("rollouts", int, 32, "play-outs of each legal action; " + SEARCH_BOUND_HELP.format(
+        bound="legal actions x rollouts x (1 + phases x units)"), 1, MAX_ROLLOUTS),
     Option("rollout", str, "pass-agg", ROLLOUT_HELP, choices=tuple(ROLLOUT_KINDS)),
 )
 MCTS_OPTIONS = (
-    Option("rollouts", int, 1000, "rollouts from the root per search", 1, MAX_ROLLOUTS),
+    Option("rollouts", int, 1000, "rollouts from the root per search; " + SEARCH_BOUND_HELP.format(
+        bound="rollouts x (1 + phases x units)"), 1, MAX_ROLLOUTS),
     Option("ms", float, None, "a time budget per search in milliseconds instead of rollouts= "
-                              "(games then depend on the machine's speed)", 1, MAX_MS),
+                              "(games then depend on the machine's speed), kept to within a few ms: a play-out "
+                              "unfinished at the deadline is left out, and a search that finished none passes",
+           1, MAX_MS),
     Option("rollout", str, "random", ROLLOUT_HELP, choices=tuple(ROLLOUT_KINDS)),
     Option("c", float, None, "the UCB constant (default: the scenario's score range / sqrt(2), as Atlatl)",
            0, 1e12),

@@ -938,6 +938,19 @@ LONG_COMMANDS = {
     "pit, 2 workers": ["pit", "--size", "12", "--games", "10000000", "--workers", "2", "--no-progress"],
     "train": ["train", "--preset", "lockstep", "--size", "5", "--obs", "local", "--steps", "10000000", "--envs", "8", "--no-progress",
               "--no-tensorboard", "--threads", "1", "--eval-every", "0", "--eval-games", "0"],
+    # one compiled search of a million rollouts: before its calls were cut into parts of a few
+    # milliseconds (policies.search.policy.run_in_chunks) each ran on 60 s after SIGINT
+    "pit, mcts:rollouts=1000000": ["pit", "--size", "8", "--blue", "mcts:rollouts=1000000", "--red", "pass-agg",
+                                   "--games", "4", "--no-progress"],
+    "pit, flat-mc:rollouts=1000000": ["pit", "--size", "8", "--blue", "flat-mc:rollouts=1000000", "--red",
+                                      "pass-agg", "--games", "4", "--no-progress"],
+    "pit, mcts:ms=600000": ["pit", "--size", "8", "--blue", "mcts:ms=600000", "--red", "pass-agg", "--games", "4",
+                            "--no-progress"],
+    "league, 1 worker, searches": ["league", "--size", "8", "--policies", "mcts:rollouts=1000000,flat-mc:rollouts=1000000",
+                                   "--games", "2", "--workers", "1", "--no-progress"],
+    "train, flat-mc teacher in this process": ["train", "--size", "8", "--teacher", "flat-mc:rollouts=1000000",
+                                               "--teacher-workers", "0", "--no-progress", "--no-tensorboard",
+                                               "--threads", "1"],
 }
 
 
@@ -968,7 +981,7 @@ STOP_CPU_S = 3.0
 @pytest.mark.parametrize("name", list(LONG_COMMANDS))
 def test_ctrl_c_stops_a_long_command_at_once(name, tmp_path):
     argv = list(LONG_COMMANDS[name])
-    if argv[0] == "train":
+    if argv[0] in ("train", "league"):
         argv += ["--out", str(tmp_path / "run")]
     proc = subprocess.Popen([sys.executable, "-m", "atlatl_marl", *argv], stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True, cwd=tmp_path,

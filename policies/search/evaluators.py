@@ -26,9 +26,9 @@ import numpy as np
 
 from atlatl_marl.engine.compile import kernel
 from atlatl_marl.engine.game import GameState
-from atlatl_marl.engine.rules import CLOCK_ON_MOVE, draw_integer
+from atlatl_marl.engine.rules import CLOCK_FACTION, CLOCK_ON_MOVE, DID_ILLEGAL, apply_decision, draw_integer
 
-from ..builtin import play_loop
+from ..builtin import play_loop, policy_decision
 from ..kinds import UNIFORM_ROLLOUT
 from .actions import (apply_faction_action, apply_with_near, draw_with_near, faction_actions, moves_from_scratch,
                       new_moves)
@@ -87,6 +87,49 @@ def position_value(evaluator, static, work, rng, moves):
     return leaf_value(evaluator, static, work, rng, moves)
 
 
+@kernel(allocates=False)
+def leaf_start(evaluator):
+    """Ready the compiled evaluator for a play-out that :func:`leaf_steps` plays in parts (as
+    ``play_out`` readies it: the rollout policy's turn memory forgotten)."""
+    evaluator.memory[:] = -1
+
+
+@kernel(allocates=False)
+def leaf_steps(evaluator, static, work, rng, moves, budget):
+    """At most ``budget`` decisions more of the play-out :func:`leaf_value` plays from the work
+    position (its bitboards in ``moves`` up to date when it began, :func:`leaf_start` called then):
+    ``(done, blue's score when done, decisions taken)``. A play-out played in parts of any sizes
+    makes the decisions and the draws, in the same order, that one ``leaf_value`` call makes."""
+    clock = work.clock
+    steps = 0
+    if moves.fast and evaluator.rollout == UNIFORM_ROLLOUT:  # uniform_play_out's loop
+        while clock[CLOCK_ON_MOVE] >= 0:  # draw_with_near's -1: the game is over
+            if steps >= budget:
+                return False, 0.0, steps
+            code = draw_with_near(static, work, rng, moves.tables, moves.near)
+            apply_with_near(code, static, work, moves.tables, moves.near, moves.scratch)
+            steps += 1
+        return True, work.score[0], steps
+    if evaluator.rollout == UNIFORM_ROLLOUT:  # play_out's loop
+        while clock[CLOCK_ON_MOVE] >= 0:
+            if steps >= budget:
+                return False, 0.0, steps
+            n = faction_actions(static, work, moves.codes, moves.mask, moves.scratch)
+            apply_faction_action(moves.codes[draw_integer(rng, 0, n)], static, work, moves.scratch)
+            steps += 1
+        return True, work.score[0], steps
+    memory = evaluator.memory
+    while clock[CLOCK_ON_MOVE] >= 0:  # builtin.play_loop's, both sides the rollout policy
+        if steps >= budget:
+            return False, 0.0, steps
+        faction = clock[CLOCK_FACTION]
+        action = policy_decision(evaluator.rollout, static, work, rng, memory[faction], moves.mask, moves.scratch)
+        steps += 1
+        if apply_decision(action, static, work, moves.scratch)[0] == DID_ILLEGAL:
+            break
+    return True, work.score[0], steps
+
+
 # -- Python evaluators ----------------------------------------------------------------------------
 
 class Leaf(NamedTuple):
@@ -143,5 +186,6 @@ class PlayOutEvaluator:
         return values, None
 
 
-__all__ = ["Evaluator", "Leaf", "PlayOut", "PlayOutEvaluator", "leaf_value", "make_evaluator", "new_play_out",
+__all__ = ["Evaluator", "Leaf", "PlayOut", "PlayOutEvaluator", "leaf_start", "leaf_steps", "leaf_value",
+           "make_evaluator", "new_play_out",
            "play_out", "position_value", "register_evaluator", "uniform_play_out"]

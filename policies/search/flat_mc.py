@@ -14,9 +14,11 @@ from atlatl_marl.engine.random_stream import GeneratorStream, as_stream
 from atlatl_marl.engine.rules import BLUE, CLOCK_FACTION, apply_decision, legal_action_mask
 from atlatl_marl.engine.state import copy_dynamic
 
+from ..kinds import UNIFORM_ROLLOUT
 from ..registry import MAX_ROLLOUTS
-from .evaluators import position_value
-from .policy import SearchPolicy, check_count
+from .actions import moves_from_scratch
+from .evaluators import leaf_start, leaf_steps, position_value
+from .policy import CANDIDATE, CANDIDATES, DONE, PLAYING, STEPS, SearchPolicy, check_count
 from .room import FLAT_MC_ROOM, new_opponent_room
 
 
@@ -62,6 +64,92 @@ def flat_mc_decision_on_stream(static, root, work, stream, rollouts, evaluator, 
     return flat_mc_decision(static, root, work, as_stream(stream), rollouts, evaluator, candidates, values, moves)
 
 
+@kernel(allocates=False)
+def flat_mc_begin(static, root, candidates, values, moves, progress):
+    """Ready ``flat_mc_steps`` for a decision from ``root``: its legal actions listed in
+    ``candidates`` and counted in ``progress[CANDIDATES]``, ``values`` as ``flat_mc_decision``
+    leaves them before any play-out, the rest of ``progress`` zero. Returns the count."""
+    mask = moves.mask
+    legal_action_mask(static, root, mask, moves.scratch)
+    n = 0
+    for a in range(mask.shape[0]):
+        values[a] = -math.inf
+        if mask[a]:
+            candidates[n] = a
+            n += 1
+    if n == 1:
+        values[candidates[0]] = 0.0
+    progress[:] = 0
+    progress[CANDIDATES] = n
+    return n
+
+
+@kernel(allocates=False)
+def flat_mc_steps(static, root, work, rng, rollouts, evaluator, candidates, values, moves, progress, budget):
+    """``flat_mc_decision``'s play-outs in parts: go on with the decision ``flat_mc_begin``
+    readied for at most ``budget`` steps (a play-out's start, or one of its decisions); True
+    once every candidate's mean is in ``values``. ``progress``: the candidate being scored, the
+    play-outs of it finished, whether one is under way, the steps run; its running total is kept
+    in its ``values`` entry. Run in parts of any sizes, it draws and sums as one
+    ``flat_mc_decision`` call does."""
+    n = progress[CANDIDATES]
+    if n == 1:
+        return True
+    side = 1.0 if root.clock[CLOCK_FACTION] == BLUE else -1.0
+    steps = 0
+    finished = True
+    while progress[CANDIDATE] < n:
+        a = candidates[progress[CANDIDATE]]
+        if progress[PLAYING] == 0:
+            if steps >= budget:
+                finished = False
+                break
+            if progress[DONE] == 0:
+                values[a] = 0.0
+            copy_dynamic(work, root)
+            apply_decision(a, static, work, moves.scratch)
+            if moves.fast and evaluator.rollout == UNIFORM_ROLLOUT:  # position_value's bitboards
+                moves_from_scratch(static, work, moves)
+            leaf_start(evaluator)
+            progress[PLAYING] = 1
+            steps += 1
+        done, value, used = leaf_steps(evaluator, static, work, rng, moves, budget - steps)
+        steps += used
+        if not done:
+            finished = False
+            break
+        values[a] += value
+        progress[PLAYING] = 0
+        progress[DONE] += 1
+        if progress[DONE] == rollouts:
+            values[a] = side * values[a] / rollouts
+            progress[DONE] = 0
+            progress[CANDIDATE] += 1
+    progress[STEPS] += steps
+    return finished
+
+
+@kernel(allocates=False)
+def flat_mc_steps_on_stream(static, root, work, stream, rollouts, evaluator, candidates, values, moves, progress,
+                            budget):
+    """``flat_mc_steps`` drawing from the generator state ``stream`` (see ``GeneratorStream``)."""
+    return flat_mc_steps(static, root, work, as_stream(stream), rollouts, evaluator, candidates, values, moves,
+                         progress, budget)
+
+
+@kernel(allocates=False)
+def flat_mc_choice(candidates, values, n):
+    """``flat_mc_decision``'s choice once ``flat_mc_steps`` is done: the first of the ``n``
+    candidates with the best mean."""
+    best_action = candidates[0]
+    best = -math.inf
+    for k in range(n):
+        if values[candidates[k]] > best:
+            best = values[candidates[k]]
+            best_action = candidates[k]
+    return best_action
+
+
 class FlatMonteCarlo(SearchPolicy):
     """``flat-mc:rollouts=K,rollout=NAME``: K play-outs of each legal action, the best mean."""
 
@@ -88,20 +176,27 @@ class FlatMonteCarlo(SearchPolicy):
         """The decision and each action's mean play-out score for the faction on move (-inf:
         illegal), the array being the policy's own, overwritten by the next decision."""
         space = self._workspace(state)
-        rest = (self.rollouts, space.play_out, space.candidates, space.values, space.moves)
+        static, root, candidates, values, moves = state.game.static, state.dynamic, space.candidates, space.values, \
+            space.moves
         # state.run: the compiled code without numba's dispatch on the named tuples, per call
-        if GeneratorStream.usable(self.rng):
+        n = state.run(flat_mc_begin, static, root, candidates, values, moves, space.progress)
+        if n > 1:  # the play-outs, in calls of a few milliseconds' work (SearchPolicy.run_in_chunks)
+            on_stream = GeneratorStream.usable(self.rng)
+            step = flat_mc_steps_on_stream if on_stream else flat_mc_steps
+            rng = space.stream.take(self.rng) if on_stream else self.rng
+            rollouts, play_out, work, progress = self.rollouts, space.play_out, space.work, space.progress
             try:
-                action, played = state.run(flat_mc_decision_on_stream, state.game.static, state.dynamic, space.work,
-                                           space.stream.take(self.rng), *rest)
+                self.run_in_chunks(space, lambda budget: state.run(step, static, root, work, rng, rollouts, play_out,
+                                                                   candidates, values, moves, progress, budget))
             finally:
-                space.stream.give_back(self.rng)
-        else:
-            action, played = state.run(flat_mc_decision, state.game.static, state.dynamic, space.work, self.rng,
-                                       *rest)
+                if on_stream:
+                    space.stream.give_back(self.rng)
+                self.steps_run += int(progress[STEPS])
+        action = state.run(flat_mc_choice, candidates, values, n)
         self.searches += 1
-        self.rollouts_run += int(played)
-        return int(action), space.values
+        self.rollouts_run += n * self.rollouts if n > 1 else 0
+        return int(action), values
 
 
-__all__ = ["FlatMonteCarlo", "flat_mc_decision", "flat_mc_decision_on_stream"]
+__all__ = ["FlatMonteCarlo", "flat_mc_begin", "flat_mc_choice", "flat_mc_decision", "flat_mc_decision_on_stream",
+           "flat_mc_steps", "flat_mc_steps_on_stream"]

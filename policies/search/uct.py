@@ -26,11 +26,15 @@ from atlatl_marl.engine.state import copy_dynamic
 
 from ..registry import DEFAULT_NODES, MAX_MS, MAX_NODES, MAX_ROLLOUTS
 from .actions import faction_actions, moves_at_root, moves_from_root, moves_list, new_moves
-from .evaluators import Evaluator, Leaf, leaf_value, make_evaluator
+from .evaluators import Evaluator, Leaf, leaf_start, leaf_steps, leaf_value, make_evaluator
 from .plans import REPLAN, new_plans, plan_store, planned_action
-from .policy import SearchPolicy, check_count
+from .policy import DONE, LEAF, STEPS, SearchPolicy, check_count
 from .room import MCTS_ROOM, new_opponent_room
 from .tree import LINE_ROOM, backup, best_line, expand, merit_of, new_tree, select, tree_start
+
+#: The passes an ``ms=`` search asks ``uct_steps`` for: more than any clock allows.
+UNBOUNDED = 2**62
+
 
 def merit_constant(game) -> float:
     """``merit_of`` a game's first position."""
@@ -54,6 +58,41 @@ def uct_iterations(static, root, work, rng, tree, iterations, c, evaluator, move
         node = select(static, work, rng, tree, c, None, moves)
         backup(tree, node, leaf_value(evaluator, static, work, rng, moves))
     return iterations
+
+
+@kernel(allocates=False)
+def uct_steps(static, root, work, rng, tree, iterations, c, evaluator, moves, progress, budget):
+    """``uct_iterations`` in parts: go on with the search ``progress`` describes (int64:
+    ``progress[DONE]`` passes finished, ``progress[LEAF]`` the leaf whose play-out is under way or
+    -1, ``progress[STEPS]`` the steps run) for at most ``budget`` steps (a selection, or one
+    decision of a play-out), until ``iterations`` passes are finished; True when they are.
+    Started with ``progress`` ``(0, -1, 0)``, a search run in parts of any sizes draws, and grows
+    the tree, as one ``uct_iterations(iterations)`` call does."""
+    steps = 0
+    while True:
+        if progress[LEAF] < 0:
+            if progress[DONE] >= iterations or steps >= budget:
+                break
+            copy_dynamic(work, root)
+            moves_from_root(moves)
+            progress[LEAF] = select(static, work, rng, tree, c, None, moves)
+            leaf_start(evaluator)
+            steps += 1
+        done, value, used = leaf_steps(evaluator, static, work, rng, moves, budget - steps)
+        steps += used
+        if not done:
+            break
+        backup(tree, progress[LEAF], value)
+        progress[DONE] += 1
+        progress[LEAF] = -1
+    progress[STEPS] += steps
+    return progress[LEAF] < 0 and progress[DONE] >= iterations
+
+
+@kernel(allocates=False)
+def uct_steps_on_stream(static, root, work, stream, tree, iterations, c, evaluator, moves, progress, budget):
+    """``uct_steps`` drawing from the generator state ``stream`` (see ``GeneratorStream``)."""
+    return uct_steps(static, root, work, as_stream(stream), tree, iterations, c, evaluator, moves, progress, budget)
 
 
 @kernel(allocates=False)
@@ -158,12 +197,13 @@ class UCTSearch(SearchPolicy):
         return self._constants[key]
 
     def _run(self, iterate) -> None:
-        """Call ``iterate(count)`` for the rollout budget, or in growing chunks until ``ms`` is up."""
+        """The Python driver: call ``iterate(count)`` for the rollout budget, or in growing chunks
+        (from one round) until ``ms`` is up."""
         if self.ms is None:
             self.rollouts_run += iterate(self.rollouts)
             return
         deadline = time.perf_counter() + self.ms / 1000.0
-        chunk = 8
+        chunk = 1
         while True:
             started = time.perf_counter()
             self.rollouts_run += iterate(chunk)
@@ -186,17 +226,25 @@ class UCTSearch(SearchPolicy):
             lockstep = [TreeSearch(state, tree, self.rng, c, space.moves)]
             self._run(lambda count: search_in_lockstep(lockstep, self.evaluator, count))
         else:
+            # the compiled driver, in calls of a few milliseconds' work each (SearchPolicy.run_in_chunks):
+            # Ctrl-C and the clock are seen between them, and a rollout budget grows the same tree
+            deadline = None if self.ms is None else time.perf_counter() + self.ms / 1000.0
+            iterations = self.rollouts if self.ms is None else UNBOUNDED
             # state.run: the compiled code without numba's dispatch on the named tuples, per call
             state.run(uct_start, static, root, tree, space.moves)
+            progress = space.fresh_progress()
             on_stream = GeneratorStream.usable(self.rng)
-            iterate = uct_iterations_on_stream if on_stream else uct_iterations
+            step = uct_steps_on_stream if on_stream else uct_steps
             rng = space.stream.take(self.rng) if on_stream else self.rng
+            work, play_out, moves = space.work, space.play_out, space.moves
             try:
-                self._run(lambda count: state.run(iterate, static, root, space.work, rng, tree, count, c,
-                                                  space.play_out, space.moves))
+                self.run_in_chunks(space, lambda budget: state.run(step, static, root, work, rng, tree, iterations, c,
+                                                                   play_out, moves, progress, budget), deadline)
             finally:
                 if on_stream:
                     space.stream.give_back(self.rng)
+                self.rollouts_run += int(progress[DONE])
+                self.steps_run += int(progress[STEPS])
         self.searches += 1
         side = 1.0 if state.faction_on_move == BLUE else -1.0
         return [int(a) for a in self._line[:best_line(tree, side, self._line)]]
@@ -219,4 +267,4 @@ class UCTSearch(SearchPolicy):
 
 
 __all__ = ["TreeSearch", "UCTSearch", "merit_constant", "search_in_lockstep",
-           "uct_iterations", "uct_iterations_on_stream", "uct_start"]
+           "uct_iterations", "uct_iterations_on_stream", "uct_start", "uct_steps", "uct_steps_on_stream"]
