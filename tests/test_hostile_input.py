@@ -951,6 +951,9 @@ LONG_COMMANDS = {
     "train, flat-mc teacher in this process": ["train", "--size", "8", "--teacher", "flat-mc:rollouts=1000000",
                                                "--teacher-workers", "0", "--no-progress", "--no-tensorboard",
                                                "--threads", "1"],
+    "train, flat-mc teacher in a worker": ["train", "--size", "8", "--teacher", "flat-mc:rollouts=1000000",
+                                           "--teacher-workers", "1", "--no-progress", "--no-tensorboard",
+                                           "--threads", "1"],
 }
 
 

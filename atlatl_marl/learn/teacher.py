@@ -30,7 +30,6 @@ from __future__ import annotations
 import copy
 import os
 import time
-from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Callable, NamedTuple
 
@@ -329,27 +328,30 @@ def _worker_setup(parent: int) -> None:
 
 
 class Collector:
-    """The collection workers of a run: ``submit`` a round, get a future of its labels."""
+    """The collection workers of a run: ``submit`` a round, get a function that waits for its
+    labels. A pool of spawned processes, which :meth:`close` terminates: a worker caught in a
+    task by Ctrl-C would otherwise go on to the next one queued, and the run would wait for it."""
 
     def __init__(self, workers: int):
         import multiprocessing
 
         self.workers = workers
-        self.pool = None if workers == 0 else ProcessPoolExecutor(
-            workers, mp_context=multiprocessing.get_context("spawn"), initializer=_worker_setup,
-            initargs=(os.getpid(),))
+        self.pool = None if workers == 0 else multiprocessing.get_context("spawn").Pool(
+            workers, initializer=_worker_setup, initargs=(os.getpid(),))
 
     def submit(self, tasks: list[LabelTask]) -> Callable[[], tuple[Labels, float]]:
         """Start the tasks; the returned function waits for them and gives their labels, joined in
         order, and the seconds the workers spent on them (all of them together)."""
         if self.pool is None:  # in this process, when called
             return lambda: _join([timed_label_games(t) for t in tasks])
-        futures: list[Future] = [self.pool.submit(timed_label_games, t) for t in tasks]
-        return lambda: _join([f.result() for f in futures])
+        pending = [self.pool.apply_async(timed_label_games, (t,)) for t in tasks]
+        return lambda: _join([p.get() for p in pending])
 
     def close(self) -> None:
+        """Stop the workers at once: what they still hold is a round the run no longer needs."""
         if self.pool is not None:
-            self.pool.shutdown(wait=False, cancel_futures=True)
+            self.pool.terminate()
+            self.pool.join()
 
 
 def timed_label_games(task: LabelTask) -> tuple[Labels, float]:
