@@ -334,7 +334,7 @@ def _register_builtins() -> None:
     register("best-response", "policies.search.exact:BestResponse", options=BEST_RESPONSE_OPTIONS,
              summary="the exact solver's optimal move: the best response to a built-in rule (its fire-target "
                      "draws averaged), or minimax play (opponent=optimal); small boards")
-    register("az", "atlatl_marl.learn.network_evaluator:make_az_policy", options=AZ_OPTIONS, batched=True,
+    register("az", "atlatl_marl.learn.model_policy:make_az_policy", options=AZ_OPTIONS, batched=True,
              summary="a network-guided search: PUCT over the env's decisions with a model's priors, each leaf "
                      "valued by its value head and/or play-outs; the searches of many games run in lockstep, "
                      "one forward pass for all their leaves (docs/search.md)")

@@ -182,3 +182,16 @@ def test_a_league_cell_records_the_model_an_az_spec_or_a_named_model_plays():
         assert model_file_of(spec) == path
         assert _model_digest(spec) == file_digest(path)
     assert model_file_of("flat-mc:rollouts=2") is None and _model_digest("pass-agg") is None
+
+
+def test_the_az_spec_is_the_single_agent_envs_opponent():
+    from atlatl_marl.envs.single_agent import SingleAgentEnv
+
+    env = SingleAgentEnv(size=3, opponent="az:model=best-L3,sims=4,rollouts=1", observation="local")
+    _, info = env.reset(seed=1)
+    done, steps = False, 0
+    while not done:
+        _, _, terminated, truncated, info = env.step(int(np.flatnonzero(info["action_mask"])[0]))
+        done, steps = terminated or truncated, steps + 1
+        assert steps < 5000
+    assert env.game_state.is_terminal()

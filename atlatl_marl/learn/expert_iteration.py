@@ -30,26 +30,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from atlatl_marl.learn import teacher
+from atlatl_marl.learn.network_evaluator import guided_options
 from atlatl_marl.learn.algorithms import Algorithm, register_algorithm
 from atlatl_marl.settings import SettingError, setting
 
 EXPERT_ITERATION = "expert-iteration"
 SELF_GUIDED = teacher.SELF_GUIDED
 DEFAULT_GUIDED_SEARCH = "sims=16,rollouts=4"
-
-
-def guided_options(text: str) -> dict:
-    """The ``az`` options of ``--guided-search`` (every one but ``model``), with their defaults;
-    ValueError in one line."""
-    from policies.registry import AZ_OPTIONS, parse_options
-
-    declared = tuple(o for o in AZ_OPTIONS if o.name != "model")
-    values, _ = parse_options("--guided-search", declared, text)
-    if values["mix"] is None:
-        values["mix"] = 1.0 if values["rollouts"] else 0.0
-    if values["mix"] > 0 and not values["rollouts"]:
-        raise ValueError("--guided-search: mix > 0 is the play-outs' share of a leaf's value: it needs rollouts >= 1")
-    return values
 
 
 #: The value head's hidden layers (on the extractor's features, beside the policy's head).
@@ -78,25 +65,13 @@ class ExpertIterationSettings:
         if config.algo != EXPERT_ITERATION:
             return
         try:
-            options = guided_options(config.guided_search)
+            options = guided_options(config.guided_search, "--guided-search")
         except ValueError as e:
             reason = str(e)
             raise SettingError(lambda n: reason) from None
         if options["mix"] < 1.0 and config.value_weight == 0:
             raise SettingError(lambda n: f"{n('guided_search', config.guided_search)} values the leaves by the value "
                                          f"head, which {n('value_weight', 0)} does not fit")
-
-
-def guided_teacher(network_config: dict, net, spec: str, seed: int = 0):
-    """The teacher of a guided round: the network ``net`` (its model-file config
-    ``network_config``) guiding the search ``spec`` (:data:`SELF_GUIDED` and the options), its
-    searches seeded by ``seed`` and each position."""
-    from atlatl_marl.learn.network_evaluator import NetworkEvaluator
-    from policies.search.guided import GuidedSearch
-
-    options = guided_options(spec[len(SELF_GUIDED):])
-    evaluator = NetworkEvaluator(net, network_config, options.pop("temperature"))
-    return GuidedSearch(evaluator, name="az:model=self," + spec[len(SELF_GUIDED):], seed=seed, **options)
 
 
 def build(config, env, device: str, tensorboard: str | None = None):
@@ -152,5 +127,4 @@ register_algorithm(Algorithm(EXPERT_ITERATION, "expert iteration: the network's 
                              summary=summary, masked=True, in_sweeps=False))
 
 
-__all__ = ["DEFAULT_GUIDED_SEARCH", "EXPERT_ITERATION", "ExpertIterationSettings", "SELF_GUIDED", "guided_options",
-           "guided_teacher"]
+__all__ = ["DEFAULT_GUIDED_SEARCH", "EXPERT_ITERATION", "ExpertIterationSettings", "SELF_GUIDED", "VALUE_HIDDEN"]

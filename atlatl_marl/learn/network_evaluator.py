@@ -11,8 +11,9 @@ trained to see it), runs one forward pass for all of them, and gives
   of the game adds, from the side on move, times the file's ``value_scale``; NaN without one
   (the search then needs play-outs, ``rollouts=``).
 
-:func:`make_az_policy` is the factory of the ``az`` spec: ``az:model=PATH`` (a model file or a
-committed model's name, ``best-L5``).
+:func:`guided_search` builds the search over a network in memory (expert iteration's workers);
+the ``az`` spec's factory, ``az:model=PATH`` for a model file or a committed model's name, is
+:func:`atlatl_marl.learn.model_policy.make_az_policy`.
 """
 
 from __future__ import annotations
@@ -85,31 +86,28 @@ class NetworkEvaluator:
         return values, priors
 
 
-def make_az_policy(seed=None, model: str | None = None, sims: int = 32, rollouts: int = 0, mix: float | None = None,
-                   c: float = 1.25, temperature: float = 1.0, rollout: str = "pass-agg"):
-    """The ``az`` spec's policy: :class:`policies.search.guided.GuidedSearch` over a model's
-    :class:`NetworkEvaluator`; the model is loaded once a process (``model_policy``)."""
-    import torch
+def guided_options(text: str, label: str = "az") -> dict:
+    """The ``az`` options in ``text`` (every one but ``model``), with their defaults and ``mix``
+    filled in; ValueError in one line."""
+    from policies.registry import AZ_OPTIONS, parse_options
 
-    from atlatl_marl.learn.model_file import ModelError
-    from atlatl_marl.learn.model_policy import _loaded
-    from atlatl_marl.learn.zoo import resolve_model_name
+    declared = tuple(o for o in AZ_OPTIONS if o.name != "model")
+    values, _ = parse_options(label, declared, text)
+    if values["mix"] is None:
+        values["mix"] = 1.0 if values["rollouts"] else 0.0
+    if values["mix"] > 0 and not values["rollouts"]:
+        raise ValueError(f"{label}: mix > 0 is the play-outs' share of a leaf's value: it needs rollouts >= 1")
+    return values
+
+
+def guided_search(net, config: dict, options: str, seed=None, name: str | None = None):
+    """:class:`policies.search.guided.GuidedSearch` over ``net`` (a network and its model-file
+    ``config``) with the ``az`` options in ``options``."""
     from policies.search.guided import GuidedSearch
 
-    if not model:
-        raise ValueError("az needs a model: az:model=PATH (a model file, or a committed model's name such as best-L5)")
-    torch.set_num_threads(1)
-    net, config = _loaded(resolve_model_name(model), "cpu")
-    evaluator = NetworkEvaluator(net, config, temperature)
-    if evaluator.value_scale is None and not rollouts:
-        raise ModelError(f"az: {model} has no value head: give the search play-outs, rollouts=N (N >= 1)")
-    shown = [f"model={model}", f"sims={sims}", f"rollouts={rollouts}"]
-    shown += [] if mix is None else [f"mix={mix:g}"]
-    shown += [] if c == 1.25 else [f"c={c:g}"]
-    shown += [] if temperature == 1.0 else [f"temperature={temperature:g}"]
-    shown += [] if rollout == "pass-agg" else [f"rollout={rollout}"]
-    return GuidedSearch(evaluator, sims=sims, rollouts=rollouts, mix=mix, c=c, rollout=rollout, seed=seed,
-                        name="az:" + ",".join(shown))
+    values = guided_options(options)
+    evaluator = NetworkEvaluator(net, config, values.pop("temperature"))
+    return GuidedSearch(evaluator, seed=seed, name=name or "az:" + options, **values)
 
 
-__all__ = ["NetworkEvaluator", "make_az_policy", "value_head_of"]
+__all__ = ["NetworkEvaluator", "guided_options", "guided_search", "value_head_of"]

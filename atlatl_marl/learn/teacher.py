@@ -228,9 +228,10 @@ def label_games(task: LabelTask) -> Labels:
         net.load_state_dict({k: torch.as_tensor(v) for k, v in task.weights.items()})
         net.eval()
     if task.teacher.startswith(SELF_GUIDED):  # expert iteration: the network's own search, one for all games
-        from atlatl_marl.learn.expert_iteration import guided_teacher
+        from atlatl_marl.learn.network_evaluator import guided_search
 
-        shared = guided_teacher(task.network, net, task.teacher, seed=task.seed)
+        options = task.teacher[len(SELF_GUIDED):]
+        shared = guided_search(net, task.network, options, seed=task.seed, name="az:model=self," + options)
         teachers = [shared] * GAMES_AT_ONCE
     else:
         shared = None
