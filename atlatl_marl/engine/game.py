@@ -15,11 +15,10 @@ import numpy as np
 
 from atlatl_marl.engine.compile import entry_point, type_key
 from atlatl_marl.engine.hexgrid import HexGrid
-from atlatl_marl.engine.rules import (BLUE, CLOCK_FACTION, CLOCK_ON_MOVE, CLOCK_PHASES, DAMAGE_SCALE,
-                                      DID_ILLEGAL, EVENT_KINDS, FIREPOWER, INFANTRY, NUM_ACTIONS_RING1,
-                                      NUM_ACTIONS_RING2, TERRAIN_DAMAGE, URBAN, action_towards, apply_decision,
-                                      can_act, city_points, faction_strength, fire_targets, legal_action_mask,
-                                      move_targets, new_scratch)
+from atlatl_marl.engine.rules import (BLUE, CLOCK_FACTION, CLOCK_ON_MOVE, CLOCK_PHASES, DID_ILLEGAL, EVENT_KINDS,
+                                      INFANTRY, LARGEST_HIT_PER_STRENGTH, NUM_ACTIONS_RING1, NUM_ACTIONS_RING2, URBAN,
+                                      action_towards, apply_decision, can_act, city_points, faction_strength,
+                                      fire_targets, legal_action_mask, move_targets, new_scratch, score_change_range)
 from atlatl_marl.engine.state import GameDynamic, game_static, new_dynamic, start_dynamic
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -46,25 +45,7 @@ class Event:
 def largest_hit(shooter_strength: float) -> float:
     """An upper bound on the damage one shot of a unit of ``shooter_strength`` can do, over every
     unit type and terrain (the rules' firepower and terrain tables at their largest)."""
-    return float(shooter_strength) * float(FIREPOWER.max()) * float(TERRAIN_DAMAGE.max()) * DAMAGE_SCALE
-
-
-def score_change_range(blue_strength: float, red_strength: float, largest_shot: float, blue_units: int,
-                       red_units: int, loss_penalty: float, city_score: float, phase_ends: int) -> tuple[float, float]:
-    """Bounds ``(lowest, highest)`` on how much blue's score can still change.
-
-    From the scoring rules: damage scored on a unit is at most its strength plus one shot (a shot
-    larger than what is left of a unit is scored in full), damage on red adds to blue's score,
-    damage on blue adds ``loss_penalty`` times itself, and each phase end moves the score by at
-    most ``|city_score|`` (the city points summed over the cities). ``*_strength`` are a
-    faction's total strength, ``*_units`` its unit count.
-    """
-    blue_reach = blue_strength + blue_units * largest_shot
-    red_reach = red_strength + red_units * largest_shot
-    cities = abs(city_score) * phase_ends
-    lowest = min(0.0, loss_penalty) * blue_reach - cities
-    highest = red_reach + max(0.0, loss_penalty) * blue_reach + cities
-    return lowest, highest
+    return float(shooter_strength) * LARGEST_HIT_PER_STRENGTH
 
 
 def score_limit(strengths, loss_penalty: float, city_score: float, max_phases: int) -> float:

@@ -88,6 +88,9 @@ TERRAIN_DAMAGE = np.array([
 ])
 
 DAMAGE_SCALE = 0.5
+#: An upper bound on one shot's damage per point of the shooter's strength: the firepower and
+#: terrain tables at their largest.
+LARGEST_HIT_PER_STRENGTH = float(FIREPOWER.max()) * float(TERRAIN_DAMAGE.max()) * DAMAGE_SCALE
 FULL_STRENGTH = 100.0
 #: A unit whose strength drops strictly below this becomes ineffective and leaves the map.
 INEFFECTIVE_BELOW = 50.0
@@ -110,6 +113,25 @@ EVENT_KINDS = {DID_SKIP: "skip", DID_MOVE: "move", DID_FIRE: "fire"}
 
 
 # --- Kernels: the rules as functions over arrays ------------------------------------------
+
+@kernel(allocates=False)
+def score_change_range(blue_strength, red_strength, largest_shot, blue_units, red_units, loss_penalty, city_score,
+                       phase_ends):
+    """Bounds ``(lowest, highest)`` on how much blue's score can still change.
+
+    From the scoring rules: damage scored on a unit is at most its strength plus one shot (a shot
+    larger than what is left of a unit is scored in full), damage on red adds to blue's score,
+    damage on blue adds ``loss_penalty`` times itself, and each phase end moves the score by at
+    most ``|city_score|`` (the city points summed over the cities). ``*_strength`` are a
+    faction's total strength, ``*_units`` its unit count.
+    """
+    blue_reach = blue_strength + blue_units * largest_shot
+    red_reach = red_strength + red_units * largest_shot
+    cities = abs(city_score) * phase_ends
+    lowest = min(0.0, loss_penalty) * blue_reach - cities
+    highest = red_reach + max(0.0, loss_penalty) * blue_reach + cities
+    return lowest, highest
+
 
 @kernel(allocates=False)
 def move_targets(origin, unit_type, terrain, neighbours, occupant, out, totals):

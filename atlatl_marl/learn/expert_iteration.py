@@ -49,13 +49,13 @@ class ExpertIterationSettings:
 
     TITLE = "expert iteration (the network's own search teaches)"
 
-    value_weight: float = setting("--value-weight", default=1.0, minimum=0.0, maximum=1000.0, sweep=True,
+    value_weight: float = setting("--value-weight", default=1.0, minimum=0.0, maximum=1000.0,
                                   hyperparameter=True,
                                   help="the value head's share of the loss (mean squared error onto the "
                                        "teacher's value of its best action less the score so far, in units of "
                                        "the first round's spread); 0: the head is not fitted")
 
-    guided_search: str = setting("--guided-search", default=DEFAULT_GUIDED_SEARCH, sweep=True, metavar="OPTIONS",
+    guided_search: str = setting("--guided-search", default=DEFAULT_GUIDED_SEARCH, metavar="OPTIONS",
                                  hyperparameter=True,
                                  help="the az search the network guides from round 3 on: its options, "
                                       "as in az:... without model= (sims=N,rollouts=R,c=C,temperature=T)")

@@ -61,8 +61,8 @@ import numpy as np
 
 from atlatl_marl.engine.compile import kernel
 from atlatl_marl.engine.game import GameState
-from atlatl_marl.engine.rules import (BLUE, CLOCK_FACTION, CLOCK_ON_MOVE, CLOCK_PHASES, DAMAGE_SCALE, FIREPOWER,
-                                      SKIP, TERRAIN_DAMAGE, action_towards, apply_decision, fire_targets)
+from atlatl_marl.engine.rules import (BLUE, CLOCK_FACTION, CLOCK_ON_MOVE, CLOCK_PHASES, LARGEST_HIT_PER_STRENGTH,
+                                      SKIP, action_towards, apply_decision, fire_targets, score_change_range)
 from atlatl_marl.engine.state import GameDynamic, copy_dynamic
 
 from ..base import SeededPolicy
@@ -89,7 +89,6 @@ _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
 _S30, _S27, _S31 = np.uint64(30), np.uint64(27), np.uint64(31)
 _ONE = np.uint64(1)
-_LARGEST_HIT_PER_STRENGTH = float(FIREPOWER.max()) * float(TERRAIN_DAMAGE.max()) * DAMAGE_SCALE
 
 
 class _Watch(threading.Thread):
@@ -276,7 +275,7 @@ def _store(table, key, h, low, high):
 @kernel(allocates=False)
 def static_bounds(static, dynamic):
     """Bounds ``(low, high)`` on how much blue's score can still change from ``dynamic``, from the
-    scoring rules alone (``atlatl_marl.engine.game.score_change_range``'s rule)."""
+    scoring rules alone (the rules' ``score_change_range`` over the effective units)."""
     blue = 0.0
     red = 0.0
     strongest = 0.0
@@ -292,12 +291,9 @@ def static_bounds(static, dynamic):
             else:
                 red += s
                 n_red += 1
-    shot = strongest * _LARGEST_HIT_PER_STRENGTH
-    blue_reach = blue + n_blue * shot
-    red_reach = red + n_red * shot
-    cities = abs(static.city_score_each * static.city_hexes.shape[0]) * (static.max_phases - dynamic.clock[CLOCK_PHASES])
-    penalty = static.loss_penalty
-    return min(0.0, penalty) * blue_reach - cities, red_reach + max(0.0, penalty) * blue_reach + cities
+    city_score = static.city_score_each * static.city_hexes.shape[0]
+    return score_change_range(blue, red, strongest * LARGEST_HIT_PER_STRENGTH, n_blue, n_red, static.loss_penalty,
+                              city_score, static.max_phases - dynamic.clock[CLOCK_PHASES])
 
 
 @kernel(allocates=False)
