@@ -292,13 +292,14 @@ BEST_RESPONSE_OPTIONS = (
 AZ_OPTIONS = (
     Option("model", str, None, "the network that guides the search: a model file, or a committed model's name "
                                "(best-L5; `atlatl models`)"),
-    Option("sims", int, 32, "simulations a decision (each one leaf, one row of a batched forward pass)", 1,
+    Option("sims", int, 16, "simulations a decision (each one leaf, one row of a batched forward pass)", 1,
            100_000),
-    Option("rollouts", int, 0, "compiled play-outs from each leaf, their mean its value (0: the network's "
+    Option("rollouts", int, 4, "compiled play-outs from each leaf, their mean its value (0: the network's "
                                "value head alone)", 0, 10_000),
     Option("mix", float, None, "the play-outs' share of a leaf's value beside the value head's (default: 1 with "
                                "rollouts, else 0)", 0, 1),
-    Option("c", float, 1.25, "the PUCT constant, for values scaled to -1..1 by half the score range", 0, 1e6),
+    Option("c", float, 0.6, "the PUCT constant, for values scaled to -1..1 by half the score range (0.6 "
+                              "measured above 1.25 and 3 at L = 5, docs/search.md)", 0, 1e6),
     Option("temperature", float, 1.0, "the softmax temperature of the network's outputs as priors", 1e-3, 1e3),
     Option("rollout", str, "pass-agg", ROLLOUT_HELP, choices=tuple(ROLLOUT_KINDS)),
 )

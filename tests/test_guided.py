@@ -133,7 +133,8 @@ def test_the_az_spec_plays_a_committed_model_and_answers_in_batches():
     states = positions(3, size=3)
     assert len(policy.act_batch(states)) == 3
     with pytest.raises(ValueError, match="no value head"):
-        make_policy("az:model=best-L3,sims=4")
+        make_policy("az:model=best-L3,sims=4,rollouts=0")
+    assert make_policy("az:model=best-L3").name == "az:model=best-L3,sims=16,rollouts=4"
     with pytest.raises(ValueError, match="needs a model"):
         make_policy("az:sims=4,rollouts=1")
 

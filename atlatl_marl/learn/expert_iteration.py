@@ -36,7 +36,7 @@ from atlatl_marl.settings import SettingError, setting
 
 EXPERT_ITERATION = "expert-iteration"
 SELF_GUIDED = teacher.SELF_GUIDED
-DEFAULT_GUIDED_SEARCH = "sims=16,rollouts=4"
+DEFAULT_GUIDED_SEARCH = "sims=16,rollouts=4,c=0.6"
 
 
 #: The value head's hidden layers (on the extractor's features, beside the policy's head).

@@ -249,8 +249,8 @@ def make_model_policy(argument: str, seed=None) -> ModelPolicy:
     return ModelPolicy(resolve_model_name(argument), seed=seed, threads=1)
 
 
-def make_az_policy(seed=None, model: str | None = None, sims: int = 32, rollouts: int = 0, mix: float | None = None,
-                   c: float = 1.25, temperature: float = 1.0, rollout: str = "pass-agg"):
+def make_az_policy(seed=None, model: str | None = None, sims: int = 16, rollouts: int = 4, mix: float | None = None,
+                   c: float = 0.6, temperature: float = 1.0, rollout: str = "pass-agg"):
     """The ``az`` spec's policy: :class:`policies.search.guided.GuidedSearch` over a model's
     :class:`~atlatl_marl.learn.network_evaluator.NetworkEvaluator`; the model is loaded once a
     process."""
@@ -269,7 +269,7 @@ def make_az_policy(seed=None, model: str | None = None, sims: int = 32, rollouts
         raise ModelError(f"az: {model} has no value head: give the search play-outs, rollouts=N (N >= 1)")
     shown = [f"model={model}", f"sims={sims}", f"rollouts={rollouts}"]
     shown += [] if mix is None else [f"mix={mix:g}"]
-    shown += [] if c == 1.25 else [f"c={c:g}"]
+    shown += [] if c == 0.6 else [f"c={c:g}"]
     shown += [] if temperature == 1.0 else [f"temperature={temperature:g}"]
     shown += [] if rollout == "pass-agg" else [f"rollout={rollout}"]
     return GuidedSearch(evaluator, sims=sims, rollouts=rollouts, mix=mix, c=c, rollout=rollout, seed=seed,

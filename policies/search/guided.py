@@ -171,8 +171,8 @@ class GuidedSearch:
     """``az``: PUCT over the env's decisions with an evaluator's priors and values (see the
     module's docstring); ``act_batch`` searches many positions in lockstep."""
 
-    def __init__(self, evaluator: Evaluator, sims: int = 32, rollouts: int = 0, mix: float | None = None,
-                 c: float = 1.25, rollout: str = "pass-agg", seed=None, name: str | None = None):
+    def __init__(self, evaluator: Evaluator, sims: int = 16, rollouts: int = 4, mix: float | None = None,
+                 c: float = 0.6, rollout: str = "pass-agg", seed=None, name: str | None = None):
         self.evaluator = evaluator
         self.sims = check_count("sims", sims, 1, MAX_SIMULATIONS)
         self.rollouts = check_count("rollouts", rollouts, 0, MAX_LEAF_ROLLOUTS)
