@@ -292,8 +292,8 @@ BEST_RESPONSE_OPTIONS = (
 AZ_OPTIONS = (
     Option("model", str, None, "the network that guides the search: a model file, or a committed model's name "
                                "(best-L5; `atlatl models`)"),
-    Option("sims", int, 16, "simulations a decision (each one leaf, one row of a batched forward pass)", 1,
-           100_000),
+    Option("sims", int, 16, "simulations a decision (each one leaf, one row of a batched forward pass; a "
+                            "game's tree takes up to 64 bytes x actions x sims)", 1, 10_000),
     Option("rollouts", int, 4, "compiled play-outs from each leaf, their mean its value (0: the network's "
                                "value head alone)", 0, 10_000),
     Option("mix", float, None, "the play-outs' share of a leaf's value beside the value head's (default: 1 with "

@@ -196,3 +196,23 @@ def test_the_az_spec_is_the_single_agent_envs_opponent():
         done, steps = terminated or truncated, steps + 1
         assert steps < 5000
     assert env.game_state.is_terminal()
+
+
+def test_a_leafs_play_outs_in_several_calls_draw_what_one_call_draws():
+    """Play-outs run in calls of PLAY_OUTS_A_CALL (Ctrl-C is seen between them); the mean is that
+    of one call over the same stream."""
+    from policies.search import guided
+    from policies.search.guided import PLAY_OUTS_A_CALL
+
+    state = positions(1, size=5)[0]
+    many = search(sims=3, rollouts=3 * PLAY_OUTS_A_CALL + 5, seed=2).search_batch([state])[0]
+    original = guided.PLAY_OUTS_A_CALL
+    guided.PLAY_OUTS_A_CALL = 10**6
+    try:
+        once = search(sims=3, rollouts=3 * PLAY_OUTS_A_CALL + 5, seed=2).search_batch([state])[0]
+    finally:
+        guided.PLAY_OUTS_A_CALL = original
+    np.testing.assert_array_equal(many.visits, once.visits)
+    np.testing.assert_allclose(many.means, once.means, rtol=1e-12)
+    with pytest.raises(ValueError, match="sims must be"):
+        search(sims=guided.MAX_SIMULATIONS + 1)

@@ -40,9 +40,13 @@ from .actions import new_moves
 from .policy import check_count, check_rollout
 from .tree import backup, expand, merit_of, new_tree
 
-#: The most simulations a search may run, and the most play-outs a leaf.
-MAX_SIMULATIONS = 100_000
+#: The most simulations a search may run (its tree holds up to ``sims x actions`` nodes of about
+#: 64 bytes: 4.5 MB a game at 10,000 with 7 actions, and ``act_batch`` holds one tree a game), and
+#: the most play-outs a leaf.
+MAX_SIMULATIONS = 10_000
 MAX_LEAF_ROLLOUTS = 10_000
+#: Play-outs of one leaf run in calls of at most this many, so Ctrl-C is seen between them.
+PLAY_OUTS_A_CALL = 16
 
 
 @kernel(allocates=False)
@@ -256,8 +260,7 @@ class GuidedSearch:
                 value = float(estimates[j]) if estimates is not None else math.nan
                 if self.rollouts:
                     sp = s.space
-                    played = s.root.run(mean_play_out_on_stream, sp.play_out, s.root.game.static, s.leaf.dynamic,
-                                        sp.work, s.stream, sp.moves, self.rollouts)
+                    played = self._play_outs(s)
                     self.rollouts_run += self.rollouts
                     value = played if self.mix == 1.0 else (1.0 - self.mix) * value + self.mix * played
                 if not math.isfinite(value):
@@ -268,6 +271,20 @@ class GuidedSearch:
         for s, (node, _), value in zip(searches, leaves, values):
             backup(s.tree, node, float(value))
         self.simulations_run += len(searches)
+
+    def _play_outs(self, s: _Search) -> float:
+        """The mean of ``rollouts`` play-outs from the leaf, in calls of :data:`PLAY_OUTS_A_CALL`
+        (the same draws as one call: each goes on with the search's stream)."""
+        sp, total, left = s.space, 0.0, self.rollouts
+        if left <= PLAY_OUTS_A_CALL:  # one call, its mean as it is
+            return s.root.run(mean_play_out_on_stream, sp.play_out, s.root.game.static, s.leaf.dynamic, sp.work,
+                              s.stream, sp.moves, left)
+        while left:
+            count = min(left, PLAY_OUTS_A_CALL)
+            total += count * s.root.run(mean_play_out_on_stream, sp.play_out, s.root.game.static, s.leaf.dynamic,
+                                        sp.work, s.stream, sp.moves, count)
+            left -= count
+        return total / self.rollouts
 
     def _result(self, s: _Search) -> RootResult:
         tree, actions = s.tree, s.root.game.num_actions
