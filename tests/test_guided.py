@@ -216,3 +216,12 @@ def test_a_leafs_play_outs_in_several_calls_draw_what_one_call_draws():
     np.testing.assert_allclose(many.means, once.means, rtol=1e-12)
     with pytest.raises(ValueError, match="sims must be"):
         search(sims=guided.MAX_SIMULATIONS + 1)
+
+
+@pytest.mark.parametrize("options, says", [("sims=10001", "sims must be an integer in 1..10,000"),
+                                           ("rollouts=10001", "rollouts must be an integer in 0..10,000"),
+                                           ("c=-1", "c must be"), ("mix=2", "mix must be"),
+                                           ("temperature=0", "temperature must be")])
+def test_the_az_specs_bounds_are_one_line(options, says):
+    with pytest.raises(ValueError, match=says):
+        make_policy(f"az:model=best-L3,{options}")
