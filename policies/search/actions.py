@@ -36,7 +36,7 @@ from atlatl_marl.engine.compile import kernel
 from atlatl_marl.engine.rules import (CLOCK_FACTION, CLOCK_ON_MOVE, CLOCK_PHASES, DID_FIRE, DID_ILLEGAL, DID_MOVE,
                                       FIRE_RANGE, IMPASSABLE, MOVE_COST, MOVEMENT_POINTS, NUM_ACTIONS_RING1,
                                       NUM_ACTIONS_RING2, advance, apply_decision, draw_integer, end_phase,
-                                      resolve_decision, unit_action_mask)
+                                      legal_action_mask, resolve_decision, unit_action_mask)
 
 #: The faction-level pass.
 PASS = 0
@@ -61,6 +61,19 @@ class Moves(NamedTuple):
     codes: np.ndarray  # int64 (units * num_actions + 1,): the listed codes
     mask: np.ndarray  # int8 (num_actions,)
     scratch: np.ndarray  # int64 (2, hexes)
+
+
+@kernel(allocates=False)
+def legal_codes(static, dynamic, mask, scratch, codes):
+    """The unit on move's legal actions (its env decisions, not faction-level codes) into
+    ``codes``, in increasing order; how many (0 when the game is over)."""
+    legal_action_mask(static, dynamic, mask, scratch)
+    n = 0
+    for a in range(mask.shape[0]):
+        if mask[a]:
+            codes[n] = a
+            n += 1
+    return n
 
 
 def new_tables(hexes: int) -> RolloutTables:
@@ -398,6 +411,6 @@ def moves_apply(code, static, dynamic, moves):
 
 
 __all__ = ["PASS", "Moves", "RolloutTables", "apply_faction_action", "apply_with_near", "codes_with_near",
-           "draw_with_near", "faction_actions", "fill_tables", "list_codes", "moves_apply", "moves_at_root",
+           "draw_with_near", "faction_actions", "fill_tables", "legal_codes", "list_codes", "moves_apply", "moves_at_root",
            "moves_from_root", "moves_from_scratch", "moves_list", "new_moves", "new_tables", "rollout_tables",
            "start_near"]

@@ -11,15 +11,27 @@ import numpy as np
 from atlatl_marl.engine.compile import kernel
 from atlatl_marl.engine.game import GameState
 from atlatl_marl.engine.random_stream import GeneratorStream, as_stream
-from atlatl_marl.engine.rules import BLUE, CLOCK_FACTION, apply_decision, legal_action_mask
+from atlatl_marl.engine.rules import BLUE, CLOCK_FACTION, apply_decision
 from atlatl_marl.engine.state import copy_dynamic
 
 from ..kinds import UNIFORM_ROLLOUT
 from ..registry import MAX_ROLLOUTS
-from .actions import moves_from_scratch
+from .actions import legal_codes, moves_from_scratch
 from .evaluators import leaf_start, leaf_steps, position_value
 from .policy import CANDIDATE, CANDIDATES, DONE, PLAYING, STEPS, SearchPolicy, check_count
 from .room import FLAT_MC_ROOM, new_opponent_room
+
+
+@kernel(allocates=False)
+def flat_mc_candidates(static, root, candidates, values, moves):
+    """The unit on move's legal actions into ``candidates``, ``values`` -inf everywhere but 0.0
+    for a lone legal action (nothing is played for it); how many."""
+    n = legal_codes(static, root, moves.mask, moves.scratch, candidates)
+    for a in range(moves.mask.shape[0]):
+        values[a] = -math.inf
+    if n == 1:
+        values[candidates[0]] = 0.0
+    return n
 
 
 @kernel(allocates=False)
@@ -30,16 +42,8 @@ def flat_mc_decision(static, root, work, rng, rollouts, evaluator, candidates, v
     ``values[a]`` is left holding action ``a``'s mean for the faction on move (-inf where it is
     illegal; with one legal action, that action's 0.0, since nothing was played): a teacher's
     per-action estimates, which learning from search regresses on."""
-    mask = moves.mask
-    legal_action_mask(static, root, mask, moves.scratch)
-    n = 0
-    for a in range(mask.shape[0]):
-        values[a] = -math.inf
-        if mask[a]:
-            candidates[n] = a
-            n += 1
+    n = flat_mc_candidates(static, root, candidates, values, moves)
     if n == 1:
-        values[candidates[0]] = 0.0
         return candidates[0], 0
     side = 1.0 if root.clock[CLOCK_FACTION] == BLUE else -1.0
     best_action = candidates[0]
@@ -69,16 +73,7 @@ def flat_mc_begin(static, root, candidates, values, moves, progress):
     """Ready ``flat_mc_steps`` for a decision from ``root``: its legal actions listed in
     ``candidates`` and counted in ``progress[CANDIDATES]``, ``values`` as ``flat_mc_decision``
     leaves them before any play-out, the rest of ``progress`` zero. Returns the count."""
-    mask = moves.mask
-    legal_action_mask(static, root, mask, moves.scratch)
-    n = 0
-    for a in range(mask.shape[0]):
-        values[a] = -math.inf
-        if mask[a]:
-            candidates[n] = a
-            n += 1
-    if n == 1:
-        values[candidates[0]] = 0.0
+    n = flat_mc_candidates(static, root, candidates, values, moves)
     progress[:] = 0
     progress[CANDIDATES] = n
     return n

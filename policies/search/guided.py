@@ -32,13 +32,14 @@ import numpy as np
 from atlatl_marl.engine.compile import kernel
 from atlatl_marl.engine.game import GameState
 from atlatl_marl.engine.random_stream import GeneratorStream, as_stream
-from atlatl_marl.engine.rules import BLUE, CLOCK_ON_MOVE, apply_decision, legal_action_mask
+from atlatl_marl.engine.rules import BLUE, CLOCK_ON_MOVE, apply_decision
 from atlatl_marl.engine.state import copy_dynamic
 
+from .actions import legal_codes, new_moves
 from .evaluators import Evaluator, Leaf, new_play_out, position_value
-from .actions import new_moves
 from .policy import check_count, check_rollout
-from .tree import backup, expand, merit_of, new_tree
+from .tree import backup, expand, new_tree, tree_start
+from .uct import merit_constant
 
 #: The most simulations a search may run (its tree holds up to ``sims x actions`` nodes of about
 #: 64 bytes: 4.5 MB a game at 10,000 with 7 actions, and ``act_batch`` holds one tree a game), and
@@ -50,20 +51,13 @@ PLAY_OUTS_A_CALL = 16
 
 
 @kernel(allocates=False)
-def play_forced(static, work, mask, scratch):
+def play_forced(static, work, mask, scratch, codes):
     """Play the decisions of ``work`` that have only one legal action, until one has a choice
     or the game is over."""
     while work.clock[CLOCK_ON_MOVE] >= 0:
-        legal_action_mask(static, work, mask, scratch)
-        only = -1
-        count = 0
-        for a in range(mask.shape[0]):
-            if mask[a]:
-                count += 1
-                only = a
-        if count != 1:
+        if legal_codes(static, work, mask, scratch, codes) != 1:
             return
-        apply_decision(only, static, work, scratch)
+        apply_decision(codes[0], static, work, scratch)
 
 
 @kernel(allocates=False)
@@ -89,7 +83,7 @@ def _guided_child(tree, node, c):
 
 
 @kernel(allocates=False)
-def guided_descend(static, root, work, tree, c, mask, scratch):
+def guided_descend(static, root, work, tree, c, mask, scratch, codes):
     """Copy the root position into ``work`` and descend by PUCT to a node without children,
     applying each decision (and the forced ones after it); return that node."""
     copy_dynamic(work, root)
@@ -97,36 +91,24 @@ def guided_descend(static, root, work, tree, c, mask, scratch):
     while work.clock[CLOCK_ON_MOVE] >= 0 and tree.children[node] > 0:
         node = _guided_child(tree, node, c)
         apply_decision(tree.action[node], static, work, scratch)
-        play_forced(static, work, mask, scratch)
+        play_forced(static, work, mask, scratch, codes)
     return node
 
 
 @kernel(allocates=False)
-def legal_codes(static, work, mask, scratch, codes):
-    """The legal actions of ``work``'s unit on move into ``codes``; how many."""
-    legal_action_mask(static, work, mask, scratch)
-    n = 0
-    for a in range(mask.shape[0]):
-        if mask[a]:
-            codes[n] = a
-            n += 1
-    return n
-
-
-@kernel(allocates=False)
-def mean_play_out(evaluator, static, leaf, work, rng, moves, rollouts):
-    """The mean of ``rollouts`` compiled play-outs (blue's final score) from ``leaf``."""
+def play_out_total(evaluator, static, leaf, work, rng, moves, rollouts):
+    """The sum of ``rollouts`` compiled play-outs (blue's final score) from ``leaf``."""
     total = 0.0
     for _ in range(rollouts):
         copy_dynamic(work, leaf)
         total += position_value(evaluator, static, work, rng, moves)
-    return total / rollouts
+    return total
 
 
 @kernel(allocates=False)
-def mean_play_out_on_stream(evaluator, static, leaf, work, stream, moves, rollouts):
-    """``mean_play_out`` drawing from the generator state ``stream`` (see ``GeneratorStream``)."""
-    return mean_play_out(evaluator, static, leaf, work, as_stream(stream), moves, rollouts)
+def play_out_total_on_stream(evaluator, static, leaf, work, stream, moves, rollouts):
+    """``play_out_total`` drawing from the generator state ``stream`` (see ``GeneratorStream``)."""
+    return play_out_total(evaluator, static, leaf, work, as_stream(stream), moves, rollouts)
 
 
 class RootResult(NamedTuple):
@@ -148,14 +130,9 @@ class _Search:
         # than a Generator handed to a kernel); the search's generator is not drawn from after
         self.stream = GeneratorStream().take(rng).copy()
         self.tree = new_tree(capacity)
-        self.tree.size[0] = 0
         self.leaf = state.clone()
-        game = state.game
-        self.c = c * merit_of(game.static, game.new_initial_state().dynamic, float(game.city_score)) \
-            * math.sqrt(2.0) / 2.0
-        self.codes = np.empty(game.num_actions, np.int64)
-        from .tree import tree_start
-
+        self.c = c * space.scale
+        self.codes = np.empty(state.game.num_actions, np.int64)
         tree_start(self.tree, -1)
 
 
@@ -164,6 +141,8 @@ class _Space:
 
     def __init__(self, game, rollout: int):
         self.game = game
+        # half the game's score range: values in -1..1 once divided by it
+        self.scale = merit_constant(game) * math.sqrt(2.0) / 2.0
         self.moves = new_moves(game)
         self.play_out = new_play_out(rollout)
         self.work = game.new_initial_state().dynamic
@@ -242,7 +221,7 @@ class GuidedSearch:
         for s in searches:
             static, sp = s.root.game.static, s.space
             node = s.root.run(guided_descend, static, s.root.dynamic, s.leaf.dynamic, s.tree, s.c, sp.mask,
-                              sp.scratch)
+                              sp.scratch, s.codes)
             n = 0
             if s.leaf.unit_on_move >= 0:
                 n = s.root.run(legal_codes, static, s.leaf.dynamic, sp.mask, sp.scratch, s.codes)
@@ -259,7 +238,6 @@ class GuidedSearch:
                 s, (node, n) = searches[i], leaves[i]
                 value = float(estimates[j]) if estimates is not None else math.nan
                 if self.rollouts:
-                    sp = s.space
                     played = self._play_outs(s)
                     self.rollouts_run += self.rollouts
                     value = played if self.mix == 1.0 else (1.0 - self.mix) * value + self.mix * played
@@ -275,15 +253,10 @@ class GuidedSearch:
     def _play_outs(self, s: _Search) -> float:
         """The mean of ``rollouts`` play-outs from the leaf, in calls of :data:`PLAY_OUTS_A_CALL`
         (the same draws as one call: each goes on with the search's stream)."""
-        sp, total, left = s.space, 0.0, self.rollouts
-        if left <= PLAY_OUTS_A_CALL:  # one call, its mean as it is
-            return s.root.run(mean_play_out_on_stream, sp.play_out, s.root.game.static, s.leaf.dynamic, sp.work,
-                              s.stream, sp.moves, left)
-        while left:
-            count = min(left, PLAY_OUTS_A_CALL)
-            total += count * s.root.run(mean_play_out_on_stream, sp.play_out, s.root.game.static, s.leaf.dynamic,
-                                        sp.work, s.stream, sp.moves, count)
-            left -= count
+        sp, total = s.space, 0.0
+        for first in range(0, self.rollouts, PLAY_OUTS_A_CALL):
+            total += s.root.run(play_out_total_on_stream, sp.play_out, s.root.game.static, s.leaf.dynamic, sp.work,
+                                s.stream, sp.moves, min(PLAY_OUTS_A_CALL, self.rollouts - first))
         return total / self.rollouts
 
     def _result(self, s: _Search) -> RootResult:
@@ -335,4 +308,4 @@ def completed_values(result: RootResult, mask: np.ndarray) -> np.ndarray:
 
 
 __all__ = ["GuidedSearch", "MAX_LEAF_ROLLOUTS", "MAX_SIMULATIONS", "RootResult", "completed_values",
-           "guided_descend", "legal_codes", "mean_play_out", "mean_play_out_on_stream", "play_forced"]
+           "guided_descend", "play_forced", "play_out_total", "play_out_total_on_stream"]
