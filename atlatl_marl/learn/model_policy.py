@@ -256,24 +256,22 @@ def make_az_policy(seed=None, model: str | None = None, sims: int = 16, rollouts
     process."""
     import torch
 
-    from atlatl_marl.learn.network_evaluator import NetworkEvaluator
+    from atlatl_marl.learn.network_evaluator import guided_search
     from atlatl_marl.learn.zoo import resolve_model_name
-    from policies.search.guided import GuidedSearch
+    from policies.registry import AZ_OPTIONS
 
     if not model:
         raise ValueError("az needs a model: az:model=PATH (a model file, or a committed model's name such as best-L5)")
     torch.set_num_threads(1)
     net, config = _loaded(resolve_model_name(model), "cpu")
-    evaluator = NetworkEvaluator(net, config, temperature)
-    if evaluator.value_scale is None and not rollouts:
+    if config.get("value_head") is None and not rollouts:
         raise ModelError(f"az: {model} has no value head: give the search play-outs, rollouts=N (N >= 1)")
+    options = dict(sims=sims, rollouts=rollouts, mix=mix, c=c, temperature=temperature, rollout=rollout)
+    # the name: the model, the budget, and each other option that is not its default
     shown = [f"model={model}", f"sims={sims}", f"rollouts={rollouts}"]
-    shown += [] if mix is None else [f"mix={mix:g}"]
-    shown += [] if c == 0.6 else [f"c={c:g}"]
-    shown += [] if temperature == 1.0 else [f"temperature={temperature:g}"]
-    shown += [] if rollout == "pass-agg" else [f"rollout={rollout}"]
-    return GuidedSearch(evaluator, sims=sims, rollouts=rollouts, mix=mix, c=c, rollout=rollout, seed=seed,
-                        name="az:" + ",".join(shown))
+    shown += [f"{o.name}={options[o.name]:g}" if isinstance(options[o.name], float) else f"{o.name}={options[o.name]}"
+              for o in AZ_OPTIONS if o.name not in ("model", "sims", "rollouts") and options[o.name] != o.default]
+    return guided_search(net, config, options, seed=seed, name="az:" + ",".join(shown))
 
 
 __all__ = ["ModelPolicy", "make_az_policy", "make_model_policy"]

@@ -29,11 +29,6 @@ from atlatl_marl.engine.rules import BLUE
 MAX_FORWARD_BATCH = 4096
 
 
-def value_head_of(config: dict) -> dict | None:
-    """The model config's value head (``{"hidden": [...], "scale": x}``), None without one."""
-    return config.get("value_head")
-
-
 class NetworkEvaluator:
     """A model's network as a search evaluator (see the module's docstring)."""
 
@@ -49,7 +44,7 @@ class NetworkEvaluator:
         self.net, self.config, self.device = net, config, device
         self.temperature = float(temperature)
         self._observe = obs_module.OBSERVATIONS[config["observation"]][0]
-        head = value_head_of(config)
+        head = config.get("value_head")  # {"hidden": [...], "scale": x}, or None
         self.value_scale = None if head is None else float(head["scale"])
         self.forward_passes = 0
 
@@ -90,24 +85,25 @@ def guided_options(text: str, label: str = "az") -> dict:
     """The ``az`` options in ``text`` (every one but ``model``), with their defaults and ``mix``
     filled in; ValueError in one line."""
     from policies.registry import AZ_OPTIONS, parse_options
+    from policies.search.guided import leaf_mix
 
     declared = tuple(o for o in AZ_OPTIONS if o.name != "model")
     values, _ = parse_options(label, declared, text)
-    if values["mix"] is None:
-        values["mix"] = 1.0 if values["rollouts"] else 0.0
-    if values["mix"] > 0 and not values["rollouts"]:
-        raise ValueError(f"{label}: mix > 0 is the play-outs' share of a leaf's value: it needs rollouts >= 1")
+    try:
+        values["mix"] = leaf_mix(values["mix"], values["rollouts"])
+    except ValueError as e:
+        raise ValueError(f"{label}: {e}") from None
     return values
 
 
-def guided_search(net, config: dict, options: str, seed=None, name: str | None = None):
+def guided_search(net, config: dict, options: dict, seed=None, name: str | None = None):
     """:class:`policies.search.guided.GuidedSearch` over ``net`` (a network and its model-file
-    ``config``) with the ``az`` options in ``options``."""
+    ``config``) with the ``az`` options ``options`` (``guided_options``'s, or the spec's)."""
     from policies.search.guided import GuidedSearch
 
-    values = guided_options(options)
-    evaluator = NetworkEvaluator(net, config, values.pop("temperature"))
-    return GuidedSearch(evaluator, seed=seed, name=name or "az:" + options, **values)
+    options = dict(options)
+    evaluator = NetworkEvaluator(net, config, options.pop("temperature"))
+    return GuidedSearch(evaluator, seed=seed, name=name, **options)
 
 
-__all__ = ["NetworkEvaluator", "guided_options", "guided_search", "value_head_of"]
+__all__ = ["NetworkEvaluator", "guided_options", "guided_search"]

@@ -185,20 +185,21 @@ class LabelTask:
         return self.deadline is not None and time.time() >= self.deadline
 
 
-def _shared_decisions(teacher, states) -> list:
-    """A guided search's decisions and completed values for many states, in one lockstep search."""
-    from policies.search.guided import completed_values
+def _label_values(values: np.ndarray) -> np.ndarray:
+    """A teacher's per-action values as a label keeps them: float32, NaN where it has none."""
+    return np.where(np.isfinite(values), values, np.nan).astype(np.float32)
 
-    results = teacher.search_batch(states) if states else []
-    return [(r.action, np.where(np.isfinite(v := completed_values(r, s.legal_action_mask())), v, np.nan)
-             .astype(np.float32)) for r, s in zip(results, states)]
+
+def _shared_decisions(teacher, states) -> list:
+    """A guided search's decisions and per-action values for many states, in one lockstep search."""
+    return [(action, _label_values(values)) for action, values in teacher.act_with_values_batch(states)]
 
 
 def _teacher_decision(teacher, state):
     """The teacher's action and per-action values (NaN where it has none)."""
     if hasattr(teacher, "act_with_values"):
         action, values = teacher.act_with_values(state)
-        return int(action), np.where(np.isfinite(values), values, np.nan).astype(np.float32)
+        return int(action), _label_values(values)
     return int(teacher.act(state)), None
 
 
@@ -228,10 +229,11 @@ def label_games(task: LabelTask) -> Labels:
         net.load_state_dict({k: torch.as_tensor(v) for k, v in task.weights.items()})
         net.eval()
     if task.teacher.startswith(SELF_GUIDED):  # expert iteration: the network's own search, one for all games
-        from atlatl_marl.learn.network_evaluator import guided_search
+        from atlatl_marl.learn.network_evaluator import guided_options, guided_search
 
         options = task.teacher[len(SELF_GUIDED):]
-        shared = guided_search(net, task.network, options, seed=task.seed, name="az:model=self," + options)
+        shared = guided_search(net, task.network, guided_options(options), seed=task.seed,
+                               name="az:model=self," + options)
         teachers = [shared] * GAMES_AT_ONCE
     else:
         shared = None

@@ -111,6 +111,18 @@ def play_out_total_on_stream(evaluator, static, leaf, work, stream, moves, rollo
     return play_out_total(evaluator, static, leaf, work, as_stream(stream), moves, rollouts)
 
 
+def leaf_mix(mix: float | None, rollouts: int) -> float:
+    """The play-outs' share of a leaf's value: ``mix``, or by default all of it with play-outs
+    and none without; ValueError for a share of play-outs there are none of."""
+    if mix is None:
+        return 1.0 if rollouts else 0.0
+    if not (isinstance(mix, (int, float)) and 0.0 <= mix <= 1.0):
+        raise ValueError(f"mix must be a number in 0..1, got {mix!r}")
+    if mix > 0 and not rollouts:
+        raise ValueError("mix > 0 is the play-outs' share of a leaf's value: it needs rollouts >= 1")
+    return float(mix)
+
+
 class RootResult(NamedTuple):
     """What one search found at its root, over the action space of the unit on move."""
 
@@ -162,13 +174,7 @@ class GuidedSearch:
         if not (isinstance(c, (int, float)) and 0 <= c < math.inf):
             raise ValueError(f"c must be a finite number >= 0, got {c!r}")
         self.c = float(c)
-        if mix is None:
-            mix = 1.0 if self.rollouts else 0.0
-        if not (isinstance(mix, (int, float)) and 0.0 <= mix <= 1.0):
-            raise ValueError(f"mix must be a number in 0..1, got {mix!r}")
-        if mix > 0 and not self.rollouts:
-            raise ValueError("mix > 0 takes the play-outs' share of a leaf's value: it needs rollouts >= 1")
-        self.mix = float(mix)
+        self.mix = leaf_mix(mix, self.rollouts)
         self.rollout_name, self.rollout = rollout, check_rollout(rollout)
         self.name = name or f"az:sims={self.sims},rollouts={self.rollouts}"
         self._seed = 0
@@ -293,8 +299,12 @@ class GuidedSearch:
         """The decision and each action's value for the faction on move, for a teacher's labels:
         a visited action's mean, an unvisited legal one the root's mean (the completed values of
         Gumbel MuZero, with the root's mean for the mixed value), -inf where illegal."""
-        result = self.search_batch([state])[0]
-        return result.action, completed_values(result, state.legal_action_mask())
+        return self.act_with_values_batch([state])[0]
+
+    def act_with_values_batch(self, states: Sequence[GameState]) -> list[tuple[int, np.ndarray]]:
+        """``act_with_values`` for many states, in one lockstep search."""
+        results = self.search_batch(states) if states else []
+        return [(r.action, completed_values(r, s.legal_action_mask())) for r, s in zip(results, states)]
 
     def __repr__(self) -> str:
         return f"GuidedSearch({self.name!r})"
@@ -307,5 +317,5 @@ def completed_values(result: RootResult, mask: np.ndarray) -> np.ndarray:
     return np.where(np.asarray(mask).astype(bool), values, -np.inf)
 
 
-__all__ = ["GuidedSearch", "MAX_LEAF_ROLLOUTS", "MAX_SIMULATIONS", "RootResult", "completed_values",
+__all__ = ["GuidedSearch", "MAX_LEAF_ROLLOUTS", "leaf_mix", "MAX_SIMULATIONS", "RootResult", "completed_values",
            "guided_descend", "play_forced", "play_out_total", "play_out_total_on_stream"]
