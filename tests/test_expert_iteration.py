@@ -144,21 +144,10 @@ def _first_state():
 def test_a_killed_expert_iteration_run_resumes_after_its_last_round(tmp_path, monkeypatch):
     import atlatl_marl.learn.teacher as teacher_module
 
-    out = str(tmp_path / "run")
-    config = TrainConfig(out=out, **QUICK)
-    real = teacher_module.Fitter.fit
-    calls = []
+    from test_teacher import kill_in_a_fit
 
-    def dies_in_the_third_fit(self, *args, **kwargs):
-        calls.append(1)
-        if len(calls) == 3:
-            raise KeyboardInterrupt
-        return real(self, *args, **kwargs)
-
-    monkeypatch.setattr(teacher_module.Fitter, "fit", dies_in_the_third_fit)
-    with pytest.raises(KeyboardInterrupt):
-        train(config)
-    monkeypatch.setattr(teacher_module.Fitter, "fit", real)
+    config = TrainConfig(out=str(tmp_path / "run"), **QUICK)
+    kill_in_a_fit(monkeypatch, config)
     submitted = []
     real_submit = teacher_module.Collector.submit
     monkeypatch.setattr(teacher_module.Collector, "submit",

@@ -205,24 +205,31 @@ def test_a_teacher_run_writes_a_model_that_plays_and_says_what_it_does(tmp_path,
     assert "regret" in err and len(events.Scalars("teacher/regret")) == 1  # from the second round's new labels
 
 
+def kill_in_a_fit(monkeypatch, config, fit: int = 3) -> None:
+    """Train ``config`` until its ``fit``-th fit is killed (KeyboardInterrupt), then put the fit back."""
+    import atlatl_marl.learn.teacher as teacher_module
+
+    real = teacher_module.Fitter.fit
+    calls = []
+
+    def dies_in_that_fit(self, *args, **kwargs):
+        calls.append(1)
+        if len(calls) == fit:
+            raise KeyboardInterrupt
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(teacher_module.Fitter, "fit", dies_in_that_fit)
+    with pytest.raises(KeyboardInterrupt):
+        train(config)
+    monkeypatch.setattr(teacher_module.Fitter, "fit", real)
+
+
 def test_a_killed_teacher_run_resumes_after_its_last_round(tmp_path, monkeypatch):
     import atlatl_marl.learn.teacher as teacher_module
 
     out = str(tmp_path / "run")
     config = TrainConfig(out=out, **{**QUICK, "teacher_rounds": 3, "teacher_labels": 180})
-    real = teacher_module.Fitter.fit
-    calls = []
-
-    def dies_in_the_third_fit(self, *args, **kwargs):
-        calls.append(1)
-        if len(calls) == 3:
-            raise KeyboardInterrupt
-        return real(self, *args, **kwargs)
-
-    monkeypatch.setattr(teacher_module.Fitter, "fit", dies_in_the_third_fit)
-    with pytest.raises(KeyboardInterrupt):
-        train(config)
-    monkeypatch.setattr(teacher_module.Fitter, "fit", real)
+    kill_in_a_fit(monkeypatch, config)
     submitted = []
     real_submit = teacher_module.Collector.submit
     monkeypatch.setattr(teacher_module.Collector, "submit",
