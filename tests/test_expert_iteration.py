@@ -192,3 +192,29 @@ def test_the_summary_names_the_algorithm_and_its_search():
     (line,) = expert_iteration.summary(meta)
     assert line.startswith("trained expert-iteration (small net, local obs), its own az search (sims=4,rollouts=1) "
                            "after learning from flat-mc:rollouts=32")
+
+
+@pytest.mark.parametrize("guided_from, expected", [
+    (3, ["flat-mc:rollouts=2", "flat-mc:rollouts=2", SELF_GUIDED + "sims=4,rollouts=1"]),
+    (4, ["flat-mc:rollouts=2"] * 3),  # past the last round: every round from the teacher, the head fitted
+])
+def test_the_first_guided_round_is_a_setting(tmp_path, monkeypatch, guided_from, expected):
+    import atlatl_marl.learn.teacher as teacher_module
+
+    submitted = []
+    real_submit = teacher_module.Collector.submit
+    monkeypatch.setattr(teacher_module.Collector, "submit",
+                        lambda self, tasks: submitted.append(tasks[0].teacher) or real_submit(self, tasks))
+    config = TrainConfig(out=str(tmp_path / "run"), **{**QUICK, "guided_from_round": guided_from})
+    assert ("own az search" in expert_iteration.describe(config)) == (guided_from == 3)
+    meta = train(config).metadata
+    assert submitted == expected
+    assert meta["teacher"]["guided_from_round"] == guided_from
+    assert (meta["teacher"]["guided_search"] is None) == (guided_from == 4)
+    _, saved = load_model(tmp_path / "run" / "model.pt")
+    assert saved["value_head"]["scale"] > 1.0  # the head is fitted either way
+
+
+def test_the_first_guided_round_cannot_come_before_the_first_fit():
+    with pytest.raises(SettingError, match="guided.from.round must be at least 3"):
+        TrainConfig(out=None, **{**QUICK, "guided_from_round": 2})

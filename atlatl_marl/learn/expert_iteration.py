@@ -37,6 +37,8 @@ from atlatl_marl.settings import SettingError, setting
 EXPERT_ITERATION = "expert-iteration"
 SELF_GUIDED = teacher.SELF_GUIDED
 DEFAULT_GUIDED_SEARCH = "sims=16,rollouts=4,c=0.6"
+#: The earliest round the network's own search can label: round 2 is collected while round 1 fits.
+FIRST_GUIDED_ROUND = 3
 
 
 #: The value head's hidden layers (on the extractor's features, beside the policy's head).
@@ -59,6 +61,13 @@ class ExpertIterationSettings:
                                  hyperparameter=True,
                                  help="the az search the network guides from round 3 on: its options, "
                                       "as in az:... without model= (sims=N,rollouts=R,c=C,temperature=T)")
+
+    guided_from_round: int = setting("--guided-from-round", default=FIRST_GUIDED_ROUND, metavar="ROUND",
+                                     minimum=FIRST_GUIDED_ROUND, maximum=teacher.MAX_TEACHER_ROUNDS + 1,
+                                     hyperparameter=True,
+                                     help="the first round the network's own search labels (the earlier ones "
+                                          "learn from --teacher); past --teacher-rounds: none does, and the run "
+                                          "is the teacher's rounds with the value head fitted")
 
     @staticmethod
     def check_section(config) -> None:
@@ -93,13 +102,26 @@ def sections(config) -> tuple:
 
 
 def run(run) -> dict:
-    summary = teacher.learn_from_teacher(run, guided=SELF_GUIDED + run.config.guided_search)
-    return {"teacher": {**summary, "guided_search": run.config.guided_search, "value_weight": run.config.value_weight}}
+    config = run.config
+    summary = teacher.learn_from_teacher(run, guided=SELF_GUIDED + config.guided_search,
+                                         guided_from_round=config.guided_from_round)
+    guided = config.guided_search if guides(config) else None
+    return {"teacher": {**summary, "guided_search": guided, "guided_from_round": config.guided_from_round,
+                        "value_weight": config.value_weight}}
+
+
+def guides(config) -> bool:
+    """Whether any of the run's rounds is labelled by the network's own search."""
+    return config.guided_from_round <= config.teacher_rounds
 
 
 def describe(config) -> str:
-    return f"{EXPERT_ITERATION}: rounds 1-2 from {teacher.describe(config)[len('teacher '):]}, then the network's " \
-           f"own az search ({config.guided_search})"
+    taught = teacher.describe(config)[len('teacher '):]
+    if not guides(config):
+        return f"{EXPERT_ITERATION}: every round from {taught}, with the value head fitted (no round is guided)"
+    last_taught = config.guided_from_round - 1
+    return f"{EXPERT_ITERATION}: rounds 1-{last_taught} from {taught}, then the network's own az search " \
+           f"({config.guided_search})"
 
 
 def summary(meta: dict) -> list:
@@ -127,4 +149,4 @@ register_algorithm(Algorithm(EXPERT_ITERATION, "expert iteration: the network's 
                              summary=summary, masked=True, in_sweeps=False))
 
 
-__all__ = ["DEFAULT_GUIDED_SEARCH", "EXPERT_ITERATION", "ExpertIterationSettings", "SELF_GUIDED", "VALUE_HIDDEN"]
+__all__ = ["DEFAULT_GUIDED_SEARCH", "EXPERT_ITERATION", "FIRST_GUIDED_ROUND", "ExpertIterationSettings", "SELF_GUIDED", "VALUE_HIDDEN"]

@@ -653,12 +653,14 @@ def run(run) -> dict:
     return {"warm_start": warm_start, "teacher": summary} if config.steps else {"teacher": summary}
 
 
-def learn_from_teacher(run, guided: str | None = None) -> dict:
+def learn_from_teacher(run, guided: str | None = None, guided_from_round: int = 3) -> dict:
     """Fit the run's Q-network to ``config.teacher`` over ``config.teacher_rounds`` rounds (see
     the module's docstring), from the round after ``run.state.teacher_round`` (a resumed run's:
     its earlier labels are not kept, and collection goes on with the network as it was saved).
     Each round is evaluated (``run.evaluate``), logged, recorded (TensorBoard) and checkpointed.
-    Returns the rounds' summary for ``model.json``.
+    Returns the rounds' summary for ``model.json``. With ``guided`` (expert iteration's
+    network-guided search), the rounds from ``guided_from_round`` (counted from 1) on learn from
+    it instead of ``config.teacher``.
 
     With ``config.teacher_average`` = K, the network the run ends with is the mean of its
     weights after each of the last K rounds (stochastic weight averaging, Izmailov et al. 2018):
@@ -704,8 +706,9 @@ def learn_from_teacher(run, guided: str | None = None) -> dict:
         if not fitted_once:
             return collector.submit(round_tasks(config, run.env_kwargs, r, per_round[r], None, None, deadline))
         weights = {k: v.detach().cpu().numpy() for k, v in inference_state_dict(model).items()}
+        search = guided if guided is not None and r + 1 >= guided_from_round else None
         return collector.submit(round_tasks(config, run.env_kwargs, r, per_round[r], model_config(config, model),
-                                            weights, deadline, teacher=guided))
+                                            weights, deadline, teacher=search))
 
     def checkpoint() -> None:
         import torch
