@@ -134,6 +134,13 @@ def test_an_expert_iteration_run_guides_its_later_rounds_and_writes_a_policy_val
     assert state.legal_action_mask()[make_policy(f"az:model={path},sims=3").act(state)]
 
 
+def _checkpoint_tensors(out):
+    import json
+
+    latest = json.loads((out / "checkpoints" / "latest.json").read_text())
+    return torch.load(out / "checkpoints" / latest["checkpoint"], weights_only=True)["tensors"]
+
+
 def _first_state():
     from atlatl_marl.engine.game import Game
     from atlatl_marl.engine.scenario import generate
@@ -148,14 +155,20 @@ def test_a_killed_expert_iteration_run_resumes_after_its_last_round(tmp_path, mo
 
     config = TrainConfig(out=str(tmp_path / "run"), **QUICK)
     kill_in_a_fit(monkeypatch, config)
-    submitted = []
-    real_submit = teacher_module.Collector.submit
+    submitted, fits = [], []
+    real_submit, real_fit = teacher_module.Collector.submit, teacher_module.Fitter.fit
     monkeypatch.setattr(teacher_module.Collector, "submit",
                         lambda self, tasks: submitted.append(tasks[0].teacher) or real_submit(self, tasks))
+    monkeypatch.setattr(teacher_module.Fitter, "fit",
+                        lambda self, pool, *a, **k: fits.append((pool.rows, self.spread)) or real_fit(self, pool, *a, **k))
+    saved_spread = _checkpoint_tensors(tmp_path / "run")[teacher_module.VALUE_SPREAD_TENSORS]["spread"]
     meta = train(config, resume=True).metadata
     assert meta["resumes"] == 1 and [e["round"] for e in meta["evaluations"]] == [1, 2, 3]
     assert submitted == [SELF_GUIDED + "sims=4,rollouts=1"]  # only the third round, by the network's own search
     assert meta["teacher"]["labels"] == 180
+    # the resumed round fits on the whole pool (its own labels and the two rounds' before them),
+    # in the loss's unit of the first fit
+    assert fits == [(180, pytest.approx(float(saved_spread)))]
     # the value head's unit came back from the checkpoint, not from the resumed round's labels
     _, saved = load_model(tmp_path / "run" / "model.pt")
     assert saved["value_head"]["scale"] > 1.0

@@ -470,6 +470,32 @@ def test_a_teacher_run_records_only_the_teachers_settings():
     assert "buffer_size" in TrainConfig(out="x", **{**QUICK, "steps": 300, "n_envs": 4}).saved()  # then masked DQN
 
 
+@pytest.mark.parametrize("damage", ["action outside its mask", "observations of another shape", "a missing array"])
+def test_a_damaged_chunk_of_the_pool_is_refused_in_one_line_on_resume(tmp_path, monkeypatch, damage):
+    """The pool's chunks beside a checkpoint are read back as untrusted files: edited, they stop
+    the resume with one line that names the damage, never a pool of labels that cannot be."""
+    import json
+
+    out = tmp_path / "run"
+    config = TrainConfig(out=str(out), **{**QUICK, "teacher_rounds": 3, "teacher_labels": 180})
+    kill_in_a_fit(monkeypatch, config)
+    latest = json.loads((out / "checkpoints" / "latest.json").read_text())
+    chunk = out / "checkpoints" / latest["label_chunks"][0]["file"]
+    with np.load(chunk) as data:
+        arrays = {name: data[name] for name in data.files}
+    if damage == "action outside its mask":
+        arrays["actions"][0] = int(np.flatnonzero(~arrays["masks"][0])[0])
+    elif damage == "observations of another shape":
+        arrays["observations"] = arrays["observations"][:, :3]
+    else:
+        del arrays["scores"]
+    with open(chunk, "wb") as f:
+        np.savez_compressed(f, **arrays)
+    with pytest.raises(UsageError, match="is damaged") as info:
+        train(config, resume=True)
+    assert "\n" not in str(info.value)
+
+
 def test_a_search_run_of_an_earlier_version_reads_as_the_teacher_algorithm():
     """Before the teacher was an algorithm of its own, a search run saved masked DQN's name and
     every setting; it reads as a teacher run, or is refused in one line where it cannot go on."""

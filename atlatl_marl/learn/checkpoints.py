@@ -167,8 +167,11 @@ class Checkpointer:
     The buffer is saved in chunks: each checkpoint writes only the rows added since the last
     one, and names the chunks it depends on, so a chunk written after it is ignored on resume.
     An algorithm may keep tensors of its own in each checkpoint (``save(..., tensors=)``); the
-    restored ones are :attr:`tensors`. Everything is read back with
-    ``torch.load(weights_only=True)`` and ``np.load(allow_pickle=False)``.
+    restored ones are :attr:`tensors`. It may also keep rows of its own (the teacher's pool of
+    labels) the buffer's way: ``save(..., labels=, labels_kept=)`` writes the rows added since
+    the last checkpoint as one chunk and names the chunks that hold the newest ``labels_kept``;
+    :meth:`restored_labels` reads them back. Everything is read back with
+    ``torch.load(weights_only=True)`` and ``np.load(allow_pickle=False)``, zips checked first.
     """
 
     def __init__(self, out: str):
@@ -177,6 +180,8 @@ class Checkpointer:
         self.chunks: list[dict] = []  # {"file", "start", "stop"} rows of the buffer
         self.rows_saved = 0
         self.tensors: dict = {}  # name -> state dict, of the checkpoint restored
+        self.label_chunks: list[dict] = []  # {"file", "start", "stop"} rows of an algorithm's labels
+        self.label_rows = 0
 
     def latest(self) -> dict | None:
         path = os.path.join(self.dir, LATEST_FILE)
@@ -191,7 +196,10 @@ class Checkpointer:
                 raise ValueError("a checkpoint name with a folder in it")
             return latest
 
-    def save(self, model, extra: dict, tensors: dict | None = None) -> str:
+    def save(self, model, extra: dict, tensors: dict | None = None, labels: dict | None = None,
+             labels_kept: int = 0) -> str:
+        """Checkpoint ``model``; ``labels`` (equal-length arrays by name) are the rows of labels
+        added since the last save, of which the newest ``labels_kept`` in all are kept."""
         import numpy as np
         import torch
 
@@ -208,6 +216,8 @@ class Checkpointer:
                 self.rows_saved = rows
             # chunks wholly overwritten since are no longer needed
             self.chunks = [c for c in self.chunks if c["stop"] > rows - buffer.buffer_size]
+        if labels is not None:
+            self._save_labels(labels, labels_kept)
         step = int(model.num_timesteps)
         name = f"step-{step:010d}.pt"
         payload = {
@@ -218,10 +228,52 @@ class Checkpointer:
             "extra": json.dumps(extra), "tensors": tensors or {},
         }
         atomic_write(os.path.join(self.dir, name), lambda f: torch.save(payload, f))
-        _write_json(os.path.join(self.dir, LATEST_FILE),
-                    {"checkpoint": name, "step": step, "chunks": self.chunks, "rows": self.rows_saved})
-        self._prune(keep={name, *(c["file"] for c in self.chunks)})
+        latest = {"checkpoint": name, "step": step, "chunks": self.chunks, "rows": self.rows_saved}
+        if self.label_chunks or self.label_rows:
+            latest.update(label_chunks=self.label_chunks, label_rows=self.label_rows)
+        _write_json(os.path.join(self.dir, LATEST_FILE), latest)
+        self._prune(keep={name, *(c["file"] for c in self.chunks + self.label_chunks)})
         return name
+
+    def _save_labels(self, labels: dict, kept: int) -> None:
+        import numpy as np
+
+        added = len(next(iter(labels.values()))) if labels else 0
+        if added:
+            start, stop = self.label_rows, self.label_rows + added
+            name = f"labels-{start:010d}-{stop:010d}.npz"
+            atomic_write(os.path.join(self.dir, name), lambda f: np.savez_compressed(f, **labels))
+            self.label_chunks.append({"file": name, "start": start, "stop": stop})
+            self.label_rows = stop
+        # the chunks that hold none of the newest ``kept`` rows are no longer needed
+        self.label_chunks = [c for c in self.label_chunks if c["stop"] > self.label_rows - kept]
+
+    def restored_labels(self, names: tuple, checked):
+        """``checked(arrays)`` of the rows of labels the restored checkpoint names (each of
+        ``names``, concatenated over the chunks, oldest first); None where it names none (a
+        checkpoint of an earlier version, or of an algorithm that keeps none). ``checked``
+        raises ValueError on arrays it refuses, which becomes one line that names the files."""
+        import numpy as np
+
+        if not self.label_chunks:
+            return None
+        parts: dict = {name: [] for name in names}
+        for chunk in self.label_chunks:
+            path = os.path.join(self.dir, chunk["file"])
+            with reading_run_file(path), open_regular(path, UsageError) as f:
+                check_zip(f, path, MAX_CHECKPOINT_BYTES, UsageError)
+                with np.load(f, allow_pickle=False) as data:
+                    missing = [name for name in names if name not in data.files]
+                    if missing:
+                        raise ValueError(f"no {missing[0]} in a chunk of labels")
+                    rows = int(chunk["stop"]) - int(chunk["start"])
+                    for name in names:
+                        array = data[name]
+                        if array.ndim < 1 or len(array) != rows:
+                            raise ValueError(f"{name} has {len(array) if array.ndim else 0} rows, not {rows}")
+                        parts[name].append(array)
+        with reading_run_file(os.path.join(self.dir, "labels-*.npz")):  # chunks that do not fit together
+            return checked({name: np.concatenate(arrays) for name, arrays in parts.items()})
 
     def _prune(self, keep: set) -> None:
         for entry in os.listdir(self.dir):
@@ -247,6 +299,7 @@ class Checkpointer:
             extra = self._load_checkpoint(model, payload)
         with reading_run_file(os.path.join(self.dir, LATEST_FILE)):
             self._load_buffer(model, latest)
+            self._restore_label_index(latest)
         return extra
 
     def _load_checkpoint(self, model, payload: dict) -> dict:
@@ -280,3 +333,17 @@ class Checkpointer:
         buffer.full = rows >= buffer.buffer_size
         self.chunks = list(latest["chunks"])
         self.rows_saved = rows
+
+    def _restore_label_index(self, latest: dict) -> None:
+        chunks = latest.get("label_chunks") or []
+        if not isinstance(chunks, list):
+            raise ValueError("label_chunks is not a list")
+        for chunk in chunks:
+            if not isinstance(chunk, dict) or not isinstance(chunk.get("file"), str) \
+                    or os.path.basename(chunk["file"]) != chunk["file"]:
+                raise ValueError("a chunk of labels that is not a file of the checkpoint folder")
+            if not all(isinstance(chunk.get(k), int) for k in ("start", "stop")) \
+                    or not 0 <= chunk["start"] < chunk["stop"]:
+                raise ValueError("a chunk of labels with rows out of order")
+        self.label_chunks = list(chunks)
+        self.label_rows = int(latest.get("label_rows") or 0)

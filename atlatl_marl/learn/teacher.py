@@ -65,6 +65,8 @@ TEACHER_LOG = "TEACHER"
 AVERAGE_TENSORS = "teacher_average"
 #: The checkpoint's tensor of a policy-value network's value unit (``value_scale_of``).
 VALUE_SCALE_TENSORS = "value_scale"
+#: The checkpoint's tensor of the soft loss's unit (``value_spread`` of the first fit's pool).
+VALUE_SPREAD_TENSORS = "value_spread"
 
 #: How often a collection worker checks that the run's process is still there.
 PARENT_POLL_SECONDS = 1.0
@@ -165,6 +167,27 @@ class Labels(NamedTuple):
     def joined(self, other: "Labels", limit: int) -> "Labels":
         """These labels and ``other``'s, keeping the newest ``limit``."""
         return Labels(*(np.concatenate([a, b])[-limit:] for a, b in zip(self, other)))
+
+    def arrays(self) -> dict:
+        """The labels as arrays by field name (a checkpoint's chunk of them)."""
+        return dict(zip(self._fields, self))
+
+    @classmethod
+    def checked(cls, arrays: dict, obs_shape, actions: int) -> "Labels":
+        """Labels read back from a file, refused (ValueError, one line) unless every array has
+        the dtype and shape the pool's have, and every action is legal under its mask."""
+        n = len(arrays["actions"])
+        expected = {"observations": (np.float16, (n, *obs_shape)), "masks": (np.bool_, (n, actions)),
+                    "actions": (np.int64, (n,)), "values": (np.float32, (n, actions)), "scores": (np.float32, (n,))}
+        for name, (dtype, shape) in expected.items():
+            array = arrays[name]
+            if array.dtype != dtype or array.shape != shape:
+                raise ValueError(f"labels' {name} are {array.dtype} {array.shape}, not {np.dtype(dtype)} {shape}")
+        labels = cls(**{name: arrays[name] for name in cls._fields})
+        if n and ((labels.actions < 0).any() or (labels.actions >= actions).any()
+                  or not labels.masks[np.arange(n), labels.actions].all()):
+            raise ValueError("labels with an action outside its mask")
+        return labels
 
 
 @dataclass(frozen=True)
@@ -656,7 +679,8 @@ def run(run) -> dict:
 def learn_from_teacher(run, guided: str | None = None, guided_from_round: int = 3) -> dict:
     """Fit the run's Q-network to ``config.teacher`` over ``config.teacher_rounds`` rounds (see
     the module's docstring), from the round after ``run.state.teacher_round`` (a resumed run's:
-    its earlier labels are not kept, and collection goes on with the network as it was saved).
+    its pool of labels and the loss's unit come back from the checkpoint, and collection goes
+    on with the network as it was saved).
     Each round is evaluated (``run.evaluate``), logged, recorded (TensorBoard) and checkpointed.
     Returns the rounds' summary for ``model.json``. With ``guided`` (expert iteration's
     network-guided search), the rounds from ``guided_from_round`` (counted from 1) on learn from
@@ -685,16 +709,23 @@ def learn_from_teacher(run, guided: str | None = None, guided_from_round: int = 
     saved_average = (run.checkpointer.tensors or {}).get(AVERAGE_TENSORS) if run.latest is not None else None
     if saved_average:
         average.load_state_dict(saved_average)
-    saved_scale = (run.checkpointer.tensors or {}).get(VALUE_SCALE_TENSORS) if run.latest is not None else None
-    if saved_scale and getattr(q_net, "v_net", None) is not None:
-        q_net.value_scale = float(saved_scale["scale"])
+    saved = (run.checkpointer.tensors or {}) if run.latest is not None else {}
+    if saved.get(VALUE_SCALE_TENSORS) and getattr(q_net, "v_net", None) is not None:
+        q_net.value_scale = float(saved[VALUE_SCALE_TENSORS]["scale"])
+    if saved.get(VALUE_SPREAD_TENSORS):  # the loss's unit stays the first fit's
+        fitter.spread = float(saved[VALUE_SPREAD_TENSORS]["spread"])
     writer = None
     if run.tensorboard is not None:
         from torch.utils.tensorboard import SummaryWriter
 
         writer = SummaryWriter(os.path.join(run.tensorboard, TEACHER_LOG))
     collector = Collector(config.teacher_workers)
-    pool = Labels.empty(tuple(model.observation_space.shape), int(model.action_space.n))
+    obs_shape, n_actions = tuple(model.observation_space.shape), int(model.action_space.n)
+    pool = Labels.empty(obs_shape, n_actions)
+    if run.latest is not None:  # a resumed run fits on the pool it had
+        kept = run.checkpointer.restored_labels(Labels._fields, lambda a: Labels.checked(a, obs_shape, n_actions))
+        if kept is not None:
+            pool = pool.joined(kept, config.teacher_pool)
     labelled = state.teacher_labels  # a resumed run counts its earlier parts' labels too
     label_seconds = state.teacher_label_seconds  # the workers' time collecting, all of them together
     fitted_once = start_round > 0  # the teacher plays until the network has been fitted once
@@ -710,13 +741,18 @@ def learn_from_teacher(run, guided: str | None = None, guided_from_round: int = 
         return collector.submit(round_tasks(config, run.env_kwargs, r, per_round[r], model_config(config, model),
                                             weights, deadline, teacher=search))
 
-    def checkpoint() -> None:
+    def checkpoint(new_labels: Labels | None = None) -> None:
+        """Save the run, with the round's new labels (the pool is the newest of them)."""
         import torch
 
         tensors = {AVERAGE_TENSORS: average.state_dict()}
         if getattr(q_net, "value_scale", None) is not None:
             tensors[VALUE_SCALE_TENSORS] = {"scale": torch.tensor(float(q_net.value_scale), dtype=torch.float64)}
-        run.checkpointer.save(model, state.saved(), tensors=tensors)
+        if fitter.spread is not None:
+            tensors[VALUE_SPREAD_TENSORS] = {"spread": torch.tensor(float(fitter.spread), dtype=torch.float64)}
+        run.checkpointer.save(model, state.saved(), tensors=tensors,
+                              labels=None if new_labels is None else new_labels.arrays(),
+                              labels_kept=config.teacher_pool)
 
     def end_with_mean() -> None:
         """The network becomes the mean; its own last weights are kept beside the model, so the
@@ -784,7 +820,7 @@ def learn_from_teacher(run, guided: str | None = None, guided_from_round: int = 
                     if value is not None:
                         writer.add_scalar(name, value, labelled)
                 writer.flush()
-            checkpoint()
+            checkpoint(labels)
             if cut or (state.out_of_time() and not last_round):
                 state.stopped_at_time_limit = True
                 if pending is not None:  # the next round's collection, cut at the limit: dropped
