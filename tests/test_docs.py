@@ -75,6 +75,9 @@ def test_best_json_figures_are_those_of_the_evaluation_files_it_names():
             figure = entry[role]
             with open(os.path.join(REPO, figure["eval"]), encoding="utf-8") as f:
                 measured = json.load(f)
+            if "row" in figure:  # a benchmark's file (benchmarks/bench_guided.py): one row of its table
+                measured = {**measured["rows"][figure["row"]], "scenario": f"L={measured['size']}",
+                            "seed": measured["seed"]}
             assert measured["scenario"] == f"L={level}" and measured["red"] == "pass-agg", (level, role)
             assert (figure["games"], figure["seed"]) == (measured["games"], measured["seed"]), (level, role)
             assert figure["score"] == round(measured["mean"], 1) and figure["sem"] == round(measured["sem"], 1)
@@ -93,7 +96,10 @@ def test_best_json_figures_are_those_of_the_evaluation_files_it_names():
             wall = json.load(f)["wall_seconds"]
         assert entry["student"]["train_minutes"] == round(wall / 60, 1)
         with open(os.path.join(REPO, entry["strongest"]["eval"]), encoding="utf-8") as f:
-            assert json.load(f)["blue"] == entry["strongest"]["spec"]
+            measured = json.load(f)
+        if "row" in entry["strongest"]:
+            measured = measured["rows"][entry["strongest"]["row"]]
+        assert measured["blue"] == entry["strongest"]["spec"]
 
 
 def test_the_readme_results_table_is_best_json():

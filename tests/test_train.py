@@ -399,11 +399,12 @@ def test_the_batched_pit_loads_a_model_once_warm_up_included(tiny_run, monkeypat
 # --- the lockstep preset ----------------------------------------------------------------------
 
 def test_presets_fill_only_what_is_left_out():
-    from atlatl_marl.learn.config import PRESETS
+    from atlatl_marl.learn.config import PRESETS, preset_values
 
     default = TrainConfig(out="x")
     assert default.preset == "search" and default.has_teacher and default.steps == 0
-    assert all(getattr(default, k) == v for k, v in PRESETS["search"].items() if k != "buffer_size")
+    on_its_board = preset_values("search", default.board_sides())  # the preset's values at its size
+    assert all(getattr(default, k) == v for k, v in on_its_board.items() if k != "buffer_size")
     lockstep = TrainConfig(out="x", preset="lockstep")
     assert all(getattr(lockstep, k) == v for k, v in PRESETS["lockstep"].items() if k != "buffer_size")
     assert lockstep.buffer_size == min(PRESETS["lockstep"]["buffer_size"], lockstep.steps) == 200_000  # capped

@@ -151,7 +151,7 @@ def _preset_values(name: str) -> str:
         text = f"{preset}: {shown_default(values[name])}"
         for low, high, changes in PRESETS_BY_SIDE.get(preset, ()):
             if name in changes:
-                text += f", {shown_default(changes[name])} at L = {low}-{high}"
+                text += f", {shown_default(changes[name])} at L = {low if low == high else f'{low}-{high}'}"
         return text
 
     return "; ".join(shown(preset, values) for preset, values in PRESETS.items())

@@ -34,9 +34,10 @@ def default_out(config: TrainConfig) -> str:
 CONFIG = TrainConfig
 HELP = "train a learner (from a search teacher, masked DQN, the paper's DQN, MaskablePPO) against a policy"
 DESCRIPTION = ("Train a learner against an opponent policy (Pass-Agg by default). The preset gives "
-               "the settings left out: search (default) fits the small network to a flat Monte-Carlo "
-               "search's decisions and values, in rounds where the learner plays and the search "
-               "labels (expert iteration); lockstep trains masked DQN over 64 games stepped "
+               "the settings left out: search (default) fits the small network to a search's "
+               "decisions and values, in rounds where the learner plays and the search labels: at "
+               "L = 3 and 5 by expert iteration (a value head beside the policy, and from round 3 "
+               "the network's own guided search labels), elsewhere from flat Monte Carlo; lockstep trains masked DQN over 64 games stepped "
                "in one compiled call, one update per 16 decisions, the small network; paper is the "
                "paper's DQN exactly. Progress goes to stderr: a start line, a line per evaluation. "
                "Writes DIR/model.pt "

@@ -24,7 +24,7 @@ from atlatl_marl.learn.algorithms import MAX_BATCH, MAX_STEPS, ReturnSettings, a
 from atlatl_marl.learn.dqn import DQN, MASKED_DQN, DQNSettings
 from atlatl_marl.learn.model_file import MAX_FRAME_STACK
 from atlatl_marl.learn.ppo import PPOSettings
-from atlatl_marl.learn.teacher import NO_TEACHER, TEACHER_ALGORITHM, TeacherSettings
+from atlatl_marl.learn.teacher import ALGORITHMS_WITH_A_TEACHER, NO_TEACHER, TEACHER_ALGORITHM, TeacherSettings
 from atlatl_marl.learn.expert_iteration import ExpertIterationSettings
 from atlatl_marl.settings import SettingError, check_settings, setting
 
@@ -41,15 +41,17 @@ PRESETS = {
     "search": dict(algo="teacher", net="small", steps=0, n_envs=64, vec_env="auto", buffer_size=300_000,
                    learning_starts=5_000, exploration_fraction=0.2, train_freq=1, gradient_steps=4, ppo_n_steps=128,
                    checkpoint_every=100_000, eval_every=50_000, teacher="flat-mc:rollouts=32",
-                   teacher_labels=96_000, teacher_rounds=6, teacher_updates=800, teacher_pool=400_000, interface="free"),
+                   teacher_labels=96_000, teacher_rounds=6, teacher_updates=800, teacher_pool=400_000, teacher_average=0,
+                   interface="free"),
     "lockstep": dict(algo="masked-dqn", net="small", steps=200_000, n_envs=64, vec_env="auto",
                      buffer_size=300_000, learning_starts=5_000, exploration_fraction=0.2, train_freq=1,
                      gradient_steps=4, ppo_n_steps=128, checkpoint_every=100_000, eval_every=50_000, teacher="none",
-                     teacher_labels=0, teacher_rounds=1, teacher_updates=0, teacher_pool=400_000, interface="paper"),
+                     teacher_labels=0, teacher_rounds=1, teacher_updates=0, teacher_pool=400_000, teacher_average=0,
+                     interface="paper"),
     "paper": dict(algo="dqn", net="paper", steps=100_000, n_envs=1, vec_env="dummy", buffer_size=1_000_000,
                   learning_starts=10_000, exploration_fraction=1.0, train_freq=4, gradient_steps=1,
                   ppo_n_steps=2048, checkpoint_every=10_000, eval_every=10_000, teacher="none", teacher_labels=0,
-                  teacher_rounds=1, teacher_updates=0, teacher_pool=400_000, interface="paper"),
+                  teacher_rounds=1, teacher_updates=0, teacher_pool=400_000, teacher_average=0, interface="paper"),
 }
 #: The sides the search preset's last settings were measured on, as one model on all of them.
 SEARCH_MIXED_SIDES = (6, 12)
@@ -59,8 +61,12 @@ SEARCH_MIXED_SIDES = (6, 12)
 #: best measured are 30 rounds of 480,000, 20-26 minutes a run; at L = 6..12, one model on all
 #: seven sizes from 12 rounds of 70,000 labels of a cheaper search, 29 minutes (docs/learning.md;
 #: smaller first rounds there fitted a few thousand labels a size, overfitted, and fell apart).
+#: At L = 3 and 5 expert iteration (with, at L = 5, the last third of the rounds averaged) is
+#: the best measured, three seeds each; at L = 4 and 6..12 it is not measured yet.
 PRESETS_BY_SIDE = {
-    "search": ((4, 5, dict(teacher_labels=480_000, teacher_rounds=30)),
+    "search": ((3, 3, dict(algo="expert-iteration")),
+               (4, 5, dict(teacher_labels=480_000, teacher_rounds=30)),
+               (5, 5, dict(algo="expert-iteration", teacher_average=10)),
                (*SEARCH_MIXED_SIDES, dict(teacher="flat-mc:rollouts=8", teacher_labels=840_000, teacher_rounds=12,
                                           teacher_updates=2000, teacher_pool=900_000))),
 }
@@ -168,7 +174,8 @@ class CoreSettings:
     net: str = setting("--net", preset=True, choices=("paper", "small"), help="network")
     algo: str = setting("--algo", preset=True, choices=algorithm_names,
                         help="the learning algorithm (any of the registry's, atlatl_marl.learn.algorithms): "
-                             "teacher fits the network to a teacher's decisions (expert iteration); dqn is the "
+                             "teacher fits the network to a search's decisions and values; expert-iteration adds "
+                             "a value head, and labels with the network's own guided search from round 3; dqn is the "
                              "paper's; masked-dqn masks greedy, exploration and target; maskable-ppo is sb3-contrib's")
     steps: int = setting("--steps", preset=True, minimum=0, maximum=MAX_STEPS,
                          help="learner decisions to train for (teacher: masked-DQN steps after its rounds; 0: "
@@ -246,11 +253,14 @@ class TrainConfig(ExpertIterationSettings, TeacherSettings, PPOSettings, DQNSett
             self.algo = TEACHER_ALGORITHM  # a teacher given: the algorithm that learns from one
         if self.preset not in PRESETS:
             raise SettingError(lambda n: f"{n('preset')} must be one of {', '.join(PRESETS)}, got {self.preset!r}")
-        for name, value in preset_values(self.preset, self.board_sides()).items():
-            if getattr(self, name) is None:
-                setattr(self, name, value)
-        if not chosen and self.teacher == NO_TEACHER and self.algo == TEACHER_ALGORITHM:
+        preset = preset_values(self.preset, self.board_sides())
+        from_preset = {name for name in preset if getattr(self, name) is None}
+        for name in from_preset:
+            setattr(self, name, preset[name])
+        if not chosen and self.teacher == NO_TEACHER and self.algo in ALGORITHMS_WITH_A_TEACHER:
             self.algo = MASKED_DQN  # the search preset told to do without its teacher: masked DQN alone
+        if "teacher_average" in from_preset:
+            self.teacher_average = self._preset_average(preset)
         require_one_source(self.size, self.scenario)
         if self.sizes is not None:
             self._check_sizes()
@@ -258,6 +268,14 @@ class TrainConfig(ExpertIterationSettings, TeacherSettings, PPOSettings, DQNSett
         for section in SECTIONS:
             section.check_section(self)
         algorithm(self.algo).check(self)
+
+    def _preset_average(self, preset: dict) -> int:
+        """The preset's ``teacher_average`` as the same share of this run's rounds (a third of
+        30 rounds, 10, is 4 of 12), and 0 for a run without the teacher's rounds."""
+        if self.algo not in ALGORITHMS_WITH_A_TEACHER or self.teacher == NO_TEACHER or not self.teacher_rounds:
+            return 0
+        share = preset["teacher_average"] / preset["teacher_rounds"]
+        return min(self.teacher_rounds, round(share * self.teacher_rounds))
 
     def _check_sizes(self) -> None:
         try:  # a saved list, sorted and checked

@@ -113,10 +113,11 @@ class TeacherSettings:
                                               "the teacher's centred values")
     teacher_pool: int = setting("--teacher-pool", preset=True, sweep=True, minimum=1, maximum=MAX_TEACHER_POOL,
                                 hyperparameter=True, help="labels kept to fit on (the newest)")
-    teacher_average: int = setting("--teacher-average", sweep=True, default=0, minimum=0, maximum=MAX_TEACHER_ROUNDS,
+    teacher_average: int = setting("--teacher-average", preset=True, sweep=True, minimum=0, maximum=MAX_TEACHER_ROUNDS,
                                    metavar="ROUNDS", hyperparameter=True,
                                    help="end with the mean of the network's weights after each of the last ROUNDS "
-                                        "rounds (0: the last round's own); collection plays the network itself")
+                                        "rounds, not the last round's own network (0: the last round's); the "
+                                        "rounds are played and labelled as without it")
     teacher_workers: int = setting("--teacher-workers", default_factory=lambda: max(1, (os.cpu_count() or 1) - 1),
                                    minimum=0, maximum=256, invocation=True,
                                    help="processes that collect labels while the network fits (0: in this "

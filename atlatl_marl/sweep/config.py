@@ -16,7 +16,7 @@ from dataclasses import dataclass, fields
 
 from atlatl_marl.errors import UsageError
 from atlatl_marl.learn.algorithms import sweep_algorithm_names
-from atlatl_marl.learn.config import TrainConfig, mixed_name, parse_sizes
+from atlatl_marl.learn.config import PRESETS, TrainConfig, mixed_name, parse_sizes
 from atlatl_marl.play.pit import MAX_WORKERS
 from atlatl_marl.settings import check_settings, derived, setting
 
@@ -91,7 +91,8 @@ class SweepConfig:
                                              help="games per cell for the trained models (default: --eval-games)")
     net: str = derived(TrainConfig, "net", default="small", help="network of trained models")
     algo: str | None = derived(TrainConfig, "algo", choices=sweep_algorithm_names,
-                               help="learning algorithm (any of the registry's; default: the preset's)")
+                               help="learning algorithm (any of the registry's that a sweep runs; default: the preset's "
+                                    "own, the same at every level: teacher for the search preset)")
     max_minutes: float | None = derived(TrainConfig, "max_minutes", "--train-minutes",
                                         help="stop each model's training after this much wall time (the model "
                                              "is kept as it is then; --train-steps still sets the schedule)")
@@ -170,6 +171,10 @@ class SweepConfig:
         settings = {f.metadata["source_field"]: getattr(self, f.name) for f in fields(self)
                     if "source_field" in f.metadata and getattr(self, f.name) is not None}
         settings["learning_starts"] = self.learning_starts_for()
+        # the preset's own algorithm and averaging at every level: where it picks expert iteration
+        # for a size (the search preset at L = 3 and 5), the sweep keeps the teacher, which it runs
+        for name in ("algo", "teacher_average"):
+            settings.setdefault(name, PRESETS[self.preset][name])
         return settings
 
 
