@@ -3,6 +3,8 @@ its tree's statistics, its spec, and a policy-value network's file."""
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 import torch
@@ -132,8 +134,12 @@ def test_the_az_spec_plays_a_committed_model_and_answers_in_batches():
     assert policy.name == "az:model=best-L3,sims=4,rollouts=1"
     states = positions(3, size=3)
     assert len(policy.act_batch(states)) == 3
-    with pytest.raises(ValueError, match="no value head"):
-        make_policy("az:model=best-L3,sims=4,rollouts=0")
+    # best-L3 is a policy-value model (expert iteration's): its value head alone can value the leaves
+    assert len(make_policy("az:model=best-L3,sims=4,rollouts=0").act_batch(states)) == 3
+    with pytest.raises(ValueError, match="no value head"):  # a distilled student has none
+        distilled = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                                 "docs", "results", "teacher-search", "L3-soft-seed2", "model.pt")
+        make_policy(f"az:model={distilled},sims=4,rollouts=0")
     assert make_policy("az:model=best-L3").name == "az:model=best-L3,sims=16,rollouts=4"
     with pytest.raises(ValueError, match="needs a model"):
         make_policy("az:sims=4,rollouts=1")
