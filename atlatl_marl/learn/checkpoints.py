@@ -181,7 +181,6 @@ class Checkpointer:
         self.rows_saved = 0
         self.tensors: dict = {}  # name -> state dict, of the checkpoint restored
         self.label_chunks: list[dict] = []  # {"file", "start", "stop"} rows of an algorithm's labels
-        self.label_rows = 0
 
     def latest(self) -> dict | None:
         path = os.path.join(self.dir, LATEST_FILE)
@@ -209,10 +208,8 @@ class Checkpointer:
             start = max(self.rows_saved, rows - buffer.buffer_size)
             if rows > start:
                 index = np.arange(start, rows) % buffer.buffer_size
-                name = f"replay-{start:010d}-{rows:010d}.npz"
                 arrays = {a: getattr(buffer, a)[index] for a in REPLAY_ARRAYS if hasattr(buffer, a)}
-                atomic_write(os.path.join(self.dir, name), lambda f: np.savez_compressed(f, **arrays))
-                self.chunks.append({"file": name, "start": start, "stop": rows})
+                self.chunks.append(self._write_chunk("replay", start, rows, arrays))
                 self.rows_saved = rows
             # chunks wholly overwritten since are no longer needed
             self.chunks = [c for c in self.chunks if c["stop"] > rows - buffer.buffer_size]
@@ -229,22 +226,45 @@ class Checkpointer:
         }
         atomic_write(os.path.join(self.dir, name), lambda f: torch.save(payload, f))
         latest = {"checkpoint": name, "step": step, "chunks": self.chunks, "rows": self.rows_saved}
-        if self.label_chunks or self.label_rows:
-            latest.update(label_chunks=self.label_chunks, label_rows=self.label_rows)
+        if self.label_chunks:
+            latest["label_chunks"] = self.label_chunks
         _write_json(os.path.join(self.dir, LATEST_FILE), latest)
         self._prune(keep={name, *(c["file"] for c in self.chunks + self.label_chunks)})
         return name
 
-    def _save_labels(self, labels: dict, kept: int) -> None:
+    def _write_chunk(self, kind: str, start: int, stop: int, arrays: dict) -> dict:
+        """Write rows ``start``..``stop`` of ``kind`` (replay, labels) as one compressed chunk;
+        returns its entry for ``latest.json``."""
         import numpy as np
 
+        name = f"{kind}-{start:010d}-{stop:010d}.npz"
+        atomic_write(os.path.join(self.dir, name), lambda f: np.savez_compressed(f, **arrays))
+        return {"file": name, "start": start, "stop": stop}
+
+    @contextmanager
+    def _reading_chunk(self, chunk: dict, max_inflated: int | None = None):
+        """The arrays of one chunk ``latest.json`` names, read through the run files' guard (a
+        name with a folder in it, a file that is not regular or not an npz: one line)."""
+        import numpy as np
+
+        if os.path.basename(chunk["file"]) != chunk["file"]:
+            raise ValueError("a chunk name with a folder in it")
+        path = os.path.join(self.dir, chunk["file"])
+        with reading_run_file(path), open_regular(path, UsageError) as f:
+            if max_inflated is not None:
+                check_zip(f, path, max_inflated, UsageError)
+            with np.load(f, allow_pickle=False) as data:
+                yield data
+
+    @property
+    def label_rows(self) -> int:
+        """Rows of labels saved so far (the newest chunk's end: a save keeps that chunk)."""
+        return self.label_chunks[-1]["stop"] if self.label_chunks else 0
+
+    def _save_labels(self, labels: dict, kept: int) -> None:
         added = len(next(iter(labels.values()))) if labels else 0
         if added:
-            start, stop = self.label_rows, self.label_rows + added
-            name = f"labels-{start:010d}-{stop:010d}.npz"
-            atomic_write(os.path.join(self.dir, name), lambda f: np.savez_compressed(f, **labels))
-            self.label_chunks.append({"file": name, "start": start, "stop": stop})
-            self.label_rows = stop
+            self.label_chunks.append(self._write_chunk("labels", self.label_rows, self.label_rows + added, labels))
         # the chunks that hold none of the newest ``kept`` rows are no longer needed
         self.label_chunks = [c for c in self.label_chunks if c["stop"] > self.label_rows - kept]
 
@@ -259,19 +279,16 @@ class Checkpointer:
             return None
         parts: dict = {name: [] for name in names}
         for chunk in self.label_chunks:
-            path = os.path.join(self.dir, chunk["file"])
-            with reading_run_file(path), open_regular(path, UsageError) as f:
-                check_zip(f, path, MAX_CHECKPOINT_BYTES, UsageError)
-                with np.load(f, allow_pickle=False) as data:
-                    missing = [name for name in names if name not in data.files]
-                    if missing:
-                        raise ValueError(f"no {missing[0]} in a chunk of labels")
-                    rows = int(chunk["stop"]) - int(chunk["start"])
-                    for name in names:
-                        array = data[name]
-                        if array.ndim < 1 or len(array) != rows:
-                            raise ValueError(f"{name} has {len(array) if array.ndim else 0} rows, not {rows}")
-                        parts[name].append(array)
+            with self._reading_chunk(chunk, MAX_CHECKPOINT_BYTES) as data:
+                missing = [name for name in names if name not in data.files]
+                if missing:
+                    raise ValueError(f"no {missing[0]} in a chunk of labels")
+                rows = chunk["stop"] - chunk["start"]
+                for name in names:
+                    array = data[name]
+                    if array.ndim < 1 or len(array) != rows:
+                        raise ValueError(f"{name} has {len(array) if array.ndim else 0} rows, not {rows}")
+                    parts[name].append(array)
         with reading_run_file(os.path.join(self.dir, "labels-*.npz")):  # chunks that do not fit together
             return checked({name: np.concatenate(arrays) for name, arrays in parts.items()})
 
@@ -320,10 +337,7 @@ class Checkpointer:
         if buffer is None:
             return
         for chunk in latest["chunks"]:
-            if os.path.basename(chunk["file"]) != chunk["file"]:
-                raise ValueError("a replay chunk name with a folder in it")
-            path = os.path.join(self.dir, chunk["file"])
-            with reading_run_file(path), open_regular(path, UsageError) as f, np.load(f, allow_pickle=False) as data:
+            with self._reading_chunk(chunk) as data:
                 index = np.arange(int(chunk["start"]), int(chunk["stop"])) % buffer.buffer_size
                 for a in REPLAY_ARRAYS:
                     if a in data.files and hasattr(buffer, a):
@@ -346,4 +360,3 @@ class Checkpointer:
                     or not 0 <= chunk["start"] < chunk["stop"]:
                 raise ValueError("a chunk of labels with rows out of order")
         self.label_chunks = list(chunks)
-        self.label_rows = int(latest.get("label_rows") or 0)

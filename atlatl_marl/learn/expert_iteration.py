@@ -37,8 +37,7 @@ from atlatl_marl.settings import SettingError, setting
 EXPERT_ITERATION = "expert-iteration"
 SELF_GUIDED = teacher.SELF_GUIDED
 DEFAULT_GUIDED_SEARCH = "sims=16,rollouts=4,c=0.6"
-#: The earliest round the network's own search can label: round 2 is collected while round 1 fits.
-FIRST_GUIDED_ROUND = 3
+FIRST_GUIDED_ROUND = teacher.FIRST_GUIDED_ROUND
 
 
 #: The value head's hidden layers (on the extractor's features, beside the policy's head).

@@ -67,6 +67,9 @@ AVERAGE_TENSORS = "teacher_average"
 VALUE_SCALE_TENSORS = "value_scale"
 #: The checkpoint's tensor of the soft loss's unit (``value_spread`` of the first fit's pool).
 VALUE_SPREAD_TENSORS = "value_spread"
+#: The earliest round a network-guided search can label (expert iteration): round 2 is collected
+#: while round 1 fits.
+FIRST_GUIDED_ROUND = 3
 
 #: How often a collection worker checks that the run's process is still there.
 PARENT_POLL_SECONDS = 1.0
@@ -677,7 +680,7 @@ def run(run) -> dict:
     return {"warm_start": warm_start, "teacher": summary} if config.steps else {"teacher": summary}
 
 
-def learn_from_teacher(run, guided: str | None = None, guided_from_round: int = 3) -> dict:
+def learn_from_teacher(run, guided: str | None = None, guided_from_round: int = FIRST_GUIDED_ROUND) -> dict:
     """Fit the run's Q-network to ``config.teacher`` over ``config.teacher_rounds`` rounds (see
     the module's docstring), from the round after ``run.state.teacher_round`` (a resumed run's:
     its pool of labels and the loss's unit come back from the checkpoint, and collection goes
@@ -707,10 +710,9 @@ def learn_from_teacher(run, guided: str | None = None, guided_from_round: int = 
     # the running mean of the networks starts as a copy of the untrained one (only its count-1
     # step, a copy of the first averaged round, reads it); a checkpoint brings its own back
     average = copy.deepcopy(model.q_net_target)
-    saved_average = (run.checkpointer.tensors or {}).get(AVERAGE_TENSORS) if run.latest is not None else None
-    if saved_average:
-        average.load_state_dict(saved_average)
     saved = (run.checkpointer.tensors or {}) if run.latest is not None else {}
+    if saved.get(AVERAGE_TENSORS):
+        average.load_state_dict(saved[AVERAGE_TENSORS])
     if saved.get(VALUE_SCALE_TENSORS) and getattr(q_net, "v_net", None) is not None:
         q_net.value_scale = float(saved[VALUE_SCALE_TENSORS]["scale"])
     if saved.get(VALUE_SPREAD_TENSORS):  # the loss's unit stays the first fit's
