@@ -209,11 +209,12 @@ def compiled_policy_names() -> tuple[str, ...]:
 
 
 def lockstep_opponent(spec) -> bool:
-    """Whether a compiled loop (the lockstep vector env) can play the policy ``spec`` names as
-    its opponent: a compiled built-in by name, or a valid spec of a policy whose class says it
-    lends its kernels to a loop with these options (``lends_room(options)``: the searches, whose
-    kernels are lent their work arrays, ``policies.search.OpponentRoom``). Asking the class
-    imports its module."""
+    """Whether the lockstep vector env can play the policy ``spec`` names as its opponent: a
+    compiled built-in by name; a valid spec of a policy whose class says it lends its kernels to
+    a loop with these options (``lends_room(options)``: the searches, whose kernels are lent
+    their work arrays, ``policies.search.OpponentRoom``); or a policy that answers many states
+    at once (``batched``: the models and ``az``), which the env asks from Python for all its
+    games waiting on it, between its compiled calls. Asking the class imports its module."""
     if not isinstance(spec, str):
         return False
     if spec in compiled_policy_names():
@@ -222,6 +223,8 @@ def lockstep_opponent(spec) -> bool:
         entry, values = parse_spec(spec)
     except ValueError:
         return False
+    if entry.batched:
+        return True
     if entry.argument:
         return False
     lends = getattr(resolve(entry.factory), "lends_room", None)

@@ -477,8 +477,12 @@ def test_lockstep_falls_back_where_it_cannot_play(tmp_path):
     env = make_training_env(stacked, seed=0)
     assert type(env).__name__ == "DummyVecEnv"
     with pytest.raises(UsageError, match="lockstep"):
-        make_training_env(TrainConfig(out="x", preset="lockstep", size=3, vec_env="lockstep", opponent="dqn:model.pt"),
+        make_training_env(TrainConfig(out="x", preset="lockstep", size=3, vec_env="lockstep", opponent="mcts:ms=5"),
                           seed=0)
+    # a model answers in batches: the lockstep env asks it for all its waiting games at once
+    batched = make_training_env(TrainConfig(out="x", preset="lockstep", obs="local", size=3, n_envs=2,
+                                            opponent="model:best-L3"), seed=0)
+    assert type(batched.venv).__name__ == "AtlatlVecEnv"
 
 
 def test_a_time_limit_stops_training_and_keeps_the_model(tmp_path):

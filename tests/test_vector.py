@@ -192,6 +192,79 @@ def test_lockstep_env_with_a_search_opponent_on_a_scenario_file(samples, name, o
     assert_same_games(dict(scenario=samples_path(samples, name), observation="local", opponent=opponent), steps=60)
 
 
+#: Opponents that answer in batches from Python: the kernels stop each game where they are on
+#: move and the env asks them for all the waiting games at once.
+BATCHED_OPPONENTS = [
+    dict(size=3, observation="local", opponent="az:model=best-L3,sims=4,rollouts=1"),
+    dict(size=3, observation="local", learner="red", opponent="az:model=best-L3,sims=3,rollouts=0"),
+    dict(size=4, observation="global", opponent="model:docs/results/sweep-nstep-10min/models/global-L4/model.pt"),
+    dict(size=4, observation="local", learner="red", opponent="model:best-L4"),
+    dict(size=4, observation="local", learner="red", interface="free",
+         opponent="model:docs/results/sweep-search/models/local-L4/model.pt"),
+]
+
+
+@needs_sb3
+@pytest.mark.parametrize("kwargs", BATCHED_OPPONENTS, ids=lambda k: "-".join(f"{v}" for v in k.values()))
+def test_lockstep_env_with_a_batched_opponent_plays_the_wrappers_games(kwargs):
+    """az and the models play as the single-agent env's opponent plays, from the same seeds:
+    each game's search seeded by that game's own seed, a model's once-per-unit memory kept per
+    game and episode (the model trained as blue plays red here, and the other way round)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert assert_same_games(kwargs, steps=60) > 0
+
+
+@needs_sb3
+def test_lockstep_env_with_a_batched_opponent_on_a_scenario_file(samples):
+    assert assert_same_games(dict(scenario=samples_path(samples, "3v3-3x3c.scn"), observation="local",
+                                  opponent="az:model=best-L3,sims=3,rollouts=1"), steps=40) > 0
+
+
+@needs_sb3
+def test_a_batched_opponent_is_asked_for_all_the_waiting_games_at_once():
+    """One call of the opponent's act_batch answers many games: a step's replies take as many
+    calls as the longest run of the opponent's decisions, not one call a game."""
+    env = AtlatlVecEnv(16, size=3, observation="local", opponent="az:model=best-L3,sims=2,rollouts=0", seed=3)
+    sizes = []
+    original = env._opponent.act_batch
+
+    def counted(states, seeds=None):
+        sizes.append(len(states))
+        assert len(set(map(id, states))) == len(states)
+        return original(states, seeds=seeds)
+
+    env._opponent.act_batch = counted
+    env.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        env.step(pick_actions(rng, env.masks(), illegal_share=0.0))
+    assert sum(sizes) > 3 * len(sizes)  # several games a call on average
+    assert max(sizes) > 8
+
+
+@needs_sb3
+def test_a_batched_opponents_illegal_decision_is_refused():
+    env = AtlatlVecEnv(2, size=3, observation="local", opponent="az:model=best-L3,sims=2,rollouts=0", seed=3)
+    env.reset()
+    env._opponent.act_batch = lambda states, seeds=None: [99 for _ in states]
+    with pytest.raises(ValueError, match="action"):
+        for _ in range(50):  # the learner's units decide, then the opponent is asked
+            env.step(np.zeros(2, np.int64))
+
+
+@needs_sb3
+def test_mixed_sizes_play_a_batched_opponent():
+    from atlatl_marl.envs.vector import MixedSizesVecEnv
+
+    env = MixedSizesVecEnv(4, [3, 4], seed=0, opponent="az:model=best-L3,sims=2,rollouts=1")
+    obs = env.reset()
+    assert obs.shape == (4, 18, 7, 7)
+    for _ in range(20):
+        obs, rewards, dones, infos = env.step(pick_actions(np.random.default_rng(1), env.masks(), illegal_share=0.0))
+    assert np.isfinite(rewards).all()
+
+
 @needs_sb3
 @pytest.mark.parametrize("name,observation", [("mobile-defense.scn", "local"), ("harder.scn", "global")])
 def test_lockstep_env_on_a_scenario_file(samples, name, observation):
@@ -315,7 +388,7 @@ def test_mixed_sizes_play_each_sizes_lockstep_games():
     (dict(sizes=[3, 3]), "two or more"),
     (dict(sizes=[3, 4], observation="global"), "local observation"),
     (dict(sizes=[3, 4, 5], n_envs=2), "cannot cover"),
-    (dict(sizes=[3, 4], opponent="dqn:nothing.pt"), "built-in"),
+    (dict(sizes=[3, 4], opponent="best-response"), "built-in"),
 ])
 def test_mixed_sizes_refuse_what_they_cannot_play(kwargs, message):
     from atlatl_marl.envs.vector import MixedSizesVecEnv
@@ -327,7 +400,8 @@ def test_mixed_sizes_refuse_what_they_cannot_play(kwargs, message):
 
 @needs_sb3
 @pytest.mark.parametrize("kwargs,message", [
-    (dict(size=4, opponent="dqn:nothing.pt"), "built-in"),
+    (dict(size=4, opponent="best-response"), "built-in"),
+    (dict(size=4, opponent="dqn:nothing.pt"), "no such model file"),
     (dict(size=4, opponent="mcts:ms=5"), "built-in"),
     (dict(size=4, observation="nope"), "observation"),
     (dict(size=4, interface="nope"), "interface"),

@@ -137,6 +137,16 @@ class GameState:
         self.run(start_dynamic, game.static, dynamic, int(game.scenario.initial_city_owner))
         self._set_dynamic(dynamic)
 
+    @classmethod
+    def over(cls, game: Game, dynamic: GameDynamic) -> "GameState":
+        """The state whose position *is* ``dynamic``'s arrays, not a copy of them: a view of one
+        game's rows of the lockstep vector env, which its kernels and this state's methods both
+        move. The arrays must have the rules' layout (``new_dynamic``'s dtypes, ``game``'s units)."""
+        state = cls.__new__(cls)
+        state.game = game
+        state._set_dynamic(dynamic)
+        return state
+
     def _set_dynamic(self, dynamic: GameDynamic) -> None:
         self.dynamic = dynamic
         self.unit_strength, self.unit_hex, self.unit_alive = dynamic.unit_strength, dynamic.unit_hex, dynamic.unit_alive

@@ -101,6 +101,9 @@ class EnvState(NamedTuple):
     learner_memory: np.ndarray  # int64 (n, 2): the learner's turn memory
     start_strength: np.ndarray  # float64 (n,): the learner's strength at the game's start
     seed_words: np.ndarray  # uint64: work space for seeding the opponent's generator
+    opp_seed: np.ndarray  # int64 (n,): the seed the game's reset drew for its opponent
+    waiting: np.ndarray  # bool (n,): the game waits for a decision of the caller's opponent
+    score_before: np.ndarray  # float64 (n,): blue's score before the learner's step (caller's opponent)
 
 
 class VecSettings(NamedTuple):
@@ -139,7 +142,7 @@ def new_env_state(n: int) -> EnvState:
     """The env state of ``n`` unseeded games."""
     return EnvState(np.zeros((n, STREAM_SIZE), np.uint64), np.zeros((n, STREAM_SIZE), np.uint64),
                     np.full((n, 2), NO_TURN, np.int64), np.full((n, 2), NO_TURN, np.int64), np.zeros(n),
-                    np.zeros(MAX_ENTROPY_WORDS, np.uint64))
+                    np.zeros(MAX_ENTROPY_WORDS, np.uint64), np.zeros(n, np.int64), np.zeros(n, bool), np.zeros(n))
 
 
 def new_step_buffers(n: int, hexes: int, cells: int) -> StepBuffers:
@@ -181,42 +184,57 @@ def observe(static, dynamic, settings, frames, planes, out, scratch):
 
 
 @kernel
-def reset_game(k, batch, env_state, settings, mask, scratch, work, search):
-    """The single-agent env's ``reset`` for game ``k``: a board (drawn from the env's stream, or
-    the fixed scenario), the opponent's seed drawn next, then the opponent's play up to the
-    learner's first decision; boards on which the learner never decides are redrawn. Returns
-    False when no board gave the learner a decision. ``search``: the search opponent's room
-    (``policies.search.OpponentRoom``), or None for a built-in opponent."""
+def start_game(k, batch, env_state, settings, work, search):
+    """The first part of the single-agent env's ``reset`` for game ``k``: a board (drawn from
+    the env's stream, or the fixed scenario), then the opponent's seed drawn next; nothing is
+    played yet. ``search``: the search opponent's room (``policies.search.OpponentRoom``), or
+    None for any other opponent."""
     size = settings.size
-    rules = settings.rules
     env_rng = as_stream(env_state.env_stream[k])
+    if size > 0:  # a fresh board, drawn as scenario.generate draws it, built by the state module
+        drawn_hex, drawn_faction = work[0], work[1]
+        n, city, _ = draw_generated(size, env_rng, drawn_hex, drawn_faction, work[2])
+        batch.static.n_units[k] = n
+        batch.static.n_cities[k] = 1
+        static, dynamic = game_views(k, batch)
+        generated_board(city, drawn_hex, drawn_faction, static, dynamic)
+        start_dynamic(static, dynamic, NEUTRAL)
+    else:
+        static, dynamic = game_views(k, batch)
+        copy_dynamic(dynamic, batch.fixed_dynamic)
+    # the opponent's generator: default_rng(env_rng.integers(SEED_BOUND))
+    opp_seed = env_rng.integers(0, SEED_BOUND)
+    env_state.opp_seed[k] = opp_seed
+    seed_words = env_state.seed_words
+    stream_seed(env_state.opp_stream[k], seed_words, set_game_index(seed_words, 0, opp_seed))
+    env_state.opp_memory[k, :] = NO_TURN
+    env_state.learner_memory[k, :] = NO_TURN
+    env_state.start_strength[k] = faction_strength(settings.rules.learner, static, dynamic)
+    if search is not None:
+        opponent_start(search, k, static, dynamic, batch.static.city_score)
+        opponent_game(search, k)
+
+
+@kernel
+def until_learner(k, batch, env_state, settings, mask, scratch, search):
+    """Game ``k``'s play up to the learner's next decision (``learner.play_until_learner``);
+    True while it waits for a decision of the caller's opponent."""
+    static, dynamic = game_views(k, batch)
+    return play_until_learner(static, dynamic, settings.rules, env_state.opp_stream[k], env_state.opp_memory[k],
+                              env_state.learner_memory[k], mask, scratch, search)
+
+
+@kernel
+def reset_game(k, batch, env_state, settings, mask, scratch, work, search):
+    """The single-agent env's ``reset`` for game ``k`` (:func:`start_game`, then the opponent's
+    play up to the learner's first decision); boards on which the learner never decides are
+    redrawn. Returns False when no board gave the learner a decision."""
     for _ in range(MAX_RESET_DRAWS):
-        if size > 0:  # a fresh board, drawn as scenario.generate draws it, built by the state module
-            drawn_hex, drawn_faction = work[0], work[1]
-            n, city, _ = draw_generated(size, env_rng, drawn_hex, drawn_faction, work[2])
-            batch.static.n_units[k] = n
-            batch.static.n_cities[k] = 1
-            static, dynamic = game_views(k, batch)
-            generated_board(city, drawn_hex, drawn_faction, static, dynamic)
-            start_dynamic(static, dynamic, NEUTRAL)
-        else:
-            static, dynamic = game_views(k, batch)
-            copy_dynamic(dynamic, batch.fixed_dynamic)
-        # the opponent's generator: default_rng(env_rng.integers(SEED_BOUND))
-        opp_seed = env_rng.integers(0, SEED_BOUND)
-        seed_words = env_state.seed_words
-        stream_seed(env_state.opp_stream[k], seed_words, set_game_index(seed_words, 0, opp_seed))
-        env_state.opp_memory[k, :] = NO_TURN
-        env_state.learner_memory[k, :] = NO_TURN
-        env_state.start_strength[k] = faction_strength(rules.learner, static, dynamic)
-        if search is not None:
-            opponent_start(search, k, static, dynamic, batch.static.city_score)
-            opponent_game(search, k)
-        play_until_learner(static, dynamic, rules, env_state.opp_stream[k], env_state.opp_memory[k],
-                           env_state.learner_memory[k], mask, scratch, search)
-        if dynamic.clock[CLOCK_ON_MOVE] >= 0:
+        start_game(k, batch, env_state, settings, work, search)
+        until_learner(k, batch, env_state, settings, mask, scratch, search)
+        if batch.dynamic.clock[k, CLOCK_ON_MOVE] >= 0:
             return True
-        if size == 0:
+        if settings.size == 0:
             return False
     return False
 
@@ -269,6 +287,71 @@ def vec_step(actions, batch, env_state, settings, frames, buffers, search):
         observe(static, dynamic, settings, frames, buffers.planes[k], buffers.folded[k], scratch)
 
 
+# --- A caller's opponent: the kernels stop wherever it is on move -----------------------------
+
+@kernel
+def vec_start(indices, batch, env_state, settings):
+    """:func:`start_game` for the games ``indices`` (an opponent the caller plays)."""
+    work = np.empty((3, batch.dynamic.occupant.shape[1]), np.int64)
+    for i in range(indices.shape[0]):
+        start_game(indices[i], batch, env_state, settings, work, None)
+
+
+@kernel
+def vec_until_learner(indices, batch, env_state, settings):
+    """Play the games ``indices`` on up to the learner's next decision or the caller's
+    opponent's (``env_state.waiting``)."""
+    mask = np.empty(batch.static.num_actions, np.int8)
+    scratch = np.empty((2, batch.dynamic.occupant.shape[1]), np.int64)
+    for i in range(indices.shape[0]):
+        k = indices[i]
+        env_state.waiting[k] = until_learner(k, batch, env_state, settings, mask, scratch, None)
+
+
+@kernel
+def vec_act(actions, batch, env_state, settings, buffers):
+    """The learner's decision in every game, then each game's play up to the next decision of
+    the learner or of the caller's opponent (``env_state.waiting``)."""
+    mask = np.empty(batch.static.num_actions, np.int8)
+    scratch = np.empty((2, batch.dynamic.occupant.shape[1]), np.int64)
+    for k in range(actions.shape[0]):
+        static, dynamic = game_views(k, batch)
+        env_state.score_before[k] = dynamic.score[0]
+        buffers.flags[k, OUT_ILLEGAL] = learner_action(actions[k], static, dynamic, env_state.learner_memory[k], mask,
+                                                       scratch)
+        env_state.waiting[k] = until_learner(k, batch, env_state, settings, mask, scratch, None)
+
+
+@kernel
+def vec_settle(batch, env_state, settings, frames, buffers):
+    """Once no game waits for the caller's opponent: every game's reward, score and end, and
+    the last observation of each game that ended (the caller resets those)."""
+    scratch = np.empty((2, batch.dynamic.occupant.shape[1]), np.int64)
+    rules = settings.rules
+    sign = 1.0 if rules.learner == BLUE else -1.0
+    for k in range(buffers.rewards.shape[0]):
+        static, dynamic = game_views(k, batch)
+        reward, delta = step_reward(static, dynamic, rules, env_state.score_before[k], env_state.start_strength[k])
+        buffers.rewards[k] = reward
+        buffers.deltas[k] = delta
+        done = dynamic.clock[CLOCK_ON_MOVE] < 0
+        buffers.flags[k, OUT_DONE] = done
+        buffers.final_scores[k] = sign * dynamic.score[0]
+        if done:
+            observe(static, dynamic, settings, frames, buffers.terminal_planes[k], buffers.terminal_folded[k],
+                    scratch)
+
+
+@kernel
+def vec_observe(indices, batch, settings, frames, buffers):
+    """Observe the games ``indices`` into the step buffers."""
+    scratch = np.empty((2, batch.dynamic.occupant.shape[1]), np.int64)
+    for i in range(indices.shape[0]):
+        k = indices[i]
+        static, dynamic = game_views(k, batch)
+        observe(static, dynamic, settings, frames, buffers.planes[k], buffers.folded[k], scratch)
+
+
 @kernel
 def vec_masks(batch, masks):
     """Every game's legal-action mask (all zeros for a finished game)."""
@@ -279,5 +362,5 @@ def vec_masks(batch, masks):
 
 
 __all__ = ["Batch", "BatchDynamic", "BatchStatic", "EnvState", "Frames", "Geometry", "OBSERVATION_CODES", "OBS_CALLER",
-           "StepBuffers", "VecSettings", "game_views", "new_env_state", "new_step_buffers", "vec_masks", "vec_reset",
-           "vec_step"]
+           "StepBuffers", "VecSettings", "game_views", "new_env_state", "new_step_buffers", "vec_act", "vec_masks",
+           "vec_observe", "vec_reset", "vec_settle", "vec_start", "vec_step", "vec_until_learner"]

@@ -36,8 +36,8 @@ def make_env_fn(rank: int = 0, seed: int | None = None, stack: int = 1, monitor:
 
 def lockstep_supports(opponent, stack: int = 1) -> bool:
     """Whether the lockstep vector env can play these games: an opponent given by a name that runs
-    in the compiled loops (a built-in, a ``flat-mc`` spec, an ``mcts`` spec without ``ms=``), no
-    frame stacking, and compiled kernels."""
+    in the compiled loops (a built-in, a ``flat-mc`` spec, an ``mcts`` spec without ``ms=``) or
+    that answers in batches (``model:PATH``, ``az:...``), no frame stacking, and compiled kernels."""
     from atlatl_marl.engine.compile import COMPILED
     from policies import lockstep_opponent
 
@@ -58,8 +58,8 @@ def make_vec_env(n_envs: int = 1, seed: int | None = None, stack: int = 1, vec_e
     if vec_env == "lockstep" or (vec_env == "auto" and lockstep_supports(opponent, stack)):
         if not lockstep_supports(opponent, stack):
             raise UsageError("the lockstep vector env needs a built-in opponent (pass-agg, random, "
-                             "random-uniform, passive, shootback) or a search (flat-mc, mcts without ms=), no frame "
-                             "stacking and numba")
+                             "random-uniform, passive, shootback), a search (flat-mc, mcts without ms=), a model or az, "
+                             "no frame stacking and numba")
         from stable_baselines3.common.vec_env import VecMonitor
 
         from atlatl_marl.envs.vector import AtlatlVecEnv
@@ -79,8 +79,8 @@ def make_mixed_sizes_vec_env(n_envs: int, sizes, seed: int | None = None, **env_
     game ``k`` is seeded ``seed + k``."""
     if not lockstep_supports(env_kwargs.get("opponent", "pass-agg")):
         raise UsageError("mixed sizes play in the lockstep vector env: it needs a built-in opponent "
-                         "(pass-agg, random, random-uniform, passive, shootback) or a search (flat-mc, "
-                         "mcts without ms=), and numba")
+                         "(pass-agg, random, random-uniform, passive, shootback), a search (flat-mc, "
+                         "mcts without ms=), a model or az, and numba")
     from stable_baselines3.common.vec_env import VecMonitor
 
     from atlatl_marl.envs.vector import MixedSizesVecEnv

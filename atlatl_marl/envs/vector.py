@@ -3,7 +3,11 @@
 :class:`AtlatlVecEnv` is a Stable-Baselines3 ``VecEnv`` of ``n_envs`` games of
 :class:`atlatl_marl.envs.single_agent.SingleAgentEnv` against an opponent that runs in the compiled
 loops: a built-in (``pass-agg``, ``random``, ``random-uniform``, ``passive``, ``shootback``) or
-a search (``flat-mc:...``, ``mcts:rollouts=N,...``, its kernel lent its work arrays). One ``step`` takes the N learner actions and returns the N next
+a search (``flat-mc:...``, ``mcts:rollouts=N,...``, its kernel lent its work arrays); or against
+a policy that answers many states at once from Python (a model, ``model:PATH``, or the
+network-guided search ``az:...``): the kernels then stop each game where that opponent is on
+move, and the env asks it once for all the games waiting on it (one forward pass, or one
+lockstep search, for all of them) before the kernels go on. One ``step`` takes the N learner actions and returns the N next
 observations stacked (``(N, 18, H, W)`` global or ``(N, 18, 7, 7)`` local, float32, built in the
 kernels; any other observation of the registry is its function called on each game), rewards,
 dones and infos; :meth:`AtlatlVecEnv.masks` gives the N legal-action masks as one int8 array, so
@@ -36,14 +40,14 @@ from atlatl_marl import observations as obs_module
 from atlatl_marl.engine.compile import COMPILED, entry_point
 from atlatl_marl.engine.game import Game, GameState, grid_of
 from atlatl_marl.engine.random_stream import entropy_words, stream_seed
-from atlatl_marl.engine.rules import CLEAR, FACTIONS, NEUTRAL
+from atlatl_marl.engine.rules import CLEAR, CLOCK_ON_MOVE, FACTIONS, NEUTRAL
 from atlatl_marl.engine.scenario import Scenario, UnitSpec, paper_scoring
 from atlatl_marl.engine.state import GameDynamic
 from atlatl_marl.envs.common import DEFAULT_OBSERVATION, observation_box
-from atlatl_marl.envs.learner import REWARDS, SEARCH_OPPONENT, LearnerRules
+from atlatl_marl.envs.learner import EXTERNAL_OPPONENT, MAX_RESET_DRAWS, REWARDS, SEARCH_OPPONENT, LearnerRules
 from atlatl_marl.envs.lockstep import (OBS_CALLER, OBSERVATION_CODES, OUT_DONE, OUT_ILLEGAL, Batch, BatchDynamic, BatchStatic,
-                                       Frames, Geometry, VecSettings, new_env_state, new_step_buffers, vec_masks,
-                                       vec_reset, vec_step)
+                                       Frames, Geometry, VecSettings, new_env_state, new_step_buffers, vec_act, vec_masks,
+                                       vec_observe, vec_reset, vec_settle, vec_start, vec_step, vec_until_learner)
 from atlatl_marl.envs.single_agent import INTERFACES, SingleAgentEnv
 from atlatl_marl.split import split_evenly
 from policies.registry import echo, lockstep_opponent
@@ -116,8 +120,14 @@ class _CompiledGamesVecEnv(_VecEnvBase):
 
 class AtlatlVecEnv(_CompiledGamesVecEnv):
     """``n_envs`` lockstep games of :class:`~atlatl_marl.envs.single_agent.SingleAgentEnv` (same arguments;
-    ``opponent`` must be a built-in policy name, a ``flat-mc`` spec or an ``mcts`` spec with a
-    rollout budget) as one Stable-Baselines3 ``VecEnv``.
+    ``opponent`` must be a built-in policy name, a ``flat-mc`` spec, an ``mcts`` spec with a
+    rollout budget, or a policy that answers in batches: ``model:PATH``, ``az:...``) as one
+    Stable-Baselines3 ``VecEnv``.
+
+    A batched opponent is one policy object for all the games, never reset: each of its calls
+    hands it every waiting game's seed (``act_batch(states, seeds)``, the seed the single-agent
+    env's reset would have given that game's policy), and its states are views of the games'
+    rows, one object a game and episode, so a model's per-game memory lasts the episode.
 
     ``seed`` seeds env ``k`` with ``seed + k`` at the first reset (like ``VecEnv.seed``);
     without it each env draws fresh entropy. ``step`` returns ``(obs, rewards, dones, infos)``;
@@ -137,16 +147,18 @@ class AtlatlVecEnv(_CompiledGamesVecEnv):
                               "(pip install 'atlatl-marl[learn]')")
         n_envs = game_count(n_envs)
         if not isinstance(opponent, str) or not lockstep_opponent(opponent):
-            raise ValueError(f"the vector env's opponent must be a built-in policy, flat-mc or mcts without "
-                             f"ms=, not {echo(opponent)}; use atlatl_marl.envs.make_vec_env for others")
+            raise ValueError(f"the vector env's opponent must be a built-in policy, flat-mc, mcts without ms=, "
+                             f"a model or az, not {echo(opponent)}; use atlatl_marl.envs.make_vec_env for others")
         # The wrapper checks every argument and defines the spaces: one template env.
         template = SingleAgentEnv(size=size, scenario=scenario, learner=learner, opponent=opponent,
                                   observation=observation, reward=reward, interface=interface,
                                   num_actions=num_actions)
         kind = getattr(template.opponent, "fast_kind", None)
         lend = getattr(template.opponent, "opponent_room", None)  # a search played in the kernels
-        if kind is None and lend is None:
-            raise ValueError(f"opponent {echo(opponent)} does not run in the compiled loops "
+        # else a policy asked from Python, for all the games waiting on it at once
+        self._opponent = template.opponent if kind is None and lend is None else None
+        if self._opponent is not None and not hasattr(self._opponent, "act_batch"):
+            raise ValueError(f"opponent {echo(opponent)} neither runs in the compiled loops nor answers in batches "
                              "(use atlatl_marl.envs.make_vec_env for it)")
         super().__init__(n_envs, template.observation_space, template.action_space)
         self.template = template
@@ -170,10 +182,11 @@ class AtlatlVecEnv(_CompiledGamesVecEnv):
         grid = grid_of(width, height)
         hexes = grid.size
         self.width, self.height = width, height
-        rules = LearnerRules(int(self.learner), interface == INTERFACES[0],
-                             int(kind) if kind is not None else SEARCH_OPPONENT, REWARDS.index(reward))
+        code = int(kind) if kind is not None else SEARCH_OPPONENT if lend is not None else EXTERNAL_OPPONENT
+        rules = LearnerRules(int(self.learner), interface == INTERFACES[0], code, REWARDS.index(reward))
         # the search opponent's settings and work arrays; None compiles the kernels without it
-        self._search = None if kind is not None else lend(max_units, hexes, self.num_actions, n_envs)
+        self._search = None if lend is None else lend(max_units, hexes, self.num_actions, n_envs)
+        self._states: list[GameState | None] = [None] * n_envs  # a batched opponent's views of the games
         self._settings = VecSettings(rules, size=0 if fixed is not None else int(template.size),
                                      observation=OBSERVATION_CODES.get(observation, OBS_CALLER), width=int(width),
                                      height=int(height))
@@ -267,19 +280,66 @@ class AtlatlVecEnv(_CompiledGamesVecEnv):
     def game_state(self, k: int) -> GameState:
         """Game ``k`` as a :class:`~atlatl_marl.engine.game.GameState` (a copy of its rows), for
         an observation the kernels do not build, which reads a game state."""
-        rows, d = self._batch.static, self._batch.dynamic
-        n = int(rows.n_units[k])
+        if self._states[k] is not None:
+            return self._states[k].clone()
+        return GameState(self._board(k), _copy_from=_Rows(self._views(k)))
+
+    def _board(self, k: int) -> Game:
+        """Game ``k``'s board and roster as a :class:`~atlatl_marl.engine.game.Game` (the units
+        where they stand now: their starting hexes when asked at the game's start)."""
         if self.template.fixed_scenario is not None:
-            game = self.template.game
-        else:
-            units = tuple(UnitSpec(int(rows.unit_type[k, u]), int(rows.unit_faction[k, u]), hex=int(d.unit_hex[k, u]))
-                          for u in range(n))
-            game = Game(Scenario(self.width, self.height, tuple(int(t) for t in rows.terrain[k]), units,
-                                 max_phases=rows.max_phases, city_score=rows.city_score,
-                                 loss_penalty=rows.loss_penalty), num_actions=self.num_actions)
-        views = GameDynamic(d.unit_strength[k, :n], d.unit_hex[k, :n], d.unit_alive[k, :n], d.unit_done[k, :n],
-                            d.unit_skipped[k, :n], d.occupant[k], d.city_owner[k], d.clock[k], d.score[k])
-        return GameState(game, _copy_from=_Rows(views))
+            return self.template.game
+        rows, d = self._batch.static, self._batch.dynamic
+        units = tuple(UnitSpec(int(rows.unit_type[k, u]), int(rows.unit_faction[k, u]), hex=int(d.unit_hex[k, u]))
+                      for u in range(int(rows.n_units[k])))
+        return Game(Scenario(self.width, self.height, tuple(int(t) for t in rows.terrain[k]), units,
+                             max_phases=rows.max_phases, city_score=rows.city_score,
+                             loss_penalty=rows.loss_penalty), num_actions=self.num_actions)
+
+    def _views(self, k: int) -> GameDynamic:
+        """Game ``k``'s rows of the batch, as views in the rules' layout."""
+        d, n = self._batch.dynamic, int(self._batch.static.n_units[k])
+        return GameDynamic(d.unit_strength[k, :n], d.unit_hex[k, :n], d.unit_alive[k, :n], d.unit_done[k, :n],
+                           d.unit_skipped[k, :n], d.occupant[k], d.city_owner[k], d.clock[k], d.score[k])
+
+    # -- a batched opponent, asked from Python -----------------------------------------------------
+
+    def _reset_asking(self, indices: np.ndarray) -> None:
+        """Reset the games ``indices`` as the kernels' ``reset_game`` does, the opponent's
+        decisions asked here: each board drawn (with its opponent's seed), played up to the
+        learner's first decision, redrawn where the learner gets none."""
+        pending = np.asarray(indices, np.int64)
+        ok = self._buffers.ok
+        for _ in range(MAX_RESET_DRAWS):
+            if not pending.size:
+                return
+            self._run(vec_start, pending, self._batch, self._env_state, self._settings)
+            for k in pending:
+                self._states[k] = GameState.over(self._board(int(k)), self._views(int(k)))
+            self._run(vec_until_learner, pending, self._batch, self._env_state, self._settings)
+            self._ask_opponent()
+            decides = self._batch.dynamic.clock[pending, CLOCK_ON_MOVE] >= 0
+            ok[pending[decides]] = True
+            pending = pending[~decides]
+            if self.template.fixed_scenario is not None:
+                break
+        ok[pending] = False
+
+    def _ask_opponent(self) -> None:
+        """Ask the opponent for every waiting game's decision at once, apply them, and play on,
+        until no game waits for it (each round is one decision a game, and games end)."""
+        waiting = np.flatnonzero(self._env_state.waiting)
+        while waiting.size:
+            states = [self._states[k] for k in waiting]
+            seeds = [int(self._env_state.opp_seed[k]) for k in waiting]
+            for state, action in zip(states, self._opponent.act_batch(states, seeds=seeds)):
+                state.apply_action(action)
+            self._run(vec_until_learner, waiting.astype(np.int64), self._batch, self._env_state, self._settings)
+            waiting = np.flatnonzero(self._env_state.waiting)
+
+    def _observe_all(self) -> None:
+        self._run(vec_observe, np.arange(self.num_envs, dtype=np.int64), self._batch, self._settings, self._frames,
+                  self._buffers)
 
     def _check_ok(self) -> None:
         if not self._buffers.ok.all():
@@ -290,8 +350,12 @@ class AtlatlVecEnv(_CompiledGamesVecEnv):
 
     def reset(self):
         self._seed_streams()
-        self._run(vec_reset, np.arange(self.num_envs), self._batch, self._env_state, self._settings, self._frames,
-                  self._buffers, self._search)
+        if self._opponent is not None:
+            self._reset_asking(np.arange(self.num_envs))
+            self._observe_all()
+        else:
+            self._run(vec_reset, np.arange(self.num_envs), self._batch, self._env_state, self._settings, self._frames,
+                      self._buffers, self._search)
         self._check_ok()
         self.reset_infos = [self._info(k) for k in range(self.num_envs)]
         if self._observe is not None:
@@ -307,13 +371,22 @@ class AtlatlVecEnv(_CompiledGamesVecEnv):
         if not self._seeded.all():
             raise RuntimeError("step() before reset(): call reset() first")
         out = self._buffers
-        self._run(vec_step, self._actions, self._batch, self._env_state, self._settings, self._frames, out,
-                  self._search)
+        if self._opponent is not None:
+            self._run(vec_act, self._actions, self._batch, self._env_state, self._settings, out)
+            self._ask_opponent()
+            self._run(vec_settle, self._batch, self._env_state, self._settings, self._frames, out)
+        else:
+            self._run(vec_step, self._actions, self._batch, self._env_state, self._settings, self._frames, out,
+                      self._search)
         self._actions = None
         dones = out.flags[:, OUT_DONE].copy()
         terminal = {}
-        if self._observe is not None:  # the finished games, observed here, then reset
+        if self._observe is not None:  # the finished games, observed here
             terminal = {int(k): self._observed([k])[0] for k in np.flatnonzero(dones)}
+        if self._opponent is not None:  # the finished games reset here (the kernels stopped at them)
+            self._reset_asking(np.flatnonzero(dones))
+            self._observe_all()
+        elif self._observe is not None:
             self._run(vec_reset, np.flatnonzero(dones).astype(np.int64), self._batch, self._env_state, self._settings,
                       self._frames, self._buffers, self._search)
         self._check_ok()

@@ -177,8 +177,9 @@ class ModelPolicy:
     def act(self, state: GameState) -> int:
         return self.act_batch([state])[0]
 
-    def act_batch(self, states: list[GameState]) -> list[int]:
-        """Decisions for many states (each with a unit on move) through one forward pass."""
+    def act_batch(self, states: list[GameState], seeds=None) -> list[int]:
+        """Decisions for many states (each with a unit on move) through one forward pass
+        (``seeds``, each state's game's seed, are taken and not read: greedy play draws nothing)."""
         import torch
 
         actions = [SKIP] * len(states)

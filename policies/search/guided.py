@@ -202,21 +202,28 @@ class GuidedSearch:
             space = self._spaces[id(game)] = _Space(game, self.rollout)
         return space
 
-    def position_rng(self, state: GameState) -> np.random.Generator:
-        """The generator of a search from ``state``: the policy's seed and the position."""
+    def position_rng(self, state: GameState, seed: int | None = None) -> np.random.Generator:
+        """The generator of a search from ``state``: the policy's seed (or ``seed``, what
+        ``reset`` would have made it) and the position."""
         digest = 0
         for array in state.dynamic:
             digest = zlib.crc32(np.ascontiguousarray(array).tobytes(), digest)
-        return np.random.default_rng([self._seed, digest, state.game.num_units, state.game.grid.size])
+        own_seed = self._seed if seed is None else int(seed) % 2**64
+        return np.random.default_rng([own_seed, digest, state.game.num_units, state.game.grid.size])
 
-    def search_batch(self, states: Sequence[GameState]) -> list[RootResult]:
-        """Search every state (each with a unit on move) for ``sims`` simulations, in lockstep."""
+    def search_batch(self, states: Sequence[GameState], seeds: Sequence[int] | None = None) -> list[RootResult]:
+        """Search every state (each with a unit on move) for ``sims`` simulations, in lockstep;
+        ``seeds[i]``, where given, is state ``i``'s game's seed in place of the policy's (the
+        lockstep vector env's games each have their own, as if each had its own policy)."""
+        if seeds is not None and len(seeds) != len(states):
+            raise ValueError(f"{len(seeds)} seeds for {len(states)} states")
         searches = []
-        for state in states:
+        for i, state in enumerate(states):
             if state.unit_on_move < 0:
                 raise ValueError("the game is over: no unit is on move")
             capacity = (self.sims + 1) * state.game.num_actions + 1
-            searches.append(_Search(state, capacity, self.position_rng(state), self.c, self._space(state.game)))
+            rng = self.position_rng(state, None if seeds is None else seeds[i])
+            searches.append(_Search(state, capacity, rng, self.c, self._space(state.game)))
         for _ in range(self.sims):
             self._simulate(searches)
         self.searches += len(searches)
@@ -289,8 +296,9 @@ class GuidedSearch:
 
     # -- the policy protocol ------------------------------------------------------------------
 
-    def act_batch(self, states: Sequence[GameState]) -> list[int]:
-        return [r.action for r in self.search_batch(states)]
+    def act_batch(self, states: Sequence[GameState], seeds: Sequence[int] | None = None) -> list[int]:
+        """The decision from each state; ``seeds``: see :meth:`search_batch`."""
+        return [r.action for r in self.search_batch(states, seeds)]
 
     def act(self, state: GameState) -> int:
         return self.act_batch([state])[0]
