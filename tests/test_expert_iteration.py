@@ -28,9 +28,50 @@ def test_the_value_targets_are_the_best_value_less_the_score_so_far():
     targets = value_targets(values, scores)
     np.testing.assert_allclose(targets[[0, 2]], [26.0, -3.0])
     assert np.isnan(targets[1])  # no values: no target
-    labels = Labels(np.zeros((3, 1), np.float16), np.ones((3, 3), bool), np.zeros(3, np.int64), values, scores)
+    finals = np.array([50.0, 9.0, np.nan], np.float32)
+    labels = Labels(np.zeros((3, 1), np.float16), np.ones((3, 3), bool), np.zeros(3, np.int64), values, scores, finals)
     np.testing.assert_array_equal(labels.value_targets(), targets)
     assert value_scale_of(labels) == pytest.approx(np.std([26.0, -3.0]))
+    # the outcome: the final score less the score so far, none where the game had not ended
+    outcome = labels.value_targets("outcome")
+    np.testing.assert_allclose(outcome[:2], [46.0, 8.0])
+    assert np.isnan(outcome[2])
+    assert value_scale_of(labels, "outcome") == pytest.approx(np.std([46.0, 8.0]))
+    mean = labels.value_targets("mean")  # both needed: row 1 has no values, row 2 no outcome
+    np.testing.assert_allclose(mean[0], (30.0 + 50.0) / 2 - 4.0)
+    assert np.isnan(mean[1:]).all()
+    with pytest.raises(ValueError, match="value target"):
+        labels.value_targets("final")
+
+
+def test_the_labels_keep_their_games_final_score(monkeypatch):
+    """A label's final is the score its game ended with, from the learner's side: one game at a
+    time, the first game's labels all carry the final score of that game re-played alone with
+    the same teacher, and the labels of the game still going when the chunk ended have none."""
+    from atlatl_marl.envs.single_agent import SingleAgentEnv
+    from atlatl_marl.learn import teacher as teacher_module
+    from policies import make_policy
+
+    monkeypatch.setattr(teacher_module, "GAMES_AT_ONCE", 1)
+    for learner in ("blue", "red"):
+        env_kwargs = {**ENV, "learner": learner}
+        labels = label_games(LabelTask(env_kwargs, "flat-mc:rollouts=2", 150, 7, None, None))
+        env, teacher = SingleAgentEnv(**env_kwargs), make_policy("flat-mc:rollouts=2", seed=7)
+        _, info = env.reset(seed=7)
+        teacher.reset(7)
+        labelled, done = 0, False
+        while not done:
+            mask = info["action_mask"]
+            if mask.sum() == 1:
+                action = int(np.argmax(mask))
+            else:
+                action, labelled = int(teacher.act(env.game_state)), labelled + 1
+            _, _, done, _, info = env.step(action)
+        assert 0 < labelled < labels.rows
+        np.testing.assert_array_equal(labels.finals[:labelled], np.float32(info["final_score"]))
+        assert np.isnan(labels.finals[-1])  # the last game was cut by the chunk's end
+        outcome = labels.value_targets("outcome")
+        np.testing.assert_allclose(outcome[:labelled], info["final_score"] - labels.scores[:labelled])
 
 
 def test_the_labels_keep_the_score_so_far_from_the_learners_side():
@@ -79,25 +120,28 @@ def test_a_guided_round_can_value_its_leaves_by_the_value_head_alone():
     assert labels.rows == 40 and np.isfinite(labels.values[labels.masks]).all()
 
 
-def test_the_fit_moves_the_value_head_onto_its_targets():
-    config = TrainConfig(out=None, **{**QUICK, "value_weight": 1.0})
+@pytest.mark.parametrize("target", ["search", "outcome"])
+def test_the_fit_moves_the_value_head_onto_its_targets(target):
+    config = TrainConfig(out=None, **{**QUICK, "value_weight": 1.0, "value_target": target})
     env = make_training_env(config, 0)
     model = build_model(config, env, "cpu")
     q_net = model.q_net
     labels = label_games(LabelTask(ENV, "flat-mc:rollouts=2", 300, 11, None, None))
     fitter = Fitter(q_net, "cpu", 0, "soft")
+    targets = labels.value_targets(target)
+    known = np.isfinite(targets)
 
     def value_error():
-        obs = torch.as_tensor(labels.observations).float()
+        obs = torch.as_tensor(labels.observations[known]).float()
         with torch.no_grad():
             v = q_net.v_net(q_net.extract_features(obs, q_net.features_extractor)).squeeze(-1).numpy()
-        return float(np.mean((v * q_net.value_scale - labels.value_targets()) ** 2))
+        return float(np.mean((v * q_net.value_scale - targets[known]) ** 2))
 
     fitter.fit(labels, 1)
     before = value_error()
     fitter.fit(labels, 300)
     assert value_error() < 0.7 * before
-    assert q_net.value_scale == pytest.approx(value_scale_of(labels))
+    assert q_net.value_scale == pytest.approx(value_scale_of(labels, target))
     env.close()
 
 

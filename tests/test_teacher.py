@@ -101,7 +101,11 @@ def test_a_deadline_cuts_a_chunk_to_the_first_of_its_labels_and_changes_nothing_
     calls = []  # the check before the chunk begins, then one before each of the teacher's decisions
     monkeypatch.setattr(LabelTask, "past_deadline", lambda self: calls.append(1) or len(calls) > 51)
     cut = label_games(LabelTask(ENV, "flat-mc:rollouts=2", 200, 5, None, None, 0.0))
-    assert cut.rows == 50 and all(np.array_equal(a, b[:50], equal_nan=True) for a, b in zip(cut, full))
+    assert cut.rows == 50 and all(np.array_equal(getattr(cut, f), getattr(full, f)[:50], equal_nan=True)
+                                  for f in Labels._fields if f != "finals")
+    # the outcomes of the games the cut stopped are unknown; the others are the uncut chunk's
+    known = np.isfinite(cut.finals)
+    assert np.array_equal(cut.finals[known], full.finals[:50][known]) and not known.all()
 
 
 def test_mixed_sizes_share_each_round_evenly():
@@ -169,7 +173,7 @@ def test_agreement_and_regret_of_the_networks_choices():
     fitter = Fitter(net, "cpu", 0, "soft")
     labels = Labels(np.eye(3, dtype=np.float16), np.array([[True, True, False], [True, True, False], [True] * 3]),
                     np.array([1, 0, 2]), np.array([[4.0, 8.0, NAN], [1.0, 1.0, NAN], [NAN] * 3], np.float32),
-                    np.zeros(3, np.float32))
+                    np.zeros(3, np.float32), np.zeros(3, np.float32))
     # chosen: 0 (the teacher named 1, worth 4 more), 1 (a tie: no regret), 2 (no values: not counted)
     assert fitter.agreement(labels) == pytest.approx(1 / 3)
     assert fitter.regret(labels) == pytest.approx(2.0)
@@ -181,7 +185,7 @@ def test_agreement_and_regret_of_the_networks_choices():
 
 def test_the_value_spread_is_that_of_centred_values():
     labels = Labels(np.zeros((2, 1), np.float16), np.array([[True, True], [True, True]]), np.zeros(2, np.int64),
-                    np.array([[0.0, 2.0], [10.0, 14.0]], np.float32), np.zeros(2, np.float32))
+                    np.array([[0.0, 2.0], [10.0, 14.0]], np.float32), np.zeros(2, np.float32), np.zeros(2, np.float32))
     assert value_spread(labels) == pytest.approx(np.std([-1.0, 1.0, -2.0, 2.0]))
     assert value_spread(labels._replace(values=np.full((2, 2), np.nan, np.float32))) == 1.0
 
@@ -494,6 +498,24 @@ def test_a_damaged_chunk_of_the_pool_is_refused_in_one_line_on_resume(tmp_path, 
     with pytest.raises(UsageError, match="is damaged") as info:
         train(config, resume=True)
     assert "\n" not in str(info.value)
+
+
+def test_a_pool_chunk_from_before_the_outcomes_resumes_without_them(tmp_path, monkeypatch):
+    """A chunk written before labels kept their game's final score has no ``finals``: the
+    resumed run reads its rows with none (NaN) and goes on."""
+    import json
+
+    out = tmp_path / "run"
+    config = TrainConfig(out=str(out), **{**QUICK, "teacher_rounds": 3, "teacher_labels": 180})
+    kill_in_a_fit(monkeypatch, config)
+    latest = json.loads((out / "checkpoints" / "latest.json").read_text())
+    chunk = out / "checkpoints" / latest["label_chunks"][0]["file"]
+    with np.load(chunk) as data:
+        arrays = {name: data[name] for name in data.files if name != "finals"}
+    with open(chunk, "wb") as f:
+        np.savez_compressed(f, **arrays)
+    meta = train(config, resume=True).metadata
+    assert meta["resumes"] == 1 and meta["teacher"]["labels"] == 180
 
 
 def test_a_search_run_of_an_earlier_version_reads_as_the_teacher_algorithm():

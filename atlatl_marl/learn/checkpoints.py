@@ -268,11 +268,13 @@ class Checkpointer:
         # the chunks that hold none of the newest ``kept`` rows are no longer needed
         self.label_chunks = [c for c in self.label_chunks if c["stop"] > self.label_rows - kept]
 
-    def restored_labels(self, names: tuple, checked):
+    def restored_labels(self, names: tuple, checked, optional: tuple = ()):
         """``checked(arrays)`` of the rows of labels the restored checkpoint names (each of
         ``names``, concatenated over the chunks, oldest first); None where it names none (a
         checkpoint of an earlier version, or of an algorithm that keeps none). ``checked``
-        raises ValueError on arrays it refuses, which becomes one line that names the files."""
+        raises ValueError on arrays it refuses, which becomes one line that names the files.
+        A name in ``optional`` that a chunk lacks (one written before the field existed) is
+        read as float32 NaN rows."""
         import numpy as np
 
         if not self.label_chunks:
@@ -280,12 +282,12 @@ class Checkpointer:
         parts: dict = {name: [] for name in names}
         for chunk in self.label_chunks:
             with self._reading_chunk(chunk, MAX_CHECKPOINT_BYTES) as data:
-                missing = [name for name in names if name not in data.files]
+                missing = [name for name in names if name not in data.files and name not in optional]
                 if missing:
                     raise ValueError(f"no {missing[0]} in a chunk of labels")
                 rows = chunk["stop"] - chunk["start"]
                 for name in names:
-                    array = data[name]
+                    array = data[name] if name in data.files else np.full(rows, np.nan, np.float32)
                     if array.ndim < 1 or len(array) != rows:
                         raise ValueError(f"{name} has {len(array) if array.ndim else 0} rows, not {rows}")
                     parts[name].append(array)

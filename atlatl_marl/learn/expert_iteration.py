@@ -18,10 +18,11 @@ with the root's mean for its mixed value).
 
 The network is a policy-value one: a value head beside the policy head, on the same features
 (:func:`build`), fitted by mean squared error onto each label's value target
-(:meth:`~atlatl_marl.learn.teacher.Labels.value_targets`: the teacher's value of its best action
-less the score so far, both from the side on move, so the head estimates what the rest of the
-game adds), in units of the first fit's spread of those targets (``value_scale`` in the model
-file). The guided search values its leaves by play-outs (``rollouts=``), by the head
+(:meth:`~atlatl_marl.learn.teacher.Labels.value_targets`, ``--value-target``: by default the
+teacher's value of its best action less the score so far, both from the side on move, so the
+head estimates what the rest of the game adds; or the game's final score as collection played
+it, the outcome, less the score so far; or the mean of the two), in units of the first fit's
+spread of those targets (``value_scale`` in the model file). The guided search values its leaves by play-outs (``rollouts=``), by the head
 (``rollouts=0``), or by ``mix`` of the two.
 """
 
@@ -52,9 +53,16 @@ class ExpertIterationSettings:
 
     value_weight: float = setting("--value-weight", default=1.0, minimum=0.0, maximum=1000.0,
                                   hyperparameter=True,
-                                  help="the value head's share of the loss (mean squared error onto the "
-                                       "teacher's value of its best action less the score so far, in units of "
-                                       "the first round's spread); 0: the head is not fitted")
+                                  help="the value head's share of the loss (mean squared error onto "
+                                       "--value-target's target, in units of the first round's spread); "
+                                       "0: the head is not fitted")
+
+    value_target: str = setting("--value-target", default=teacher.VALUE_TARGETS[0], choices=teacher.VALUE_TARGETS,
+                                hyperparameter=True,
+                                help="what the value head is fitted onto, less the score so far: search, the "
+                                     "teacher's value of its best action; outcome, the final score of the game "
+                                     "as collection played it (labels of games still going when their chunk "
+                                     "ended have none); mean, the mean of the two")
 
     guided_search: str = setting("--guided-search", default=DEFAULT_GUIDED_SEARCH, metavar="OPTIONS",
                                  hyperparameter=True,
@@ -92,6 +100,7 @@ def build(config, env, device: str, tensorboard: str | None = None):
         net.v_net = mlp(net.features_dim, list(VALUE_HIDDEN), 1).to(model.device)
         net.value_hidden = list(VALUE_HIDDEN)
         net.value_weight = float(config.value_weight)
+        net.value_target = config.value_target
         net.value_scale = None
     return model
 
@@ -106,7 +115,7 @@ def run(run) -> dict:
                                          guided_from_round=config.guided_from_round)
     guided = config.guided_search if guides(config) else None
     return {"teacher": {**summary, "guided_search": guided, "guided_from_round": config.guided_from_round,
-                        "value_weight": config.value_weight}}
+                        "value_weight": config.value_weight, "value_target": config.value_target}}
 
 
 def guides(config) -> bool:

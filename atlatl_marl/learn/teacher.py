@@ -152,17 +152,18 @@ class Labels(NamedTuple):
     actions: np.ndarray  # int64 (n,)
     values: np.ndarray  # float32 (n, actions): the teacher's value per legal action, NaN elsewhere or unknown
     scores: np.ndarray  # float32 (n,): the score so far from the learner's side, where the value head's target starts
+    #: float32 (n,): the final score of the label's game from the learner's side (the game as
+    #: collection played it); NaN where the game was still going when its chunk ended
+    finals: np.ndarray
 
     @classmethod
     def empty(cls, obs_shape, actions: int) -> "Labels":
         return cls(np.empty((0, *obs_shape), np.float16), np.empty((0, actions), bool), np.empty(0, np.int64),
-                   np.empty((0, actions), np.float32), np.empty(0, np.float32))
+                   np.empty((0, actions), np.float32), np.empty(0, np.float32), np.empty(0, np.float32))
 
-    def value_targets(self) -> np.ndarray:
-        """The value head's target of each label: the teacher's value of its best action less the
-        score so far, both from the side on move (what the rest of the game adds, by the
-        teacher's reckoning); NaN where the teacher gave no values."""
-        return value_targets(self.values, self.scores)
+    def value_targets(self, target: str = "search") -> np.ndarray:
+        """The value head's target of each label (:func:`value_targets`)."""
+        return value_targets(self.values, self.scores, self.finals, target)
 
     @property
     def rows(self) -> int:
@@ -182,7 +183,8 @@ class Labels(NamedTuple):
         the dtype and shape the pool's have, and every action is legal under its mask."""
         n = len(arrays["actions"])
         expected = {"observations": (np.float16, (n, *obs_shape)), "masks": (np.bool_, (n, actions)),
-                    "actions": (np.int64, (n,)), "values": (np.float32, (n, actions)), "scores": (np.float32, (n,))}
+                    "actions": (np.int64, (n,)), "values": (np.float32, (n, actions)), "scores": (np.float32, (n,)),
+                    "finals": (np.float32, (n,))}
         for name, (dtype, shape) in expected.items():
             array = arrays[name]
             if array.dtype != dtype or array.shape != shape:
@@ -235,7 +237,8 @@ def label_games(task: LabelTask) -> Labels:
     labelled by the teacher; the decisions played are the learner network's greedy ones, or the
     teacher's when there is no network yet. Past ``task.deadline`` (checked before each of the
     teacher's decisions) it stops and returns the labels it has, fewer than ``task.labels``: the
-    first of those an uncut chunk of the same seed gives.
+    first of those an uncut chunk of the same seed gives (but for the final scores of the games
+    the cut stopped, which are unknown: NaN, as for every game still going when a chunk ends).
 
     :data:`GAMES_AT_ONCE` games are played side by side (game ``g`` seeded ``task.seed + g``), so
     the network decides for all of them in one forward pass: one position at a time, its forward
@@ -271,6 +274,8 @@ def label_games(task: LabelTask) -> Labels:
     actions = np.empty(task.labels, np.int64)
     values = np.full((task.labels, n_actions), np.nan, np.float32)
     scores = np.empty(task.labels, np.float32)
+    finals = np.full(task.labels, np.nan, np.float32)
+    rows_of: list[list[int]] = [[] for _ in range(GAMES_AT_ONCE)]  # each game's labels so far
     current = []  # (observation, info) of each side-by-side game
     for g, (env, teacher) in enumerate(zip(envs, teachers)):
         current.append(env.reset(seed=task.seed + g))
@@ -294,6 +299,7 @@ def label_games(task: LabelTask) -> Labels:
             observations[k], masks[k] = obs, mask
             state = envs[g].game_state
             scores[k] = state.score if state.faction_on_move == BLUE else -state.score
+            rows_of[g].append(k)
             k += 1
             asked.append(g)
         # the teacher's decisions: one batched search for all the games, or each game's own teacher
@@ -313,14 +319,16 @@ def label_games(task: LabelTask) -> Labels:
         for g, (env, teacher) in enumerate(zip(envs, teachers)):
             obs, _, terminated, truncated, info = env.step(int(played[g]))
             if terminated or truncated:
+                finals[rows_of[g]] = info["final_score"]
+                rows_of[g] = []
                 obs, info = env.reset(seed=task.seed + games)
                 if shared is None:
                     teacher.reset(task.seed + games)
                 games += 1
             current[g] = (obs, info)
     if k < task.labels:
-        return Labels(observations[:k], masks[:k], actions[:k], values[:k], scores[:k])
-    return Labels(observations, masks, actions, values, scores)
+        return Labels(observations[:k], masks[:k], actions[:k], values[:k], scores[:k], finals[:k])
+    return Labels(observations, masks, actions, values, scores, finals)
 
 
 def wall_deadline(state) -> float | None:
@@ -466,18 +474,33 @@ def teacher_loss(q, actions, masks, values, loss: str, spread: float, temperatur
     return total
 
 
-def value_targets(values: np.ndarray, scores: np.ndarray) -> np.ndarray:
-    """:meth:`Labels.value_targets` of these rows' values and scores."""
+#: What the value head is fitted onto (``--value-target``), each less the score so far: the
+#: teacher's value of its best action (what the rest of the game adds by the teacher's
+#: reckoning), the game's final score as collection played it (the outcome), or their mean.
+VALUE_TARGETS = ("search", "outcome", "mean")
+
+
+def value_targets(values: np.ndarray, scores: np.ndarray, finals: np.ndarray | None = None,
+                  target: str = "search") -> np.ndarray:
+    """The value head's target of each row, from the side on move (``target``, one of
+    :data:`VALUE_TARGETS`): NaN where the teacher gave no values (``search``), where the game
+    did not end in its chunk (``outcome``), or where either is missing (``mean``)."""
+    if target not in VALUE_TARGETS:
+        raise ValueError(f"value target must be one of {VALUE_TARGETS}, got {target!r}")
     valued = np.isfinite(values).any(axis=1)
     best = np.full(len(scores), np.nan, np.float32)
     best[valued] = np.nanmax(values[valued], axis=1)
-    return best - scores
+    if target == "search":
+        return best - scores
+    if finals is None:
+        raise ValueError(f"the {target} value target needs the games' final scores")
+    return (finals if target == "outcome" else (best + finals) / 2) - scores
 
 
-def value_scale_of(labels: Labels) -> float:
+def value_scale_of(labels: Labels, target: str = VALUE_TARGETS[0]) -> float:
     """The value head's unit: the standard deviation of the first fit's value targets (at least 1
     point), so that the head's outputs are about -1..1; the model file keeps it."""
-    targets = labels.value_targets()
+    targets = labels.value_targets(target)
     targets = targets[np.isfinite(targets)]
     return max(float(np.std(targets)), 1.0) if len(targets) else 1.0
 
@@ -505,6 +528,7 @@ class Fitter:
         # a policy-value network (expert iteration's): its value head, fitted beside the policy
         self.value_net = getattr(q_net, "v_net", None)
         self.value_weight = float(getattr(q_net, "value_weight", 1.0))
+        self.value_target = str(getattr(q_net, "value_target", VALUE_TARGETS[0]))
         self.updates = 0
         self.seconds = 0.0
 
@@ -518,7 +542,7 @@ class Fitter:
         if self.spread is None:
             self.spread = value_spread(pool)
         if self.value_net is not None and getattr(self.q_net, "value_scale", None) is None:
-            self.q_net.value_scale = value_scale_of(pool)
+            self.q_net.value_scale = value_scale_of(pool, self.value_target)
         started = time.perf_counter()
         self.q_net.train()
         losses = []
@@ -537,8 +561,8 @@ class Fitter:
                                 torch.as_tensor(pool.values[index], device=self.device), self.loss, self.spread,
                                 self.temperature)
             if self.value_net is not None:
-                target = torch.as_tensor(value_targets(pool.values[index], pool.scores[index]) / self.q_net.value_scale,
-                                         device=self.device)
+                target = torch.as_tensor(value_targets(pool.values[index], pool.scores[index], pool.finals[index],
+                                                       self.value_target) / self.q_net.value_scale, device=self.device)
                 loss = loss + self.value_weight * value_loss(self.value_net(features).squeeze(-1), target)
             self.optimizer.zero_grad()
             loss.backward()
@@ -726,7 +750,8 @@ def learn_from_teacher(run, guided: str | None = None, guided_from_round: int = 
     obs_shape, n_actions = tuple(model.observation_space.shape), int(model.action_space.n)
     pool = Labels.empty(obs_shape, n_actions)
     if run.latest is not None:  # a resumed run fits on the pool it had
-        kept = run.checkpointer.restored_labels(Labels._fields, lambda a: Labels.checked(a, obs_shape, n_actions))
+        kept = run.checkpointer.restored_labels(Labels._fields, lambda a: Labels.checked(a, obs_shape, n_actions),
+                                                optional=("finals",))
         if kept is not None:
             pool = pool.joined(kept, config.teacher_pool)
     labelled = state.teacher_labels  # a resumed run counts its earlier parts' labels too
