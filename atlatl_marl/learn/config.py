@@ -65,8 +65,8 @@ SEARCH_MIXED_SIDES = (6, 12)
 #: the best measured, three seeds each; at L = 4 one seed of it, at L = 6..12 none.
 PRESETS_BY_SIDE = {
     "search": ((3, 3, dict(algo="expert-iteration")),
-               (4, 5, dict(teacher_labels=480_000, teacher_rounds=30)),
-               (5, 5, dict(algo="expert-iteration", teacher_average=10)),
+               (4, 5, dict(teacher_labels=480_000, teacher_rounds=30, teacher_average=10)),
+               (5, 5, dict(algo="expert-iteration")),
                (*SEARCH_MIXED_SIDES, dict(teacher="flat-mc:rollouts=8", teacher_labels=840_000, teacher_rounds=12,
                                           teacher_updates=2000, teacher_pool=900_000))),
 }
