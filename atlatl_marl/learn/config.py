@@ -68,7 +68,7 @@ PRESETS_BY_SIDE = {
                (4, 5, dict(teacher_labels=480_000, teacher_rounds=30, teacher_average=10)),
                (5, 5, dict(algo="expert-iteration")),
                (*SEARCH_MIXED_SIDES, dict(teacher="flat-mc:rollouts=8", teacher_labels=840_000, teacher_rounds=12,
-                                          teacher_updates=2000, teacher_pool=900_000))),
+                                          teacher_updates=2000, teacher_pool=900_000, teacher_average=4))),
 }
 def preset_values(preset: str, sides=None) -> dict:
     """The settings ``preset`` gives a run on generated boards of the sides ``sides`` (an
