@@ -64,6 +64,15 @@ def test_atlatl_models_lists_every_committed_model_with_what_it_is(capsys):
         assert f"best-L{level}" in m["names"] and m["obs"] and m["side"] == "blue" and int(level) in m["sizes"]
         assert any(e["file"] == entry["student"]["eval"] and round(e["mean"], 1) == entry["student"]["score"]
                    for e in m["evaluations"])
+    # what trained each: the algorithm its model.json names, with the teacher it learned from
+    for m in models:
+        meta_file = os.path.join(REPO, os.path.dirname(m["path"]), "model.json")
+        if os.path.basename(m["path"]) == "model.pt" and os.path.exists(meta_file):
+            algo = json.load(open(meta_file, encoding="utf-8")).get("algo")
+            if algo == "expert-iteration":
+                assert m["algo"].startswith("expert iteration (flat-mc"), m
+            elif algo == "teacher":
+                assert m["algo"].startswith("teacher (flat-mc"), m
     assert cli.main(["models", "--best"]) == 0
     text = capsys.readouterr().out
     assert "model:best-L5" in text and "made by: atlatl train --size 5" in text

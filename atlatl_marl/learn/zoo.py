@@ -145,7 +145,13 @@ def committed_models() -> list[dict]:
                         "blue", "red", "scenario", "games", "seed", "mean", "sem")}})
         sizes = meta.get("mixed_sizes") or ([meta["size"]] if meta.get("size") is not None else [])
         teacher = meta.get("teacher") if isinstance(meta.get("teacher"), dict) else None
-        algo = f"teacher ({teacher.get('teacher')})" if teacher else meta.get("algo")  # older files say masked-dqn
+        algo = meta.get("algo")  # older teacher files say masked-dqn
+        if teacher and algo == "expert-iteration":
+            guided = teacher.get("guided_search")
+            then = f", then its own az search ({guided})" if guided else ", no guided round"
+            algo = f"expert iteration ({teacher.get('teacher')}{then}; a value head)"
+        elif teacher:
+            algo = f"teacher ({teacher.get('teacher')})"
         out.append({"path": path, "names": names.get(path, []), "sizes": sizes, "obs": meta.get("obs"),
                     "side": meta.get("learner"), "algo": algo, "evaluations": evaluations,
                     "command": training_command(folder) if os.path.basename(path) == "model.pt" else None})
