@@ -474,10 +474,9 @@ def test_a_teacher_run_records_only_the_teachers_settings():
     assert "buffer_size" in TrainConfig(out="x", **{**QUICK, "steps": 300, "n_envs": 4}).saved()  # then masked DQN
 
 
-@pytest.mark.parametrize("damage", ["action outside its mask", "observations of another shape", "a missing array"])
-def test_a_damaged_chunk_of_the_pool_is_refused_in_one_line_on_resume(tmp_path, monkeypatch, damage):
-    """The pool's chunks beside a checkpoint are read back as untrusted files: edited, they stop
-    the resume with one line that names the damage, never a pool of labels that cannot be."""
+def _killed_run_and_its_first_chunk(tmp_path, monkeypatch):
+    """A teacher run killed in a fit: its config, the path of its pool's first chunk of labels
+    and that chunk's arrays (to edit and write back before a resume)."""
     import json
 
     out = tmp_path / "run"
@@ -486,7 +485,14 @@ def test_a_damaged_chunk_of_the_pool_is_refused_in_one_line_on_resume(tmp_path, 
     latest = json.loads((out / "checkpoints" / "latest.json").read_text())
     chunk = out / "checkpoints" / latest["label_chunks"][0]["file"]
     with np.load(chunk) as data:
-        arrays = {name: data[name] for name in data.files}
+        return config, chunk, {name: data[name] for name in data.files}
+
+
+@pytest.mark.parametrize("damage", ["action outside its mask", "observations of another shape", "a missing array"])
+def test_a_damaged_chunk_of_the_pool_is_refused_in_one_line_on_resume(tmp_path, monkeypatch, damage):
+    """The pool's chunks beside a checkpoint are read back as untrusted files: edited, they stop
+    the resume with one line that names the damage, never a pool of labels that cannot be."""
+    config, chunk, arrays = _killed_run_and_its_first_chunk(tmp_path, monkeypatch)
     if damage == "action outside its mask":
         arrays["actions"][0] = int(np.flatnonzero(~arrays["masks"][0])[0])
     elif damage == "observations of another shape":
@@ -503,15 +509,8 @@ def test_a_damaged_chunk_of_the_pool_is_refused_in_one_line_on_resume(tmp_path, 
 def test_a_pool_chunk_from_before_the_outcomes_resumes_without_them(tmp_path, monkeypatch):
     """A chunk written before labels kept their game's final score has no ``finals``: the
     resumed run reads its rows with none (NaN) and goes on."""
-    import json
-
-    out = tmp_path / "run"
-    config = TrainConfig(out=str(out), **{**QUICK, "teacher_rounds": 3, "teacher_labels": 180})
-    kill_in_a_fit(monkeypatch, config)
-    latest = json.loads((out / "checkpoints" / "latest.json").read_text())
-    chunk = out / "checkpoints" / latest["label_chunks"][0]["file"]
-    with np.load(chunk) as data:
-        arrays = {name: data[name] for name in data.files if name != "finals"}
+    config, chunk, arrays = _killed_run_and_its_first_chunk(tmp_path, monkeypatch)
+    del arrays["finals"]
     with open(chunk, "wb") as f:
         np.savez_compressed(f, **arrays)
     meta = train(config, resume=True).metadata

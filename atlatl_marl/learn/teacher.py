@@ -487,14 +487,14 @@ def value_targets(values: np.ndarray, scores: np.ndarray, finals: np.ndarray | N
     did not end in its chunk (``outcome``), or where either is missing (``mean``)."""
     if target not in VALUE_TARGETS:
         raise ValueError(f"value target must be one of {VALUE_TARGETS}, got {target!r}")
+    if target != "search" and finals is None:
+        raise ValueError(f"the {target} value target needs the games' final scores")
+    if target == "outcome":  # the fit asks this every minibatch: no teacher's values to reduce
+        return finals - scores
     valued = np.isfinite(values).any(axis=1)
     best = np.full(len(scores), np.nan, np.float32)
     best[valued] = np.nanmax(values[valued], axis=1)
-    if target == "search":
-        return best - scores
-    if finals is None:
-        raise ValueError(f"the {target} value target needs the games' final scores")
-    return (finals if target == "outcome" else (best + finals) / 2) - scores
+    return (best if target == "search" else (best + finals) / 2) - scores
 
 
 def value_scale_of(labels: Labels, target: str = VALUE_TARGETS[0]) -> float:
