@@ -241,7 +241,7 @@ def reset_game(k, batch, env_state, settings, mask, scratch, work, search):
 
 @kernel
 def vec_reset(indices, batch, env_state, settings, frames, buffers, search):
-    """Reset the games ``indices`` and observe them (``search``: see :func:`reset_game`)."""
+    """Reset the games ``indices`` and observe them (``search``: see :func:`start_game`)."""
     mask = np.empty(batch.static.num_actions, np.int8)
     scratch = np.empty((2, batch.dynamic.occupant.shape[1]), np.int64)
     work = np.empty((3, batch.dynamic.occupant.shape[1]), np.int64)
@@ -253,37 +253,49 @@ def vec_reset(indices, batch, env_state, settings, frames, buffers, search):
 
 
 @kernel
+def act_game(k, action, batch, env_state, settings, buffers, mask, scratch, search):
+    """The learner's ``action`` in game ``k`` (blue's score before it kept in
+    ``env_state.score_before``), then the play up to the next decision (:func:`until_learner`);
+    True while the game waits for the caller's opponent."""
+    static, dynamic = game_views(k, batch)
+    env_state.score_before[k] = dynamic.score[0]
+    buffers.flags[k, OUT_ILLEGAL] = learner_action(action, static, dynamic, env_state.learner_memory[k], mask, scratch)
+    if search is not None:
+        opponent_game(search, k)
+    return until_learner(k, batch, env_state, settings, mask, scratch, search)
+
+
+@kernel
+def settle_game(k, batch, env_state, settings, frames, buffers, scratch):
+    """Game ``k``'s reward, score and end after the learner's step, and its last observation
+    if it ended; returns whether it did."""
+    static, dynamic = game_views(k, batch)
+    rules = settings.rules
+    reward, delta = step_reward(static, dynamic, rules, env_state.score_before[k], env_state.start_strength[k])
+    buffers.rewards[k] = reward
+    buffers.deltas[k] = delta
+    done = dynamic.clock[CLOCK_ON_MOVE] < 0
+    buffers.flags[k, OUT_DONE] = done
+    buffers.final_scores[k] = (1.0 if rules.learner == BLUE else -1.0) * dynamic.score[0]
+    if done:
+        observe(static, dynamic, settings, frames, buffers.terminal_planes[k], buffers.terminal_folded[k], scratch)
+    return done
+
+
+@kernel
 def vec_step(actions, batch, env_state, settings, frames, buffers, search):
     """One learner decision in every game (the single-agent env's step); finished games are
     observed into the terminal buffers, reset and observed again (SB3's auto-reset), except
     with OBS_CALLER, where the caller observes them and resets them itself
-    (:func:`vec_reset`). ``search``: see :func:`reset_game`."""
+    (:func:`vec_reset`). ``search``: see :func:`start_game`."""
     mask = np.empty(batch.static.num_actions, np.int8)
     scratch = np.empty((2, batch.dynamic.occupant.shape[1]), np.int64)
     work = np.empty((3, batch.dynamic.occupant.shape[1]), np.int64)
-    rules = settings.rules
-    sign = 1.0 if rules.learner == BLUE else -1.0
     for k in range(actions.shape[0]):
-        static, dynamic = game_views(k, batch)
-        learner_memory = env_state.learner_memory[k]
-        score_before = dynamic.score[0]
-        illegal = learner_action(actions[k], static, dynamic, learner_memory, mask, scratch)
-        if search is not None:
-            opponent_game(search, k)
-        play_until_learner(static, dynamic, rules, env_state.opp_stream[k], env_state.opp_memory[k], learner_memory,
-                           mask, scratch, search)
-        reward, delta = step_reward(static, dynamic, rules, score_before, env_state.start_strength[k])
-        buffers.rewards[k] = reward
-        buffers.deltas[k] = delta
-        buffers.flags[k, OUT_ILLEGAL] = illegal
-        done = dynamic.clock[CLOCK_ON_MOVE] < 0
-        buffers.flags[k, OUT_DONE] = done
-        buffers.final_scores[k] = sign * dynamic.score[0]
-        if done and settings.observation != OBS_CALLER:
-            observe(static, dynamic, settings, frames, buffers.terminal_planes[k], buffers.terminal_folded[k],
-                    scratch)
+        act_game(k, actions[k], batch, env_state, settings, buffers, mask, scratch, search)
+        if settle_game(k, batch, env_state, settings, frames, buffers, scratch) and settings.observation != OBS_CALLER:
             buffers.ok[k] = reset_game(k, batch, env_state, settings, mask, scratch, work, search)
-            static, dynamic = game_views(k, batch)
+        static, dynamic = game_views(k, batch)
         observe(static, dynamic, settings, frames, buffers.planes[k], buffers.folded[k], scratch)
 
 
@@ -315,11 +327,7 @@ def vec_act(actions, batch, env_state, settings, buffers):
     mask = np.empty(batch.static.num_actions, np.int8)
     scratch = np.empty((2, batch.dynamic.occupant.shape[1]), np.int64)
     for k in range(actions.shape[0]):
-        static, dynamic = game_views(k, batch)
-        env_state.score_before[k] = dynamic.score[0]
-        buffers.flags[k, OUT_ILLEGAL] = learner_action(actions[k], static, dynamic, env_state.learner_memory[k], mask,
-                                                       scratch)
-        env_state.waiting[k] = until_learner(k, batch, env_state, settings, mask, scratch, None)
+        env_state.waiting[k] = act_game(k, actions[k], batch, env_state, settings, buffers, mask, scratch, None)
 
 
 @kernel
@@ -327,19 +335,8 @@ def vec_settle(batch, env_state, settings, frames, buffers):
     """Once no game waits for the caller's opponent: every game's reward, score and end, and
     the last observation of each game that ended (the caller resets those)."""
     scratch = np.empty((2, batch.dynamic.occupant.shape[1]), np.int64)
-    rules = settings.rules
-    sign = 1.0 if rules.learner == BLUE else -1.0
     for k in range(buffers.rewards.shape[0]):
-        static, dynamic = game_views(k, batch)
-        reward, delta = step_reward(static, dynamic, rules, env_state.score_before[k], env_state.start_strength[k])
-        buffers.rewards[k] = reward
-        buffers.deltas[k] = delta
-        done = dynamic.clock[CLOCK_ON_MOVE] < 0
-        buffers.flags[k, OUT_DONE] = done
-        buffers.final_scores[k] = sign * dynamic.score[0]
-        if done:
-            observe(static, dynamic, settings, frames, buffers.terminal_planes[k], buffers.terminal_folded[k],
-                    scratch)
+        settle_game(k, batch, env_state, settings, frames, buffers, scratch)
 
 
 @kernel
