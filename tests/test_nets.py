@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from atlatl_marl.engine.hexgrid import HexGrid
 from atlatl_marl.learn.nets import (CENTRE_TAP, KERNEL_TAPS, NETS, ActionValueNet, HexConv2d, PaperHexExtractor,
-                              SmallHexExtractor, hex_kernel_index)
+                              SmallHexExtractor, WideHexExtractor, hex_kernel_index)
 
 
 def board_shift(x: torch.Tensor, grid: HexGrid, direction: int) -> torch.Tensor:
@@ -103,7 +103,8 @@ def test_gradients_flow_and_off_map_stays_zero():
 
 
 @pytest.mark.parametrize("shape", [(18, 3, 3), (18, 7, 7), (36, 7, 7), (18, 12, 12)])
-@pytest.mark.parametrize("cls, features", [(PaperHexExtractor, 512), (SmallHexExtractor, 128)])
+@pytest.mark.parametrize("cls, features", [(PaperHexExtractor, 512), (SmallHexExtractor, 128),
+                                           (WideHexExtractor, 256)])
 def test_extractors_shapes(shape, cls, features):
     space = spaces.Box(-np.inf, np.inf, shape=shape, dtype=np.float32)
     net = cls(space)
@@ -118,6 +119,24 @@ def test_paper_network_layout():
     assert (net.stem.in_channels, net.stem.out_channels) == (18, 64)
     assert len(net.blocks) == 7 and all(b.in_channels == b.out_channels == 64 for b in net.blocks)
     assert net.head.in_features == 64 * 49 and net.head.out_features == 512
+
+
+def test_wide_network_is_the_small_one_twice_as_wide():
+    space = spaces.Box(-np.inf, np.inf, shape=(18, 7, 7), dtype=np.float32)
+    small, wide = SmallHexExtractor(space).net, WideHexExtractor(space).net
+    assert len(wide.blocks) == len(small.blocks) == 2
+    assert wide.stem.out_channels == 2 * small.stem.out_channels == 64
+    assert wide.head.out_features == 2 * small.head.out_features == 256
+
+
+def test_every_network_is_a_choice_of_net():
+    from atlatl_marl.learn.config import NET_NAMES, TrainConfig
+    from atlatl_marl.settings import SettingError
+
+    assert NET_NAMES == tuple(NETS)
+    assert TrainConfig(net="wide", out="run").net == "wide"
+    with pytest.raises(SettingError, match="net must be one of paper, small, wide"):
+        TrainConfig(net="huge", out="run")
 
 
 def test_action_value_net_matches_sb3_qnetwork_keys():

@@ -29,6 +29,8 @@ from atlatl_marl.learn.expert_iteration import ExpertIterationSettings
 from atlatl_marl.settings import SettingError, check_settings, setting
 
 VEC_ENVS = ("auto", "lockstep", "dummy")
+#: ``--net``'s choices, the names of :data:`atlatl_marl.learn.nets.NETS` (kept here so that settings need no torch).
+NET_NAMES = ("paper", "small", "wide")
 #: Named sets of the settings that differ between ways of training; a field left at None takes
 #: its preset's value. ``search`` is the teacher algorithm: its network fitted to a flat Monte-Carlo
 #: search's decisions in rounds (its DQN settings serve a run that goes on with ``--steps``).
@@ -171,7 +173,9 @@ class CoreSettings:
                                "paper's DQN, unchanged); each such option lists every preset's value")
     obs: str = setting("--obs", default="local", choices=observation_names,
                        help="observation (any of the observations' registry, atlatl_marl.observations)")
-    net: str = setting("--net", preset=True, choices=("paper", "small"), help="network")
+    net: str = setting("--net", preset=True, choices=NET_NAMES,
+                       help="network: paper (64 channels, 1 + 7 residual hex convs, 512 features), small "
+                            "(32, 1 + 2, 128), wide (64, 1 + 2, 256)")
     algo: str = setting("--algo", preset=True, choices=algorithm_names,
                         help="the learning algorithm (any of the registry's, atlatl_marl.learn.algorithms): "
                              "teacher fits the network to a search's decisions and values; expert-iteration adds "

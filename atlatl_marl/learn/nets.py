@@ -1,4 +1,4 @@
-"""Hex convolutions in plain torch, the paper's residual network and a small CPU network.
+"""Hex convolutions in plain torch, the paper's residual network, a small CPU network and a wider one.
 
 A 7-hex kernel (a hex and its six neighbours, HexagDLy's ``kernel_size=1``) is an ordinary
 linear map once each hex's neighbourhood is gathered: :class:`HexConv2d` gathers the centre and
@@ -36,6 +36,10 @@ PAPER_FEATURES = 512
 SMALL_CHANNELS = 32
 SMALL_RESIDUAL_LAYERS = 2
 SMALL_FEATURES = 128
+#: The small network at twice its width (for the capacity study): 64 channels, 2 residual, 256 features.
+WIDE_CHANNELS = 64
+WIDE_RESIDUAL_LAYERS = 2
+WIDE_FEATURES = 256
 
 
 def hex_kernel_index(height: int, width: int, column_parity: int = 0) -> np.ndarray:
@@ -150,8 +154,16 @@ class SmallHexExtractor(_HexExtractor):
     features = SMALL_FEATURES
 
 
-#: Extractor classes by ``--net`` name.
-NETS = {"paper": PaperHexExtractor, "small": SmallHexExtractor}
+class WideHexExtractor(_HexExtractor):
+    """The small network's depth at twice its width: 64-channel hex convs (1 + 2 residual), Linear 256."""
+
+    channels = WIDE_CHANNELS
+    layers = WIDE_RESIDUAL_LAYERS
+    features = WIDE_FEATURES
+
+
+#: Extractor classes by ``--net`` name (the choices of ``--net``, :data:`atlatl_marl.learn.config.NET_NAMES`).
+NETS = {"paper": PaperHexExtractor, "small": SmallHexExtractor, "wide": WideHexExtractor}
 
 
 def mlp(in_features: int, hidden: list[int] | tuple[int, ...], out_features: int,
