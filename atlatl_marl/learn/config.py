@@ -64,7 +64,9 @@ SEARCH_MIXED_SIDES = (6, 12)
 #: seven sizes from 12 rounds of 70,000 labels of a cheaper search, 29 minutes (docs/learning.md;
 #: smaller first rounds there fitted a few thousand labels a size, overfitted, and fell apart).
 #: At L = 3 and 5 expert iteration (with, at L = 5, the last third of the rounds averaged) is
-#: the best measured, three seeds each; at L = 4 one seed of it, at L = 6..12 none.
+#: the best measured, three seeds each; at L = 4 one seed of it, at L = 6..12 none. Averaging the
+#: last third of the rounds is measured on three seeds at L = 4, 5 and 6..12 (better at every
+#: level), and at L = 3 (no better, so not averaged there).
 PRESETS_BY_SIDE = {
     "search": ((3, 3, dict(algo="expert-iteration")),
                (4, 5, dict(teacher_labels=480_000, teacher_rounds=30, teacher_average=10)),
