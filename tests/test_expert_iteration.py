@@ -275,3 +275,13 @@ def test_the_first_guided_round_is_a_setting(tmp_path, monkeypatch, guided_from,
 def test_the_first_guided_round_cannot_come_before_the_first_fit():
     with pytest.raises(SettingError, match="guided.from.round must be at least 3"):
         TrainConfig(out=None, **{**QUICK, "guided_from_round": 2})
+
+
+def test_a_run_saved_before_value_targets_keeps_fitting_the_search_values():
+    """The L = 3 preset fits the mean target now; a run.json from before ``--value-target`` fitted
+    the search's values, and resumes doing so."""
+    saved = TrainConfig(out="x", size=3).saved()
+    assert saved["algo"] == "expert-iteration" and saved["value_target"] == "mean"
+    del saved["value_target"]
+    assert TrainConfig.from_dict(saved).value_target == "search"
+    assert TrainConfig.from_dict({**saved, "value_target": "outcome"}).value_target == "outcome"

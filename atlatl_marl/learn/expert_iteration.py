@@ -57,7 +57,7 @@ class ExpertIterationSettings:
                                        "--value-target's target, in units of the first round's spread); "
                                        "0: the head is not fitted")
 
-    value_target: str = setting("--value-target", default=teacher.VALUE_TARGETS[0], choices=teacher.VALUE_TARGETS,
+    value_target: str = setting("--value-target", preset=True, choices=teacher.VALUE_TARGETS,
                                 hyperparameter=True,
                                 help="what the value head is fitted onto, less the score so far: search, the "
                                      "teacher's value of its best action; outcome, the final score of the game "
