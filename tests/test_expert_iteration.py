@@ -19,7 +19,9 @@ from atlatl_marl.settings import SettingError
 ENV = dict(size=3, learner="blue", opponent="pass-agg", observation="local", reward="paper", interface="paper")
 QUICK = dict(preset="search", algo="expert-iteration", size=3, teacher="flat-mc:rollouts=2", teacher_labels=180,
              teacher_rounds=3, teacher_updates=10, teacher_workers=0, eval_games=6, progress=False,
-             tensorboard=False, threads=1, guided_search="sims=4,rollouts=1")
+             tensorboard=False, threads=1, guided_search="sims=4,rollouts=1", value_target="search")
+# (search: 60 labels a chunk end few of their games, so the outcome and mean targets, L = 3's
+# preset, would leave these tiny runs' heads with almost nothing to fit.)
 
 
 def test_the_value_targets_are_the_best_value_less_the_score_so_far():
