@@ -68,9 +68,12 @@ def test_atlatl_models_lists_every_committed_model_with_what_it_is(capsys):
     for m in models:
         meta_file = os.path.join(REPO, os.path.dirname(m["path"]), "model.json")
         if os.path.basename(m["path"]) == "model.pt" and os.path.exists(meta_file):
-            algo = json.load(open(meta_file, encoding="utf-8")).get("algo")
+            meta = json.load(open(meta_file, encoding="utf-8"))
+            algo = meta.get("algo")
             if algo == "expert-iteration":
                 assert m["algo"].startswith("expert iteration (flat-mc"), m
+                target = meta["teacher"].get("value_target") or "search"
+                assert m["algo"].endswith(f"fitted to the {target} target)"), m
             elif algo == "teacher":
                 assert m["algo"].startswith("teacher (flat-mc"), m
     assert cli.main(["models", "--best"]) == 0

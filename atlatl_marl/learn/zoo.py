@@ -149,7 +149,8 @@ def committed_models() -> list[dict]:
         if teacher and algo == "expert-iteration":
             guided = teacher.get("guided_search")
             then = f", then its own az search ({guided})" if guided else ", no guided round"
-            algo = f"expert iteration ({teacher.get('teacher')}{then}; a value head)"
+            target = teacher.get("value_target") or "search"  # files from before the setting fitted search
+            algo = f"expert iteration ({teacher.get('teacher')}{then}; a value head fitted to the {target} target)"
         elif teacher:
             algo = f"teacher ({teacher.get('teacher')})"
         out.append({"path": path, "names": names.get(path, []), "sizes": sizes, "obs": meta.get("obs"),
