@@ -59,6 +59,8 @@ MAX_TEACHER_ROUNDS = 10_000
 MAX_TEACHER_POOL = 2_000_000
 #: With --teacher-average, the last round's own network, kept beside the model's mean.
 LAST_ROUND_MODEL_FILE = "last-round.pt"
+#: With --keep-rounds, the folder (in the run's) of each round's own network, ``round-NN.pt``.
+ROUND_MODELS_DIR = "rounds"
 #: The TensorBoard run of the teacher's rounds (its x axis: labels collected), beside SB3's.
 TEACHER_LOG = "TEACHER"
 #: The checkpoint's tensors that hold the running mean of the networks (--teacher-average).
@@ -125,6 +127,10 @@ class TeacherSettings:
                                    minimum=0, maximum=256, invocation=True,
                                    help="processes that collect labels while the network fits (0: in this "
                                         "process, in turn); the labels do not depend on it")
+    keep_rounds: bool = setting("--keep-rounds", default=False, invocation=True,
+                                help=f"keep each round's own network as {ROUND_MODELS_DIR}/round-NN.pt in the run's "
+                                     "folder (about 1 MB each for the small network), to score the run round by "
+                                     "round afterwards (benchmarks/bench_rounds.py)")
 
     @staticmethod
     def learns_from_a_teacher(config) -> bool:
@@ -329,6 +335,11 @@ def label_games(task: LabelTask) -> Labels:
     if k < task.labels:
         return Labels(observations[:k], masks[:k], actions[:k], values[:k], scores[:k], finals[:k])
     return Labels(observations, masks, actions, values, scores, finals)
+
+
+def round_model_path(out: str, round_number: int) -> str:
+    """Where ``--keep-rounds`` keeps round ``round_number``'s (counted from 1) own network."""
+    return os.path.join(out, ROUND_MODELS_DIR, f"round-{round_number:02d}.pt")
 
 
 def wall_deadline(state) -> float | None:
@@ -816,6 +827,10 @@ def learn_from_teacher(run, guided: str | None = None, guided_from_round: int = 
             loss = fitter.fit(pool, config.teacher_updates, state.out_of_time)
             fitted_once = True
             state.teacher_round = r + 1
+            if config.keep_rounds:
+                kept = round_model_path(config.out, r + 1)
+                os.makedirs(os.path.dirname(kept), exist_ok=True)
+                save_model(kept, inference_state_dict(model), model_config(config, model))
             state.teacher_labels, state.teacher_label_seconds = labelled, label_seconds
             averaged = averaged_rounds(config, state.teacher_round)
             if averaged:
