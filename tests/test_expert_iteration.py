@@ -180,6 +180,56 @@ def test_an_expert_iteration_run_guides_its_later_rounds_and_writes_a_policy_val
     assert state.legal_action_mask()[make_policy(f"az:model={path},sims=3").act(state)]
 
 
+def test_keep_rounds_keeps_each_rounds_own_network_and_a_run_without_it_none(tmp_path):
+    from atlatl_marl.learn.teacher import round_model_path
+
+    kept = train(TrainConfig(out=str(tmp_path / "kept"), **{**QUICK, "keep_rounds": True})).metadata
+    plain = train(TrainConfig(out=str(tmp_path / "plain"), **QUICK)).metadata
+    assert not (tmp_path / "plain" / "rounds").exists()
+    assert sorted(p.name for p in (tmp_path / "kept" / "rounds").iterdir()) == ["round-01.pt", "round-02.pt",
+                                                                             "round-03.pt"]
+    # the setting is of the invocation: the run and its figures are those of the run without it
+    def scores(meta):
+        return [(e["round"], e["mean"]) for e in meta["evaluations"]]
+
+    assert kept["teacher"]["labels"] == plain["teacher"]["labels"] and scores(kept) == scores(plain)
+    rounds = [load_model(round_model_path(str(tmp_path / "kept"), r)) for r in (1, 2, 3)]
+    final, _ = load_model(tmp_path / "kept" / "model.pt")  # no averaging here: the last round's own network
+    last = rounds[-1][0].state_dict()
+    assert all(torch.equal(v, last[k]) for k, v in final.state_dict().items())
+    first = rounds[0][0].state_dict()
+    assert any(not torch.equal(v, last[k]) for k, v in first.items())  # each round's own, not one copied
+
+
+def test_the_curve_by_round_scores_each_kept_round_on_the_same_games_and_resumes(tmp_path, capsys):
+    import importlib.util
+    import json
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "benchmarks" / "bench_rounds.py"
+    spec = importlib.util.spec_from_file_location("bench_rounds", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    train(TrainConfig(out=str(tmp_path / "run"), **{**QUICK, "keep_rounds": True}))
+    out = tmp_path / "rounds.json"
+    args = [str(tmp_path / "run"), "--games", "4", "--every", "2", "--json", str(out)]
+    assert bench.main(args) == 0
+    rows = json.loads(out.read_text())["rows"]
+    # the teacher and Pass-Agg once, then round 2 and the last (3), then the final model
+    assert [(r["kind"], r["round"]) for r in rows] == [
+        ("teacher", None), ("pass-agg", None), ("student", 2), ("search", 2), ("student", 3), ("search", 3),
+        ("student", "final"), ("search", "final")]
+    assert rows[0]["spec"] == "flat-mc:rollouts=2" and rows[3]["spec"].endswith(",sims=4,rollouts=1")
+    assert all(len(r["scores"]) == 4 for r in rows)
+    # no averaging: the final model is the last round's network, so it plays the same games alike
+    assert rows[4]["scores"] == rows[6]["scores"]
+    capsys.readouterr()
+    assert bench.main(args) == 0  # a rerun keeps what the file holds and measures nothing again
+    assert "[1/" not in capsys.readouterr().out and json.loads(out.read_text())["rows"] == rows
+    with pytest.raises(SystemExit):
+        bench.main([str(tmp_path / "run"), "--games", "5", "--json", str(out)])  # other games: refused
+
+
 def _checkpoint_tensors(out):
     import json
 
