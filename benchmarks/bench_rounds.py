@@ -77,12 +77,17 @@ def plot(figures: dict, path: str) -> None:
 
     rows = figures["rows"]
     fig, ax = plt.subplots(figsize=(7, 4.2))
+    last = max((r["round"] for r in rows if isinstance(r["round"], int)), default=0)
     for kind, style in (("student", "o-"), ("search", "s-")):
         points = sorted((r["round"], r["mean"], r["sem"]) for r in rows if r["kind"] == kind and r["round"] != "final")
         if points:
             x, y, e = zip(*points)
             label = "student (one forward pass)" if kind == "student" else "az over that round's network"
-            ax.errorbar(x, y, yerr=e, fmt=style, ms=3, capsize=2, label=label)
+            line = ax.errorbar(x, y, yerr=e, fmt=style, ms=3, capsize=2, label=label)
+            for r in rows:  # the run's model (the mean of its last rounds, if averaged), right of the last round
+                if r["kind"] == kind and r["round"] == "final":
+                    ax.errorbar([last + 1], [r["mean"]], yerr=[r["sem"]], fmt="*", ms=9, capsize=2,
+                                color=line[0].get_color(), label=f"{kind}: the run's model.pt")
     for kind, color in (("teacher", "black"), ("pass-agg", "grey")):
         for r in rows:
             if r["kind"] == kind:
@@ -108,13 +113,14 @@ def main(argv=None) -> int:
     parser.add_argument("--batch", type=int, default=256, help="games in lockstep")
     parser.add_argument("--json", required=True, help="write (and resume) the figures here")
     parser.add_argument("--plot", help="draw the curves into this PNG")
+    parser.add_argument("--title", help="the plot's name of the run (default: its folder's name)")
     args = parser.parse_args(argv)
     if args.games < 2 or args.every < 1:
         parser.error("--games must be at least 2 and --every at least 1")
     run = read_run(args.run)
     if run.get("scenario") or run.get("sizes"):
         parser.error("bench_rounds scores runs on one generated size (not a scenario file or mixed sizes)")
-    figures = {"run": os.path.basename(os.path.normpath(args.run)), "size": run["size"], "games": args.games,
+    figures = {"run": args.title or os.path.basename(os.path.normpath(args.run)), "size": run["size"], "games": args.games,
                "seed": args.seed, "red": run.get("opponent", "pass-agg"),
                "command": "python benchmarks/bench_rounds.py " + " ".join(argv or sys.argv[1:]), "rows": []}
     if os.path.exists(args.json):

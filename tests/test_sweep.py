@@ -191,10 +191,10 @@ def test_training_settings_come_from_train_config():
         "flat-mc:rollouts=8", 2000)
     by_side = train_config(SweepConfig(out="o", preset="search", train_steps=0), "local", 5)
     assert (by_side.teacher_labels, by_side.teacher_rounds, by_side.steps) == (480_000, 30, 0)
-    # the preset's algorithm at L = 5 is expert iteration (its last third averaged), which a sweep
+    # the preset's algorithm at L = 4 and 5 is expert iteration (its last third averaged), which a sweep
     # does not run: the preset's own teacher, unaveraged, at every level
     assert (by_side.algo, by_side.teacher_average) == ("teacher", 0)
-    assert TrainConfig(out="o", size=5).algo == "expert-iteration"
+    assert TrainConfig(out="o", size=5).algo == TrainConfig(out="o", size=4).algo == "expert-iteration"
     warm = SweepConfig(out="o", train_steps=5000, max_minutes=2.5, demonstrations=300, exploration_initial_eps=0.1)
     assert {k: warm.train_settings()[k] for k in ("max_minutes", "demonstrations", "exploration_initial_eps")} == {
         "max_minutes": 2.5, "demonstrations": 300, "exploration_initial_eps": 0.1}

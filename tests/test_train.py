@@ -329,6 +329,8 @@ def test_train_help_shows_where_a_preset_value_changes_with_the_board(capsys):
     text = " ".join(capsys.readouterr().out.split())
     assert "(default: search: 96000, 480000 at L = 4-5, 840000 at L = 6-12; lockstep: 0; paper: 0)" in text
     assert "(default: search: 6, 30 at L = 4-5, 12 at L = 6-12; lockstep: 1; paper: 1)" in text
+    # adjacent ranges that give one value are said once
+    assert "(default: search: teacher, expert-iteration at L = 3-5; lockstep: masked-dqn; paper: dqn)" in text
 
 
 def test_sweep_help_shows_defaults_as_they_are_typed(capsys):

@@ -148,10 +148,16 @@ def _preset_values(name: str) -> str:
     from atlatl_marl.learn.config import PRESETS, PRESETS_BY_SIDE  # the only config with presets
 
     def shown(preset: str, values: dict) -> str:
-        text = f"{preset}: {shown_default(values[name])}"
+        ranges: list[list] = []  # [low, high, value]: adjacent ranges of one value joined
         for low, high, changes in PRESETS_BY_SIDE.get(preset, ()):
             if name in changes:
-                text += f", {shown_default(changes[name])} at L = {low if low == high else f'{low}-{high}'}"
+                if ranges and ranges[-1][2] == changes[name] and ranges[-1][1] + 1 == low:
+                    ranges[-1][1] = high
+                else:
+                    ranges.append([low, high, changes[name]])
+        text = f"{preset}: {shown_default(values[name])}"
+        for low, high, value in ranges:
+            text += f", {shown_default(value)} at L = {low if low == high else f'{low}-{high}'}"
         return text
 
     return "; ".join(shown(preset, values) for preset, values in PRESETS.items())

@@ -64,15 +64,14 @@ SEARCH_MIXED_SIDES = (6, 12)
 #: best measured are 30 rounds of 480,000, 20-26 minutes a run; at L = 6..12, one model on all
 #: seven sizes from 12 rounds of 70,000 labels of a cheaper search, 29 minutes (docs/learning.md;
 #: smaller first rounds there fitted a few thousand labels a size, overfitted, and fell apart).
-#: At L = 3 and 5 expert iteration (with, at L = 5, the last third of the rounds averaged) is
-#: the best measured, three seeds each (at L = 3 with the value head fitted to the mean of the
-#: search's value and the outcome); at L = 4 one seed of it, at L = 6..12 none. Averaging the
+#: At L = 3, 4 and 5 expert iteration (with, at L = 4 and 5, the last third of the rounds
+#: averaged) is the best measured, three seeds each (at L = 3 with the value head fitted to the
+#: mean of the search's value and the outcome); at L = 6..12 it is not measured. Averaging the
 #: last third of the rounds is measured on three seeds at L = 4, 5 and 6..12 (better at every
 #: level), and at L = 3 (no better, so not averaged there).
 PRESETS_BY_SIDE = {
     "search": ((3, 3, dict(algo="expert-iteration", value_target="mean")),
-               (4, 5, dict(teacher_labels=480_000, teacher_rounds=30, teacher_average=10)),
-               (5, 5, dict(algo="expert-iteration")),
+               (4, 5, dict(algo="expert-iteration", teacher_labels=480_000, teacher_rounds=30, teacher_average=10)),
                (*SEARCH_MIXED_SIDES, dict(teacher="flat-mc:rollouts=8", teacher_labels=840_000, teacher_rounds=12,
                                           teacher_updates=2000, teacher_pool=900_000, teacher_average=4))),
 }
