@@ -7,7 +7,8 @@ Pass-Agg from the game's generator, as ``atlatl pit --blue best-response --red p
 it. The games are taken grouped by the board's static part (map, roster, scoring) so that one
 table serves every board of a group (their positions mean the same); the figures do not depend
 on the order. ``--cold`` gives each board its own empty table instead: the per-board time and
-memory.
+memory. While it runs, ``--out`` holds the boards solved so far (``"partial": true``), so a
+killed run keeps them.
 
 ``files``: each scenario file solved from a cold table within ``--seconds``; the optimum and,
 where it solved, its played mean over ``--games`` games of seed ``--seed``.
@@ -87,6 +88,13 @@ def board_row(i: int, game: Game, sol, stored_before: int) -> dict:
             "table_bytes": sol.table_bytes, "peak_mib": peak_mib()}
 
 
+def write_json(path: str, value) -> None:
+    """``value`` as indented JSON at ``path``, replaced in one step (a kill mid-write leaves the old file)."""
+    with open(path + ".tmp", "w") as handle:
+        handle.write(json.dumps(value, indent=1) + "\n")
+    os.replace(path + ".tmp", path)
+
+
 def run_generated(args) -> dict:
     source = ScenarioSource.of(size=args.size)
     indices = [int(i) for i in args.indices.split(",")] if args.indices else \
@@ -119,6 +127,10 @@ def run_generated(args) -> dict:
             rows[i] = row
             if args.verbose:
                 print(json.dumps(row), flush=True)
+            if args.out:  # the boards so far, so that a killed run keeps them
+                write_json(args.out, {"command": "generated", "partial": True, "size": args.size, "seed": args.seed,
+                                      "cold": args.cold, "memory_mb": args.memory,
+                                      "cpu_seconds_limit": args.cpu_seconds, "rows": list(rows.values())})
     ordered = [rows[i] for i in indices]
     solved = [r for r in ordered if r["exact"]]
     out = {"command": "generated", "size": args.size, "seed": args.seed, "first": args.first, "games": len(indices),
@@ -289,12 +301,10 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     result = {"generated": run_generated, "files": run_files, "minimax": run_minimax,
               "gaps": run_gaps}[args.command](args)
-    text = json.dumps(result, indent=1)
     if args.out:
-        with open(args.out, "w") as handle:
-            handle.write(text + "\n")
+        write_json(args.out, result)
     else:
-        print(text)
+        print(json.dumps(result, indent=1))
     return 0
 
 
