@@ -74,6 +74,11 @@ def test_atlatl_models_lists_every_committed_model_with_what_it_is(capsys):
                 assert m["algo"].startswith("expert iteration (flat-mc"), m
                 target = meta["teacher"].get("value_target") or "search"
                 assert m["algo"].endswith(f"fitted to the {target} target)"), m
+                # guided or not as the run was: model.json says so, or (files from before it
+                # did) its run.json; every committed expert-iteration model had guided rounds
+                run = json.load(open(os.path.join(REPO, os.path.dirname(m["path"]), "run.json"), encoding="utf-8"))
+                assert (run.get("guided_from_round") or 3) <= meta["teacher"]["rounds"], m
+                assert f"then its own az search ({run['guided_search']})" in m["algo"], m
             elif algo == "teacher":
                 assert m["algo"].startswith("teacher (flat-mc"), m
     assert cli.main(["models", "--best"]) == 0

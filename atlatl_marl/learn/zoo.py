@@ -96,6 +96,22 @@ def training_command(folder: str) -> str | None:
     return " ".join(words)
 
 
+def _guided_search(folder: str, teacher: dict) -> str | None:
+    """The guided search that labelled some of a model's rounds (None: none did). A model.json
+    says so since it keeps ``guided_search``; for an older one the run's settings do (a run
+    saved before ``guided_from_round`` existed guided from round 3, its default)."""
+    if "guided_search" in teacher:
+        return teacher["guided_search"]
+    from atlatl_marl.learn.checkpoints import read_run_config
+
+    try:
+        config = read_run_config(os.path.join(REPO_ROOT, folder))
+    except (OSError, UsageError, ValueError, TypeError):
+        return None
+    rounds = teacher.get("rounds") or config.teacher_rounds
+    return config.guided_search if config.guided_from_round <= rounds else None
+
+
 def base_preset() -> str:
     """The preset ``atlatl train`` takes when none is given."""
     from atlatl_marl.learn.config import TrainConfig
@@ -147,7 +163,7 @@ def committed_models() -> list[dict]:
         teacher = meta.get("teacher") if isinstance(meta.get("teacher"), dict) else None
         algo = meta.get("algo")  # older teacher files say masked-dqn
         if teacher and algo == "expert-iteration":
-            guided = teacher.get("guided_search")
+            guided = _guided_search(folder, teacher)
             then = f", then its own az search ({guided})" if guided else ", no guided round"
             target = teacher.get("value_target") or "search"  # files from before the setting fitted search
             algo = f"expert iteration ({teacher.get('teacher')}{then}; a value head fitted to the {target} target)"
