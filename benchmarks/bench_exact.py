@@ -47,6 +47,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from atlatl_marl.engine.game import Game  # noqa: E402
 from atlatl_marl.engine.scenario import load_scenario  # noqa: E402
 from atlatl_marl.engine.source import ScenarioSource  # noqa: E402
+from atlatl_marl.files import atomic_write_text  # noqa: E402
 from atlatl_marl.play.games import play_game, start_game  # noqa: E402
 from policies.search.exact import BestResponse, ExactSolver, entry_bytes  # noqa: E402
 from policies.pass_agg import PassAgg  # noqa: E402
@@ -90,9 +91,7 @@ def board_row(i: int, game: Game, sol, stored_before: int) -> dict:
 
 def write_json(path: str, value) -> None:
     """``value`` as indented JSON at ``path``, replaced in one step (a kill mid-write leaves the old file)."""
-    with open(path + ".tmp", "w") as handle:
-        handle.write(json.dumps(value, indent=1) + "\n")
-    os.replace(path + ".tmp", path)
+    atomic_write_text(path, json.dumps(value, indent=1) + "\n")
 
 
 def run_generated(args) -> dict:

@@ -103,13 +103,13 @@ def _guided_search(folder: str, teacher: dict) -> str | None:
     if "guided_search" in teacher:
         return teacher["guided_search"]
     from atlatl_marl.learn.checkpoints import read_run_config
+    from atlatl_marl.learn.expert_iteration import guides
 
     try:
         config = read_run_config(os.path.join(REPO_ROOT, folder))
     except (OSError, UsageError, ValueError, TypeError):
         return None
-    rounds = teacher.get("rounds") or config.teacher_rounds
-    return config.guided_search if config.guided_from_round <= rounds else None
+    return config.guided_search if guides(config) else None
 
 
 def base_preset() -> str:
