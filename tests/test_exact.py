@@ -7,14 +7,16 @@ from functools import lru_cache
 
 import numpy as np
 import pytest
-from conftest import make_scenario
+from conftest import TYPE_CODES, make_scenario
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from atlatl_marl.engine import rules
 from atlatl_marl.engine.game import Game
 from atlatl_marl.engine.source import ScenarioSource
 from atlatl_marl.play.games import play_game, start_game
 from policies import make_policy
-from policies.search.exact import BestResponse, ExactSolver, solve
+from policies.search.exact import BestResponse, ExactSolver, solve, static_bounds
 from policies.pass_agg import PassAgg
 from policies.simple_ais import Shootback
 
@@ -219,3 +221,65 @@ def test_the_policy_keeps_its_table_for_the_same_rules():
     other = tiny("1v2-rough")
     policy.act(other.new_initial_state())
     assert policy._solver is not solver
+
+
+def _key(state) -> bytes:
+    d = state.dynamic
+    return b"".join(np.asarray(a).tobytes() for a in (d.unit_strength, d.unit_hex, d.unit_done, d.unit_skipped,
+                                                          d.city_owner, d.clock))
+
+
+def extreme_change(state, highest: bool, memo: dict) -> float:
+    """The largest (or smallest) change of blue's score from ``state`` to the end over every line
+    of play of both factions (each unit-level decision, skips included): what no bound may
+    leave out, by enumeration."""
+    if state.unit_on_move < 0:
+        return 0.0
+    key = _key(state)
+    if key not in memo:
+        values = []
+        for action in state.legal_actions():
+            child = state.clone()
+            child.apply_action(action)
+            values.append(child.score - state.score + extreme_change(child, highest, memo))
+        memo[key] = max(values) if highest else min(values)
+    return memo[key]
+
+
+UNIT_TYPES = sorted(TYPE_CODES)
+
+
+@st.composite
+def tiny_games(draw):
+    width, height = draw(st.sampled_from([(2, 2), (3, 2), (3, 3), (4, 2), (5, 1), (5, 2), (6, 1)]))
+    rows = ["".join(draw(st.sampled_from("....^,##~")) for _ in range(width)) for _ in range(height)]
+    hexes = draw(st.lists(st.integers(0, width * height - 1), min_size=2, max_size=3, unique=True))
+    units = []
+    for k, h in enumerate(hexes):
+        faction = "blue" if k == 0 else ("red" if k == 1 else draw(st.sampled_from(["blue", "red"])))
+        units.append((draw(st.sampled_from(UNIT_TYPES)), faction, h % width, h // width,
+                      draw(st.sampled_from([100.0, 100.0, 75.0, 55.0]))))
+    scenario = make_scenario(rows, units, max_phases=draw(st.integers(1, 4)),
+                             city_score=draw(st.sampled_from([24.0, 7.5, -10.0])),
+                             loss_penalty=draw(st.sampled_from([-1.0, -0.5, 0.5])))
+    return Game(scenario, num_actions=draw(st.sampled_from([None, 19]))), draw(st.integers(0, 2**16))
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(tiny_games())
+def test_the_static_bounds_hold_every_line_of_play(game_and_seed):
+    """The solver cuts a position off on its static bounds, so they must hold over every line of
+    play of both sides, from every position: checked against the enumerated extremes at the
+    positions of a random line through tiny boards of every unit type, both action sets, city
+    points of either sign and loss penalties of either sign."""
+    game, seed = game_and_seed
+    rng = np.random.default_rng(seed)
+    state = game.new_initial_state()
+    most, least = {}, {}
+    while True:
+        low, high = static_bounds(game.static, state.dynamic) if state.unit_on_move >= 0 else (0.0, 0.0)
+        assert low <= extreme_change(state, False, least) <= extreme_change(state, True, most) <= high
+        if state.unit_on_move < 0:
+            break
+        actions = state.legal_actions()
+        state.apply_action(int(actions[rng.integers(len(actions))]))

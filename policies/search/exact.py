@@ -40,13 +40,19 @@ overwritten (counted in ``evictions``): the table then acts as a cache, and ever
 returns is still true, the search just repeats work. A full table never makes a result inexact.
 
 **Bounds, never a wrong number.** Every node answers bounds ``[low, high]`` on its value, exact
-when they are equal, and the table keeps them as bounds. With a node or time budget, a position
-reached after the budget is spent is not searched: it answers the rules' static bounds on what
-the score can still change (each side's strength plus one shot a unit, times the loss penalty
-for blue's, and the city score of every phase left), and the bounds propagate up (max, or min,
-of the lows and of the highs; the mean of each at a rule's node). The minimax search is
-alpha-beta over the same bounds (see ``solve_root``). A spent budget is said (``Solution.exact``
-False, ``value`` None) and gives ``[low, high]``, which holds the exact value.
+when they are equal, and the table keeps them as bounds. The rules give every position static
+bounds on what the score can still change (``static_bounds``: the damage each side's shooters can
+still reach, by their phases left and their distance to a target, and the city points of the
+phase ends left, by who can reach each city in time; a test checks them against every line of
+play of tiny boards). **Pruning**: the search is alpha-beta over these bounds. A position whose
+static bounds lie outside its window answers them unsearched, a maximising node whose ``low``
+reaches ``beta`` stops (a minimising one whose ``high`` falls to ``alpha``), and a rule's node
+with several outcomes cuts as Ballard's Star1 does: it stops once the outcomes searched and the
+static bounds of the rest put its mean outside the window, and each outcome gets the window
+in which it decides that. Shots are tried first. With a node or time budget, a position reached
+after the budget is spent answers its static bounds too, and the bounds propagate up (max, or
+min, of the lows and of the highs; the mean of each at a rule's node). A spent budget is said
+(``Solution.exact`` False, ``value`` None) and gives ``[low, high]``, which holds the exact value.
 """
 
 from __future__ import annotations
@@ -61,8 +67,10 @@ import numpy as np
 
 from atlatl_marl.engine.compile import kernel
 from atlatl_marl.engine.game import GameState
-from atlatl_marl.engine.rules import (BLUE, CLOCK_FACTION, CLOCK_ON_MOVE, CLOCK_PHASES, LARGEST_HIT_PER_STRENGTH,
-                                      SKIP, action_towards, apply_decision, fire_targets, score_change_range)
+from atlatl_marl.engine.rules import (BLUE, CLOCK_FACTION, CLOCK_ON_MOVE, CLOCK_PHASES, DAMAGE_SCALE, FIREPOWER,
+                                      FIRE_RANGE, INEFFECTIVE_BELOW,
+                                      NUM_ACTIONS_RING1, RED, SKIP, TERRAIN_DAMAGE, action_towards, apply_decision,
+                                      fire_targets)
 from atlatl_marl.engine.state import GameDynamic, copy_dynamic
 
 from ..base import SeededPolicy
@@ -79,7 +87,7 @@ OPPONENTS = {"pass-agg": PASS_AGG, "shootback": SHOOTBACK, "passive": PASSIVE, "
 #: Slots a probe looks at before it overwrites the home slot.
 PROBES = 32
 #: ``stats`` entries.
-NODES, STORED, EVICTIONS, HITS, CUT, DEEPEST = range(6)
+NODES, STORED, EVICTIONS, HITS, CUT, DEEPEST, PRUNED = range(7)
 DEFAULT_MEMORY_MB = 256
 #: A new table's capacity; it grows fourfold whenever half full, up to the memory bound.
 FIRST_CAPACITY = 1 << 14
@@ -120,7 +128,7 @@ class Table(NamedTuple):
     keys: np.ndarray  # uint64 (capacity, words)
     hashes: np.ndarray  # uint64 (capacity,): 0 for an empty slot
     values: np.ndarray  # float64 (capacity, 2): bounds [low, high] on the value to go (equal: exact)
-    stats: np.ndarray  # int64 (6,): NODES, STORED, EVICTIONS, HITS, CUT, DEEPEST
+    stats: np.ndarray  # int64 (7,): NODES, STORED, EVICTIONS, HITS, CUT, DEEPEST, PRUNED
 
 
 class Stack(NamedTuple):
@@ -169,7 +177,7 @@ def largest_capacity(units: int, cities: int, memory_mb: float) -> int:
 def new_table(units: int, cities: int, capacity: int) -> Table:
     words = key_words(units, cities)
     return Table(np.zeros((capacity, words), np.uint64), np.zeros(capacity, np.uint64), np.zeros((capacity, 2)),
-                 np.zeros(6, np.int64))
+                 np.zeros(7, np.int64))
 
 
 @kernel(allocates=False)
@@ -272,28 +280,155 @@ def _store(table, key, h, low, high):
     table.stats[STORED] += 1
 
 
+#: Each unit type's largest terrain damage multiplier, over every terrain.
+_LARGEST_TERRAIN_DAMAGE = TERRAIN_DAMAGE.max(axis=1)
+#: Room for the float rounding of the bounds' own sums: a bound is loosened by this much per
+#: point of its size, so that no rounding can make it cut a position off wrongly.
+_BOUND_SLACK = 1e-12
+
+
+@kernel(allocates=False)
+def phases_of(first, left, parity):
+    """How many of the phases ``first .. left - 1`` (0: this one) have the parity ``parity``
+    (0: the faction on move now, 1: the other)."""
+    if first >= left:
+        return 0
+    return max(0, (left - parity + 1) // 2) - max(0, (first - parity + 1) // 2)
+
+
+@kernel(allocates=False)
+def first_phase_within(reach_now, gap, ring):
+    """The first phase (0: this one) by whose start a distance of ``gap`` (the grid's centre
+    distance, a neighbour 1 apart) can have closed to ``reach_now`` or less, one side's move of
+    at most ``ring`` hexes a phase. (``_BOUND_SLACK`` keeps a rounded square root from counting
+    a phase too many.)"""
+    if gap <= reach_now:
+        return 0
+    return int(math.ceil((gap - reach_now) / ring - _BOUND_SLACK * (1.0 + gap)))
+
+
+@kernel(allocates=False)
+def damage_reach(static, dynamic, side, left, ring):
+    """An upper bound on the damage still to be scored on ``side``'s units, in the ``left``
+    phases left (this one included).
+
+    From the fire rule: a shot takes ``fire_damage`` off its target, at most its shooter's
+    strength (which never grows) times the firepower and terrain tables' largest entries for the
+    pair; a unit dropping below ``INEFFECTIVE_BELOW`` leaves the map and what was left of it is
+    scored with the shot (less than ``INEFFECTIVE_BELOW``), at most once a unit. So a unit of
+    strength ``s`` whose largest possible hit is ``hit`` gives at most
+    ``s + max(0, hit - min(INEFFECTIVE_BELOW, s))`` in all, and ``shots`` shots at most
+    ``shots * hit`` plus one remainder a unit they kill. A shooter fires at most once in each of
+    its faction's phases (in this one only if not yet done: a skipped unit is asked again once
+    another acts), and only within its fire range: a pair of units ``gap`` hexes apart closes by
+    at most ``ring`` hexes a phase (one of them moves, once), so a pair out of range now comes
+    within range no sooner than ``first_phase_within`` says, and a target no shooter can reach
+    in time scores nothing."""
+    faction, kind, alive, strength = static.unit_faction, static.unit_type, dynamic.unit_alive, dynamic.unit_strength
+    unit_hex, done, distance = dynamic.unit_hex, dynamic.unit_done, static.distance
+    shooters_on_move = dynamic.clock[CLOCK_FACTION] != side
+    parity = 0 if shooters_on_move else 1  # of the shooters' phases among those left
+    units = faction.shape[0]
+    total = 0.0
+    largest = 0.0
+    targets = 0
+    shots = 0
+    for a in range(units):
+        if not alive[a]:
+            continue
+        if faction[a] == side:  # a target: its largest hit from a shooter that can reach it in time
+            hit = 0.0
+            for e in range(units):
+                if alive[e] and faction[e] != side:
+                    first = first_phase_within(FIRE_RANGE[kind[e]], distance[unit_hex[e], unit_hex[a]], ring)
+                    if first == 0 and shooters_on_move and done[e]:
+                        first = 1
+                    if phases_of(first, left, parity) > 0:
+                        hit = max(hit, strength[e] * FIREPOWER[kind[e], kind[a]])
+            if hit > 0.0:
+                targets += 1
+                hit *= _LARGEST_TERRAIN_DAMAGE[kind[a]] * DAMAGE_SCALE
+                largest = max(largest, hit)
+                s = strength[a]
+                total += s + max(0.0, hit - min(INEFFECTIVE_BELOW, s))
+        else:  # a shooter: its phases from the first in which a target can be in range
+            first = left
+            for u in range(units):
+                if alive[u] and faction[u] == side:
+                    first = min(first, first_phase_within(FIRE_RANGE[kind[a]], distance[unit_hex[a], unit_hex[u]], ring))
+            if first == 0 and shooters_on_move and done[a]:
+                first = 1
+            shots += phases_of(first, left, parity)
+    return min(total, shots * largest + min(shots, targets) * INEFFECTIVE_BELOW)
+
+
+@kernel(allocates=False)
+def city_reach(static, dynamic, left, ring):
+    """Bounds ``(low, high)`` on the city points of the ``left`` phase ends left.
+
+    A city changes hands only at a phase end with a unit on it (``update_city_owners``), so at
+    each phase end its owner is its owner now, or a faction with a unit that can have reached
+    it by then: a unit ``gap`` hexes away needs ``ceil(gap / ring)`` of its faction's phases."""
+    on_move = dynamic.clock[CLOCK_FACTION]
+    faction, alive, unit_hex, done, distance = static.unit_faction, dynamic.unit_alive, dynamic.unit_hex, \
+        dynamic.unit_done, static.distance
+    each = static.city_score_each
+    low = 0.0
+    high = 0.0
+    for h in static.city_hexes:
+        owner = dynamic.city_owner[h]
+        now = each if owner == BLUE else (-each if owner == RED else 0.0)
+        first_blue = left
+        first_red = left
+        for u in range(faction.shape[0]):
+            if not alive[u]:
+                continue
+            need = first_phase_within(0.0, distance[unit_hex[u], h], ring)
+            if need == 0:
+                at = 0
+            elif faction[u] == on_move:  # its moves: this phase (if not done), then every other
+                at = 2 * (need - 1) if not done[u] else 2 * need
+            else:
+                at = 2 * need - 1
+            if faction[u] == BLUE:
+                first_blue = min(first_blue, at)
+            else:
+                first_red = min(first_red, at)
+        # the phase ends 0 .. left - 1: the owner now alone, then also blue from ``first_blue``
+        # on and red from ``first_red`` on
+        sooner = min(first_blue, first_red, left)
+        later = min(max(first_blue, first_red), left)
+        for k0, k1 in ((0, sooner), (sooner, later), (later, left)):
+            if k1 <= k0:
+                continue
+            most = now
+            least = now
+            if k0 >= first_blue:
+                most = max(most, each)
+                least = min(least, each)
+            if k0 >= first_red:
+                most = max(most, -each)
+                least = min(least, -each)
+            high += most * (k1 - k0)
+            low += least * (k1 - k0)
+    return low, high
+
+
 @kernel(allocates=False)
 def static_bounds(static, dynamic):
     """Bounds ``(low, high)`` on how much blue's score can still change from ``dynamic``, from the
-    scoring rules alone (the rules' ``score_change_range`` over the effective units)."""
-    blue = 0.0
-    red = 0.0
-    strongest = 0.0
-    n_blue = 0
-    n_red = 0
-    for u in range(static.unit_faction.shape[0]):
-        if dynamic.unit_alive[u]:
-            s = dynamic.unit_strength[u]
-            strongest = max(strongest, s)
-            if static.unit_faction[u] == BLUE:
-                blue += s
-                n_blue += 1
-            else:
-                red += s
-                n_red += 1
-    city_score = static.city_score_each * static.city_hexes.shape[0]
-    return score_change_range(blue, red, strongest * LARGEST_HIT_PER_STRENGTH, n_blue, n_red, static.loss_penalty,
-                              city_score, static.max_phases - dynamic.clock[CLOCK_PHASES])
+    rules alone: the damage each side can still score (``damage_reach``), weighted as the score
+    weighs it, and the city points of the phase ends left (``city_reach``)."""
+    left = static.max_phases - dynamic.clock[CLOCK_PHASES]  # this phase included
+    ring = 1 if static.num_actions == NUM_ACTIONS_RING1 else 2
+    red_loss = damage_reach(static, dynamic, RED, left, ring)
+    blue_loss = damage_reach(static, dynamic, BLUE, left, ring)
+    city_low, city_high = city_reach(static, dynamic, left, ring)
+    penalty = static.loss_penalty
+    low = min(0.0, penalty) * blue_loss + city_low
+    high = red_loss + max(0.0, penalty) * blue_loss + city_high
+    slack = _BOUND_SLACK * (1.0 + abs(low) + abs(high))
+    return low - slack, high + slack
 
 
 @kernel(allocates=False)
@@ -320,6 +455,26 @@ def opponent_outcomes(kind, static, dynamic, rng, out, scratch):
 
 
 @kernel(allocates=False)
+def fire_first(static, dynamic, codes, count):
+    """Reorder the first ``count`` faction-level ``codes`` so that the shots come first (in their
+    order, then the rest in theirs): a shot scores at once, so trying them first finds a good
+    value early and gives the window more to cut with. The order changes no value."""
+    num_actions = static.num_actions
+    placed = 0
+    for i in range(count):
+        code = codes[i]
+        if code == PASS:
+            continue
+        unit = code // num_actions
+        there = static.action_hexes[dynamic.unit_hex[unit], code % num_actions - 1]
+        if there >= 0 and dynamic.occupant[there] >= 0:
+            for j in range(i, placed, -1):
+                codes[j] = codes[j - 1]
+            codes[placed] = code
+            placed += 1
+
+
+@kernel(allocates=False)
 def _over_budget(table, budget):
     if budget.cut[0]:
         return True
@@ -340,6 +495,8 @@ class Frames(NamedTuple):
     beta: np.ndarray
     known_low: np.ndarray  # float64 (depth,): the table's bounds on entering
     known_high: np.ndarray
+    static_low: np.ndarray  # float64 (depth,): the rules' static bounds on the node's value
+    static_high: np.ndarray
     delta: np.ndarray  # float64 (depth,): the score the current child's decision made
     child: np.ndarray  # int64 (depth,): the current child
     count: np.ndarray  # int64 (depth,): how many children
@@ -349,7 +506,7 @@ class Frames(NamedTuple):
 
 
 def new_frames(depth: int) -> Frames:
-    return Frames(*(np.zeros(depth) for _ in range(7)), *(np.zeros(depth, np.int64) for _ in range(4)),
+    return Frames(*(np.zeros(depth) for _ in range(9)), *(np.zeros(depth, np.int64) for _ in range(4)),
                   np.zeros(depth, np.uint64))
 
 
@@ -364,11 +521,14 @@ def solve_root(static, stack, frames, alpha, beta, me, kind, table, budget, rng,
     optimising, ``OPTIMAL``); exact when ``low == high``.
 
     A depth-first search with an explicit stack (numba's cache cannot keep a recursive kernel).
-    ``(alpha, beta)`` is the window of values that matter (alpha-beta): a maximising node whose
-    ``low`` reaches ``beta`` stops and answers ``[low, its static high]``, a minimising one whose
-    ``high`` falls to ``alpha`` answers ``[its static low, high]``; both are bounds, the table
-    keeps them as such, and no window makes a bound wrong. A rule's node averages its outcomes,
-    each searched over the whole window."""
+    ``(alpha, beta)`` is the window of values that matter (alpha-beta): a position whose static
+    bounds miss the window answers them; a maximising node whose ``low`` reaches ``beta`` stops
+    and answers ``[low, its static high]``, a minimising one whose ``high`` falls to ``alpha``
+    answers ``[its static low, high]``; a rule's node of ``n`` outcomes passes outcome ``k`` the
+    window ``n * alpha - (the highs so far) - (n - k - 1) * static high`` (and so for ``beta``)
+    and stops when its mean is sure to miss its window (Star1). All answers are bounds, the
+    table keeps them as such, and no window makes a bound wrong.
+    """
     depth = stack.clock.shape[0]
     stats = table.stats
     d = 0
@@ -390,17 +550,24 @@ def solve_root(static, stack, frames, alpha, beta, me, kind, table, budget, rng,
                 rlo, rhi = static_bounds(static, dyn)
                 step = _RETURN
                 continue
+            static_low, static_high = static_bounds(static, dyn)
+            if static_high <= frames.alpha[d] or static_low >= frames.beta[d]:  # outside the window
+                stats[PRUNED] += 1
+                rlo = static_low
+                rhi = static_high
+                step = _RETURN
+                continue
             stats[NODES] += 1
             if d > stats[DEEPEST]:
                 stats[DEEPEST] = d
             h = position_key(static, stack, d)
             slot = _find(table, stack.key[d], h)
-            known_low = -math.inf
-            known_high = math.inf
+            known_low = static_low
+            known_high = static_high
             if slot >= 0:
                 stats[HITS] += 1
-                known_low = table.values[slot, 0]
-                known_high = table.values[slot, 1]
+                known_low = max(known_low, table.values[slot, 0])
+                known_high = min(known_high, table.values[slot, 1])
                 if known_low == known_high or known_low >= frames.beta[d] or known_high <= frames.alpha[d]:
                     rlo = known_low
                     rhi = known_high
@@ -408,6 +575,8 @@ def solve_root(static, stack, frames, alpha, beta, me, kind, table, budget, rng,
                     continue
                 frames.alpha[d] = max(frames.alpha[d], known_low)
                 frames.beta[d] = min(frames.beta[d], known_high)
+            frames.static_low[d] = static_low
+            frames.static_high[d] = static_high
             frames.hash[d] = h
             frames.slot[d] = slot
             frames.known_low[d] = known_low
@@ -422,6 +591,7 @@ def solve_root(static, stack, frames, alpha, beta, me, kind, table, budget, rng,
             else:
                 frames.node[d] = MAX if faction == BLUE else MIN
                 frames.count[d] = faction_actions(static, dyn, stack.codes[d], mask, scratch)
+                fire_first(static, dyn, stack.codes[d], frames.count[d])
                 start = -math.inf if faction == BLUE else math.inf
                 frames.low[d] = start
                 frames.high[d] = start
@@ -438,6 +608,15 @@ def solve_root(static, stack, frames, alpha, beta, me, kind, table, budget, rng,
             if node == RULE:
                 frames.low[d] += delta + rlo
                 frames.high[d] += delta + rhi
+                if more:  # Star1: the outcomes left are within the static bounds
+                    n = frames.count[d]
+                    left = n - k - 1
+                    low_at_most = frames.low[d] + left * frames.static_low[d]
+                    high_at_most = frames.high[d] + left * frames.static_high[d]
+                    if high_at_most <= n * frames.alpha[d] or low_at_most >= n * frames.beta[d]:
+                        frames.low[d] = low_at_most
+                        frames.high[d] = high_at_most
+                        k = n
             elif node == MAX:
                 frames.low[d] = max(frames.low[d], delta + rlo)
                 frames.high[d] = max(frames.high[d], delta + rhi)
@@ -466,9 +645,11 @@ def solve_root(static, stack, frames, alpha, beta, me, kind, table, budget, rng,
                 apply_faction_action(stack.codes[d, k], static, child, scratch)
             delta = child.score[0] - dyn.score[0]
             frames.delta[d] = delta
-            if node == RULE:
-                frames.alpha[d + 1] = -math.inf
-                frames.beta[d + 1] = math.inf
+            if node == RULE:  # Star1's window: where this outcome decides the mean's side of the node's
+                n = frames.count[d]
+                left = n - k - 1
+                frames.alpha[d + 1] = n * frames.alpha[d] - frames.high[d] - left * frames.static_high[d] - delta
+                frames.beta[d + 1] = n * frames.beta[d] - frames.low[d] - left * frames.static_low[d] - delta
             elif node == MAX:
                 frames.alpha[d + 1] = max(frames.alpha[d], frames.low[d]) - delta
                 frames.beta[d + 1] = frames.beta[d] - delta
