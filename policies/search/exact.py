@@ -621,13 +621,13 @@ def solve_root(static, stack, frames, alpha, beta, me, kind, table, budget, rng,
                 frames.low[d] = max(frames.low[d], delta + rlo)
                 frames.high[d] = max(frames.high[d], delta + rhi)
                 if more and frames.low[d] >= frames.beta[d]:  # the rest could only raise it: bounds
-                    frames.high[d] = max(frames.high[d], static_bounds(static, _level(stack, d))[1])
+                    frames.high[d] = max(frames.high[d], frames.static_high[d])
                     k = frames.count[d]
             else:
                 frames.low[d] = min(frames.low[d], delta + rlo)
                 frames.high[d] = min(frames.high[d], delta + rhi)
                 if more and frames.high[d] <= frames.alpha[d]:
-                    frames.low[d] = min(frames.low[d], static_bounds(static, _level(stack, d))[0])
+                    frames.low[d] = min(frames.low[d], frames.static_low[d])
                     k = frames.count[d]
             frames.child[d] = k + 1
             step = _NEXT
