@@ -47,7 +47,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from atlatl_marl.engine.game import Game  # noqa: E402
 from atlatl_marl.engine.scenario import load_scenario  # noqa: E402
 from atlatl_marl.engine.source import ScenarioSource  # noqa: E402
-from atlatl_marl.files import atomic_write_text  # noqa: E402
+from atlatl_marl.files import atomic_write_json  # noqa: E402
 from atlatl_marl.play.games import play_game, start_game  # noqa: E402
 from policies.search.exact import BestResponse, ExactSolver, entry_bytes  # noqa: E402
 from policies.pass_agg import PassAgg  # noqa: E402
@@ -89,11 +89,6 @@ def board_row(i: int, game: Game, sol, stored_before: int) -> dict:
             "table_bytes": sol.table_bytes, "peak_mib": peak_mib()}
 
 
-def write_json(path: str, value) -> None:
-    """``value`` as indented JSON at ``path``, replaced in one step (a kill mid-write leaves the old file)."""
-    atomic_write_text(path, json.dumps(value, indent=1) + "\n")
-
-
 def run_generated(args) -> dict:
     source = ScenarioSource.of(size=args.size)
     indices = [int(i) for i in args.indices.split(",")] if args.indices else \
@@ -127,7 +122,7 @@ def run_generated(args) -> dict:
             if args.verbose:
                 print(json.dumps(row), flush=True)
             if args.out:  # the boards so far, so that a killed run keeps them
-                write_json(args.out, {"command": "generated", "partial": True, "size": args.size, "seed": args.seed,
+                atomic_write_json(args.out, {"command": "generated", "partial": True, "size": args.size, "seed": args.seed,
                                       "cold": args.cold, "memory_mb": args.memory,
                                       "cpu_seconds_limit": args.cpu_seconds, "rows": list(rows.values())})
     ordered = [rows[i] for i in indices]
@@ -301,7 +296,7 @@ def main(argv=None) -> int:
     result = {"generated": run_generated, "files": run_files, "minimax": run_minimax,
               "gaps": run_gaps}[args.command](args)
     if args.out:
-        write_json(args.out, result)
+        atomic_write_json(args.out, result)
     else:
         print(json.dumps(result, indent=1))
     return 0

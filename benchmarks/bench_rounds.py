@@ -28,7 +28,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from bench_guided import one_way  # noqa: E402
 
 from atlatl_marl.engine.source import ScenarioSource  # noqa: E402
-from atlatl_marl.files import atomic_write_text  # noqa: E402
+from atlatl_marl.files import atomic_write_json  # noqa: E402
 
 ROUND_FILE = re.compile(r"round-(\d+)\.pt$")
 DEFAULT_SEARCH = "sims=16,rollouts=4,c=0.6"
@@ -137,7 +137,7 @@ def main(argv=None) -> int:
         result = one_way(row["spec"], figures["red"], source, args.games, args.seed, args.batch)
         figures["rows"].append({**row, "mean": result["mean"], "sem": result["sem"],
                                 "ms_per_decision": result["blue_ms_per_decision"], "scores": result["scores"]})
-        atomic_write_text(args.json, json.dumps(figures, indent=1))
+        atomic_write_json(args.json, figures)
         print(f"[{i}/{len(todo)}] {row['kind']} round {row['round']}: {result['mean']:+.1f} +- {result['sem']:.1f} "
               f"({result['blue_ms_per_decision']:.2f} ms a decision)", flush=True)
     if args.plot:
