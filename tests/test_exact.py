@@ -114,8 +114,9 @@ def test_a_spent_budget_gives_bounds_that_hold_the_value():
     source = ScenarioSource.of(size=3)
     game, _ = start_game(source, 2026, 3)
     state = game.new_initial_state()
-    exact = ExactSolver(game).solve(state).value
-    for budget in ({"nodes": 1}, {"nodes": 5000}, {"nodes": 200000}, {"seconds": 0.0}):
+    full = ExactSolver(game).solve(state)
+    exact = full.value
+    for budget in ({"nodes": 1}, {"nodes": full.nodes // 40}, {"nodes": full.nodes // 2}, {"seconds": 0.0}):
         cut = ExactSolver(game).solve(state, **budget)
         assert not cut.exact and cut.value is None
         assert cut.low <= exact <= cut.high
@@ -283,3 +284,59 @@ def test_the_static_bounds_hold_every_line_of_play(game_and_seed):
             break
         actions = state.legal_actions()
         state.apply_action(int(actions[rng.integers(len(actions))]))
+
+
+def memo_value(state, me: int, rule: str, memo: dict) -> float:
+    """``brute_force``'s change of blue's score from ``state`` to the end, memoised on the whole
+    position: every unit-level decision of every order, skips included, but each position once."""
+    if state.unit_on_move < 0:
+        return 0.0
+    key = _key(state)
+    if key in memo:
+        return memo[key]
+    faction = state.faction_on_move
+    if faction == me or rule == "optimal":
+        values = []
+        for action in state.legal_actions():
+            child = state.clone()
+            child.apply_action(int(action))
+            values.append(child.score - state.score + memo_value(child, me, rule, memo))
+        value = max(values) if faction == rules.BLUE else min(values)
+    else:
+        value = 0.0
+        for action, p in rule_outcomes(state, rule):
+            child = state.clone()
+            child.apply_action(int(action))
+            value += p * (child.score - state.score + memo_value(child, me, rule, memo))
+    memo[key] = value
+    return value
+
+
+@st.composite
+def crowded_games(draw):
+    """Tiny boards with up to three units a side, so that a faction's units act in many orders."""
+    width, height = draw(st.sampled_from([(3, 2), (4, 2), (3, 3), (5, 2)]))
+    rows = ["".join(draw(st.sampled_from("....^,#~")) for _ in range(width)) for _ in range(height)]
+    hexes = draw(st.lists(st.integers(0, width * height - 1), min_size=3, max_size=5, unique=True))
+    units = []
+    for k, h in enumerate(hexes):
+        faction = ("blue", "blue", "red")[k] if k < 3 else draw(st.sampled_from(["blue", "red"]))
+        units.append((draw(st.sampled_from(UNIT_TYPES)), faction, h % width, h // width,
+                      draw(st.sampled_from([100.0, 100.0, 60.0, 30.0]))))
+    scenario = make_scenario(rows, units, max_phases=draw(st.integers(1, 3)),
+                             city_score=draw(st.sampled_from([24.0, 7.5])),
+                             loss_penalty=draw(st.sampled_from([-1.0, -0.5])))
+    game = Game(scenario, num_actions=draw(st.sampled_from([None, None, 19])))
+    return game, draw(st.sampled_from([(rules.BLUE, "pass-agg"), (rules.BLUE, "optimal"), (rules.RED, "pass-agg")]))
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(crowded_games())
+def test_the_solver_equals_a_memoised_brute_force_with_many_units(game_and_side):
+    """The solver follows only some orders of a faction's actions within a phase (``reduce_orders``),
+    keyed by the action that led to a position; over boards where two or three units of a
+    faction act in every order, its value must still be that of every order enumerated."""
+    game, (me, rule) = game_and_side
+    state = game.new_initial_state()
+    expected = state.score + memo_value(state, me, rule, {})
+    assert ExactSolver(game, me=me, opponent=rule).solve(state).value == pytest.approx(expected, abs=1e-9)
