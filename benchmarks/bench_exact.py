@@ -122,9 +122,9 @@ def run_generated(args) -> dict:
             if args.verbose:
                 print(json.dumps(row), flush=True)
             if args.out:  # the boards so far, so that a killed run keeps them
-                atomic_write_json(args.out, {"command": "generated", "partial": True, "size": args.size, "seed": args.seed,
-                                      "cold": args.cold, "memory_mb": args.memory,
-                                      "cpu_seconds_limit": args.cpu_seconds, "rows": list(rows.values())})
+                atomic_write_json(args.out, {"command": "generated", "partial": True, "size": args.size,
+                                             "seed": args.seed, "cold": args.cold, "memory_mb": args.memory,
+                                             "cpu_seconds_limit": args.cpu_seconds, "rows": list(rows.values())})
     ordered = [rows[i] for i in indices]
     solved = [r for r in ordered if r["exact"]]
     out = {"command": "generated", "size": args.size, "seed": args.seed, "first": args.first, "games": len(indices),

@@ -50,31 +50,45 @@ def rule_outcomes(state, rule: str):
     return [(player.act(state), 1.0)]
 
 
-def brute_force(state, me: int, rule: str) -> float:
-    """Blue's expected final score, ``me`` choosing every unit-level decision (skips included)
-    best for its side, the other side playing ``rule`` (``optimal``: its best): every line of
-    the game enumerated from the env's own decisions, no table."""
+def _key(state) -> bytes:
+    d = state.dynamic
+    return b"".join(np.asarray(a).tobytes() for a in (d.unit_strength, d.unit_hex, d.unit_done, d.unit_skipped,
+                                                          d.city_owner, d.clock))
+
+
+def brute_force(state, me: int, rule: str, memo: dict | None = None) -> float:
+    """The expected change of blue's score from ``state`` to the end, ``me`` choosing every
+    unit-level decision (skips included) best for its side, the other side playing ``rule``
+    (``optimal``: its best): every line of the game enumerated from the env's own decisions, no
+    table; with ``memo`` (a dict), each position once, memoised on the whole position."""
     if state.unit_on_move < 0:
-        return state.score
+        return 0.0
+    key = _key(state) if memo is not None else None
+    if key is not None and key in memo:
+        return memo[key]
     faction = state.faction_on_move
     if faction == me or rule == "optimal":
         values = []
         for action in state.legal_actions():
             child = state.clone()
-            child.apply_action(action)
-            values.append(brute_force(child, me, rule))
-        return max(values) if faction == rules.BLUE else min(values)
-    total = 0.0
-    for action, p in rule_outcomes(state, rule):
-        child = state.clone()
-        child.apply_action(action)
-        total += p * brute_force(child, me, rule)
-    return total
+            child.apply_action(int(action))
+            values.append(child.score - state.score + brute_force(child, me, rule, memo))
+        value = max(values) if faction == rules.BLUE else min(values)
+    else:
+        value = 0.0
+        for action, p in rule_outcomes(state, rule):
+            child = state.clone()
+            child.apply_action(int(action))
+            value += p * (child.score - state.score + brute_force(child, me, rule, memo))
+    if key is not None:
+        memo[key] = value
+    return value
 
 
 @lru_cache(maxsize=None)
 def brute(name: str, me: int, rule: str) -> float:
-    return brute_force(tiny(name).new_initial_state(), me, rule)
+    state = tiny(name).new_initial_state()
+    return state.score + brute_force(state, me, rule)
 
 
 @pytest.mark.parametrize("name", sorted(BOARDS))
@@ -224,12 +238,6 @@ def test_the_policy_keeps_its_table_for_the_same_rules():
     assert policy._solver is not solver
 
 
-def _key(state) -> bytes:
-    d = state.dynamic
-    return b"".join(np.asarray(a).tobytes() for a in (d.unit_strength, d.unit_hex, d.unit_done, d.unit_skipped,
-                                                          d.city_owner, d.clock))
-
-
 def extreme_change(state, highest: bool, memo: dict) -> float:
     """The largest (or smallest) change of blue's score from ``state`` to the end over every line
     of play of both factions (each unit-level decision, skips included): what no bound may
@@ -286,32 +294,6 @@ def test_the_static_bounds_hold_every_line_of_play(game_and_seed):
         state.apply_action(int(actions[rng.integers(len(actions))]))
 
 
-def memo_value(state, me: int, rule: str, memo: dict) -> float:
-    """``brute_force``'s change of blue's score from ``state`` to the end, memoised on the whole
-    position: every unit-level decision of every order, skips included, but each position once."""
-    if state.unit_on_move < 0:
-        return 0.0
-    key = _key(state)
-    if key in memo:
-        return memo[key]
-    faction = state.faction_on_move
-    if faction == me or rule == "optimal":
-        values = []
-        for action in state.legal_actions():
-            child = state.clone()
-            child.apply_action(int(action))
-            values.append(child.score - state.score + memo_value(child, me, rule, memo))
-        value = max(values) if faction == rules.BLUE else min(values)
-    else:
-        value = 0.0
-        for action, p in rule_outcomes(state, rule):
-            child = state.clone()
-            child.apply_action(int(action))
-            value += p * (child.score - state.score + memo_value(child, me, rule, memo))
-    memo[key] = value
-    return value
-
-
 @st.composite
 def crowded_games(draw):
     """Tiny boards with up to three units a side, so that a faction's units act in many orders."""
@@ -333,10 +315,10 @@ def crowded_games(draw):
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(crowded_games())
 def test_the_solver_equals_a_memoised_brute_force_with_many_units(game_and_side):
-    """The solver follows only some orders of a faction's actions within a phase (``reduce_orders``),
-    keyed by the action that led to a position; over boards where two or three units of a
-    faction act in every order, its value must still be that of every order enumerated."""
+    """Over boards where two or three units of a faction can act in many orders within a phase
+    (the solver's faction-level actions and its table merge the orders), its value must be that
+    of every order of unit-level decisions enumerated, skips included."""
     game, (me, rule) = game_and_side
     state = game.new_initial_state()
-    expected = state.score + memo_value(state, me, rule, {})
+    expected = state.score + brute_force(state, me, rule, {})
     assert ExactSolver(game, me=me, opponent=rule).solve(state).value == pytest.approx(expected, abs=1e-9)
