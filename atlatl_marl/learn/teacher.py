@@ -28,6 +28,7 @@ as teacher over one round is the warm start of :mod:`atlatl_marl.learn.warm_star
 from __future__ import annotations
 
 import copy
+import math
 import os
 import time
 from dataclasses import dataclass
@@ -116,6 +117,11 @@ class TeacherSettings:
                                          hyperparameter=True,
                                          help="soft loss: the softmax's temperature, in units of the spread of "
                                               "the teacher's centred values")
+    teacher_lr_decay: float = setting("--teacher-lr-decay", default=1.0, minimum=1e-6, maximum=1.0, metavar="F",
+                                      hyperparameter=True,
+                                      help=f"the last round's learning rate as a share of the first's "
+                                           f"({TEACHER_LEARNING_RATE:g}), reached along a half cosine over the "
+                                           "rounds (1: the same in every round)")
     teacher_pool: int = setting("--teacher-pool", preset=True, sweep=True, minimum=1, maximum=MAX_TEACHER_POOL,
                                 hyperparameter=True, help="labels kept to fit on (the newest)")
     teacher_average: int = setting("--teacher-average", preset=True, sweep=True, minimum=0, maximum=MAX_TEACHER_ROUNDS,
@@ -526,6 +532,16 @@ def value_loss(estimates, targets):
     return ((estimates[known] - targets[known]) ** 2).mean()
 
 
+def round_learning_rate(rounds: int, r: int, decay: float = 1.0) -> float:
+    """The fit's learning rate in round ``r`` (from 0) of ``rounds``: :data:`TEACHER_LEARNING_RATE`
+    in the first, ``decay`` times it in the last, along a half cosine between. A function of the
+    round alone, so that a resumed run fits each round as the run it continues would have."""
+    if rounds <= 1 or decay == 1.0:
+        return TEACHER_LEARNING_RATE
+    progress = min(max(r / (rounds - 1), 0.0), 1.0)
+    return TEACHER_LEARNING_RATE * (decay + (1.0 - decay) * 0.5 * (1.0 + math.cos(math.pi * progress)))
+
+
 class Fitter:
     """The Q-network's optimiser over the label pool."""
 
@@ -543,13 +559,16 @@ class Fitter:
         self.updates = 0
         self.seconds = 0.0
 
-    def fit(self, pool: Labels, updates: int, stop: Callable[[], bool] = lambda: False) -> float:
-        """``updates`` minibatches drawn from the pool (fewer if ``stop()`` turns true: it is asked
-        every :data:`STOP_CHECK_EVERY`); the mean loss."""
+    def fit(self, pool: Labels, updates: int, stop: Callable[[], bool] = lambda: False,
+            learning_rate: float = TEACHER_LEARNING_RATE) -> float:
+        """``updates`` minibatches drawn from the pool at ``learning_rate`` (fewer if ``stop()``
+        turns true: it is asked every :data:`STOP_CHECK_EVERY`); the mean loss."""
         import torch
 
         if not pool.rows or not updates:
             return float("nan")
+        for group in self.optimizer.param_groups:
+            group["lr"] = learning_rate
         if self.spread is None:
             self.spread = value_spread(pool)
         if self.value_net is not None and getattr(self.q_net, "value_scale", None) is None:
@@ -824,7 +843,8 @@ def learn_from_teacher(run, guided: str | None = None, guided_from_round: int = 
             if r + 1 < config.teacher_rounds and not cut and not state.out_of_time():
                 pending = submit(r + 1)
             # fit, and average the last rounds' networks
-            loss = fitter.fit(pool, config.teacher_updates, state.out_of_time)
+            learning_rate = round_learning_rate(config.teacher_rounds, r, config.teacher_lr_decay)
+            loss = fitter.fit(pool, config.teacher_updates, state.out_of_time, learning_rate)
             fitted_once = True
             state.teacher_round = r + 1
             if config.keep_rounds:
@@ -841,6 +861,8 @@ def learn_from_teacher(run, guided: str | None = None, guided_from_round: int = 
             # evaluate, log, record, checkpoint
             line = (f"teacher round {r + 1}/{config.teacher_rounds}: {labelled:,} labels, pool {pool.rows:,}, "
                     f"loss {loss:.3f}")
+            if config.teacher_lr_decay != 1.0:
+                line += f", learning rate {learning_rate:.2g}"
             if cut:
                 line += f", cut at the --max-minutes limit with {labels.rows:,} of its {per_round[r]:,} labels"
             if agreement is not None:
