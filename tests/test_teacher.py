@@ -15,7 +15,7 @@ from atlatl_marl.learn.checkpoints import METADATA_FILE
 from atlatl_marl.learn.config import TrainConfig
 from atlatl_marl.learn.model_file import inference_state_dict, model_config
 from atlatl_marl.learn.teacher import (Collector, Fitter, Labels, LabelTask, average_into, averaged_rounds, label_games,
-                                       round_tasks, teacher_loss, value_spread)
+                                       round_learning_rate, round_tasks, teacher_loss, value_spread)
 from atlatl_marl.learn.train import build_model, make_training_env, train
 from atlatl_marl.play import ScenarioSource, pit
 from conftest import child_pids
@@ -322,6 +322,38 @@ def test_the_running_mean_of_networks_is_the_mean_of_their_weights():
         average_into(average, net, count)
     assert torch.allclose(average.weight, torch.stack([n.weight for n in nets]).mean(0), atol=1e-6)
     assert torch.allclose(average.bias, torch.stack([n.bias for n in nets]).mean(0), atol=1e-6)
+
+
+@pytest.mark.parametrize("rounds,r,decay,rate", [(5, 0, 0.1, 1e-3), (5, 4, 0.1, 1e-4), (5, 2, 0.1, 5.5e-4),
+                                                 (5, 1, 0.1, 1e-4 + 9e-4 * (2 + 2 ** 0.5) / 4), (5, 3, 1.0, 1e-3),
+                                                 (1, 0, 0.1, 1e-3), (30, 29, 0.03, 3e-5)])
+def test_the_learning_rate_falls_along_a_half_cosine_over_the_rounds(rounds, r, decay, rate):
+    assert round_learning_rate(rounds, r, decay) == pytest.approx(rate)
+
+
+def test_each_rounds_fit_runs_at_its_learning_rate_a_resumed_run_too(tmp_path, monkeypatch):
+    """The optimiser's rate in each fit is the schedule's for that round, and a run killed in its
+    third fit fits that round again at the third round's rate, not the first's."""
+    import atlatl_marl.learn.teacher as teacher_module
+
+    rates = []
+    real = teacher_module.Fitter.fit
+
+    def records_the_rate(self, *args, **kwargs):
+        loss = real(self, *args, **kwargs)
+        rates.append(self.optimizer.param_groups[0]["lr"])
+        return loss
+
+    config = TrainConfig(out=str(tmp_path / "run"), **{**QUICK, "teacher_rounds": 3, "teacher_labels": 180,
+                                                      "teacher_lr_decay": 0.1})
+    kill_in_a_fit(monkeypatch, config)
+    monkeypatch.setattr(teacher_module.Fitter, "fit", records_the_rate)
+    train(config, resume=True)
+    assert rates == [pytest.approx(1e-4)]
+    rates.clear()
+    train(TrainConfig(out=str(tmp_path / "whole"), **{**QUICK, "teacher_rounds": 3, "teacher_labels": 180,
+                                                     "teacher_lr_decay": 0.1}))
+    assert rates == [pytest.approx(1e-3), pytest.approx(5.5e-4), pytest.approx(1e-4)]
 
 
 @pytest.mark.parametrize("average,done,rounds", [(0, 5, 0), (2, 3, 0), (2, 4, 1), (2, 5, 2), (5, 5, 5), (5, 1, 1)])
