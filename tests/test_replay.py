@@ -438,6 +438,26 @@ def test_cli_pit_records_its_games(tmp_path, capsys):
     assert "cannot record games" in capsys.readouterr().err
 
 
+def test_cli_pit_writes_each_games_score_in_game_order_and_keeps_an_existing_file(tmp_path, capsys):
+    """The scores file holds the summary and blue's final score in each game, the recorded games'
+    own finals in their order; a second run does not replace it without --overwrite."""
+    out, scores = tmp_path / "games", tmp_path / "scores.json"
+    argv = ["pit", "--blue", "random", "--red", "pass-agg", "--size", "3", "--games", "4", "--seed", "8",
+            "--no-progress", "--scores", str(scores)]
+    assert cli.main(argv + ["--record", str(out)]) == 0
+    written = json.loads(scores.read_text())
+    finals = [replay.replay_record(replay.load_record(p)).score for p in sorted(out.iterdir())]
+    assert written["scores"] == pytest.approx(finals, abs=1e-9) and written["games"] == 4
+    assert written["mean"] == pytest.approx(np.mean(finals), abs=1e-9) and len(set(finals)) > 1
+    capsys.readouterr()
+    before = scores.read_text()
+    assert cli.main(argv[:-2] + ["--scores", str(scores), "--games", "2"]) == 2
+    err = capsys.readouterr().err
+    assert "exists" in err and "--overwrite" in err and err.count("\n") == 1 and scores.read_text() == before
+    assert cli.main(argv + ["--games", "2", "--overwrite"]) == 0
+    assert len(json.loads(scores.read_text())["scores"]) == 2
+
+
 def test_cli_replay_of_a_recorded_folder_writes_each_page_and_an_index(tmp_path, capsys):
     """``atlatl replay DIR`` on what ``pit --record DIR`` wrote: each game checked, a page each,
     an index linking them with their scores; a bad record is one line and exit 1."""

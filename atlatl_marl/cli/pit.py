@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import sys
 
 from atlatl_marl.cli.options import add_scenario_group, positive_int, scenario_source, within
@@ -41,8 +42,12 @@ def add_options(p) -> None:
     p.add_argument("--record", metavar="DIR",
                    help="also save every game as DIR/game-NNNNNN.json (see `atlatl replay`); a folder "
                         "that already holds game records is refused")
+    p.add_argument("--scores", metavar="FILE",
+                   help="also write the summary with blue's score in every game, in game order, as JSON "
+                        "(two players scored on the same games and seed can then be compared game by game, "
+                        "paired); an existing FILE is refused")
     p.add_argument("--overwrite", action="store_true",
-                   help="with --record: remove the game records already in DIR first")
+                   help="with --record: remove the game records already in DIR first; with --scores: replace FILE")
 
 
 def run(args) -> int:
@@ -65,6 +70,8 @@ def run(args) -> int:
             raise UsageError(f"cannot record games in {args.record}: {exc.strerror or exc}") from None
         except ValueError as exc:  # a bad policy name
             raise UsageError(str(exc)) from None
+    if args.scores and not args.overwrite and os.path.lexists(args.scores):  # before the games, not after
+        raise UsageError(f"{args.scores} exists: choose another --scores file, or add --overwrite to replace it")
     progress = False if args.no_progress or args.json else None
     try:
         result = pit_specs(args.blue, args.red, source, args.games, seed=args.seed, workers=args.workers,
@@ -83,6 +90,14 @@ def run(args) -> int:
         print(f"atlatl pit: recorded {len(paths)} game(s) in {args.record} ({paths[0].name} .. {paths[-1].name}; "
               f"atlatl replay {paths[0]} -o game.html draws one)", file=sys.stderr)
     summary = result.summary()
+    if args.scores:
+        from atlatl_marl.files import atomic_write_json
+
+        try:
+            atomic_write_json(args.scores, {**summary, "scores": result.scores.tolist()}, indent=None)
+        except (OSError, ValueError) as exc:
+            raise UsageError(f"cannot write the scores to {args.scores}: {getattr(exc, 'strerror', None) or exc}") \
+                from None
     if args.json:
         try:
             print(json.dumps(summary, allow_nan=False))  # strict JSON: no Infinity or NaN
