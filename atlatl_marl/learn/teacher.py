@@ -53,6 +53,8 @@ SELF_GUIDED = "az-self:"
 NO_TEACHER = "none"
 #: How learning from a teacher fits the network (see :func:`teacher_loss`).
 TEACHER_LOSSES = ("action", "values", "both", "soft")
+#: How the fit weighs its labels (``--teacher-weights``): all alike, or each by its stakes.
+TEACHER_WEIGHTS = ("equal", "stakes")
 #: Most labels a run collects, rounds it makes and labels it keeps: a pool of 2M local
 #: observations is 3.5 GB of float16.
 MAX_TEACHER_LABELS = 10**8
@@ -117,6 +119,11 @@ class TeacherSettings:
                                          hyperparameter=True,
                                          help="soft loss: the softmax's temperature, in units of the spread of "
                                               "the teacher's centred values")
+    teacher_weights: str = setting("--teacher-weights", default="equal", choices=TEACHER_WEIGHTS, hyperparameter=True,
+                                   help="weigh each label's part of the fit alike (equal) or by its stakes: what a "
+                                        "uniform pick among its legal actions loses against the teacher's best, by "
+                                        "the teacher's values (a minibatch's weights average 1; a label without "
+                                        "values weighs 1)")
     teacher_lr_decay: float = setting("--teacher-lr-decay", default=1.0, minimum=1e-6, maximum=1.0, metavar="F",
                                       hyperparameter=True,
                                       help=f"the last round's learning rate as a share of the first's "
@@ -449,12 +456,38 @@ def value_spread(labels: Labels) -> float:
     return max(float(np.nanstd(valued - np.nanmean(valued, axis=1, keepdims=True))), MIN_VALUE_SPREAD)
 
 
-def teacher_loss(q, actions, masks, values, loss: str, spread: float, temperature: float = 1.0):
+def label_stakes(values: np.ndarray) -> np.ndarray:
+    """Each label's stakes, in the teacher's points: its best value less the mean of its legal
+    actions' values (what a uniform pick among them loses); NaN for a label without values."""
+    known = np.isfinite(values)
+    valued = known.any(axis=1)
+    stakes = np.full(len(values), np.nan, np.float32)
+    rows = values[valued]
+    stakes[valued] = np.nanmax(rows, axis=1) - np.nanmean(rows, axis=1)
+    return stakes
+
+
+def stake_weights(values: np.ndarray) -> np.ndarray:
+    """A minibatch's label weights for ``--teacher-weights stakes``: the labels' stakes over
+    their mean, so that they average 1 (a label without values weighs 1, as do all when no label
+    has stakes). Why: at L = 4 most of the student's regret is in one label in twelve (regret
+    above 50 points: 8.5% of the labels, 78% of the regret), while near-ties, where any choice
+    is as good, take the same part of an unweighted fit."""
+    stakes = label_stakes(values)
+    valued = np.isfinite(stakes)
+    mean = float(stakes[valued].mean()) if valued.any() else 0.0
+    if mean <= 0.0:
+        return np.ones(len(values), np.float32)
+    return np.where(valued, stakes / mean, 1.0).astype(np.float32)
+
+
+def teacher_loss(q, actions, masks, values, loss: str, spread: float, temperature: float = 1.0, weights=None):
     """The fit's loss on one minibatch of Q-network outputs ``q``: ``action`` is cross-entropy onto
     the teacher's action among the legal ones; ``values`` regresses each legal output, centred
     on the state's mean, onto the teacher's centred value (in units of ``spread``); ``both`` adds
     them; ``soft`` is cross-entropy onto the softmax of the teacher's values at ``temperature``
     times ``spread``. States without values contribute cross-entropy onto the action only.
+    ``weights`` (soft only; one a label, averaging 1) weighs each label's cross-entropy.
 
     Why ``soft``: at L = 5, 43% of flat-mc's labels (5,000 held out) are exact ties, where its
     argmax is its first best action, and the median gap between its two best values is 2 points;
@@ -471,7 +504,10 @@ def teacher_loss(q, actions, masks, values, loss: str, spread: float, temperatur
         one_hot = torch.nn.functional.one_hot(actions, q.shape[1]).to(q.dtype)
         target = torch.where(valued, torch.softmax(scaled, dim=1), one_hot)
         log_p = torch.log_softmax(q.masked_fill(~masks, -1e9), dim=1)
-        return -(target * log_p).sum(dim=1).mean()
+        each = -(target * log_p).sum(dim=1)
+        return (each if weights is None else each * weights).mean()
+    if weights is not None:
+        raise ValueError(f"label weights are for the soft loss, not {loss!r}")
     total = q.new_zeros(())
     if loss in ("action", "both"):
         total = total + torch.nn.functional.cross_entropy(q.masked_fill(~masks, -1e9), actions)
@@ -545,10 +581,13 @@ def round_learning_rate(rounds: int, r: int, decay: float = 1.0) -> float:
 class Fitter:
     """The Q-network's optimiser over the label pool."""
 
-    def __init__(self, q_net, device, seed: int, loss: str, temperature: float = 1.0):
+    def __init__(self, q_net, device, seed: int, loss: str, temperature: float = 1.0, weights: str = "equal"):
         import torch
 
+        if weights not in TEACHER_WEIGHTS:
+            raise ValueError(f"weights must be one of {', '.join(TEACHER_WEIGHTS)}, got {weights!r}")
         self.q_net, self.device, self.loss, self.temperature = q_net, device, loss, temperature
+        self.weights = weights
         self.optimizer = torch.optim.Adam(q_net.parameters(), lr=TEACHER_LEARNING_RATE)
         self.rng = np.random.default_rng(seed)
         self.spread: float | None = None
@@ -586,10 +625,13 @@ class Fitter:
             else:
                 features = self.q_net.extract_features(obs, self.q_net.features_extractor)
                 q = self.q_net.q_net(features)
+            weights = None
+            if self.weights == "stakes":
+                weights = torch.as_tensor(stake_weights(pool.values[index]), device=self.device)
             loss = teacher_loss(q, torch.as_tensor(pool.actions[index], device=self.device),
                                 torch.as_tensor(pool.masks[index], device=self.device),
                                 torch.as_tensor(pool.values[index], device=self.device), self.loss, self.spread,
-                                self.temperature)
+                                self.temperature, weights)
             if self.value_net is not None:
                 target = torch.as_tensor(value_targets(pool.values[index], pool.scores[index], pool.finals[index],
                                                        self.value_target) / self.q_net.value_scale, device=self.device)
@@ -673,6 +715,9 @@ def check(config) -> None:
                                      f"{n('teacher_pool', config.teacher_pool)} and a round's new labels), more than "
                                      f"this machine's {machine / 2**30:.1f} GiB: lower {n('teacher_pool')} or "
                                      f"{n('teacher_labels')}")
+    if config.teacher_weights != "equal" and config.teacher_loss != "soft":
+        raise SettingError(lambda n: f"{n('teacher_weights', config.teacher_weights)} weighs the soft loss's labels: "
+                                     f"it needs {n('teacher_loss', 'soft')}")
     if config.teacher_labels < config.teacher_rounds:
         raise SettingError(lambda n: f"{n('teacher_labels', config.teacher_labels)} is fewer than one label a round "
                                      f"for {n('teacher_rounds', config.teacher_rounds)}: give at least as many "
@@ -760,7 +805,7 @@ def learn_from_teacher(run, guided: str | None = None, guided_from_round: int = 
     q_net = model.q_net
     per_round = split_evenly(config.teacher_labels, config.teacher_rounds)
     fitter = Fitter(q_net, model.device, config.seed + ROUND_SEED_STRIDE * start_round, config.teacher_loss,
-                    config.teacher_temperature)
+                    config.teacher_temperature, config.teacher_weights)
     # the running mean of the networks starts as a copy of the untrained one (only its count-1
     # step, a copy of the first averaged round, reads it); a checkpoint brings its own back
     average = copy.deepcopy(model.q_net_target)
