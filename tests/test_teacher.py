@@ -15,7 +15,8 @@ from atlatl_marl.learn.checkpoints import METADATA_FILE
 from atlatl_marl.learn.config import TrainConfig
 from atlatl_marl.learn.model_file import inference_state_dict, model_config
 from atlatl_marl.learn.teacher import (Collector, Fitter, Labels, LabelTask, average_into, averaged_rounds, label_games,
-                                       round_learning_rate, round_tasks, teacher_loss, value_spread)
+                                       label_stakes, round_learning_rate, round_tasks, stake_weights, teacher_loss,
+                                       value_spread)
 from atlatl_marl.learn.train import build_model, make_training_env, train
 from atlatl_marl.play import ScenarioSource, pit
 from conftest import child_pids
@@ -163,6 +164,54 @@ def test_the_soft_loss_follows_the_values_not_the_named_action(values, temperatu
         else:  # cross-entropy onto a one-hot target: low when q prefers it
             expected = np.log(1 + np.exp(-3.0)) if action == best else 3.0 + np.log(1 + np.exp(-3.0))
             assert loss == pytest.approx(expected, rel=1e-4)
+
+
+@pytest.mark.parametrize("values,stakes", [
+    ([10.0, 0.0, NAN], 5.0),  # the best less the legal mean
+    ([5.0, 5.0, NAN], 0.0),  # a tie risks nothing
+    ([9.0, 0.0, 0.0], 6.0),
+    ([NAN, NAN, NAN], NAN),  # no values: no stakes
+])
+def test_a_labels_stakes_are_its_best_value_less_its_legal_mean(values, stakes):
+    got = float(label_stakes(np.array([values], np.float32))[0])
+    assert got == pytest.approx(stakes, nan_ok=True)
+
+
+def test_stake_weights_average_one_and_leave_labels_without_values_at_one():
+    values = np.array([[10.0, 0.0, NAN], [5.0, 5.0, NAN], [NAN, NAN, NAN], [2.0, 0.0, NAN]], np.float32)
+    assert stake_weights(values).tolist() == pytest.approx([2.5, 0.0, 1.0, 0.5])  # stakes 5, 0, -, 1 over 2
+    ties = np.array([[5.0, 5.0, NAN], [NAN, NAN, NAN]], np.float32)
+    assert stake_weights(ties).tolist() == [1.0, 1.0]  # no stakes anywhere: the unweighted fit
+
+
+def test_a_weighted_soft_loss_ignores_a_label_of_weight_zero_and_equals_the_plain_one_at_one():
+    q = torch.tensor([[0.0, 0.0, 0.0], [2.0, 4.0, -5.0]], requires_grad=True)
+    rest = (torch.tensor([1, 1]), torch.tensor([[True, True, False]] * 2),
+            torch.tensor([[4.0, 8.0, NAN], [4.0, 8.0, NAN]]))
+    plain = teacher_loss(q, *rest, "soft", spread=2.0)
+    assert float(teacher_loss(q, *rest, "soft", 2.0, 1.0, torch.ones(2)).detach()) == pytest.approx(float(plain.detach()))
+    weighted = teacher_loss(q, *rest, "soft", 2.0, 1.0, torch.tensor([0.0, 2.0]))
+    weighted.backward()
+    assert torch.all(q.grad[0] == 0) and torch.any(q.grad[1] != 0)
+    assert float(weighted.detach()) == pytest.approx(float(np.log(1 + np.exp(-2.0)) + 2 / (1 + np.exp(2.0))), rel=1e-5)
+    with pytest.raises(ValueError, match="soft loss"):
+        teacher_loss(q, *rest, "action", 2.0, 1.0, torch.ones(2))
+
+
+def test_a_stakes_weighted_run_fits_each_minibatch_with_its_weights(tmp_path, monkeypatch):
+    import atlatl_marl.learn.teacher as teacher_module
+
+    seen = []
+    real = teacher_module.teacher_loss
+
+    def records_the_weights(*args, **kwargs):
+        seen.append(args[7] if len(args) > 7 else kwargs.get("weights"))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(teacher_module, "teacher_loss", records_the_weights)
+    train(TrainConfig(out=str(tmp_path / "run"), **{**QUICK, "teacher_weights": "stakes"}))
+    assert len(seen) == 20 and all(w is not None and float(w.mean()) == pytest.approx(1.0, abs=1e-4) for w in seen)
+    assert any(float(w.std()) > 0 for w in seen)
 
 
 def test_agreement_and_regret_of_the_networks_choices():
@@ -428,6 +477,7 @@ def test_a_run_stopped_at_its_time_limit_ends_with_the_mean_so_far(tmp_path, mon
     (dict(teacher="none"), "steps=0 trains nothing without a teacher"),
     (dict(algo="maskable-ppo"), "teacher fits a DQN's Q-network"),
     (dict(teacher_labels=0), "teacher_labels above 0"),
+    (dict(teacher_weights="stakes", teacher_loss="both"), "teacher_weights=stakes weighs the soft loss's labels"),
 ])
 def test_teacher_settings_that_cannot_work_are_one_line(settings, says):
     with pytest.raises(UsageError, match=says) as info:
