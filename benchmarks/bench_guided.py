@@ -19,7 +19,6 @@ specs measured in one run.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
@@ -27,6 +26,7 @@ import time
 import numpy as np
 
 from atlatl_marl.engine.source import ScenarioSource
+from atlatl_marl.files import atomic_write_json
 from atlatl_marl.play.batched import pit_batched
 from policies import make_policy
 
@@ -91,28 +91,33 @@ def main(argv=None) -> int:
     parser.add_argument("--batch", type=int, default=256, help="games in lockstep")
     parser.add_argument("--json", help="write the figures here (scores included)")
     args = parser.parse_args(argv)
+    if args.json and os.path.lexists(args.json):
+        parser.error(f"{args.json} exists: choose another --json file")
     source = ScenarioSource.of(size=args.size)
     load = os.getloadavg()[0]
     rows = []
-    for spec in args.blue:
-        row = one_way(spec, args.red, source, args.games, args.seed, args.batch)
+
+    def write(after: float | None) -> None:
+        """The figures so far (each row as it is measured: a killed run keeps its finished rows)."""
+        if args.json:
+            atomic_write_json(args.json, {"size": args.size, "seed": args.seed, "red": args.red, "load_before": load,
+                                          "load_after": after,
+                                          "command": "python benchmarks/bench_guided.py " + " ".join(argv or sys.argv[1:]),
+                                          "rows": rows})
+
+    pairs = [(spec, args.red) for spec in args.blue]
+    if args.both_sides:
+        pairs = [pair for spec in args.blue for pair in ((spec, args.red), (args.red, spec))]
+    for blue, red in pairs:
+        row = one_way(blue, red, source, args.games, args.seed, args.batch)
         rows.append(row)
         print(f"L={args.size} {row['blue']} vs {row['red']}: {row['mean']:+.1f} +- {row['sem']:.1f} "
               f"({row['games']} games, {row['blue_wins']} blue wins), blue {row['blue_ms_per_decision']:.2f} ms a "
               f"decision, red {row['red_ms_per_decision']:.2f}", flush=True)
-        if args.both_sides:
-            row = one_way(args.red, spec, source, args.games, args.seed, args.batch)
-            rows.append(row)
-            print(f"L={args.size} {row['blue']} vs {row['red']}: {row['mean']:+.1f} +- {row['sem']:.1f} "
-                  f"({row['games']} games, {row['blue_wins']} blue wins), blue {row['blue_ms_per_decision']:.2f} "
-                  f"ms a decision, red {row['red_ms_per_decision']:.2f}", flush=True)
+        write(None)
     after = os.getloadavg()[0]
     print(f"load average (1 min): {load:.2f} before, {after:.2f} after", file=sys.stderr)
-    if args.json:
-        with open(args.json, "w", encoding="utf-8") as f:
-            json.dump({"size": args.size, "seed": args.seed, "red": args.red, "load_before": load, "load_after": after,
-                       "command": "python benchmarks/bench_guided.py " + " ".join(argv or sys.argv[1:]),
-                       "rows": rows}, f, indent=1)
+    write(after)
     return 0
 
 
