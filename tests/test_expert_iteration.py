@@ -230,6 +230,32 @@ def test_the_curve_by_round_scores_each_kept_round_on_the_same_games_and_resumes
         bench.main([str(tmp_path / "run"), "--games", "5", "--json", str(out)])  # other games: refused
 
 
+def test_the_label_regret_benchmark_agrees_with_the_fits_own_regret(tmp_path, capsys):
+    """benchmarks/label_regret.py's mean regret of a model on a run's newest labels is the one the
+    fit reports for the same network and labels (Fitter.regret), and its shares add up."""
+    import importlib.util
+    import re
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "benchmarks" / "label_regret.py"
+    spec = importlib.util.spec_from_file_location("label_regret", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    run = tmp_path / "run"
+    train(TrainConfig(out=str(run), **QUICK))
+    model = str(run / "model.pt")
+    assert bench.main([str(run), model, "--chunks", "2"]) == 0
+    out = capsys.readouterr().out
+    printed = float(re.search(r"mean regret ([\d.]+) points", out).group(1))
+    net, _ = load_model(model)
+    labels = bench.newest_labels(str(run), 2)
+    assert printed == pytest.approx(Fitter(net, "cpu", 0, "soft").regret(labels), abs=0.006)
+    phases = [float(share) for share in re.findall(r"phases complete .*?([\d.]+)% of the regret", out)]
+    assert phases and sum(phases) == pytest.approx(100.0, abs=0.1 * len(phases))
+    with pytest.raises(SystemExit):
+        bench.main([str(tmp_path), model])  # a folder without label chunks: one line
+
+
 def _checkpoint_tensors(out):
     import json
 
