@@ -2,8 +2,8 @@
 argmax over the newest labels a teacher run checkpointed, broken down by the phase, by whether
 the teacher's best action is a skip, and by the size of the regret.
 
-The labels are a run's label chunks (``RUN/checkpoints/labels-*.npz``, each checked as a resume
-checks it), so the positions are the ones that run's network played into and the values are its
+The labels are the newest chunks of those the run's latest checkpoint keeps (read and checked
+as a resume reads them), so the positions are the ones that run's network played into and the values are its
 teacher's (flat Monte Carlo's means, or the guided search's completed values: noisy where the
 search spent few simulations). Each model is scored on the same labels, so two fits can be told
 apart decision by decision.
@@ -14,7 +14,6 @@ apart decision by decision.
 from __future__ import annotations
 
 import argparse
-import glob
 import math
 import os
 import sys
@@ -22,52 +21,34 @@ import sys
 import numpy as np
 
 from atlatl_marl import observations as obs
+from atlatl_marl.learn.checkpoints import CHECKPOINT_DIR, LATEST_FILE, Checkpointer
 from atlatl_marl.learn.model_file import load_model
-from atlatl_marl.learn.teacher import Labels
+from atlatl_marl.learn.teacher import Fitter, Labels, label_regrets
 
 #: Regret above this many points counts as a costly decision.
 COSTLY = 50.0
 
 
 def newest_labels(run_dir: str, chunks: int) -> Labels:
-    """The run's newest ``chunks`` label chunks, joined, each checked against the newest one's
-    shapes (dtypes, shapes, legal actions) as a resume checks them."""
-    paths = sorted(glob.glob(os.path.join(run_dir, "checkpoints", "labels-*.npz")))[-chunks:]
-    if not paths:
-        raise SystemExit(f"{run_dir}: no label chunks under checkpoints/ (a teacher or expert-iteration run's folder)")
-    parts = []
-    for path in paths:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {name: data[name] for name in Labels._fields if name in data.files}
-        if "actions" not in arrays or "masks" not in arrays or "observations" not in arrays:
-            raise SystemExit(f"{path}: not a label chunk")
-        arrays.setdefault("finals", np.full(len(arrays["actions"]), np.nan, np.float32))
-        shape, actions = parts[0].observations.shape[1:] if parts else arrays["observations"].shape[1:], \
-            parts[0].masks.shape[1] if parts else arrays["masks"].shape[1]
-        try:
-            parts.append(Labels.checked(arrays, shape, actions))
-        except ValueError as exc:
-            raise SystemExit(f"{path}: {exc}") from None
-    return Labels(*(np.concatenate(columns) for columns in zip(*parts)))
-
-
-def greedy(net, labels: Labels) -> np.ndarray:
-    import torch
-
-    chosen = []
-    with torch.no_grad():
-        for start in range(0, labels.rows, 4096):
-            q = net(torch.as_tensor(labels.observations[start:start + 4096], dtype=torch.float32)).numpy()
-            chosen.append(np.argmax(np.where(labels.masks[start:start + 4096], q, -np.inf), axis=1))
-    return np.concatenate(chosen)
+    """The newest ``chunks`` of the label chunks the run's latest checkpoint names, read and
+    checked as a resume reads them (dtypes, shapes, legal actions)."""
+    if not os.path.isfile(os.path.join(run_dir, CHECKPOINT_DIR, LATEST_FILE)):
+        raise SystemExit(f"{run_dir}: no checkpoint (a teacher or expert-iteration run's folder)")
+    checkpointer = Checkpointer(run_dir)
+    checkpointer.read_label_index()
+    checkpointer.label_chunks = checkpointer.label_chunks[-chunks:]
+    labels = checkpointer.restored_labels(
+        Labels._fields, lambda a: Labels.checked(a, a["observations"].shape[1:], a["masks"].shape[1]),
+        optional=("finals",))
+    if labels is None:
+        raise SystemExit(f"{run_dir}: its checkpoint keeps no labels")
+    return labels
 
 
 def report(name: str, labels: Labels, chosen: np.ndarray) -> None:
-    values = np.where(np.isfinite(labels.values), labels.values, -np.inf)
     valued = np.isfinite(labels.values).any(axis=1)
-    best = values.max(axis=1)
-    regret = np.where(valued, best - values[np.arange(labels.rows), chosen], np.nan)
-    teacher_best = values.argmax(axis=1)
+    regret = label_regrets(labels.values, chosen)
+    teacher_best = np.where(np.isfinite(labels.values), labels.values, -np.inf).argmax(axis=1)
     # the phase plane's centre cell: the unit's own hex in the local view, a board hex in the global
     # one (the local view's perimeter cells are decayed sums, not the plane's value)
     plane = labels.observations[:, obs.CH_PHASE]
@@ -105,7 +86,7 @@ def main(argv=None) -> int:
     labels = newest_labels(args.run_dir, args.chunks)
     for path in args.models:
         net, _ = load_model(path)
-        report(path, labels, greedy(net, labels))
+        report(path, labels, Fitter(net, "cpu", 0, "soft").greedy(labels))
     return 0
 
 

@@ -350,6 +350,15 @@ class Checkpointer:
         self.chunks = list(latest["chunks"])
         self.rows_saved = rows
 
+    def read_label_index(self) -> None:
+        """Name the label chunks of the latest checkpoint, as :meth:`restore` does, without
+        loading a model: to read a finished run's labels with :meth:`restored_labels`."""
+        latest = self.latest()
+        if latest is None:
+            raise FileNotFoundError(f"no checkpoint in {self.dir}")
+        with reading_run_file(os.path.join(self.dir, LATEST_FILE)):
+            self._restore_label_index(latest)
+
     def _restore_label_index(self, latest: dict) -> None:
         chunks = latest.get("label_chunks") or []
         if not isinstance(chunks, list):

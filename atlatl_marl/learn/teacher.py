@@ -578,6 +578,16 @@ def round_learning_rate(rounds: int, r: int, decay: float = 1.0) -> float:
     return TEACHER_LEARNING_RATE * (decay + (1.0 - decay) * 0.5 * (1.0 + math.cos(math.pi * progress)))
 
 
+def label_regrets(values: np.ndarray, chosen: np.ndarray) -> np.ndarray:
+    """Each label's regret of the action ``chosen`` for it: the teacher's best value less its
+    value of that action, in the teacher's points (NaN for a label without values)."""
+    valued = np.isfinite(values).any(axis=1)
+    regrets = np.full(len(values), np.nan, np.float64)
+    rows = np.flatnonzero(valued)
+    regrets[rows] = np.nanmax(values[rows], axis=1) - values[rows, chosen[rows]]
+    return regrets
+
+
 class Fitter:
     """The Q-network's optimiser over the label pool."""
 
@@ -669,9 +679,8 @@ class Fitter:
         valued = np.isfinite(labels.values).any(axis=1)
         if not valued.any():
             return None
-        values = labels.values[valued]
         chosen = self.greedy(Labels(*(a[valued] for a in labels))) if chosen is None else chosen[valued]
-        return float(np.mean(np.nanmax(values, axis=1) - values[np.arange(len(chosen)), chosen]))
+        return float(np.mean(label_regrets(labels.values[valued], chosen)))
 
 
 # --- the rounds ---------------------------------------------------------------------------------
