@@ -11,6 +11,9 @@ PASS_AGG, RANDOM, RANDOM_UNIFORM, PASSIVE, SHOOTBACK = 0, 1, 2, 3, 4
 #: Every compiled policy's kind by its registered name.
 BUILTIN_KINDS = {"pass-agg": PASS_AGG, "random": RANDOM, "random-uniform": RANDOM_UNIFORM, "passive": PASSIVE,
                  "shootback": SHOOTBACK}
+#: The rules a search can model the other faction as (the exact solver's opponents, ``az``'s
+#: ``opponent=``): each is certain but for a uniform draw among several fire targets.
+OPPONENT_RULES = ("pass-agg", "shootback", "passive")
 #: What ``policy_decision`` answers for a number that is not a kind (never a legal action).
 UNKNOWN_KIND = -100
 #: A search's rollout policies by the name a spec gives (``rollout=NAME``). ``random`` there is

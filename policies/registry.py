@@ -18,7 +18,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Callable, Union
 
-from .kinds import BUILTIN_KINDS, ROLLOUT_KINDS
+from .kinds import BUILTIN_KINDS, OPPONENT_RULES, ROLLOUT_KINDS
 
 #: A factory, or the ``"module:function"`` entry point of one.
 Factory = Union[Callable[..., Any], str]
@@ -305,6 +305,9 @@ AZ_OPTIONS = (
                               "measured above 1.25 and 3 at L = 5, docs/search.md)", 0, 1e6),
     Option("temperature", float, 1.0, "the softmax temperature of the network's outputs as priors", 1e-3, 1e3),
     Option("rollout", str, "pass-agg", ROLLOUT_HELP, choices=tuple(ROLLOUT_KINDS)),
+    Option("opponent", str, "search", "the other faction's decisions: searched (PUCT over its actions), or played "
+                                      "as the named rule, its fire-target draws as chance nodes (a best "
+                                      "response to that rule)", choices=("search",) + OPPONENT_RULES),
 )
 
 

@@ -56,10 +56,11 @@ def positions(count: int, size: int = 4, seed: int = 0):
     return out
 
 
-@pytest.mark.parametrize("value, rollouts", [(False, 2), (True, 0), (True, 1)])
-def test_a_batch_of_searches_decides_as_each_search_alone(value, rollouts):
+@pytest.mark.parametrize("value, rollouts, opponent", [(False, 2, "search"), (True, 0, "search"), (True, 1, "search"),
+                                                      (False, 2, "pass-agg")])
+def test_a_batch_of_searches_decides_as_each_search_alone(value, rollouts, opponent):
     states = positions(12)
-    options = dict(sims=12, rollouts=rollouts, seed=5)
+    options = dict(sims=12, rollouts=rollouts, seed=5, opponent=opponent)
     together = search(value=value, **options).search_batch(states)
     for state, batched in zip(states, together):
         alone = search(value=value, **options).search_batch([state])[0]
@@ -81,6 +82,89 @@ def test_the_root_counts_every_simulation_and_only_legal_actions():
     assert not result.visits[~legal].any() and result.priors[legal].sum() == pytest.approx(1.0)
     assert result.action == int(np.argmax(result.visits)) or result.visits[result.action] == result.visits.max()
     assert legal[result.action]
+
+
+class _CountingEvaluator:
+    """An evaluator that records the faction on move at every leaf it is asked about."""
+
+    def __init__(self, inner):
+        self.inner, self.factions = inner, []
+
+    def evaluate(self, leaves):
+        self.factions += [leaf.state.faction_on_move for leaf in leaves]
+        return self.inner.evaluate(leaves)
+
+
+@pytest.mark.parametrize("rule", ["pass-agg", "shootback"])
+def test_a_modelled_opponent_is_never_searched_and_its_draws_are_visited_in_turn(rule, monkeypatch):
+    """With ``opponent=RULE`` every leaf is the searching faction's (or the game's end), and
+    every node of the opponent's children is a draw among fire targets: its children are the
+    rule's outcomes, visited within one of each other, and together as often as the node."""
+    from policies.search.chance import RULES, opponent_outcomes
+
+    trees = []
+    real_result = GuidedSearch._result
+    monkeypatch.setattr(GuidedSearch, "_result", lambda self, s: trees.append((s.root, s.tree)) or real_result(self, s))
+    net, config = network()
+    states = positions(24, size=5, seed=3)
+    chance_nodes = 0
+    for me in (0, 1):
+        mine = [s for s in states if s.faction_on_move == me]
+        counting = _CountingEvaluator(NetworkEvaluator(net, config))
+        GuidedSearch(counting, sims=60, rollouts=1, seed=2, opponent=rule).search_batch(mine)
+        assert counting.factions and set(counting.factions) == {me}  # the opponent is never a leaf
+        modelled = list(trees)
+        searched = _CountingEvaluator(NetworkEvaluator(net, config))
+        GuidedSearch(searched, sims=60, rollouts=1, seed=2).search_batch(mine)
+        assert set(searched.factions) == {0, 1}  # searched, its positions are leaves too
+        del trees[len(modelled):]
+    assert len(trees) == len(states)
+    for root, tree in trees:
+        me = root.faction_on_move
+        side = 1.0 if me == 0 else -1.0
+        for node in range(int(tree.size[0])):
+            children = []
+            child = int(tree.first_child[node])
+            while child >= 0:
+                children.append(child)
+                child = int(tree.next_sibling[child])
+            if not children or tree.side[children[0]] == side:
+                continue
+            chance_nodes += 1
+            visits = [int(tree.visits[c]) for c in children]
+            assert len(children) > 1  # a rule's decision without a draw is played through
+            assert max(visits) - min(visits) <= 1 and sum(visits) == tree.visits[node]
+            path, up = [], node  # the node's position: replay its path as the search does
+            while up > 0:
+                path.append(int(tree.action[up]))
+                up = int(tree.parent[up])
+            state = root.clone()
+            for code in reversed(path):
+                state.apply_action(code)
+                _play_through(state, me, rule)
+            assert state.faction_on_move == 1 - me
+            out = np.zeros(state.game.num_units, np.int64)
+            scratch = np.zeros((2, state.game.grid.size), np.int64)
+            n = state.run(opponent_outcomes, RULES[rule], state.game.static, state.dynamic, np.random.default_rng(0),
+                          out, scratch)
+            assert sorted(int(tree.action[c]) for c in children) == sorted(out[:n].tolist())
+    assert chance_nodes > 0
+
+
+def _play_through(state, me, rule):
+    """Play the forced decisions and the rule's undrawn ones (the other faction's), as the search does."""
+    from policies.search.chance import RULES, opponent_outcomes
+
+    out = np.zeros(state.game.num_units, np.int64)
+    scratch = np.zeros((2, state.game.grid.size), np.int64)
+    while state.unit_on_move >= 0:
+        if state.legal_action_mask().sum() == 1:
+            state.apply_action(int(np.flatnonzero(state.legal_action_mask())[0]))
+        elif state.faction_on_move != me and state.run(opponent_outcomes, RULES[rule], state.game.static,
+                                                       state.dynamic, np.random.default_rng(0), out, scratch) == 1:
+            state.apply_action(int(out[0]))
+        else:
+            return
 
 
 def test_the_search_takes_the_shot_that_scores():
@@ -119,10 +203,11 @@ def test_the_value_head_values_a_leaf_as_the_score_plus_its_estimate_from_the_si
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenario=st.one_of(random_scenarios, mixed_scenarios(), st.sampled_from(SAMPLES)),
        other=st.sampled_from(["pass-agg", "random", "shootback"]), side=st.sampled_from([0, 1]),
-       value=st.booleans(), seed=st.integers(0, 2**32 - 1))
-def test_the_guided_search_is_legal_on_every_board_and_sample_file(scenario, other, side, value, seed):
+       value=st.booleans(), seed=st.integers(0, 2**32 - 1), modelled=st.sampled_from(["search", "pass-agg",
+                                                                                   "shootback", "passive"]))
+def test_the_guided_search_is_legal_on_every_board_and_sample_file(scenario, other, side, value, seed, modelled):
     game = Game(scenario)
-    policy = search(game.num_actions, value, sims=3, rollouts=0 if value else 1, seed=seed)
+    policy = search(game.num_actions, value, sims=3, rollouts=0 if value else 1, seed=seed, opponent=modelled)
     opponent = make_policy(other, seed=seed)
     players = (policy, opponent) if side == 0 else (opponent, policy)
     play_checked(game.new_initial_state(), players)
@@ -227,7 +312,8 @@ def test_a_leafs_play_outs_in_several_calls_draw_what_one_call_draws():
 @pytest.mark.parametrize("options, says", [("sims=10001", "sims must be an integer in 1..10,000"),
                                            ("rollouts=10001", "rollouts must be an integer in 0..10,000"),
                                            ("c=-1", "c must be"), ("mix=2", "mix must be"),
-                                           ("temperature=0", "temperature must be")])
+                                           ("temperature=0", "temperature must be"),
+                                           ("opponent=minimax", "opponent must be one of search, pass-agg")])
 def test_the_az_specs_bounds_are_one_line(options, says):
     with pytest.raises(ValueError, match=says):
         make_policy(f"az:model=best-L3,{options}")

@@ -71,21 +71,18 @@ from atlatl_marl.engine.compile import kernel
 from atlatl_marl.engine.game import GameState
 from atlatl_marl.engine.rules import (BLUE, CLOCK_FACTION, CLOCK_ON_MOVE, CLOCK_PHASES, DAMAGE_SCALE, FIREPOWER,
                                       FIRE_RANGE, INEFFECTIVE_BELOW,
-                                      NUM_ACTIONS_RING1, RED, SKIP, TERRAIN_DAMAGE, action_towards, apply_decision,
-                                      fire_targets)
+                                      NUM_ACTIONS_RING1, RED, SKIP, TERRAIN_DAMAGE, apply_decision)
 from atlatl_marl.engine.state import GameDynamic, copy_dynamic
 
 from ..base import SeededPolicy
-from ..kinds import PASS_AGG, PASSIVE, SHOOTBACK
-from ..pass_agg import pass_agg_decision
 from .actions import PASS, apply_faction_action, faction_actions
-from ..simple_ais import shootback_decision
+from .chance import RULES, opponent_outcomes
 
 #: The opponent ``optimal``: both factions optimise (the minimax value).
 OPTIMAL = -2
 #: The opponents the solver plays against, by name: rules whose only chance is a uniform draw
 #: among fire targets, and ``optimal``.
-OPPONENTS = {"pass-agg": PASS_AGG, "shootback": SHOOTBACK, "passive": PASSIVE, "optimal": OPTIMAL}
+OPPONENTS = {**RULES, "optimal": OPTIMAL}
 #: Slots a probe looks at before it overwrites the home slot.
 PROBES = 32
 #: ``stats`` entries.
@@ -431,29 +428,6 @@ def static_bounds(static, dynamic):
     high = red_loss + max(0.0, penalty) * blue_loss + city_high
     slack = _BOUND_SLACK * (1.0 + abs(low) + abs(high))
     return low - slack, high + slack
-
-
-@kernel(allocates=False)
-def opponent_outcomes(kind, static, dynamic, rng, out, scratch):
-    """The rule ``kind``'s decisions about the unit on move, each of weight ``1 / count``, into
-    ``out``; returns their count. The rules' only draw is among several fire targets, listed in
-    ``fire_targets``'s order (the order the rule draws from)."""
-    if kind == PASSIVE:
-        out[0] = SKIP
-        return 1
-    u = dynamic.clock[CLOCK_ON_MOVE]
-    n = fire_targets(u, static.unit_type, static.unit_faction, dynamic.unit_hex, static.action_hexes,
-                     dynamic.occupant, static.distance, scratch[0])
-    if n > 1:
-        here = dynamic.unit_hex[u]
-        for k in range(n):
-            out[k] = action_towards(here, dynamic.unit_hex[scratch[0, k]], static.action_hexes, static.num_actions)
-        return n
-    if kind == SHOOTBACK:  # with at most one target the rule draws nothing
-        out[0] = shootback_decision(static, dynamic, rng, scratch)
-    else:
-        out[0] = pass_agg_decision(static, dynamic, rng, scratch)
-    return 1
 
 
 @kernel(allocates=False)
@@ -920,4 +894,4 @@ class BestResponse(SeededPolicy):
 
 
 __all__ = ["BestResponse", "ExactSolver", "Solution", "solve", "code_to_action", "OPPONENTS", "key_words",
-           "entry_bytes", "static_bounds", "opponent_outcomes", "solve_root"]
+           "entry_bytes", "static_bounds", "solve_root"]

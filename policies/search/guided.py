@@ -14,6 +14,13 @@ through, not stored. Each simulation
    play-out's share), as Atlatl's AlphaZero adapter adds a Pass-Agg play-out to the network's
    value.
 
+With ``opponent=RULE`` (``pass-agg``, ``shootback``, ``passive``) the other faction's decisions
+are not searched but played as that rule plays them: where the rule draws among ``n`` fire
+targets the node is a chance node of ``n`` children, of weight ``1 / n`` each, which the
+descents visit in turn (the least visited first), and elsewhere its one decision is played
+through. The tree is then a best response to that rule, as the exact solver's expectimax is:
+the simulations go to the searching faction's own decisions.
+
 ``scale`` is half the game's score range (:func:`~.tree.merit_of` times sqrt 2, over 2), so
 that ``c`` means what it means for values in -1..1. The decision is the root's most visited
 child, the higher mean on ties. Every search draws from a generator seeded by the policy's seed
@@ -32,10 +39,11 @@ import numpy as np
 from atlatl_marl.engine.compile import kernel
 from atlatl_marl.engine.game import GameState
 from atlatl_marl.engine.random_stream import GeneratorStream, as_stream
-from atlatl_marl.engine.rules import BLUE, CLOCK_ON_MOVE, apply_decision
+from atlatl_marl.engine.rules import BLUE, CLOCK_FACTION, CLOCK_ON_MOVE, apply_decision
 from atlatl_marl.engine.state import copy_dynamic
 
 from .actions import legal_codes, new_moves
+from .chance import RULES, opponent_outcomes
 from .evaluators import Evaluator, Leaf, new_play_out, position_value
 from .policy import check_count, check_rollout
 from .tree import backup, expand, new_tree, tree_start
@@ -48,6 +56,10 @@ MAX_SIMULATIONS = 10_000
 MAX_LEAF_ROLLOUTS = 10_000
 #: Play-outs of one leaf run in calls of at most this many, so Ctrl-C is seen between them.
 PLAY_OUTS_A_CALL = 16
+#: ``opponent=search``: the tree searches the other faction's decisions as its own.
+SEARCHED = -1
+#: What ``opponent=`` may name: the tree searches the other faction, or plays it as a rule.
+OPPONENT_MODELS = {"search": SEARCHED, **RULES}
 
 
 @kernel(allocates=False)
@@ -83,14 +95,52 @@ def _guided_child(tree, node, c):
 
 
 @kernel(allocates=False)
-def guided_descend(static, root, work, tree, c, mask, scratch, codes):
+def _chance_child(tree, node):
+    """``node``'s least visited child, the first on ties: outcomes of equal weight, in turn."""
+    best_child = -1
+    fewest = -1
+    child = tree.first_child[node]
+    while child >= 0:
+        if best_child < 0 or tree.visits[child] < fewest:
+            fewest = tree.visits[child]
+            best_child = child
+        child = tree.next_sibling[child]
+    return best_child
+
+
+@kernel(allocates=False)
+def guided_descend(static, root, work, tree, c, mask, scratch, codes, opponent, outcomes, weights, stream):
     """Copy the root position into ``work`` and descend by PUCT to a node without children,
-    applying each decision (and the forced ones after it); return that node."""
+    applying each decision (and the forced ones after it); return that node.
+
+    With ``opponent`` a rule's kind (not ``SEARCHED``) the other faction's decisions are that
+    rule's: a decision it draws (several fire targets) is a chance node, expanded here with its
+    outcomes of weight ``1 / n`` (``outcomes`` and ``weights`` are room for them) and visited
+    least visited first; one it does not draw is played through. Where the tree has no room for
+    a chance node's outcomes the descent stops there, and that position is the leaf. ``stream``
+    is lent to the rule, which never draws from it here."""
     copy_dynamic(work, root)
+    me = root.clock[CLOCK_FACTION]
+    rng = as_stream(stream)
     node = 0
-    while work.clock[CLOCK_ON_MOVE] >= 0 and tree.children[node] > 0:
-        node = _guided_child(tree, node, c)
-        apply_decision(tree.action[node], static, work, scratch)
+    while work.clock[CLOCK_ON_MOVE] >= 0:
+        if opponent != SEARCHED and work.clock[CLOCK_FACTION] != me:
+            n = opponent_outcomes(opponent, static, work, rng, outcomes, scratch)
+            if n == 1:
+                apply_decision(outcomes[0], static, work, scratch)
+            else:
+                if tree.children[node] == 0:
+                    for k in range(n):
+                        weights[k] = 1.0 / n
+                    if not expand(tree, node, work, outcomes, n, weights):
+                        return node
+                node = _chance_child(tree, node)
+                apply_decision(tree.action[node], static, work, scratch)
+        else:
+            if tree.children[node] == 0:
+                break
+            node = _guided_child(tree, node, c)
+            apply_decision(tree.action[node], static, work, scratch)
         play_forced(static, work, mask, scratch, codes)
     return node
 
@@ -160,6 +210,9 @@ class _Space:
         self.work = game.new_initial_state().dynamic
         self.mask = np.zeros(game.num_actions, np.int8)
         self.scratch = np.zeros((2, game.grid.size), np.int64)
+        # a rule's outcomes: at most one a fire target, an enemy unit
+        self.outcomes = np.zeros(max(1, game.num_units), np.int64)
+        self.weights = np.zeros(max(1, game.num_units))
 
 
 class GuidedSearch:
@@ -167,7 +220,8 @@ class GuidedSearch:
     module's docstring); ``act_batch`` searches many positions in lockstep."""
 
     def __init__(self, evaluator: Evaluator, sims: int = 16, rollouts: int = 4, mix: float | None = None,
-                 c: float = 0.6, rollout: str = "pass-agg", seed=None, name: str | None = None):
+                 c: float = 0.6, rollout: str = "pass-agg", opponent: str = "search", seed=None,
+                 name: str | None = None):
         self.evaluator = evaluator
         self.sims = check_count("sims", sims, 1, MAX_SIMULATIONS)
         self.rollouts = check_count("rollouts", rollouts, 0, MAX_LEAF_ROLLOUTS)
@@ -176,6 +230,9 @@ class GuidedSearch:
         self.c = float(c)
         self.mix = leaf_mix(mix, self.rollouts)
         self.rollout_name, self.rollout = rollout, check_rollout(rollout)
+        if opponent not in OPPONENT_MODELS:
+            raise ValueError(f"opponent must be one of {', '.join(OPPONENT_MODELS)}, got {opponent!r}")
+        self.opponent_name, self.opponent = opponent, OPPONENT_MODELS[opponent]
         self.name = name or f"az:sims={self.sims},rollouts={self.rollouts}"
         self._seed = 0
         self.reset(seed)
@@ -222,6 +279,8 @@ class GuidedSearch:
             if state.unit_on_move < 0:
                 raise ValueError("the game is over: no unit is on move")
             capacity = (self.sims + 1) * state.game.num_actions + 1
+            if self.opponent != SEARCHED:  # room for chance nodes: a full tree stops growing, no more
+                capacity += (self.sims + 1) * 2 * state.game.num_units
             rng = self.position_rng(state, None if seeds is None else seeds[i])
             searches.append(_Search(state, capacity, rng, self.c, self._space(state.game)))
         for _ in range(self.sims):
@@ -234,7 +293,7 @@ class GuidedSearch:
         for s in searches:
             static, sp = s.root.game.static, s.space
             node = s.root.run(guided_descend, static, s.root.dynamic, s.leaf.dynamic, s.tree, s.c, sp.mask,
-                              sp.scratch, s.codes)
+                              sp.scratch, s.codes, self.opponent, sp.outcomes, sp.weights, s.stream)
             n = 0
             if s.leaf.unit_on_move >= 0:
                 n = s.root.run(legal_codes, static, s.leaf.dynamic, sp.mask, sp.scratch, s.codes)
@@ -258,7 +317,9 @@ class GuidedSearch:
                     raise ValueError("the evaluator gave no finite value for a leaf: give the search rollouts= "
                                      "(play-outs) or an evaluator with values")
                 values[i] = value
-                expand(s.tree, node, s.leaf.dynamic, s.codes, n, np.asarray(priors[j], np.float64))
+                if self.opponent == SEARCHED or s.leaf.faction_on_move == s.root.faction_on_move:
+                    expand(s.tree, node, s.leaf.dynamic, s.codes, n, np.asarray(priors[j], np.float64))
+                # else a modelled opponent's chance node the full tree had no room for: a leaf only
         for s, (node, _), value in zip(searches, leaves, values):
             backup(s.tree, node, float(value))
         self.simulations_run += len(searches)
@@ -325,5 +386,6 @@ def completed_values(result: RootResult, mask: np.ndarray) -> np.ndarray:
     return np.where(np.asarray(mask).astype(bool), values, -np.inf)
 
 
-__all__ = ["GuidedSearch", "MAX_LEAF_ROLLOUTS", "leaf_mix", "MAX_SIMULATIONS", "RootResult", "completed_values",
+__all__ = ["GuidedSearch", "MAX_LEAF_ROLLOUTS", "leaf_mix", "MAX_SIMULATIONS", "OPPONENT_MODELS", "RootResult",
+           "SEARCHED", "completed_values",
            "guided_descend", "play_forced", "play_out_total", "play_out_total_on_stream"]
