@@ -15,6 +15,10 @@ where it solved, its played mean over ``--games`` games of seed ``--seed``.
 
 ``gaps``: each side's Pass-Agg against the minimax value (both best responses and the value).
 
+``players``: other players' gaps to the optimum on the same games, paired game by game: each
+``atlatl pit --blue SPEC --red pass-agg --size L --games N --seed S --scores FILE`` beside a
+``generated`` file of the same games (their size, seed and count are checked).
+
 ``minimax``: the minimax value of each file by this solver (``opponent=optimal``) and by the
 Atlatl engine's own ``server/solver.py`` (``minimax(game, alphaBeta=True)``, run in a
 subprocess with a time limit), with the time of both.
@@ -27,6 +31,7 @@ positions it holds, and the process's peak resident memory (``ru_maxrss``).
     python benchmarks/bench_exact.py files --dir tests/data/scenarios --seconds 600 --games 1000 --out FILE
     python benchmarks/bench_exact.py minimax --atlatl ATLATL_DIR --seconds 600 FILE.scn ... --out FILE
     python benchmarks/bench_exact.py gaps --cpu-seconds 120 FILE.scn ... --out FILE
+    python benchmarks/bench_exact.py players --optimum GENERATED.json SCORES.json ... --out FILE
 """
 
 from __future__ import annotations
@@ -47,7 +52,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from atlatl_marl.engine.game import Game  # noqa: E402
 from atlatl_marl.engine.scenario import load_scenario  # noqa: E402
 from atlatl_marl.engine.source import ScenarioSource  # noqa: E402
-from atlatl_marl.files import atomic_write_json  # noqa: E402
+from atlatl_marl.files import atomic_write_json, read_json_file  # noqa: E402
 from atlatl_marl.play.games import play_game, start_game  # noqa: E402
 from policies.search.exact import BestResponse, ExactSolver, entry_bytes  # noqa: E402
 from policies.pass_agg import PassAgg  # noqa: E402
@@ -257,6 +262,56 @@ def run_gaps(args) -> dict:
     return {"command": "gaps", "results": results}
 
 
+#: The largest JSON file ``players`` reads (a 10,000-game ``generated`` file is about 1 MB).
+MAX_RESULT_BYTES = 256 << 20
+
+
+def _games_of(path: str, what: str) -> dict:
+    data = read_json_file(path, MAX_RESULT_BYTES, what, SystemExit)
+    if not isinstance(data, dict):
+        raise SystemExit(f"{path}: not a JSON {what}")
+    return data
+
+
+def run_players(args) -> dict:
+    """Each ``--scores`` file's mean and its gap to the optimum of the same games, paired."""
+    exact = _games_of(args.optimum, "generated result")
+    try:  # rows as objects, or (in the committed files) as lists under "columns"
+        columns = exact.get("columns")
+        rows = [dict(zip(columns, row)) if columns else row for row in exact["rows"]]
+        games = [int(row["game"]) for row in rows]
+        solved = all(row["exact"] for row in rows)
+        optimum = np.array([row["value"] if solved else math.nan for row in rows], np.float64)
+        size, seed = int(exact["size"]), int(exact["seed"])
+    except (KeyError, ValueError, TypeError, IndexError, AttributeError):
+        raise SystemExit(f"{args.optimum}: not a result of bench_exact.py generated") from None
+    if exact.get("partial") or not solved or games != list(range(len(games))) or len(games) < 2:
+        raise SystemExit(f"{args.optimum}: its games, from the first on, must all be solved exactly to pair with them")
+    results = []
+    for path in args.scores:
+        played = _games_of(path, "scores file")
+        try:
+            scores = np.array(played["scores"], np.float64)
+            same = played["scenario"] == f"L={size}" and int(played["seed"]) == seed and played["red"] == "pass-agg"
+            blue = str(played["blue"])
+        except (KeyError, ValueError, TypeError):
+            raise SystemExit(f"{path}: not a file of atlatl pit --scores") from None
+        if not same or scores.shape != optimum.shape:
+            raise SystemExit(f"{path}: not the games of {args.optimum} (L = {size}, seed {seed}, {len(optimum)} "
+                             f"games, red pass-agg)")
+        gap = scores - optimum
+        n = len(gap)
+        row = {"blue": blue, "games": n, "mean": float(scores.mean()), "sem": float(scores.std(ddof=1) / math.sqrt(n)),
+               "gap": float(gap.mean()), "gap_sem": float(gap.std(ddof=1) / math.sqrt(n)),
+               "gap_share": float(gap.mean() / optimum.mean()), "scores_file": os.path.basename(path)}
+        results.append(row)
+        print(f"{blue}: {row['mean']:+.2f} +- {row['sem']:.2f}, gap {row['gap']:+.2f} +- {row['gap_sem']:.2f} "
+              f"(paired, {100 * row['gap_share']:+.1f}%)", flush=True)
+    return {"command": "players", "optimum_file": os.path.basename(args.optimum), "size": size, "seed": seed,
+            "games": len(optimum), "optimum": float(optimum.mean()),
+            "optimum_sem": float(optimum.std(ddof=1) / math.sqrt(len(optimum))), "players": results}
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -288,13 +343,16 @@ def main(argv=None) -> int:
     gp.add_argument("files", nargs="+")
     gp.add_argument("--seconds", type=float, default=None)
     gp.add_argument("--memory", type=float, default=512.0)
-    for p in (g, f, m, gp):
+    pl = sub.add_parser("players")
+    pl.add_argument("scores", nargs="+", help="files of atlatl pit --scores on the optimum's games")
+    pl.add_argument("--optimum", required=True, help="a bench_exact.py generated result of the same games")
+    for p in (g, f, m, gp, pl):
         p.add_argument("--out", default=None)
         p.add_argument("--cpu-seconds", type=float, default=None,
                        help="a limit in this process's CPU time per board (the machine's load left out)")
     args = parser.parse_args(argv)
     result = {"generated": run_generated, "files": run_files, "minimax": run_minimax,
-              "gaps": run_gaps}[args.command](args)
+              "gaps": run_gaps, "players": run_players}[args.command](args)
     if args.out:
         atomic_write_json(args.out, result)
     else:

@@ -322,3 +322,34 @@ def test_the_solver_equals_a_memoised_brute_force_with_many_units(game_and_side)
     state = game.new_initial_state()
     expected = state.score + brute_force(state, me, rule, {})
     assert ExactSolver(game, me=me, opponent=rule).solve(state).value == pytest.approx(expected, abs=1e-9)
+
+
+def test_the_players_benchmark_pairs_pits_scores_with_the_optimum_of_the_same_games(tmp_path, capsys):
+    """``bench_exact.py players``: a player's gap to the optimum is its per-game scores less the
+    boards' exact values, game by game; the games of another seed are refused."""
+    import importlib.util
+    import json
+    import os
+
+    from atlatl_marl.cli import main as atlatl
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    spec = importlib.util.spec_from_file_location("bench_exact", os.path.join(root, "benchmarks", "bench_exact.py"))
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    optimum = tmp_path / "optimum.json"
+    assert bench.main(["generated", "--size", "3", "--games", "4", "--seed", "11", "--no-play",
+                       "--out", str(optimum)]) == 0
+    values = [row["value"] for row in json.loads(optimum.read_text())["rows"]]
+    for seed, name in ((11, "same.json"), (12, "other.json")):
+        assert atlatl(["pit", "--blue", "pass-agg", "--red", "pass-agg", "--size", "3", "--games", "4", "--seed",
+                       str(seed), "--scores", str(tmp_path / name), "--no-progress"]) == 0
+    scores = json.loads((tmp_path / "same.json").read_text())["scores"]
+    out = tmp_path / "gaps.json"
+    assert bench.main(["players", "--optimum", str(optimum), str(tmp_path / "same.json"), "--out", str(out)]) == 0
+    row = json.loads(out.read_text())["players"][0]
+    gaps = np.array(scores) - np.array(values)
+    assert row["blue"] == "pass-agg" and row["gap"] == pytest.approx(gaps.mean())
+    assert row["gap_sem"] == pytest.approx(gaps.std(ddof=1) / 2.0) and row["gap"] <= 1e-9  # none beats it here
+    with pytest.raises(SystemExit, match="not the games of"):
+        bench.main(["players", "--optimum", str(optimum), str(tmp_path / "other.json")])
