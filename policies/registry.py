@@ -308,6 +308,10 @@ AZ_OPTIONS = (
     Option("opponent", str, "search", "the other faction's decisions: searched (PUCT over its actions), or played "
                                       "as the named rule, its fire-target draws as chance nodes (a best "
                                       "response to that rule)", choices=("search",) + OPPONENT_RULES),
+    Option("root", str, "puct", "the root's choice of child: puct as below it, or gumbel, Gumbel MuZero's "
+                                "sequential halving over considered= actions drawn by Gumbel-top-k",
+           choices=("puct", "gumbel")),
+    Option("considered", int, 16, "the actions root=gumbel considers (mctx's default 16)", 2, 1024),
 )
 
 

@@ -56,11 +56,12 @@ def positions(count: int, size: int = 4, seed: int = 0):
     return out
 
 
-@pytest.mark.parametrize("value, rollouts, opponent", [(False, 2, "search"), (True, 0, "search"), (True, 1, "search"),
-                                                      (False, 2, "pass-agg")])
-def test_a_batch_of_searches_decides_as_each_search_alone(value, rollouts, opponent):
+@pytest.mark.parametrize("value, rollouts, opponent, root", [(False, 2, "search", "puct"), (True, 0, "search", "puct"),
+                                                            (True, 1, "search", "puct"), (False, 2, "pass-agg", "puct"),
+                                                            (False, 2, "search", "gumbel")])
+def test_a_batch_of_searches_decides_as_each_search_alone(value, rollouts, opponent, root):
     states = positions(12)
-    options = dict(sims=12, rollouts=rollouts, seed=5, opponent=opponent)
+    options = dict(sims=12, rollouts=rollouts, seed=5, opponent=opponent, root=root)
     together = search(value=value, **options).search_batch(states)
     for state, batched in zip(states, together):
         alone = search(value=value, **options).search_batch([state])[0]
@@ -82,6 +83,19 @@ def test_the_root_counts_every_simulation_and_only_legal_actions():
     assert not result.visits[~legal].any() and result.priors[legal].sum() == pytest.approx(1.0)
     assert result.action == int(np.argmax(result.visits)) or result.visits[result.action] == result.visits.max()
     assert legal[result.action]
+
+
+def test_the_gumbel_root_halves_its_considered_actions_phase_by_phase():
+    """``root=gumbel,considered=4`` with 1 + 8 simulations: 4 actions once each, then the better
+    2 twice more each (Gumbel MuZero's sequential halving); the decision is one of those two."""
+    states = [p for p in positions(40, size=5, seed=4) if p.legal_action_mask().sum() >= 5][:6]
+    assert states
+    for result in search(sims=9, rollouts=1, seed=3, root="gumbel", considered=4).search_batch(states):
+        visited = np.sort(result.visits[result.visits > 0])[::-1]
+        assert visited.tolist() == [3, 3, 1, 1]
+        assert result.visits[result.action] == 3
+    wide = search(sims=9, rollouts=1, seed=3).search_batch(states)  # PUCT shares them otherwise
+    assert any(np.sort(r.visits[r.visits > 0])[::-1].tolist() != [3, 3, 1, 1] for r in wide)
 
 
 class _CountingEvaluator:
@@ -204,10 +218,12 @@ def test_the_value_head_values_a_leaf_as_the_score_plus_its_estimate_from_the_si
 @given(scenario=st.one_of(random_scenarios, mixed_scenarios(), st.sampled_from(SAMPLES)),
        other=st.sampled_from(["pass-agg", "random", "shootback"]), side=st.sampled_from([0, 1]),
        value=st.booleans(), seed=st.integers(0, 2**32 - 1), modelled=st.sampled_from(["search", "pass-agg",
-                                                                                   "shootback", "passive"]))
-def test_the_guided_search_is_legal_on_every_board_and_sample_file(scenario, other, side, value, seed, modelled):
+                                                                                   "shootback", "passive"]),
+       root=st.sampled_from(["puct", "gumbel"]))
+def test_the_guided_search_is_legal_on_every_board_and_sample_file(scenario, other, side, value, seed, modelled, root):
     game = Game(scenario)
-    policy = search(game.num_actions, value, sims=3, rollouts=0 if value else 1, seed=seed, opponent=modelled)
+    policy = search(game.num_actions, value, sims=3, rollouts=0 if value else 1, seed=seed, opponent=modelled,
+                    root=root)
     opponent = make_policy(other, seed=seed)
     players = (policy, opponent) if side == 0 else (opponent, policy)
     play_checked(game.new_initial_state(), players)
@@ -313,7 +329,9 @@ def test_a_leafs_play_outs_in_several_calls_draw_what_one_call_draws():
                                            ("rollouts=10001", "rollouts must be an integer in 0..10,000"),
                                            ("c=-1", "c must be"), ("mix=2", "mix must be"),
                                            ("temperature=0", "temperature must be"),
-                                           ("opponent=minimax", "opponent must be one of search, pass-agg")])
+                                           ("opponent=minimax", "opponent must be one of search, pass-agg"),
+                                           ("root=ucb", "root must be one of puct, gumbel"),
+                                           ("considered=1", "considered must be an integer in 2..1,024")])
 def test_the_az_specs_bounds_are_one_line(options, says):
     with pytest.raises(ValueError, match=says):
         make_policy(f"az:model=best-L3,{options}")

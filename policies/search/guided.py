@@ -21,6 +21,15 @@ descents visit in turn (the least visited first), and elsewhere its one decision
 through. The tree is then a best response to that rule, as the exact solver's expectimax is:
 the simulations go to the searching faction's own decisions.
 
+With ``root=gumbel`` the root follows Gumbel MuZero's sequential halving (Danihelka et al.,
+2022) in place of PUCT: after the root's expansion, ``considered`` actions are drawn without
+replacement by Gumbel-top-k over the log-priors, and the simulations left are shared out in
+``ceil(log2 m)`` phases, each visiting every action still in equally, then keeping the better
+half by ``g + log prior + sigma(q)``, ``sigma(q) = (c_visit + max visits) * c_scale * q`` with
+``q`` the actions' completed means scaled to 0..1 over the root's children (``c_visit`` 50,
+``c_scale`` 1, mctx's defaults). Below the root the descent is PUCT. The decision is, among the
+most visited actions, the one of highest ``g + log prior + sigma(q)``.
+
 ``scale`` is half the game's score range (:func:`~.tree.merit_of` times sqrt 2, over 2), so
 that ``c`` means what it means for values in -1..1. The decision is the root's most visited
 child, the higher mean on ties. Every search draws from a generator seeded by the policy's seed
@@ -56,10 +65,17 @@ MAX_SIMULATIONS = 10_000
 MAX_LEAF_ROLLOUTS = 10_000
 #: Play-outs of one leaf run in calls of at most this many, so Ctrl-C is seen between them.
 PLAY_OUTS_A_CALL = 16
+#: Gumbel MuZero's constants of ``sigma(q)`` (mctx's defaults).
+GUMBEL_C_VISIT = 50.0
+GUMBEL_C_SCALE = 1.0
+#: The most actions ``root=gumbel`` may consider.
+MAX_CONSIDERED = 1024
 #: ``opponent=search``: the tree searches the other faction's decisions as its own.
 SEARCHED = -1
 #: What ``opponent=`` may name: the tree searches the other faction, or plays it as a rule.
 OPPONENT_MODELS = {"search": SEARCHED, **RULES}
+#: How the root chooses its child: PUCT as every node, or Gumbel MuZero's sequential halving.
+ROOTS = ("puct", "gumbel")
 
 
 @kernel(allocates=False)
@@ -109,9 +125,11 @@ def _chance_child(tree, node):
 
 
 @kernel(allocates=False)
-def guided_descend(static, root, work, tree, c, mask, scratch, codes, opponent, outcomes, weights, stream):
+def guided_descend(static, root, work, tree, c, mask, scratch, codes, opponent, outcomes, weights, stream,
+                   root_child):
     """Copy the root position into ``work`` and descend by PUCT to a node without children,
-    applying each decision (and the forced ones after it); return that node.
+    applying each decision (and the forced ones after it); return that node. ``root_child``,
+    where it is not -1, is the root's child to take first (the Gumbel root's choice).
 
     With ``opponent`` a rule's kind (not ``SEARCHED``) the other faction's decisions are that
     rule's: a decision it draws (several fire targets) is a chance node, expanded here with its
@@ -139,7 +157,7 @@ def guided_descend(static, root, work, tree, c, mask, scratch, codes, opponent, 
         else:
             if tree.children[node] == 0:
                 break
-            node = _guided_child(tree, node, c)
+            node = root_child if node == 0 and root_child >= 0 else _guided_child(tree, node, c)
             apply_decision(tree.action[node], static, work, scratch)
         play_forced(static, work, mask, scratch, codes)
     return node
@@ -183,6 +201,63 @@ class RootResult(NamedTuple):
     priors: np.ndarray  # float64: the evaluator's prior of each legal action (0 elsewhere)
 
 
+class _SequentialHalving:
+    """Gumbel MuZero's root for one search (see the module's docstring): which root child each
+    simulation after the root's expansion takes, and the decision."""
+
+    def __init__(self, tree, rng: np.random.Generator, considered: int, budget: int, side: float):
+        children = []
+        child = int(tree.first_child[0])
+        while child >= 0:
+            children.append(child)
+            child = int(tree.next_sibling[child])
+        self.tree, self.side = tree, side
+        self.children = np.array(children, np.int64)
+        priors = np.maximum(np.array([tree.prior[c] for c in children], np.float64), 1e-300)
+        # g + log prior: the Gumbel-top-k draw, and the decision's first two terms
+        self.base = rng.gumbel(size=len(children)) + np.log(priors)
+        m = min(considered, len(children))
+        self.remaining = list(np.argsort(-self.base, kind="stable")[:m])
+        self.phases = max(1, math.ceil(math.log2(m))) if m > 1 else 1
+        self.budget = max(1, budget)
+        self.queue: list[int] = []
+        self._plan()
+
+    def _plan(self) -> None:
+        per_action = max(1, self.budget // (self.phases * len(self.remaining)))
+        self.queue = [k for _ in range(per_action) for k in self.remaining]
+
+    def scores(self) -> np.ndarray:
+        """``g + log prior + sigma(q)`` of every root child."""
+        tree, kids = self.tree, self.children
+        visits = tree.visits[kids].astype(np.float64)
+        root_value = self.side * tree.total[0] / max(1, tree.visits[0])  # the root faction's side
+        means = np.where(visits > 0, tree.total[kids] / np.maximum(visits, 1), root_value)
+        spread = means.max() - means.min()
+        scaled = (means - means.min()) / spread if spread > 1e-12 else np.zeros_like(means)
+        return self.base + (GUMBEL_C_VISIT + visits.max()) * GUMBEL_C_SCALE * scaled
+
+    def next_child(self) -> int:
+        """The root child the next simulation takes."""
+        if not self.queue:
+            if self.phases > 1 and len(self.remaining) > 1:
+                scores = self.scores()
+                ranked = sorted(self.remaining, key=lambda k: -scores[k])
+                self.remaining = ranked[:math.ceil(len(ranked) / 2)]
+                self.phases -= 1
+                self._plan()
+            else:
+                scores = self.scores()
+                self.queue = [max(self.remaining, key=lambda k: scores[k])]
+        return int(self.children[self.queue.pop(0)])
+
+    def decision(self) -> int:
+        """Among the most visited root children, the one of highest ``g + log prior + sigma(q)``."""
+        visits = self.tree.visits[self.children]
+        scores = np.where(visits == visits.max(), self.scores(), -np.inf)
+        return int(self.tree.action[self.children[int(np.argmax(scores))]])
+
+
 class _Search:
     """One tree of a lockstep batch: its root, work position, generator and arrays."""
 
@@ -195,6 +270,7 @@ class _Search:
         self.leaf = state.clone()
         self.c = c * space.scale
         self.codes = np.empty(state.game.num_actions, np.int64)
+        self.halving: _SequentialHalving | None = None
         tree_start(self.tree, -1)
 
 
@@ -220,8 +296,8 @@ class GuidedSearch:
     module's docstring); ``act_batch`` searches many positions in lockstep."""
 
     def __init__(self, evaluator: Evaluator, sims: int = 16, rollouts: int = 4, mix: float | None = None,
-                 c: float = 0.6, rollout: str = "pass-agg", opponent: str = "search", seed=None,
-                 name: str | None = None):
+                 c: float = 0.6, rollout: str = "pass-agg", opponent: str = "search", root: str = "puct",
+                 considered: int = 16, seed=None, name: str | None = None):
         self.evaluator = evaluator
         self.sims = check_count("sims", sims, 1, MAX_SIMULATIONS)
         self.rollouts = check_count("rollouts", rollouts, 0, MAX_LEAF_ROLLOUTS)
@@ -233,6 +309,10 @@ class GuidedSearch:
         if opponent not in OPPONENT_MODELS:
             raise ValueError(f"opponent must be one of {', '.join(OPPONENT_MODELS)}, got {opponent!r}")
         self.opponent_name, self.opponent = opponent, OPPONENT_MODELS[opponent]
+        if root not in ROOTS:
+            raise ValueError(f"root must be one of {', '.join(ROOTS)}, got {root!r}")
+        self.root = root
+        self.considered = check_count("considered", considered, 2, MAX_CONSIDERED)
         self.name = name or f"az:sims={self.sims},rollouts={self.rollouts}"
         self._seed = 0
         self.reset(seed)
@@ -292,8 +372,9 @@ class GuidedSearch:
         leaves, asked = [], []
         for s in searches:
             static, sp = s.root.game.static, s.space
+            root_child = s.halving.next_child() if s.halving is not None else -1
             node = s.root.run(guided_descend, static, s.root.dynamic, s.leaf.dynamic, s.tree, s.c, sp.mask,
-                              sp.scratch, s.codes, self.opponent, sp.outcomes, sp.weights, s.stream)
+                              sp.scratch, s.codes, self.opponent, sp.outcomes, sp.weights, s.stream, root_child)
             n = 0
             if s.leaf.unit_on_move >= 0:
                 n = s.root.run(legal_codes, static, s.leaf.dynamic, sp.mask, sp.scratch, s.codes)
@@ -319,6 +400,9 @@ class GuidedSearch:
                 values[i] = value
                 if self.opponent == SEARCHED or s.leaf.faction_on_move == s.root.faction_on_move:
                     expand(s.tree, node, s.leaf.dynamic, s.codes, n, np.asarray(priors[j], np.float64))
+                    if node == 0 and self.root == "gumbel":
+                        side = 1.0 if s.root.faction_on_move == BLUE else -1.0
+                        s.halving = _SequentialHalving(s.tree, s.rng, self.considered, self.sims - 1, side)
                 # else a modelled opponent's chance node the full tree had no room for: a leaf only
         for s, (node, _), value in zip(searches, leaves, values):
             backup(s.tree, node, float(value))
@@ -350,6 +434,8 @@ class GuidedSearch:
         value = side * tree.total[0] / max(1, tree.visits[0]) * tree.side[0]
         if not visits.any():  # one simulation: the root expanded, no child visited yet
             action = int(np.argmax(np.where(priors > 0, priors, -1.0)))
+        elif s.halving is not None:
+            action = s.halving.decision()
         else:
             ranked = np.lexsort((-np.nan_to_num(means, nan=-np.inf), -visits))
             action = int(ranked[0])
@@ -387,5 +473,5 @@ def completed_values(result: RootResult, mask: np.ndarray) -> np.ndarray:
 
 
 __all__ = ["GuidedSearch", "MAX_LEAF_ROLLOUTS", "leaf_mix", "MAX_SIMULATIONS", "OPPONENT_MODELS", "RootResult",
-           "SEARCHED", "completed_values",
+           "ROOTS", "SEARCHED", "completed_values",
            "guided_descend", "play_forced", "play_out_total", "play_out_total_on_stream"]
