@@ -312,6 +312,8 @@ AZ_OPTIONS = (
                                 "sequential halving over considered= actions drawn by Gumbel-top-k",
            choices=("puct", "gumbel")),
     Option("considered", int, 16, "the actions root=gumbel considers (mctx's default 16)", 2, 1024),
+    Option("gumbel_scale", float, 1.0, "the Gumbel noise's scale in root=gumbel's draw (0: the likeliest "
+                                         "considered= actions)", 0, 1e6),
 )
 
 

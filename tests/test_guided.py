@@ -96,6 +96,10 @@ def test_the_gumbel_root_halves_its_considered_actions_phase_by_phase():
         assert result.visits[result.action] == 3
     wide = search(sims=9, rollouts=1, seed=3).search_batch(states)  # PUCT shares them otherwise
     assert any(np.sort(r.visits[r.visits > 0])[::-1].tolist() != [3, 3, 1, 1] for r in wide)
+    # without the noise the considered actions are the likeliest four
+    for result in search(sims=9, rollouts=1, seed=3, root="gumbel", considered=4, gumbel_scale=0).search_batch(states):
+        likeliest = set(np.argsort(-result.priors, kind="stable")[:4].tolist())
+        assert set(np.flatnonzero(result.visits).tolist()) == likeliest
 
 
 class _CountingEvaluator:

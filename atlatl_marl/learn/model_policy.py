@@ -252,7 +252,7 @@ def make_model_policy(argument: str, seed=None) -> ModelPolicy:
 
 def make_az_policy(seed=None, model: str | None = None, sims: int = 16, rollouts: int = 4, mix: float | None = None,
                    c: float = 0.6, temperature: float = 1.0, rollout: str = "pass-agg", opponent: str = "search",
-                   root: str = "puct", considered: int = 16):
+                   root: str = "puct", considered: int = 16, gumbel_scale: float = 1.0):
     """The ``az`` spec's policy: :class:`policies.search.guided.GuidedSearch` over a model's
     :class:`~atlatl_marl.learn.network_evaluator.NetworkEvaluator`; the model is loaded once a
     process."""
@@ -269,7 +269,7 @@ def make_az_policy(seed=None, model: str | None = None, sims: int = 16, rollouts
     if config.get("value_head") is None and not rollouts:
         raise ModelError(f"az: {model} has no value head: give the search play-outs, rollouts=N (N >= 1)")
     options = dict(sims=sims, rollouts=rollouts, mix=mix, c=c, temperature=temperature, rollout=rollout,
-                   opponent=opponent, root=root, considered=considered)
+                   opponent=opponent, root=root, considered=considered, gumbel_scale=gumbel_scale)
     # the name: the model, the budget, and each other option that is not its default
     shown = [f"model={model}", f"sims={sims}", f"rollouts={rollouts}"]
     shown += [f"{o.name}={options[o.name]:g}" if isinstance(options[o.name], float) else f"{o.name}={options[o.name]}"

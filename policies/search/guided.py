@@ -23,7 +23,8 @@ the simulations go to the searching faction's own decisions.
 
 With ``root=gumbel`` the root follows Gumbel MuZero's sequential halving (Danihelka et al.,
 2022) in place of PUCT: after the root's expansion, ``considered`` actions are drawn without
-replacement by Gumbel-top-k over the log-priors, and the simulations left are shared out in
+replacement by Gumbel-top-k over the log-priors (the noise times ``gumbel_scale``: 0 takes the
+``considered`` likeliest, as mctx's deterministic play does), and the simulations left are shared out in
 ``ceil(log2 m)`` phases, each visiting every action still in equally, then keeping the better
 half by ``g + log prior + sigma(q)``, ``sigma(q) = (c_visit + max visits) * c_scale * q`` with
 ``q`` the actions' completed means scaled to 0..1 over the root's children (``c_visit`` 50,
@@ -205,7 +206,8 @@ class _SequentialHalving:
     """Gumbel MuZero's root for one search (see the module's docstring): which root child each
     simulation after the root's expansion takes, and the decision."""
 
-    def __init__(self, tree, rng: np.random.Generator, considered: int, budget: int, side: float):
+    def __init__(self, tree, rng: np.random.Generator, considered: int, budget: int, side: float,
+                 gumbel_scale: float = 1.0):
         children = []
         child = int(tree.first_child[0])
         while child >= 0:
@@ -215,7 +217,7 @@ class _SequentialHalving:
         self.children = np.array(children, np.int64)
         priors = np.maximum(np.array([tree.prior[c] for c in children], np.float64), 1e-300)
         # g + log prior: the Gumbel-top-k draw, and the decision's first two terms
-        self.base = rng.gumbel(size=len(children)) + np.log(priors)
+        self.base = gumbel_scale * rng.gumbel(size=len(children)) + np.log(priors)
         m = min(considered, len(children))
         self.remaining = list(np.argsort(-self.base, kind="stable")[:m])
         self.phases = max(1, math.ceil(math.log2(m))) if m > 1 else 1
@@ -297,7 +299,7 @@ class GuidedSearch:
 
     def __init__(self, evaluator: Evaluator, sims: int = 16, rollouts: int = 4, mix: float | None = None,
                  c: float = 0.6, rollout: str = "pass-agg", opponent: str = "search", root: str = "puct",
-                 considered: int = 16, seed=None, name: str | None = None):
+                 considered: int = 16, gumbel_scale: float = 1.0, seed=None, name: str | None = None):
         self.evaluator = evaluator
         self.sims = check_count("sims", sims, 1, MAX_SIMULATIONS)
         self.rollouts = check_count("rollouts", rollouts, 0, MAX_LEAF_ROLLOUTS)
@@ -313,6 +315,9 @@ class GuidedSearch:
             raise ValueError(f"root must be one of {', '.join(ROOTS)}, got {root!r}")
         self.root = root
         self.considered = check_count("considered", considered, 2, MAX_CONSIDERED)
+        if not (isinstance(gumbel_scale, (int, float)) and 0 <= gumbel_scale < math.inf):
+            raise ValueError(f"gumbel_scale must be a finite number >= 0, got {gumbel_scale!r}")
+        self.gumbel_scale = float(gumbel_scale)
         self.name = name or f"az:sims={self.sims},rollouts={self.rollouts}"
         self._seed = 0
         self.reset(seed)
@@ -402,7 +407,8 @@ class GuidedSearch:
                     expand(s.tree, node, s.leaf.dynamic, s.codes, n, np.asarray(priors[j], np.float64))
                     if node == 0 and self.root == "gumbel":
                         side = 1.0 if s.root.faction_on_move == BLUE else -1.0
-                        s.halving = _SequentialHalving(s.tree, s.rng, self.considered, self.sims - 1, side)
+                        s.halving = _SequentialHalving(s.tree, s.rng, self.considered, self.sims - 1, side,
+                                                       self.gumbel_scale)
                 # else a modelled opponent's chance node the full tree had no room for: a leaf only
         for s, (node, _), value in zip(searches, leaves, values):
             backup(s.tree, node, float(value))
