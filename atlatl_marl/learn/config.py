@@ -25,7 +25,7 @@ from atlatl_marl.learn.dqn import DQN, MASKED_DQN, DQNSettings
 from atlatl_marl.learn.model_file import MAX_FRAME_STACK
 from atlatl_marl.learn.ppo import PPOSettings
 from atlatl_marl.learn.teacher import ALGORITHMS_WITH_A_TEACHER, NO_TEACHER, TEACHER_ALGORITHM, TeacherSettings
-from atlatl_marl.learn.expert_iteration import EXPERT_ITERATION, ExpertIterationSettings
+from atlatl_marl.learn.expert_iteration import DEFAULT_GUIDED_SEARCH, EXPERT_ITERATION, ExpertIterationSettings
 from atlatl_marl.settings import SettingError, check_settings, setting
 
 VEC_ENVS = ("auto", "lockstep", "dummy")
@@ -44,34 +44,37 @@ PRESETS = {
                    learning_starts=5_000, exploration_fraction=0.2, train_freq=1, gradient_steps=4, ppo_n_steps=128,
                    checkpoint_every=100_000, eval_every=50_000, teacher="flat-mc:rollouts=32",
                    teacher_labels=96_000, teacher_rounds=6, teacher_updates=800, teacher_pool=400_000, teacher_average=0,
-                   value_target="search", interface="free"),
+                   value_target="search", guided_search=DEFAULT_GUIDED_SEARCH, interface="free"),
     "lockstep": dict(algo="masked-dqn", net="small", steps=200_000, n_envs=64, vec_env="auto",
                      buffer_size=300_000, learning_starts=5_000, exploration_fraction=0.2, train_freq=1,
                      gradient_steps=4, ppo_n_steps=128, checkpoint_every=100_000, eval_every=50_000, teacher="none",
                      teacher_labels=0, teacher_rounds=1, teacher_updates=0, teacher_pool=400_000, teacher_average=0,
-                     value_target="search", interface="paper"),
+                     value_target="search", guided_search=DEFAULT_GUIDED_SEARCH, interface="paper"),
     "paper": dict(algo="dqn", net="paper", steps=100_000, n_envs=1, vec_env="dummy", buffer_size=1_000_000,
                   learning_starts=10_000, exploration_fraction=1.0, train_freq=4, gradient_steps=1,
                   ppo_n_steps=2048, checkpoint_every=10_000, eval_every=10_000, teacher="none", teacher_labels=0,
                   teacher_rounds=1, teacher_updates=0, teacher_pool=400_000, teacher_average=0, value_target="search",
-                  interface="paper"),
+                  guided_search=DEFAULT_GUIDED_SEARCH, interface="paper"),
 }
 #: The sides the search preset's last settings were measured on, as one model on all of them.
 SEARCH_MIXED_SIDES = (6, 12)
 #: A preset's values that change with the board, as (smallest side, largest side, values): they
 #: replace the preset's own on generated boards of those sides (every size of a mixed run within
-#: them). The search preset's 6 rounds of 96,000 labels are measured at L = 3; at L = 4 and 5 the
-#: best measured are 30 rounds of 480,000, 20-26 minutes a run; at L = 6..12, one model on all
+#: them), each range that holds them in turn. The search preset's 6 rounds of 96,000 labels are
+#: measured at L = 3; at L = 4 and 5 the best measured are 30 rounds of 480,000, 20-26 minutes a run; at L = 6..12, one model on all
 #: seven sizes from 12 rounds of 70,000 labels of a cheaper search, 29 minutes (docs/learning.md;
 #: smaller first rounds there fitted a few thousand labels a size, overfitted, and fell apart).
 #: At L = 3, 4 and 5 expert iteration (with, at L = 4 and 5, the last third of the rounds
 #: averaged) is the best measured, three seeds each (at L = 3 with the value head fitted to the
 #: mean of the search's value and the outcome); at L = 6..12 it is not measured. Averaging the
 #: last third of the rounds is measured on three seeds at L = 4, 5 and 6..12 (better at every
-#: level), and at L = 3 (no better, so not averaged there).
+#: level), and at L = 3 (no better, so not averaged there). At L = 4 the guided search plays red
+#: as Pass-Agg inside its tree (``opponent=pass-agg``, as its play-outs and the flat-mc teacher
+#: already do): better on two seeds of two (+4.1 and +8.1 paired); not measured elsewhere.
 PRESETS_BY_SIDE = {
     "search": ((3, 3, dict(algo="expert-iteration", value_target="mean")),
                (4, 5, dict(algo="expert-iteration", teacher_labels=480_000, teacher_rounds=30, teacher_average=10)),
+               (4, 4, dict(guided_search=DEFAULT_GUIDED_SEARCH + ",opponent=pass-agg")),
                (*SEARCH_MIXED_SIDES, dict(teacher="flat-mc:rollouts=8", teacher_labels=840_000, teacher_rounds=12,
                                           teacher_updates=2000, teacher_pool=900_000, teacher_average=4))),
 }
@@ -227,12 +230,13 @@ def upgraded_settings(data: dict) -> dict:
     """A ``run.json`` of any version as this version's settings: the settings of sections its
     algorithm does not use are dropped, and a DQN run with a teacher is the teacher algorithm
     (runs saved before the teacher was an algorithm of its own say so); an expert-iteration run
-    saved before ``value_target`` existed fitted the search's values, whatever the preset says
-    now. SettingError, one line, for the one such run this version cannot go on with: a teacher
+    saved before ``value_target`` existed fitted the search's values (and one without
+    ``guided_search`` searched with the default of then), whatever the preset says now. SettingError, one line, for the one such run this version cannot go on with: a teacher
     followed by unmasked DQN."""
     data = dict(data)
     if data.get("algo") == EXPERT_ITERATION:
         data.setdefault("value_target", "search")
+        data.setdefault("guided_search", DEFAULT_GUIDED_SEARCH)
     teacher = data.get("teacher")
     if data.get("algo") in (DQN, MASKED_DQN) and teacher not in (None, NO_TEACHER):
         if data["algo"] == DQN and data.get("steps"):

@@ -64,10 +64,13 @@ class ExpertIterationSettings:
                                      "as collection played it (labels of games still going when their chunk "
                                      "ended have none); mean, the mean of the two")
 
-    guided_search: str = setting("--guided-search", default=DEFAULT_GUIDED_SEARCH, metavar="OPTIONS",
+    guided_search: str = setting("--guided-search", preset=True, metavar="OPTIONS",
                                  hyperparameter=True,
                                  help="the az search the network guides from round 3 on: its options, "
-                                      "as in az:... without model= (sims=N,rollouts=R,c=C,temperature=T)")
+                                      "as in az:... without model= (sims=N,rollouts=R,c=C,temperature=T,"
+                                      "opponent=search|pass-agg,...); the search preset's is "
+                                      f"{DEFAULT_GUIDED_SEARCH}, at L = 4 with opponent=pass-agg (red played "
+                                      "as Pass-Agg inside the tree)")
 
     guided_from_round: int = setting("--guided-from-round", default=FIRST_GUIDED_ROUND, metavar="ROUND",
                                      minimum=FIRST_GUIDED_ROUND, maximum=teacher.MAX_TEACHER_ROUNDS + 1,
