@@ -89,8 +89,8 @@ class PolicyEntry:
     def usage(self) -> str:
         if self.argument:
             return f"{self.name}:{self.argument}"
-        if self.options:
-            return f"{self.name}[:{','.join(o.name + '=...' for o in self.options)}]"
+        if self.options:  # its options' names are `atlatl policies`'s to list: a line stays short
+            return f"{self.name}[:key=value,...]"
         return self.name
 
 
