@@ -70,7 +70,8 @@ SEARCH_MIXED_SIDES = (6, 12)
 #: last third of the rounds is measured on three seeds at L = 4, 5 and 6..12 (better at every
 #: level), and at L = 3 (no better, so not averaged there). At L = 4 the guided search plays red
 #: as Pass-Agg inside its tree (``opponent=pass-agg``, as its play-outs and the flat-mc teacher
-#: already do): better on two seeds of two (+4.1 and +8.1 paired); not measured elsewhere.
+#: already do): better on two seeds of two (+4.1 and +8.1 paired); at L = 3 worse (-11.1, one
+#: seed); at L = 5 not measured.
 PRESETS_BY_SIDE = {
     "search": ((3, 3, dict(algo="expert-iteration", value_target="mean")),
                (4, 5, dict(algo="expert-iteration", teacher_labels=480_000, teacher_rounds=30, teacher_average=10)),
