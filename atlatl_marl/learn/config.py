@@ -61,9 +61,10 @@ SEARCH_MIXED_SIDES = (6, 12)
 #: A preset's values that change with the board, as (smallest side, largest side, values): they
 #: replace the preset's own on generated boards of those sides (every size of a mixed run within
 #: them), each range that holds them in turn. The search preset's 6 rounds of 96,000 labels are
-#: measured at L = 3; at L = 4 and 5 the best measured are 30 rounds of 480,000, 20-26 minutes a run; at L = 6..12, one model on all
-#: seven sizes from 12 rounds of 70,000 labels of a cheaper search, 29 minutes (docs/learning.md;
-#: smaller first rounds there fitted a few thousand labels a size, overfitted, and fell apart).
+#: measured at L = 3; at L = 4 and 5 the best measured are 30 rounds of 480,000, 20-26 minutes a
+#: run; at L = 6..12, one model on all seven sizes from 12 rounds of 70,000 labels of a cheaper
+#: search, 29 minutes (docs/learning.md; smaller first rounds there fitted a few thousand labels
+#: a size, overfitted, and fell apart).
 #: At L = 3, 4 and 5 expert iteration (with, at L = 4 and 5, the last third of the rounds
 #: averaged) is the best measured, three seeds each (at L = 3 with the value head fitted to the
 #: mean of the search's value and the outcome); at L = 6..12 it is not measured. Averaging the
@@ -232,7 +233,8 @@ def upgraded_settings(data: dict) -> dict:
     algorithm does not use are dropped, and a DQN run with a teacher is the teacher algorithm
     (runs saved before the teacher was an algorithm of its own say so); an expert-iteration run
     saved before ``value_target`` existed fitted the search's values (and one without
-    ``guided_search`` searched with the default of then), whatever the preset says now. SettingError, one line, for the one such run this version cannot go on with: a teacher
+    ``guided_search`` searched with the default of then), whatever the preset says now.
+    SettingError, one line, for the one such run this version cannot go on with: a teacher
     followed by unmasked DQN."""
     data = dict(data)
     if data.get("algo") == EXPERT_ITERATION:
