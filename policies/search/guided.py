@@ -202,20 +202,25 @@ class RootResult(NamedTuple):
     priors: np.ndarray  # float64: the evaluator's prior of each legal action (0 elsewhere)
 
 
+def root_mean(tree, side: float) -> float:
+    """The mean of the values backed up to the root, from the side ``side`` (+1 blue, -1 red)."""
+    return side * tree.side[0] * tree.total[0] / max(1, tree.visits[0])
+
+
 class _SequentialHalving:
     """Gumbel MuZero's root for one search (see the module's docstring): which root child each
     simulation after the root's expansion takes, and the decision."""
 
-    def __init__(self, tree, rng: np.random.Generator, considered: int, budget: int, side: float,
-                 gumbel_scale: float = 1.0):
+    def __init__(self, tree, rng: np.random.Generator, considered: int, budget: int, gumbel_scale: float = 1.0):
         children = []
         child = int(tree.first_child[0])
         while child >= 0:
             children.append(child)
             child = int(tree.next_sibling[child])
-        self.tree, self.side = tree, side
+        self.tree = tree
         self.children = np.array(children, np.int64)
-        priors = np.maximum(np.array([tree.prior[c] for c in children], np.float64), 1e-300)
+        self.side = float(tree.side[self.children[0]])  # the root faction's: it chose them
+        priors = np.maximum(tree.prior[self.children], 1e-300)
         # g + log prior: the Gumbel-top-k draw, and the decision's first two terms
         self.base = gumbel_scale * rng.gumbel(size=len(children)) + np.log(priors)
         m = min(considered, len(children))
@@ -233,7 +238,7 @@ class _SequentialHalving:
         """``g + log prior + sigma(q)`` of every root child."""
         tree, kids = self.tree, self.children
         visits = tree.visits[kids].astype(np.float64)
-        root_value = self.side * tree.total[0] / max(1, tree.visits[0])  # the root faction's side
+        root_value = root_mean(tree, self.side)
         means = np.where(visits > 0, tree.total[kids] / np.maximum(visits, 1), root_value)
         spread = means.max() - means.min()
         scaled = (means - means.min()) / spread if spread > 1e-12 else np.zeros_like(means)
@@ -310,7 +315,7 @@ class GuidedSearch:
         self.rollout_name, self.rollout = rollout, check_rollout(rollout)
         if opponent not in OPPONENT_MODELS:
             raise ValueError(f"opponent must be one of {', '.join(OPPONENT_MODELS)}, got {opponent!r}")
-        self.opponent_name, self.opponent = opponent, OPPONENT_MODELS[opponent]
+        self.opponent = OPPONENT_MODELS[opponent]
         if root not in ROOTS:
             raise ValueError(f"root must be one of {', '.join(ROOTS)}, got {root!r}")
         self.root = root
@@ -406,8 +411,7 @@ class GuidedSearch:
                 if self.opponent == SEARCHED or s.leaf.faction_on_move == s.root.faction_on_move:
                     expand(s.tree, node, s.leaf.dynamic, s.codes, n, np.asarray(priors[j], np.float64))
                     if node == 0 and self.root == "gumbel":
-                        side = 1.0 if s.root.faction_on_move == BLUE else -1.0
-                        s.halving = _SequentialHalving(s.tree, s.rng, self.considered, self.sims - 1, side,
+                        s.halving = _SequentialHalving(s.tree, s.rng, self.considered, self.sims - 1,
                                                        self.gumbel_scale)
                 # else a modelled opponent's chance node the full tree had no room for: a leaf only
         for s, (node, _), value in zip(searches, leaves, values):
@@ -437,7 +441,7 @@ class GuidedSearch:
                 means[a] = tree.total[child] / tree.visits[child]
             child = int(tree.next_sibling[child])
         side = 1.0 if s.root.faction_on_move == BLUE else -1.0
-        value = side * tree.total[0] / max(1, tree.visits[0]) * tree.side[0]
+        value = root_mean(tree, side)
         if not visits.any():  # one simulation: the root expanded, no child visited yet
             action = int(np.argmax(np.where(priors > 0, priors, -1.0)))
         elif s.halving is not None:
