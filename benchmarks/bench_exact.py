@@ -281,12 +281,12 @@ def run_players(args) -> dict:
         rows = [dict(zip(columns, row)) if columns else row for row in exact["rows"]]
         games = [int(row["game"]) for row in rows]
         solved = all(row["exact"] for row in rows)
-        optimum = np.array([row["value"] if solved else math.nan for row in rows], np.float64)
         size, seed = int(exact["size"]), int(exact["seed"])
     except (KeyError, ValueError, TypeError, IndexError, AttributeError):
         raise SystemExit(f"{args.optimum}: not a result of bench_exact.py generated") from None
     if exact.get("partial") or not solved or games != list(range(len(games))) or len(games) < 2:
         raise SystemExit(f"{args.optimum}: its games, from the first on, must all be solved exactly to pair with them")
+    optimum = np.array([row["value"] for row in rows], np.float64)  # an exact row's value is its number
     results = []
     for path in args.scores:
         played = _games_of(path, "scores file")
