@@ -3,7 +3,8 @@ decision), the network-guided search over that round's network, and the run's te
 the same games against the run's opponent, with Pass-Agg's own score on them.
 
 The run must have been trained with ``atlatl train ... --keep-rounds`` (its folder then holds
-``rounds/round-NN.pt``, each round's own network). The searching player is ``az`` with the
+``rounds/round-NN.pt``, each round's own network). A run on mixed sizes is scored on one of
+them at a time (``--size``). The searching player is ``az`` with the
 run's own guided-search options (its ``guided_search`` hyperparameter; ``--search`` for a run
 without one). The run's ``model.pt`` (with ``--teacher-average``, the mean of the last rounds)
 is scored too, as the row ``final``.
@@ -47,6 +48,19 @@ def round_files(run_dir: str) -> list[tuple[int, str]]:
 def read_run(run_dir: str) -> dict:
     with open(os.path.join(run_dir, "run.json"), encoding="utf-8") as f:
         return json.load(f)
+
+
+def scored_size(run: dict, size: int | None, error) -> int:
+    """The size a run is scored on: ``size``, which must be one the run trained on (with mixed
+    sizes it must be given); else the run's own size."""
+    sizes = run.get("sizes") or [run["size"]]
+    if size is None:
+        if len(sizes) > 1:
+            error(f"the run trained on sizes {', '.join(map(str, sizes))}: give --size, one of them")
+        return int(sizes[0])
+    if size not in sizes:
+        error(f"--size {size}: the run trained on {', '.join(map(str, sizes))}")
+    return size
 
 
 def planned_rows(run_dir: str, run: dict, every: int, search: str | None) -> list[dict]:
@@ -115,13 +129,16 @@ def main(argv=None) -> int:
     parser.add_argument("--json", required=True, help="write (and resume) the figures here")
     parser.add_argument("--plot", help="draw the curves into this PNG")
     parser.add_argument("--title", help="the plot's name of the run (default: its folder's name)")
+    parser.add_argument("--size", type=int, help="the board size to score on: one of a mixed-size run's sizes "
+                                                 "(required for one; default: the run's own size)")
     args = parser.parse_args(argv)
     if args.games < 2 or args.every < 1:
         parser.error("--games must be at least 2 and --every at least 1")
     run = read_run(args.run)
-    if run.get("scenario") or run.get("sizes"):
-        parser.error("bench_rounds scores runs on one generated size (not a scenario file or mixed sizes)")
-    figures = {"run": args.title or os.path.basename(os.path.normpath(args.run)), "size": run["size"], "games": args.games,
+    if run.get("scenario"):
+        parser.error("bench_rounds scores runs on generated boards, not on a scenario file")
+    size = scored_size(run, args.size, parser.error)
+    figures = {"run": args.title or os.path.basename(os.path.normpath(args.run)), "size": size, "games": args.games,
                "seed": args.seed, "red": run.get("opponent", "pass-agg"),
                "command": "python benchmarks/bench_rounds.py " + " ".join(argv or sys.argv[1:]), "rows": []}
     if os.path.exists(args.json):
@@ -131,7 +148,7 @@ def main(argv=None) -> int:
             parser.error(f"{args.json} holds figures of other games; give another --json")
         figures["rows"] = old["rows"]
     done = {(r["kind"], r["spec"]) for r in figures["rows"]}
-    source = ScenarioSource.of(size=run["size"])
+    source = ScenarioSource.of(size=size)
     todo = [row for row in planned_rows(args.run, run, args.every, args.search) if (row["kind"], row["spec"]) not in done]
     for i, row in enumerate(todo, 1):
         result = one_way(row["spec"], figures["red"], source, args.games, args.seed, args.batch)

@@ -230,6 +230,33 @@ def test_the_curve_by_round_scores_each_kept_round_on_the_same_games_and_resumes
         bench.main([str(tmp_path / "run"), "--games", "5", "--json", str(out)])  # other games: refused
 
 
+def test_the_curve_by_round_scores_a_mixed_size_run_on_the_size_it_is_given(tmp_path):
+    import importlib.util
+    import json
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "benchmarks" / "bench_rounds.py"
+    spec = importlib.util.spec_from_file_location("bench_rounds", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    run = tmp_path / "run"
+    train(TrainConfig(out=str(run), **{**QUICK, "sizes": (3, 4), "teacher_rounds": 2, "keep_rounds": True}))
+    out = tmp_path / "rounds.json"
+    for missing_or_foreign in ([], ["--size", "5"]):
+        with pytest.raises(SystemExit):  # which size to score must be said, and be one the run trained on
+            bench.main([str(run), "--games", "3", "--json", str(out), *missing_or_foreign])
+    assert not out.exists()
+    assert bench.main([str(run), "--games", "3", "--every", "2", "--size", "4", "--json", str(out)]) == 0
+    figures = json.loads(out.read_text())
+    assert figures["size"] == 4 and [r["kind"] for r in figures["rows"]][:2] == ["teacher", "pass-agg"]
+    # its rows are played on L = 4's games, not on the run's own --size (3)
+    from bench_guided import one_way
+    from atlatl_marl.engine.source import ScenarioSource
+    pass_agg = {size: one_way("pass-agg", "pass-agg", ScenarioSource.of(size=size), 3, 2026, 256)["scores"]
+                for size in (3, 4)}
+    assert pass_agg[3] != pass_agg[4] and figures["rows"][1]["scores"] == pass_agg[4]
+
+
 def test_the_label_regret_benchmark_agrees_with_the_fits_own_regret(tmp_path, capsys):
     """benchmarks/label_regret.py's mean regret of a model on a run's newest labels is the one the
     fit reports for the same network and labels (Fitter.regret), and its shares add up."""
