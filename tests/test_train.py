@@ -407,9 +407,10 @@ def test_presets_fill_only_what_is_left_out():
     assert default.preset == "search" and default.has_teacher and default.steps == 0
     on_its_board = preset_values("search", default.board_sides())  # the preset's values at its size
     assert all(getattr(default, k) == v for k, v in on_its_board.items() if k != "buffer_size")
-    # at L = 4 the guided search plays red as Pass-Agg inside its tree; elsewhere it searches red
-    assert TrainConfig(out="x", size=4).guided_search == "sims=16,rollouts=4,c=0.6,opponent=pass-agg"
-    assert TrainConfig(out="x", size=5).guided_search == TrainConfig(out="x", size=3).guided_search == \
+    # at L = 4 and 5 the guided search plays red as Pass-Agg inside its tree; elsewhere it searches red
+    assert TrainConfig(out="x", size=4).guided_search == TrainConfig(out="x", size=5).guided_search == \
+        "sims=16,rollouts=4,c=0.6,opponent=pass-agg"
+    assert TrainConfig(out="x", size=3).guided_search == TrainConfig(out="x", size=9, sizes=tuple(range(6, 13))).guided_search == \
         "sims=16,rollouts=4,c=0.6"
     assert TrainConfig(out="x", size=4, guided_search="sims=8").guided_search == "sims=8"  # given: kept
     lockstep = TrainConfig(out="x", preset="lockstep")

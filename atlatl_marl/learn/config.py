@@ -69,14 +69,14 @@ SEARCH_MIXED_SIDES = (6, 12)
 #: averaged) is the best measured, three seeds each (at L = 3 with the value head fitted to the
 #: mean of the search's value and the outcome); at L = 6..12 it is not measured. Averaging the
 #: last third of the rounds is measured on three seeds at L = 4, 5 and 6..12 (better at every
-#: level), and at L = 3 (no better, so not averaged there). At L = 4 the guided search plays red
-#: as Pass-Agg inside its tree (``opponent=pass-agg``, as its play-outs and the flat-mc teacher
-#: already do): better on two seeds of two (+4.1 and +8.1 paired); at L = 3 worse (-11.1, one
-#: seed); at L = 5 not measured.
+#: level), and at L = 3 (no better, so not averaged there). At L = 4 and 5 the guided search
+#: plays red as Pass-Agg inside its tree (``opponent=pass-agg``, as its play-outs and the flat-mc
+#: teacher already do): better on two seeds of two at L = 4 (+4.1 and +8.1 paired) and on the one
+#: seed measured at L = 5 (+8.8); at L = 3 worse (-11.1, one seed).
 PRESETS_BY_SIDE = {
     "search": ((3, 3, dict(algo="expert-iteration", value_target="mean")),
                (4, 5, dict(algo="expert-iteration", teacher_labels=480_000, teacher_rounds=30, teacher_average=10)),
-               (4, 4, dict(guided_search=DEFAULT_GUIDED_SEARCH + ",opponent=pass-agg")),
+               (4, 5, dict(guided_search=DEFAULT_GUIDED_SEARCH + ",opponent=pass-agg")),
                (*SEARCH_MIXED_SIDES, dict(teacher="flat-mc:rollouts=8", teacher_labels=840_000, teacher_rounds=12,
                                           teacher_updates=2000, teacher_pool=900_000, teacher_average=4))),
 }

@@ -69,7 +69,7 @@ class ExpertIterationSettings:
                                  help="the az search the network guides from round 3 on: its options, "
                                       "as in az:... without model= (sims=N,rollouts=R,c=C,temperature=T,"
                                       "opponent=search|pass-agg,...); the search preset's is "
-                                      f"{DEFAULT_GUIDED_SEARCH}, at L = 4 with opponent=pass-agg (red played "
+                                      f"{DEFAULT_GUIDED_SEARCH}, at L = 4 and 5 with opponent=pass-agg (red played "
                                       "as Pass-Agg inside the tree)")
 
     guided_from_round: int = setting("--guided-from-round", default=FIRST_GUIDED_ROUND, metavar="ROUND",
