@@ -67,7 +67,8 @@ SEARCH_MIXED_SIDES = (6, 12)
 #: a size, overfitted, and fell apart).
 #: At L = 3, 4 and 5 expert iteration (with, at L = 4 and 5, the last third of the rounds
 #: averaged) is the best measured, three seeds each (at L = 3 with the value head fitted to the
-#: mean of the search's value and the outcome); at L = 6..12 it is not measured. Averaging the
+#: mean of the search's value and the outcome); at L = 6..12 one run in the hour is far below
+#: distillation (-85 to -265 paired; it labels at half the rate and stopped in round 8). Averaging the
 #: last third of the rounds is measured on three seeds at L = 4, 5 and 6..12 (better at every
 #: level), and at L = 3 (no better, so not averaged there). At L = 4 and 5 the guided search
 #: plays red as Pass-Agg inside its tree (``opponent=pass-agg``, as its play-outs and the flat-mc
