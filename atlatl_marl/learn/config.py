@@ -76,8 +76,8 @@ SEARCH_MIXED_SIDES = (6, 12)
 #: seed measured at L = 5 (+8.8); at L = 3 worse (-11.1, one seed).
 PRESETS_BY_SIDE = {
     "search": ((3, 3, dict(algo="expert-iteration", value_target="mean")),
-               (4, 5, dict(algo="expert-iteration", teacher_labels=480_000, teacher_rounds=30, teacher_average=10)),
-               (4, 5, dict(guided_search=DEFAULT_GUIDED_SEARCH + ",opponent=pass-agg")),
+               (4, 5, dict(algo="expert-iteration", teacher_labels=480_000, teacher_rounds=30, teacher_average=10,
+                           guided_search=DEFAULT_GUIDED_SEARCH + ",opponent=pass-agg")),
                (*SEARCH_MIXED_SIDES, dict(teacher="flat-mc:rollouts=8", teacher_labels=840_000, teacher_rounds=12,
                                           teacher_updates=2000, teacher_pool=900_000, teacher_average=4))),
 }
