@@ -201,15 +201,22 @@ def test_keep_rounds_keeps_each_rounds_own_network_and_a_run_without_it_none(tmp
     assert any(not torch.equal(v, last[k]) for k, v in first.items())  # each round's own, not one copied
 
 
-def test_the_curve_by_round_scores_each_kept_round_on_the_same_games_and_resumes(tmp_path, capsys):
+def _load_benchmark(name: str):
+    """``benchmarks/NAME.py`` as a module (the benchmarks are scripts, not a package)."""
     import importlib.util
-    import json
     from pathlib import Path
 
-    path = Path(__file__).resolve().parent.parent / "benchmarks" / "bench_rounds.py"
-    spec = importlib.util.spec_from_file_location("bench_rounds", path)
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    path = Path(__file__).resolve().parent.parent / "benchmarks" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_curve_by_round_scores_each_kept_round_on_the_same_games_and_resumes(tmp_path, capsys):
+    import json
+
+    bench = _load_benchmark("bench_rounds")
     train(TrainConfig(out=str(tmp_path / "run"), **{**QUICK, "keep_rounds": True}))
     out = tmp_path / "rounds.json"
     args = [str(tmp_path / "run"), "--games", "4", "--every", "2", "--json", str(out)]
@@ -231,14 +238,9 @@ def test_the_curve_by_round_scores_each_kept_round_on_the_same_games_and_resumes
 
 
 def test_the_curve_by_round_scores_a_mixed_size_run_on_the_size_it_is_given(tmp_path):
-    import importlib.util
     import json
-    from pathlib import Path
 
-    path = Path(__file__).resolve().parent.parent / "benchmarks" / "bench_rounds.py"
-    spec = importlib.util.spec_from_file_location("bench_rounds", path)
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = _load_benchmark("bench_rounds")
     run = tmp_path / "run"
     train(TrainConfig(out=str(run), **{**QUICK, "sizes": (3, 4), "teacher_rounds": 2, "keep_rounds": True}))
     out = tmp_path / "rounds.json"
@@ -260,14 +262,9 @@ def test_the_curve_by_round_scores_a_mixed_size_run_on_the_size_it_is_given(tmp_
 def test_the_label_regret_benchmark_agrees_with_the_fits_own_regret(tmp_path, capsys):
     """benchmarks/label_regret.py's mean regret of a model on a run's newest labels is the one the
     fit reports for the same network and labels (Fitter.regret), and its shares add up."""
-    import importlib.util
     import re
-    from pathlib import Path
 
-    path = Path(__file__).resolve().parent.parent / "benchmarks" / "label_regret.py"
-    spec = importlib.util.spec_from_file_location("label_regret", path)
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = _load_benchmark("label_regret")
     run = tmp_path / "run"
     train(TrainConfig(out=str(run), **QUICK))
     model = str(run / "model.pt")
