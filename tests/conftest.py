@@ -54,6 +54,16 @@ def child_pids(pid: int) -> list[int]:
     return out
 
 
+def load_script(folder: str, name: str):
+    """The module of ``REPO/folder/name.py``: benchmarks and examples are scripts, not a package."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, os.path.join(REPO, folder, name + ".py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def hex_of(scenario: Scenario, col: int, row: int) -> int:
     return row * scenario.width + col
 

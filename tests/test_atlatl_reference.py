@@ -7,7 +7,6 @@ constant must be what its docstrings say.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 import os
@@ -16,19 +15,13 @@ import numpy as np
 import pytest
 
 from atlatl_marl.engine.scenario import SIDES, ZONE_NAMES, start_zone, unit_count_range
+from conftest import load_script
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SCENARIOS = os.path.join(ROOT, "tests", "data", "scenarios")
 
 
-def _load(name):
-    spec = importlib.util.spec_from_file_location(name, os.path.join(ROOT, "benchmarks", name + ".py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-ref = _load("atlatl_reference")
+ref = load_script("benchmarks", "atlatl_reference")
 ATLATL_ZONE = {"north": "north", "south": "south", "east": "east", "west": "west",
                "middle-ns": "ns-middle", "middle-ew": "ew-middle"}
 
@@ -80,7 +73,7 @@ def test_bad_cells_are_one_line_errors(cell):
 
 
 def test_fidelity_maps_the_players_and_keeps_cells_with_games(tmp_path):
-    fidelity = _load("fidelity")
+    fidelity = load_script("benchmarks", "fidelity")
     assert fidelity.our_policy("mcts:100") == "mcts:rollouts=100"
     assert fidelity.our_policy("shootback") == "shootback"
     path = tmp_path / "ref.json"

@@ -327,16 +327,12 @@ def test_the_solver_equals_a_memoised_brute_force_with_many_units(game_and_side)
 def test_the_players_benchmark_pairs_pits_scores_with_the_optimum_of_the_same_games(tmp_path, capsys):
     """``bench_exact.py players``: a player's gap to the optimum is its per-game scores less the
     boards' exact values, game by game; the games of another seed are refused."""
-    import importlib.util
     import json
-    import os
 
     from atlatl_marl.cli import main as atlatl
+    from conftest import load_script
 
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    spec = importlib.util.spec_from_file_location("bench_exact", os.path.join(root, "benchmarks", "bench_exact.py"))
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = load_script("benchmarks", "bench_exact")
     optimum = tmp_path / "optimum.json"
     assert bench.main(["generated", "--size", "3", "--games", "4", "--seed", "11", "--no-play",
                        "--out", str(optimum)]) == 0

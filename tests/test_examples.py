@@ -62,14 +62,12 @@ def test_draw_observations_says_what_it_wrote(tmp_path):
 
 def test_the_observation_figure_has_its_colour_bars_and_a_key():
     pytest.importorskip("matplotlib")
-    import importlib.util
-
     import matplotlib.pyplot as plt
 
-    spec = importlib.util.spec_from_file_location("draw_observations", os.path.join(EXAMPLES, "draw_observations.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
     from atlatl_marl.engine.game import Game
+    from conftest import load_script
+
+    module = load_script("examples", "draw_observations")
 
     state = Game(module.figure5_board()).new_initial_state()
     fig = module.figure(state, state.faction_on_move)

@@ -15,6 +15,7 @@ from atlatl_marl.learn.teacher import (SELF_GUIDED, Fitter, Labels, LabelTask, l
                                        value_targets)
 from atlatl_marl.learn.train import build_model, make_training_env, train
 from atlatl_marl.settings import SettingError
+from conftest import load_script
 
 ENV = dict(size=3, learner="blue", opponent="pass-agg", observation="local", reward="paper", interface="paper")
 QUICK = dict(preset="search", algo="expert-iteration", size=3, teacher="flat-mc:rollouts=2", teacher_labels=180,
@@ -201,22 +202,10 @@ def test_keep_rounds_keeps_each_rounds_own_network_and_a_run_without_it_none(tmp
     assert any(not torch.equal(v, last[k]) for k, v in first.items())  # each round's own, not one copied
 
 
-def _load_benchmark(name: str):
-    """``benchmarks/NAME.py`` as a module (the benchmarks are scripts, not a package)."""
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parent.parent / "benchmarks" / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(name, path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_the_curve_by_round_scores_each_kept_round_on_the_same_games_and_resumes(tmp_path, capsys):
     import json
 
-    bench = _load_benchmark("bench_rounds")
+    bench = load_script("benchmarks", "bench_rounds")
     train(TrainConfig(out=str(tmp_path / "run"), **{**QUICK, "keep_rounds": True}))
     out = tmp_path / "rounds.json"
     args = [str(tmp_path / "run"), "--games", "4", "--every", "2", "--json", str(out)]
@@ -240,7 +229,7 @@ def test_the_curve_by_round_scores_each_kept_round_on_the_same_games_and_resumes
 def test_the_curve_by_round_scores_a_mixed_size_run_on_the_size_it_is_given(tmp_path):
     import json
 
-    bench = _load_benchmark("bench_rounds")
+    bench = load_script("benchmarks", "bench_rounds")
     run = tmp_path / "run"
     train(TrainConfig(out=str(run), **{**QUICK, "sizes": (3, 4), "teacher_rounds": 2, "keep_rounds": True}))
     out = tmp_path / "rounds.json"
@@ -264,7 +253,7 @@ def test_the_label_regret_benchmark_agrees_with_the_fits_own_regret(tmp_path, ca
     fit reports for the same network and labels (Fitter.regret), and its shares add up."""
     import re
 
-    bench = _load_benchmark("label_regret")
+    bench = load_script("benchmarks", "label_regret")
     run = tmp_path / "run"
     train(TrainConfig(out=str(run), **QUICK))
     model = str(run / "model.pt")

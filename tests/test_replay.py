@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import importlib.util
 import json
 import os
 import re
@@ -26,7 +25,7 @@ from atlatl_marl.play import ScenarioSource, pit, play_game
 from atlatl_marl.replay import record as replay
 from atlatl_marl.replay import recording, viewer
 from browser import BROWSER_TIMEOUT_S, Browser
-from conftest import REPO, make_scenario, sample_dir
+from conftest import REPO, load_script, make_scenario, sample_dir
 from policies import make_policy
 
 POLICY_PAIRS = [("pass-agg", "random"), ("random", "pass-agg"), ("random-uniform", "random"),
@@ -390,9 +389,7 @@ def test_env_rgb_array_is_the_same_picture():
 
 
 def test_gif_example(tmp_path):
-    spec = importlib.util.spec_from_file_location("record_gif", os.path.join(REPO, "examples", "record_gif.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = load_script("examples", "record_gif")
     gif, record = tmp_path / "game.gif", tmp_path / "game.json"
     assert module.main(["--size", "3", "--seed", "1", "-o", str(gif), "--record", str(record)]) == 0
     from PIL import Image
