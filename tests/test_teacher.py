@@ -283,6 +283,10 @@ def test_a_killed_teacher_run_resumes_after_its_last_round(tmp_path, monkeypatch
     out = str(tmp_path / "run")
     config = TrainConfig(out=out, **{**QUICK, "teacher_rounds": 3, "teacher_labels": 180})
     kill_in_a_fit(monkeypatch, config)
+    checkpoints = os.path.join(out, "checkpoints")
+    with open(os.path.join(checkpoints, "latest.json")) as f:
+        latest = os.path.join(checkpoints, json.load(f)["checkpoint"])
+    before_kill = json.loads(torch.load(latest, weights_only=True)["extra"])  # the state two rounds saved
     submitted = []
     real_submit = teacher_module.Collector.submit
     monkeypatch.setattr(teacher_module.Collector, "submit",
@@ -291,6 +295,9 @@ def test_a_killed_teacher_run_resumes_after_its_last_round(tmp_path, monkeypatch
     assert meta["resumes"] == 1 and [e["round"] for e in meta["evaluations"]] == [1, 2, 3]
     assert len(submitted) == 1  # only the third round was collected again
     assert meta["teacher"]["labels"] == 180  # and the labels count the run's earlier parts too
+    # so do the minibatches and the fitting time: three rounds' fits, two of them before the kill
+    assert meta["teacher"]["updates"] == 3 * config.teacher_updates
+    assert meta["teacher"]["fit_seconds"] > before_kill["teacher_fit_seconds"] > 0
 
 
 def test_a_round_cut_at_the_time_limit_counts_as_done_with_the_labels_it_kept(tmp_path, monkeypatch, capsys):

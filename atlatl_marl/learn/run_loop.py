@@ -33,9 +33,9 @@ class RunState:
 
     ``evaluations`` (each a dict of :func:`atlatl_marl.learn.train.evaluate`), ``next_eval`` and
     ``next_checkpoint`` (the steps at which the next ones are due), ``wall_before`` (the seconds
-    of the run's earlier parts), ``resumes``, ``teacher_round``, ``teacher_labels`` and
-    ``teacher_label_seconds`` (the teacher's rounds, labels and collecting time so far, all parts
-    together) are saved in every checkpoint; ``started``
+    of the run's earlier parts), ``resumes``, ``teacher_round``, ``teacher_labels``,
+    ``teacher_label_seconds``, ``teacher_updates`` and ``teacher_fit_seconds`` (the teacher's
+    rounds, labels, collecting time, minibatches and fitting time so far, all parts together) are saved in every checkpoint; ``started``
     (``time.perf_counter()`` when this part's clock started), ``deadline`` (that clock's value at
     which training stops, None for no limit) and ``stopped_at_time_limit`` belong to this part.
     """
@@ -48,13 +48,15 @@ class RunState:
     teacher_round: int = 0
     teacher_labels: int = 0
     teacher_label_seconds: float = 0.0
+    teacher_updates: int = 0
+    teacher_fit_seconds: float = 0.0
     started: float = 0.0
     deadline: float | None = None
     stopped_at_time_limit: bool = False
 
     #: The fields a checkpoint keeps.
     SAVED = ("evaluations", "next_eval", "next_checkpoint", "wall_before", "resumes", "teacher_round",
-             "teacher_labels", "teacher_label_seconds")
+             "teacher_labels", "teacher_label_seconds", "teacher_updates", "teacher_fit_seconds")
 
     def wall_seconds(self) -> float:
         """The run's wall time so far, its earlier parts included."""
@@ -71,7 +73,7 @@ class RunState:
     def resume_from(self, saved: dict) -> None:
         """Take a checkpoint's :meth:`saved` state, as the next part of the run."""
         for name in ("evaluations", "next_eval", "next_checkpoint", "teacher_round", "teacher_labels",
-                     "teacher_label_seconds"):
+                     "teacher_label_seconds", "teacher_updates", "teacher_fit_seconds"):
             if name in saved:
                 setattr(self, name, saved[name])
         self.wall_before = float(saved.get("wall_seconds", 0.0))

@@ -815,6 +815,7 @@ def learn_from_teacher(run, guided: str | None = None, guided_from_round: int = 
     per_round = split_evenly(config.teacher_labels, config.teacher_rounds)
     fitter = Fitter(q_net, model.device, config.seed + ROUND_SEED_STRIDE * start_round, config.teacher_loss,
                     config.teacher_temperature, config.teacher_weights)
+    fitter.updates, fitter.seconds = state.teacher_updates, state.teacher_fit_seconds  # a resumed run's earlier parts
     # the running mean of the networks starts as a copy of the untrained one (only its count-1
     # step, a copy of the first averaged round, reads it); a checkpoint brings its own back
     average = copy.deepcopy(model.q_net_target)
@@ -906,6 +907,7 @@ def learn_from_teacher(run, guided: str | None = None, guided_from_round: int = 
                 os.makedirs(os.path.dirname(kept), exist_ok=True)
                 save_model(kept, inference_state_dict(model), model_config(config, model))
             state.teacher_labels, state.teacher_label_seconds = labelled, label_seconds
+            state.teacher_updates, state.teacher_fit_seconds = fitter.updates, fitter.seconds
             averaged = averaged_rounds(config, state.teacher_round)
             if averaged:
                 average_into(average, q_net, averaged)
