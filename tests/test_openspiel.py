@@ -30,7 +30,7 @@ from atlatl_marl.play.games import play_game, start_game  # noqa: E402
 from atlatl_marl.play.pit import pit  # noqa: E402
 from policies import make_policy  # noqa: E402
 
-from conftest import HERE  # noqa: E402
+from conftest import HERE, REPO  # noqa: E402
 
 SAMPLES = sorted(glob.glob(os.path.join(HERE, "data", "scenarios", "*.scn")))
 PLAYTHROUGHS = [os.path.join(HERE, "data", "openspiel", name)
@@ -292,6 +292,23 @@ def test_openspiel_ratings_of_a_win_matrix():
     assert rated["elo"][0] > rated["elo"][1] > rated["elo"][2]
     assert abs(sum(rated["elo"])) < 1e-6 and sum(rated["alpharank"]) == pytest.approx(1.0)
     assert rated["alpharank"][0] > 0.9
+
+
+def test_alpharank_masses_are_never_negative():
+    """alpha-rank's stationary distribution comes out of an eigen-solve, whose masses near zero
+    can land a hair below it; the L = 5 league's own counts (its matrix.json) did, and printed as
+    -0.0000. A mass is a probability: none below zero, all of them summing to one."""
+    import json
+
+    from atlatl_marl.openspiel.ratings import openspiel_ratings
+
+    with open(os.path.join(REPO, "docs", "results", "league-L5", "matrix.json")) as f:
+        league = json.load(f)
+    index = {p: k for k, p in enumerate(league["policies"])}
+    outcomes = {(index[c["blue"]], index[c["red"]]): (c["blue_wins"], c["draws"], c["red_wins"])
+                for c in league["cells"]}
+    masses = openspiel_ratings(len(index), outcomes)["alpharank"]
+    assert min(masses) >= 0.0 and sum(masses) == pytest.approx(1.0)
 
 
 def test_league_reports_openspiel_ratings(tmp_path):

@@ -50,7 +50,8 @@ def alpharank_masses(wins: np.ndarray, draws: np.ndarray) -> np.ndarray:
     np.fill_diagonal(share, 0.5)
     with np.errstate(over="ignore"):  # its fixation probabilities overflow to their limits at this alpha
         _, _, pi, _, _ = alpharank.compute([share], m=ALPHARANK_M, alpha=ALPHARANK_ALPHA)
-    return np.asarray(pi, dtype=np.float64)
+    masses = np.clip(np.asarray(pi, dtype=np.float64), 0.0, None)  # an eigen-solve's -1e-16 is a 0
+    return masses / masses.sum()
 
 
 def openspiel_ratings(n: int, outcomes: dict) -> dict:
