@@ -744,6 +744,17 @@ def _cut(path: str) -> None:
         f.write(data[: len(data) // 2])
 
 
+def _edit_state(run: str, change) -> None:
+    """Write the latest checkpoint back with its saved run state replaced by ``change(state)``."""
+    import torch
+
+    with open(os.path.join(run, CHECKPOINT_DIR, LATEST_FILE)) as f:
+        path = os.path.join(run, CHECKPOINT_DIR, json.load(f)["checkpoint"])
+    payload = torch.load(path, weights_only=True)
+    payload["extra"] = json.dumps(change(json.loads(payload["extra"])))
+    torch.save(payload, path)
+
+
 DAMAGE = [
     ("run.json cut short", lambda d: _cut(os.path.join(d, RUN_FILE))),
     ("run.json a list", lambda d: open(os.path.join(d, RUN_FILE), "w").write("[1, 2]")),
@@ -754,6 +765,11 @@ DAMAGE = [
         d, CHECKPOINT_DIR, json.load(open(os.path.join(d, CHECKPOINT_DIR, LATEST_FILE)))["chunks"][0]["file"]))),
     ("the checkpoint replaced by text", lambda d: open(os.path.join(
         d, CHECKPOINT_DIR, json.load(open(os.path.join(d, CHECKPOINT_DIR, LATEST_FILE)))["checkpoint"]), "w").write("x")),
+    ("a counter of its state a word", lambda d: _edit_state(d, lambda state: {**state, "teacher_updates": "many"})),
+    ("a counter of its state below zero", lambda d: _edit_state(d, lambda state: {**state, "next_checkpoint": -5})),
+    ("a counter of its state past any run's", lambda d: _edit_state(d, lambda state: {**state, "wall_seconds": 1e300})),
+    ("a count of its state a fraction", lambda d: _edit_state(d, lambda state: {**state, "teacher_round": 2.5})),
+    ("its state a list", lambda d: _edit_state(d, lambda state: [state])),
 ]
 
 

@@ -513,7 +513,7 @@ def test_a_resumed_run_has_only_the_time_its_first_part_left(tmp_path, monkeypat
     for name in (MODEL_FILE, METADATA_FILE):
         os.remove(os.path.join(config.out, name))
     real = Checkpointer.restore
-    monkeypatch.setattr(Checkpointer, "restore", lambda self, model: {**real(self, model), "wall_seconds": 3600.0})
+    monkeypatch.setattr(Checkpointer, "restore", lambda self, model, check=None: {**real(self, model, check), "wall_seconds": 3600.0})
     meta = train(config, resume=True).metadata
     assert meta["stopped_at_time_limit"] and meta["steps"] <= 800 + 4 and meta["wall_seconds"] >= 3600
 

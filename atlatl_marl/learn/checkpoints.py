@@ -27,6 +27,7 @@ import functools
 import json
 import os
 from contextlib import contextmanager
+from typing import Callable
 
 from atlatl_marl.errors import UsageError
 from atlatl_marl.files import (LockHeld, atomic_write, atomic_write_json, check_zip, exclusive_lock, open_regular,
@@ -302,8 +303,9 @@ class Checkpointer:
                 except FileNotFoundError:  # pragma: no cover - raced with nothing we start
                     pass
 
-    def restore(self, model) -> dict:
-        """Load the latest checkpoint into ``model``; returns the extra state saved with it."""
+    def restore(self, model, check: Callable[[dict], dict] | None = None) -> dict:
+        """Load the latest checkpoint into ``model``; returns the extra state saved with it, passed
+        through ``check`` (which raises on a state that cannot be the run's)."""
         import torch
 
         latest = self.latest()
@@ -316,6 +318,8 @@ class Checkpointer:
             if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
                 raise UsageError(f"{checkpoint} is not a checkpoint of this tool")
             extra = self._load_checkpoint(model, payload)
+            if check is not None:
+                extra = check(extra)
         with reading_run_file(os.path.join(self.dir, LATEST_FILE)):
             self._load_buffer(model, latest)
             self._restore_label_index(latest)

@@ -23,6 +23,8 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 #: Episodes over which the logged training score is averaged.
 SCORE_WINDOW = 100
+#: Above any count or second a run can reach (2**53, the last integer a float holds exactly).
+MAX_COUNTER = 2**53
 #: Steps between returns of freed memory to the system (see :func:`release_free_memory`).
 MALLOC_TRIM_EVERY = 250
 
@@ -35,9 +37,10 @@ class RunState:
     ``next_checkpoint`` (the steps at which the next ones are due), ``wall_before`` (the seconds
     of the run's earlier parts), ``resumes``, ``teacher_round``, ``teacher_labels``,
     ``teacher_label_seconds``, ``teacher_updates`` and ``teacher_fit_seconds`` (the teacher's
-    rounds, labels, collecting time, minibatches and fitting time so far, all parts together) are saved in every checkpoint; ``started``
-    (``time.perf_counter()`` when this part's clock started), ``deadline`` (that clock's value at
-    which training stops, None for no limit) and ``stopped_at_time_limit`` belong to this part.
+    rounds, labels, collecting time, minibatches and fitting time so far, all parts together)
+    are saved in every checkpoint; ``started`` (``time.perf_counter()`` when this part's clock
+    started), ``deadline`` (that clock's value at which training stops, None for no limit) and
+    ``stopped_at_time_limit`` belong to this part.
     """
 
     next_eval: int
@@ -57,6 +60,24 @@ class RunState:
     #: The fields a checkpoint keeps.
     SAVED = ("evaluations", "next_eval", "next_checkpoint", "wall_before", "resumes", "teacher_round",
              "teacher_labels", "teacher_label_seconds", "teacher_updates", "teacher_fit_seconds")
+
+    #: The saved counters and their kinds; a checkpoint is a file, so each is checked on resume.
+    COUNTERS = {"next_eval": int, "next_checkpoint": int, "resumes": int, "teacher_round": int,
+                "teacher_labels": int, "teacher_updates": int, "wall_seconds": float,
+                "teacher_label_seconds": float, "teacher_fit_seconds": float}
+
+    @classmethod
+    def checked_saved(cls, saved) -> dict:
+        """``saved`` if :meth:`saved` could have written it; ValueError otherwise (a counter that
+        is not a number, below 0, past any run's, or a fraction where a count belongs)."""
+        if not isinstance(saved, dict) or not isinstance(saved.get("evaluations", []), list):
+            raise ValueError("its saved state is not a run's")
+        for name, kind in cls.COUNTERS.items():
+            value = saved.get(name, 0)
+            number = isinstance(value, (int, float)) and not isinstance(value, bool)
+            if not number or not 0 <= value <= MAX_COUNTER or (kind is int and value != int(value)):
+                raise ValueError(f"its {name} is {str(value)[:40]!r}, not a count")
+        return saved
 
     def wall_seconds(self) -> float:
         """The run's wall time so far, its earlier parts included."""

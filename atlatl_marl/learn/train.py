@@ -214,7 +214,7 @@ def _train_run(config: TrainConfig, checkpointer: Checkpointer, latest: dict | N
     started = time.perf_counter()  # a warm start is part of the run's wall time and --max-minutes
     state = RunState(next_eval=config.eval_every, next_checkpoint=config.checkpoint_every)
     if latest is not None:
-        state.resume_from(checkpointer.restore(model))
+        state.resume_from(checkpointer.restore(model, check=RunState.checked_saved))
     state.start_clock(started, config.max_minutes)
     if latest is not None:
         refuse_a_resume_with_nothing_to_do(config, state, int(model.num_timesteps))
