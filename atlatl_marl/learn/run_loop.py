@@ -92,10 +92,10 @@ class RunState:
         return {**{name: getattr(self, name) for name in self.SAVED}, "wall_seconds": self.wall_seconds()}
 
     def resume_from(self, saved: dict) -> None:
-        """Take a checkpoint's :meth:`saved` state, as the next part of the run."""
-        for name in ("evaluations", "next_eval", "next_checkpoint", "teacher_round", "teacher_labels",
-                     "teacher_label_seconds", "teacher_updates", "teacher_fit_seconds"):
-            if name in saved:
+        """Take a checkpoint's :meth:`saved` state, as the next part of the run: every saved field
+        but the two that a new part counts on from (its wall time before, its resumes)."""
+        for name in self.SAVED:
+            if name not in ("wall_before", "resumes") and name in saved:
                 setattr(self, name, saved[name])
         self.wall_before = float(saved.get("wall_seconds", 0.0))
         self.resumes = int(saved.get("resumes", 0)) + 1
