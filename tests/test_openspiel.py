@@ -300,14 +300,12 @@ def test_alpharank_masses_are_never_negative():
     -0.0000. A mass is a probability: none below zero, all of them summing to one."""
     import json
 
-    from atlatl_marl.openspiel.ratings import openspiel_ratings
+    from atlatl_marl.sweep.league import openspiel_ratings
 
     with open(os.path.join(REPO, "docs", "results", "league-L5", "matrix.json")) as f:
         league = json.load(f)
-    index = {p: k for k, p in enumerate(league["policies"])}
-    outcomes = {(index[c["blue"]], index[c["red"]]): (c["blue_wins"], c["draws"], c["red_wins"])
-                for c in league["cells"]}
-    masses = openspiel_ratings(len(index), outcomes)["alpharank"]
+    cells = {(c["blue"], c["red"]): c for c in league["cells"]}
+    masses = openspiel_ratings(league["policies"], cells)["alpharank"]
     assert min(masses) >= 0.0 and sum(masses) == pytest.approx(1.0)
 
 

@@ -382,11 +382,16 @@ def _win_matrix(policies, outcomes) -> np.ndarray:
     return wins
 
 
+def outcome_counts(policies, cells) -> dict:
+    """``{(blue index, red index): (blue wins, draws, red wins)}`` of the cells, by ``policies``' order."""
+    index = {p: k for k, p in enumerate(policies)}
+    return {(index[b], index[r]): (c["blue_wins"], c["draws"], c["red_wins"]) for (b, r), c in cells.items()}
+
+
 def ratings(policies, cells, seed: int = 0, samples: int = BOOTSTRAP_SAMPLES):
     """Elo-scale Bradley-Terry ratings (mean 0) and bootstrap 95% intervals: the games of each
     cell resampled (win / draw / loss counts drawn anew from the cell's frequencies)."""
-    index = {p: k for k, p in enumerate(policies)}
-    outcomes = {(index[b], index[r]): (c["blue_wins"], c["draws"], c["red_wins"]) for (b, r), c in cells.items()}
+    outcomes = outcome_counts(policies, cells)
     rating = bradley_terry(_win_matrix(policies, outcomes)) * ELO_PER_NAT
     rng = np.random.default_rng(seed)
     draws = np.empty((samples, len(policies)))
@@ -407,9 +412,7 @@ def openspiel_ratings(policies, cells) -> dict | None:
         from atlatl_marl.openspiel.ratings import openspiel_ratings as rate
     except ImportError:
         return None
-    index = {p: k for k, p in enumerate(policies)}
-    return rate(len(policies), {(index[b], index[r]): (c["blue_wins"], c["draws"], c["red_wins"])
-                                for (b, r), c in cells.items()})
+    return rate(len(policies), outcome_counts(policies, cells))
 
 
 def summarize(config: LeagueConfig) -> dict:
