@@ -748,8 +748,10 @@ def _edit_state(run: str, change) -> None:
     """Write the latest checkpoint back with its saved run state replaced by ``change(state)``."""
     import torch
 
-    with open(os.path.join(run, CHECKPOINT_DIR, LATEST_FILE)) as f:
-        path = os.path.join(run, CHECKPOINT_DIR, json.load(f)["checkpoint"])
+    from atlatl_marl.learn.checkpoints import Checkpointer
+
+    checkpointer = Checkpointer(run)
+    path = os.path.join(checkpointer.dir, checkpointer.latest()["checkpoint"])
     payload = torch.load(path, weights_only=True)
     payload["extra"] = json.dumps(change(json.loads(payload["extra"])))
     torch.save(payload, path)

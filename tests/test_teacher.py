@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from atlatl_marl.errors import UsageError
-from atlatl_marl.learn.checkpoints import METADATA_FILE
+from atlatl_marl.learn.checkpoints import METADATA_FILE, Checkpointer
 from atlatl_marl.learn.config import TrainConfig
 from atlatl_marl.learn.model_file import inference_state_dict, model_config
 from atlatl_marl.learn.teacher import (Collector, Fitter, Labels, LabelTask, average_into, averaged_rounds, label_games,
@@ -283,9 +283,8 @@ def test_a_killed_teacher_run_resumes_after_its_last_round(tmp_path, monkeypatch
     out = str(tmp_path / "run")
     config = TrainConfig(out=out, **{**QUICK, "teacher_rounds": 3, "teacher_labels": 180})
     kill_in_a_fit(monkeypatch, config)
-    checkpoints = os.path.join(out, "checkpoints")
-    with open(os.path.join(checkpoints, "latest.json")) as f:
-        latest = os.path.join(checkpoints, json.load(f)["checkpoint"])
+    checkpointer = Checkpointer(out)
+    latest = os.path.join(checkpointer.dir, checkpointer.latest()["checkpoint"])
     before_kill = json.loads(torch.load(latest, weights_only=True)["extra"])  # the state two rounds saved
     submitted = []
     real_submit = teacher_module.Collector.submit
